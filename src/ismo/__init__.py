@@ -1,0 +1,47 @@
+"""ismo: sensorless joint-velocity and external-torque estimation for fixed-base robots.
+
+Implements the integral sliding mode observer (ISMO) of Zhang, Leibold and Wollherr on top
+of Pinocchio rigid-body dynamics for any fixed-base URDF robot.
+"""
+
+from ismo.errors import (
+    ConfigError,
+    GainConditionError,
+    InvalidParameterError,
+    IsmoError,
+    LogFormatError,
+    MissingDependencyError,
+    NonFiniteError,
+    ObserverDivergedError,
+    ShapeError,
+    UnknownJointError,
+    UnknownRobotError,
+    UnsupportedModelError,
+    URDFError,
+    URDFNotFoundError,
+)
+from ismo.friction import Friction
+from ismo.robot import JointLimits, Robot
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConfigError",
+    "Friction",
+    "GainConditionError",
+    "InvalidParameterError",
+    "IsmoError",
+    "JointLimits",
+    "LogFormatError",
+    "MissingDependencyError",
+    "NonFiniteError",
+    "ObserverDivergedError",
+    "Robot",
+    "ShapeError",
+    "URDFError",
+    "URDFNotFoundError",
+    "UnknownJointError",
+    "UnknownRobotError",
+    "UnsupportedModelError",
+    "__version__",
+]

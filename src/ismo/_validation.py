@@ -1,0 +1,135 @@
+"""Shared argument validation helpers (internal).
+
+All helpers return new ``float64`` arrays (or floats), and raise ismo errors instead of
+asserting, so validation survives ``python -O``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ismo.errors import InvalidParameterError, NonFiniteError, ShapeError
+
+__all__ = ["as_samples", "as_vector", "positive_diagonal", "positive_scalar"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _to_float_array(name: str, x: Any) -> FloatArray:
+    """Convert ``x`` to a float64 array, turning conversion failures into ShapeError."""
+    try:
+        return np.array(x, dtype=np.float64)  # always a copy
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(name, "a numeric array", type(x).__name__, hint=str(exc)) from exc
+
+
+def as_vector(name: str, x: Any, n: int) -> FloatArray:
+    """Return ``x`` as a new float64 vector of length ``n``.
+
+    Args:
+        name: argument name used in error messages.
+        x: array-like with ``n`` elements (shape ``(n,)``).
+        n: required length.
+
+    Returns:
+        A new float64 array of shape ``(n,)``.
+
+    Raises:
+        ShapeError: ``x`` is not of shape ``(n,)``.
+        NonFiniteError: ``x`` contains NaN or infinity (names the first bad element).
+    """
+    arr = _to_float_array(name, x)
+    if arr.shape != (n,):
+        raise ShapeError(name, (n,), arr.shape)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise NonFiniteError(name, i, float(arr[i]))
+    return arr
+
+
+def as_samples(name: str, x: Any, n: int) -> FloatArray:
+    """Return ``x`` as a new float64 array of ``N >= 1`` samples of length ``n``.
+
+    Args:
+        name: argument name used in error messages.
+        x: array-like of shape ``(N, n)``; shape ``(N,)`` is accepted when ``n == 1``.
+        n: required number of columns (joints).
+
+    Returns:
+        A new float64 array of shape ``(N, n)``.
+
+    Raises:
+        ShapeError: wrong shape or no samples.
+        NonFiniteError: NaN or infinity; names the first bad sample index and column.
+    """
+    arr = _to_float_array(name, x)
+    if arr.ndim == 1 and n == 1:
+        arr = arr.reshape(-1, 1)
+    if arr.ndim != 2 or arr.shape[1] != n:
+        raise ShapeError(name, f"(N, {n})", arr.shape)
+    if arr.shape[0] < 1:
+        raise ShapeError(name, f"(N, {n}) with N >= 1", arr.shape, hint="Pass at least one sample.")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        flat = int(np.flatnonzero(bad)[0])
+        row, col = divmod(flat, n)
+        raise NonFiniteError(
+            name,
+            (row, col),
+            float(arr[row, col]),
+            detail=f"sample {row} (joint column {col})",
+        )
+    return arr
+
+
+def positive_scalar(name: str, x: Any) -> float:
+    """Return ``x`` as a float that is finite and strictly positive.
+
+    Raises:
+        InvalidParameterError: ``x`` is not a real scalar, not finite, or not > 0.
+    """
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be a positive real number, but got {x!r}."
+        ) from exc
+    if arr.shape != ():
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be a scalar, but got an array of shape {arr.shape}."
+        )
+    value = float(arr)
+    if not np.isfinite(value) or value <= 0.0:
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be finite and > 0, but got {value!r}."
+        )
+    return value
+
+
+def positive_diagonal(name: str, x: Any, n: int) -> FloatArray:
+    """Return a scalar or length-``n`` vector as a new ``(n,)`` array of positive values.
+
+    A scalar is broadcast to all ``n`` entries, so ``positive_diagonal("G", 112.0, 3)``
+    describes the diagonal of ``112 I_3``.
+
+    Raises:
+        ShapeError: ``x`` is neither a scalar nor of shape ``(n,)``.
+        InvalidParameterError: an entry is non-finite or not > 0.
+    """
+    arr = _to_float_array(name, x)
+    if arr.shape == ():
+        arr = np.full(n, float(arr))
+    elif arr.shape != (n,):
+        raise ShapeError(name, (n,), arr.shape, hint="Pass a scalar or one value per joint.")
+    bad = ~(np.isfinite(arr) & (arr > 0.0))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be finite and > 0 in every entry, "
+            f"but entry {i} is {float(arr[i])!r}."
+        )
+    return arr

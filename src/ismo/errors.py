@@ -1,0 +1,154 @@
+"""Exception hierarchy of ismo.
+
+Every exception raised deliberately by ismo derives from :class:`IsmoError`. Each subclass
+also derives from the builtin exception that fits it best (``ValueError``,
+``FileNotFoundError``, ``RuntimeError``, ``ImportError``), so callers that only know the
+builtins still catch them.
+
+Messages are full sentences that name the offending value and say how to fix it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+__all__ = [
+    "ConfigError",
+    "GainConditionError",
+    "InvalidParameterError",
+    "IsmoError",
+    "LogFormatError",
+    "MissingDependencyError",
+    "NonFiniteError",
+    "ObserverDivergedError",
+    "ShapeError",
+    "URDFError",
+    "URDFNotFoundError",
+    "UnknownJointError",
+    "UnknownRobotError",
+    "UnsupportedModelError",
+]
+
+
+def _fmt_shape(shape: object) -> str:
+    """Format a shape tuple like numpy does, e.g. ``(3,)``."""
+    if isinstance(shape, tuple):
+        return "(" + ", ".join(str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    return str(shape)
+
+
+class IsmoError(Exception):
+    """Base class of every error raised by ismo."""
+
+
+class URDFError(IsmoError, ValueError):
+    """A URDF file is malformed or describes an invalid model; the message names the file."""
+
+
+class URDFNotFoundError(URDFError, FileNotFoundError):
+    """A URDF file does not exist; the message names the path that was tried."""
+
+
+class UnsupportedModelError(IsmoError, ValueError):
+    """The model has a floating base or a joint with more than one degree of freedom."""
+
+
+class UnknownRobotError(IsmoError, ValueError):
+    """A robot name is not known to example-robot-data; the message lists valid names."""
+
+
+class UnknownJointError(IsmoError, ValueError):
+    """A joint name is not in the model; the message lists the valid joint names.
+
+    Attributes:
+        joint: the joint name that was not found.
+        valid: the joint names that do exist.
+    """
+
+    def __init__(self, joint: str, valid: Sequence[str], *, source: object = None) -> None:
+        """Build the message from the unknown name and the valid names."""
+        self.joint = joint
+        self.valid = tuple(valid)
+        where = f" of {source}" if source is not None else ""
+        super().__init__(
+            f"Unknown joint {joint!r}{where}; valid joint names are: "
+            f"{', '.join(repr(v) for v in self.valid) or '(none)'}."
+        )
+
+
+class ShapeError(IsmoError, ValueError):
+    """An array argument has the wrong shape.
+
+    Attributes:
+        name: the argument name.
+        expected: the expected shape (a tuple, or a description string).
+        got: the shape that was passed.
+    """
+
+    def __init__(self, name: str, expected: object, got: object, hint: str = "") -> None:
+        """Build the message from argument name, expected and actual shape."""
+        self.name = name
+        self.expected = expected
+        self.got = got
+        msg = (
+            f"Argument {name!r} must have shape {_fmt_shape(expected)}, "
+            f"but got shape {_fmt_shape(got)}."
+        )
+        if hint:
+            msg += " " + hint
+        super().__init__(msg)
+
+
+class NonFiniteError(IsmoError, ValueError):
+    """An array argument contains NaN or infinity.
+
+    Attributes:
+        name: the argument name.
+        index: index of the first offending element (sample index for sample arrays,
+            or a ``(sample, column)`` tuple).
+        value: the offending value.
+    """
+
+    def __init__(self, name: str, index: object, value: float, detail: str = "") -> None:
+        """Build the message from argument name, first bad index and its value."""
+        self.name = name
+        self.index = index
+        self.value = value
+        where = detail or f"element {index}"
+        super().__init__(
+            f"Argument {name!r} must be finite, but {where} is {value!r}; "
+            "remove or interpolate non-finite values before passing them."
+        )
+
+
+class InvalidParameterError(IsmoError, ValueError):
+    """A scalar or vector parameter is out of range (e.g. ``dt <= 0``, a non-positive gain)."""
+
+
+class GainConditionError(IsmoError, ValueError):
+    """Observer gains violate a sufficient condition of the paper (e.g. Theorem 1)."""
+
+
+class ObserverDivergedError(IsmoError, RuntimeError):
+    """The observer state became non-finite or exceeded a bound.
+
+    Attributes:
+        step: index of the sample at which divergence was detected.
+    """
+
+    def __init__(self, message: str, step: int) -> None:
+        """Store the sample index at which the observer diverged."""
+        self.step = step
+        super().__init__(message)
+
+
+class ConfigError(IsmoError, ValueError):
+    """A configuration file or mapping is invalid."""
+
+
+class LogFormatError(IsmoError, ValueError):
+    """A recorded log file does not have the expected format."""
+
+
+class MissingDependencyError(IsmoError, ImportError):
+    """An optional dependency (e.g. matplotlib) is needed but not installed."""
