@@ -1,0 +1,653 @@
+"""Fixed-base robot model: a thin, read-only owner of a Pinocchio model.
+
+:class:`Robot` wraps a ``pinocchio.Model`` (never mutated) and its own ``pinocchio.Data``
+and evaluates the terms of the Euler-Lagrange equation (6) of Zhang, Leibold, Wollherr::
+
+    M(q) q̈ + C(q, q̇) q̇ + G(q) + F(q̇) = τ + d_ext
+
+Conventions:
+    * Every joint has exactly one degree of freedom (revolute, prismatic or continuous).
+      Floating bases and multi-DOF joints are refused with
+      :class:`~ismo.errors.UnsupportedModelError`.
+    * ``q`` is always a vector of ``nv`` joint coordinates in the order of
+      :attr:`Robot.joint_names`. For continuous joints it is the (unbounded) angle; Pinocchio
+      stores ``(cos, sin)`` internally, see :meth:`Robot.to_pinocchio`.
+    * All methods return new arrays, never views into ``pinocchio.Data``.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from ismo._validation import as_vector
+from ismo.errors import (
+    ShapeError,
+    UnknownJointError,
+    UnknownRobotError,
+    UnsupportedModelError,
+    URDFError,
+    URDFNotFoundError,
+)
+from ismo.friction import Friction
+
+__all__ = ["JointLimits", "Robot", "robots_dir"]
+
+FloatArray = NDArray[np.float64]
+
+_PAPER_ARM_FILE = "paper_arm.urdf"
+_UNSUPPORTED_URDF_TYPES = ("floating", "planar")
+
+
+def robots_dir() -> Path:
+    """Return the directory holding the URDF files shipped with ismo.
+
+    In a wheel the files live in ``ismo/robots`` next to this module; in an editable
+    install (or a source checkout) they live in the repository's top-level ``robots/``.
+    """
+    here = Path(__file__).resolve()
+    candidates = (here.parent / "robots", here.parents[2] / "robots")
+    for candidate in candidates:
+        if (candidate / _PAPER_ARM_FILE).is_file():
+            return candidate
+    raise URDFNotFoundError(
+        "Cannot find the shipped robots directory; looked in "
+        + " and ".join(str(c) for c in candidates)
+        + ". Reinstall ismo (pip install -e .) so the 'robots' folder is available."
+    )
+
+
+def _readonly(x: Any) -> FloatArray:
+    arr = np.array(x, dtype=np.float64)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint limits, each an array of shape (nv,) in :attr:`Robot.joint_names` order.
+
+    Attributes:
+        lower: lower position limit [rad or m]; ``-inf`` if unbounded (continuous joints).
+        upper: upper position limit [rad or m]; ``+inf`` if unbounded.
+        velocity: maximum absolute velocity [rad/s or m/s]; ``inf`` if not given.
+        effort: maximum absolute torque/force [N m or N]; ``inf`` if not given.
+    """
+
+    lower: FloatArray
+    upper: FloatArray
+    velocity: FloatArray
+    effort: FloatArray
+
+    def __post_init__(self) -> None:
+        """Validate shapes and ordering, store read-only float64 arrays."""
+        arrays = {}
+        for name in ("lower", "upper", "velocity", "effort"):
+            arr = np.array(getattr(self, name), dtype=np.float64)
+            if arr.ndim != 1:
+                raise ShapeError(name, "(nv,)", arr.shape)
+            if np.isnan(arr).any():
+                i = int(np.flatnonzero(np.isnan(arr))[0])
+                raise URDFError(f"Joint limit {name!r} entry {i} is NaN; give a number or omit it.")
+            arrays[name] = arr
+        n = arrays["lower"].shape[0]
+        for name, arr in arrays.items():
+            if arr.shape != (n,):
+                raise ShapeError(name, (n,), arr.shape)
+        bad = arrays["lower"] > arrays["upper"]
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise URDFError(
+                f"Joint limit entry {i} has lower {arrays['lower'][i]!r} > upper "
+                f"{arrays['upper'][i]!r}; swap or fix the limits."
+            )
+        for name in ("velocity", "effort"):
+            if (arrays[name] < 0).any():
+                i = int(np.flatnonzero(arrays[name] < 0)[0])
+                raise URDFError(
+                    f"Joint limit {name!r} entry {i} is negative ({arrays[name][i]!r}); "
+                    "limits are magnitudes and must be >= 0."
+                )
+        for name, arr in arrays.items():
+            object.__setattr__(self, name, _readonly(arr))
+
+    @classmethod
+    def unbounded(cls, nv: int) -> JointLimits:
+        """Return limits that are infinite for every joint."""
+        inf = np.full(nv, np.inf)
+        return cls(-inf, inf, inf, inf)
+
+
+class Robot:
+    """A fixed-base robot with one-DOF joints, backed by Pinocchio.
+
+    Args:
+        model: the Pinocchio model. It is never mutated; the Robot creates its own Data.
+        joint_limits: per-joint limits in joint order. ``None`` takes them from the model
+            (``lowerPositionLimit``/``upperPositionLimit``/``velocityLimit``/``effortLimit``),
+            with continuous joints unbounded.
+        friction: joint friction; ``None`` means no friction (as in the paper's simulation).
+        source: path or name of where the model came from, used in messages.
+
+    Raises:
+        UnsupportedModelError: a joint has ``nv != 1`` (free flyer, planar, spherical, ...).
+        ShapeError: ``joint_limits`` or ``friction`` do not have ``nv`` entries.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        *,
+        joint_limits: JointLimits | None = None,
+        friction: Friction | None = None,
+        source: str | Path | None = None,
+    ) -> None:
+        """Validate the model and precompute the configuration index maps."""
+        self._source = str(source) if source is not None else str(getattr(model, "name", ""))
+        joints = []
+        for jid in range(1, model.njoints):  # joints[0] is the 'universe' placeholder
+            joint = model.joints[jid]
+            name = model.names[jid]
+            if joint.nv != 1:
+                raise UnsupportedModelError(
+                    f"Joint {name!r} of {self._source or 'the model'} is a {joint.shortname()} "
+                    f"with {joint.nv} degrees of freedom; ismo supports fixed-base robots with "
+                    "revolute, prismatic or continuous joints only. Build the model without a "
+                    "root joint, or lock this joint."
+                )
+            joints.append((joint.idx_v, joint.idx_q, joint.nq, name))
+        joints.sort()
+        if [j[0] for j in joints] != list(range(model.nv)):
+            raise UnsupportedModelError(
+                f"The velocity indices of {self._source or 'the model'} are not contiguous; "
+                "ismo cannot map joint vectors onto it."
+            )
+        self._model = model
+        self._data = model.createData()
+        self._nv = int(model.nv)
+        self._nq = int(model.nq)
+        self._joint_names: tuple[str, ...] = tuple(j[3] for j in joints)
+        continuous = np.array([j[2] == 2 for j in joints], dtype=bool)
+        if any(j[2] not in (1, 2) for j in joints):
+            raise UnsupportedModelError(
+                f"{self._source or 'The model'} has a joint with an unexpected configuration "
+                "size; only revolute, prismatic and continuous joints are supported."
+            )
+        continuous.setflags(write=False)
+        self._continuous = continuous
+        idx_q = np.array([j[1] for j in joints], dtype=np.intp)
+        v_idx = np.arange(self._nv, dtype=np.intp)
+        self._plain_v = v_idx[~continuous]
+        self._plain_q = idx_q[~continuous]
+        self._cont_v = v_idx[continuous]
+        self._cont_cos = idx_q[continuous]
+        self._cont_sin = idx_q[continuous] + 1
+        self._has_continuous = bool(continuous.any())
+
+        if joint_limits is None:
+            joint_limits = self._limits_from_model()
+        elif joint_limits.lower.shape != (self._nv,):
+            raise ShapeError("joint_limits", (self._nv,), joint_limits.lower.shape)
+        self._limits = joint_limits
+
+        if friction is None:
+            friction = Friction.none(self._nv)
+        elif friction.nv != self._nv:
+            raise ShapeError(
+                "friction",
+                (self._nv,),
+                (friction.nv,),
+                hint=f"Give one coefficient per joint of {self._joint_names}.",
+            )
+        self._friction = friction
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        *,
+        locked_joints: Iterable[str] = (),
+        package_dirs: Sequence[str | Path] | None = None,
+        friction: Friction | Literal["urdf"] | None = None,
+    ) -> Robot:
+        """Load a fixed-base robot from a URDF file.
+
+        Args:
+            path: URDF file.
+            locked_joints: names of joints to lock at the neutral configuration (a new,
+                reduced model is built with ``pinocchio.buildReducedModel``).
+            package_dirs: directories for resolving ``package://`` mesh URIs. Dynamics need
+                no meshes, so this is only kept for messages and future geometry use.
+            friction: ``None`` (no friction), ``"urdf"`` (read ``<dynamics damping=...
+                friction=...>`` per joint: damping -> viscous, friction -> Coulomb), or a
+                :class:`~ismo.friction.Friction` for the joints left after locking.
+
+        Returns:
+            The robot, with limits read from the URDF by yourdfpy.
+
+        Raises:
+            URDFNotFoundError: the file does not exist.
+            URDFError: the file is not well-formed XML or Pinocchio cannot parse it.
+            UnsupportedModelError: the URDF has a floating/planar or multi-DOF joint.
+            UnknownJointError: a locked joint is not in the model.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise URDFNotFoundError(
+                f"URDF file {str(path)!r} does not exist; check the path"
+                + (f" (resolved to {str(path.resolve())!r})." if not path.is_absolute() else ".")
+            )
+        try:
+            root = ET.parse(path).getroot()
+        except ET.ParseError as exc:
+            raise URDFError(f"URDF file {str(path)!r} is not well-formed XML: {exc}.") from exc
+        if root.tag != "robot":
+            raise URDFError(
+                f"URDF file {str(path)!r} has root element <{root.tag}>, expected <robot>."
+            )
+        for joint_el in root.iter("joint"):
+            jtype = joint_el.get("type", "")
+            if jtype in _UNSUPPORTED_URDF_TYPES:
+                raise UnsupportedModelError(
+                    f"Joint {joint_el.get('name')!r} in {str(path)!r} has type {jtype!r}; ismo "
+                    "supports fixed-base robots with revolute, prismatic or continuous joints "
+                    "only. Remove the floating joint so the root link is the fixed base."
+                )
+        try:
+            full_model = pin.buildModelFromUrdf(str(path))
+        except (ValueError, RuntimeError) as exc:
+            raise URDFError(f"Pinocchio could not parse URDF file {str(path)!r}: {exc}") from exc
+
+        urdf_joints = _read_urdf_joints(path)
+
+        locked = tuple(locked_joints)
+        if isinstance(locked_joints, str):
+            locked = (locked_joints,)
+        valid = tuple(full_model.names[1:])
+        for name in locked:
+            if name not in valid:
+                raise UnknownJointError(name, valid, source=str(path))
+        if locked:
+            ids = [full_model.getJointId(name) for name in locked]
+            model = pin.buildReducedModel(full_model, ids, pin.neutral(full_model))
+        else:
+            model = full_model
+
+        # Check the joints before mapping limits (gives the UnsupportedModelError first).
+        probe = cls(model, source=str(path))
+        names = probe.joint_names
+        limits = _limits_from_urdf(names, probe.continuous, urdf_joints, path)
+        if isinstance(friction, str):
+            if friction != "urdf":
+                raise URDFError(
+                    f"friction={friction!r} is not understood; use None, 'urdf' or a Friction."
+                )
+            fric: Friction | None = _friction_from_urdf(names, urdf_joints)
+        else:
+            fric = friction
+        robot = cls(model, joint_limits=limits, friction=fric, source=str(path))
+        robot._package_dirs = tuple(str(p) for p in package_dirs or ())
+        return robot
+
+    @classmethod
+    def from_example_robot_data(
+        cls,
+        name: str,
+        *,
+        locked_joints: Iterable[str] = (),
+        friction: Friction | Literal["urdf"] | None = None,
+    ) -> Robot:
+        """Load a fixed-base robot shipped with the ``example-robot-data`` package.
+
+        ``example_robot_data.load`` is only used to locate the URDF; the model is then built
+        by :meth:`from_urdf`, so limits come from the URDF as well.
+
+        Args:
+            name: robot name, e.g. ``"panda"``, ``"ur5"``, ``"double_pendulum_continuous"``.
+            locked_joints: joints to lock at the neutral configuration.
+            friction: see :meth:`from_urdf`.
+
+        Raises:
+            UnknownRobotError: ``name`` is not an example-robot-data robot.
+            UnsupportedModelError: example-robot-data models the robot with a floating base.
+        """
+        import example_robot_data
+
+        known = sorted(getattr(example_robot_data, "ROBOTS", {}).keys())
+        if known and name not in known:
+            preview = ", ".join(known[:12])
+            raise UnknownRobotError(
+                f"Unknown example-robot-data robot {name!r}; valid names include: {preview}, "
+                f"... ({len(known)} in total; see example_robot_data.ROBOTS)."
+            )
+        try:
+            wrapper = example_robot_data.load(name)
+        except ValueError as exc:
+            raise UnknownRobotError(f"example-robot-data cannot load {name!r}: {exc}") from exc
+        first = wrapper.model.joints[1] if wrapper.model.njoints > 1 else None
+        if first is not None and first.shortname() == "JointModelFreeFlyer":
+            raise UnsupportedModelError(
+                f"example-robot-data models {name!r} with a floating base; ismo supports "
+                "fixed-base robots only."
+            )
+        urdf = Path(wrapper.urdf).resolve()
+        package_dirs = [p.parent for p in urdf.parents if p.name == "robots"][:1]
+        robot = cls.from_urdf(
+            urdf, locked_joints=locked_joints, package_dirs=package_dirs, friction=friction
+        )
+        robot._source = f"example-robot-data:{name}"
+        return robot
+
+    @classmethod
+    def paper_arm(cls, *, friction: Friction | None = None) -> Robot:
+        """Load the 3-DOF planar arm of Section IV of the paper (``robots/paper_arm.urdf``).
+
+        Its ``M(q)`` and ``C(q, q̇) q̇`` reproduce Tables I-IV (with the corrected ``m22``,
+        see ``docs/paper_arm.md``); gravity acts along the joint axes, so ``G(q) = 0``.
+        """
+        return cls.from_urdf(robots_dir() / _PAPER_ARM_FILE, friction=friction)
+
+    def with_friction(self, friction: Friction | None) -> Robot:
+        """Return a new Robot sharing the same (unmutated) model, with other friction."""
+        robot = Robot(
+            self._model, joint_limits=self._limits, friction=friction, source=self._source
+        )
+        robot._package_dirs = self._package_dirs
+        return robot
+
+    # ------------------------------------------------------------------ facts
+    _package_dirs: tuple[str, ...] = ()
+
+    @property
+    def model(self) -> Any:
+        """The underlying ``pinocchio.Model`` (do not mutate it)."""
+        return self._model
+
+    @property
+    def data(self) -> Any:
+        """The ``pinocchio.Data`` owned by this Robot (scratch space for its methods)."""
+        return self._data
+
+    @property
+    def nv(self) -> int:
+        """Number of joints (= degrees of freedom = length of every joint vector)."""
+        return self._nv
+
+    @property
+    def nq(self) -> int:
+        """Size of Pinocchio's configuration vector (``nv`` + number of continuous joints)."""
+        return self._nq
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names, in the order of every joint vector."""
+        return self._joint_names
+
+    @property
+    def continuous(self) -> NDArray[np.bool_]:
+        """Boolean mask, shape (nv,): True for continuous (unbounded revolute) joints."""
+        return self._continuous
+
+    @property
+    def joint_limits(self) -> JointLimits:
+        """All joint limits as a :class:`JointLimits`."""
+        return self._limits
+
+    @property
+    def position_limits(self) -> tuple[FloatArray, FloatArray]:
+        """``(lower, upper)`` position limits [rad or m], each shape (nv,), read-only."""
+        return self._limits.lower, self._limits.upper
+
+    @property
+    def velocity_limits(self) -> FloatArray:
+        """Velocity limits [rad/s or m/s], shape (nv,), read-only; ``inf`` if unknown."""
+        return self._limits.velocity
+
+    @property
+    def effort_limits(self) -> FloatArray:
+        """Torque/force limits [N m or N], shape (nv,), read-only; ``inf`` if unknown."""
+        return self._limits.effort
+
+    @property
+    def friction(self) -> Friction:
+        """The friction model ``F(q̇)``."""
+        return self._friction
+
+    @property
+    def source(self) -> str:
+        """Where the model came from (URDF path or example-robot-data name)."""
+        return self._source
+
+    def __repr__(self) -> str:
+        """Short description: source, joint count and names."""
+        return f"Robot(source={self._source!r}, nv={self._nv}, joint_names={self._joint_names})"
+
+    # ------------------------------------------------------------------ configurations
+    def to_pinocchio(self, q: Any) -> FloatArray:
+        """Convert joint coordinates to Pinocchio's configuration vector.
+
+        Args:
+            q: joint positions [rad or m], shape (nv,); continuous joints as angles.
+
+        Returns:
+            Pinocchio configuration, shape (nq,) (``(cos, sin)`` for continuous joints).
+        """
+        q = as_vector("q", q, self._nv)
+        return self._to_pin(q)
+
+    def from_pinocchio(self, q_pin: Any) -> FloatArray:
+        """Convert Pinocchio's configuration vector to joint coordinates.
+
+        Args:
+            q_pin: Pinocchio configuration, shape (nq,).
+
+        Returns:
+            Joint positions [rad or m], shape (nv,); continuous joints as
+            ``atan2(sin, cos)`` in ``(-pi, pi]``.
+        """
+        q_pin = as_vector("q_pin", q_pin, self._nq)
+        if not self._has_continuous:
+            return q_pin
+        q = np.empty(self._nv)
+        q[self._plain_v] = q_pin[self._plain_q]
+        q[self._cont_v] = np.arctan2(q_pin[self._cont_sin], q_pin[self._cont_cos])
+        return q
+
+    def _to_pin(self, q: FloatArray) -> FloatArray:
+        if not self._has_continuous:
+            return q
+        q_pin = np.empty(self._nq)
+        q_pin[self._plain_q] = q[self._plain_v]
+        angles = q[self._cont_v]
+        q_pin[self._cont_cos] = np.cos(angles)
+        q_pin[self._cont_sin] = np.sin(angles)
+        return q_pin
+
+    def _qv(self, q: Any, v: Any) -> tuple[FloatArray, FloatArray]:
+        return self._to_pin(as_vector("q", q, self._nv)), as_vector("v", v, self._nv)
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: Any) -> FloatArray:
+        """Joint-space inertia matrix ``M(q)`` (Property 1: symmetric positive definite).
+
+        Args:
+            q: joint positions [rad or m], shape (nv,).
+
+        Returns:
+            ``M(q)`` [kg m² / kg], shape (nv, nv), exactly symmetric.
+        """
+        q_pin = self._to_pin(as_vector("q", q, self._nv))
+        upper = np.triu(pin.crba(self._model, self._data, q_pin))
+        # CRBA fills (at least) the upper triangle; mirror it so M is exactly symmetric.
+        return upper + np.triu(upper, 1).T
+
+    def coriolis_matrix(self, q: Any, v: Any) -> FloatArray:
+        """Coriolis/centrifugal matrix ``C(q, q̇)`` built from Christoffel symbols.
+
+        It is linear in ``v``, makes ``Ṁ - 2C`` skew-symmetric (Property 4) and satisfies
+        ``C(q, a) b = C(q, b) a`` (Property 5).
+
+        Args:
+            q: joint positions [rad or m], shape (nv,).
+            v: joint velocities [rad/s or m/s], shape (nv,).
+
+        Returns:
+            ``C(q, v)`` [N m s/rad], shape (nv, nv).
+        """
+        q_pin, v = self._qv(q, v)
+        return np.array(pin.computeCoriolisMatrix(self._model, self._data, q_pin, v))
+
+    def gravity(self, q: Any) -> FloatArray:
+        """Generalized gravity torque ``G(q)``.
+
+        Args:
+            q: joint positions [rad or m], shape (nv,).
+
+        Returns:
+            ``G(q)`` [N m or N], shape (nv,).
+        """
+        q_pin = self._to_pin(as_vector("q", q, self._nv))
+        return np.array(pin.computeGeneralizedGravity(self._model, self._data, q_pin))
+
+    def friction_torque(self, v: Any) -> FloatArray:
+        """Friction torque ``F(v)``.
+
+        Args:
+            v: joint velocities [rad/s or m/s], shape (nv,).
+
+        Returns:
+            ``F(v)`` [N m or N], shape (nv,).
+        """
+        return self._friction(as_vector("v", v, self._nv))
+
+    def nonlinear_effects(self, q: Any, v: Any) -> FloatArray:
+        """Velocity and gravity terms ``C(q, v) v + G(q) + F(v)``.
+
+        Args:
+            q: joint positions [rad or m], shape (nv,).
+            v: joint velocities [rad/s or m/s], shape (nv,).
+
+        Returns:
+            Torque [N m or N], shape (nv,).
+        """
+        q_pin, v = self._qv(q, v)
+        h = np.array(pin.nonLinearEffects(self._model, self._data, q_pin, v))
+        if not self._friction.is_zero:
+            h += self._friction(v)
+        return h
+
+    def inverse_dynamics(self, q: Any, v: Any, a: Any) -> FloatArray:
+        """Joint torque ``τ = M(q) a + C(q, v) v + G(q) + F(v)`` (RNEA + friction).
+
+        Args:
+            q: joint positions [rad or m], shape (nv,).
+            v: joint velocities [rad/s or m/s], shape (nv,).
+            a: joint accelerations [rad/s² or m/s²], shape (nv,).
+
+        Returns:
+            ``τ`` [N m or N], shape (nv,).
+        """
+        q_pin, v = self._qv(q, v)
+        a = as_vector("a", a, self._nv)
+        tau = np.array(pin.rnea(self._model, self._data, q_pin, v, a))
+        if not self._friction.is_zero:
+            tau += self._friction(v)
+        return tau
+
+    def forward_dynamics(self, q: Any, v: Any, tau: Any) -> FloatArray:
+        """Joint acceleration ``q̈ = M(q)⁻¹ (τ - C(q, v) v - G(q) - F(v))`` via ABA, O(n).
+
+        Args:
+            q: joint positions [rad or m], shape (nv,).
+            v: joint velocities [rad/s or m/s], shape (nv,).
+            tau: joint torques [N m or N], shape (nv,).
+
+        Returns:
+            ``q̈`` [rad/s² or m/s²], shape (nv,).
+        """
+        q_pin, v = self._qv(q, v)
+        tau = as_vector("tau", tau, self._nv)
+        if not self._friction.is_zero:
+            tau = tau - self._friction(v)
+        return np.array(pin.aba(self._model, self._data, q_pin, v, tau))
+
+    # ------------------------------------------------------------------ helpers
+    def _limits_from_model(self) -> JointLimits:
+        m = self._model
+        lower = np.empty(self._nv)
+        upper = np.empty(self._nv)
+        lower[self._plain_v] = np.asarray(m.lowerPositionLimit)[self._plain_q]
+        upper[self._plain_v] = np.asarray(m.upperPositionLimit)[self._plain_q]
+        lower[self._cont_v] = -np.inf
+        upper[self._cont_v] = np.inf
+        return JointLimits(
+            lower, upper, np.abs(np.asarray(m.velocityLimit)), np.abs(np.asarray(m.effortLimit))
+        )
+
+
+# ---------------------------------------------------------------------- URDF helpers
+def _read_urdf_joints(path: Path) -> Mapping[str, Any]:
+    """Read the URDF's joints with yourdfpy, keyed by joint name."""
+    import yourdfpy
+
+    try:
+        urdf = yourdfpy.URDF.load(
+            str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
+        )
+    except Exception as exc:  # yourdfpy raises a variety of errors
+        raise URDFError(f"yourdfpy could not read URDF file {str(path)!r}: {exc}") from exc
+    return {joint.name: joint for joint in urdf.robot.joints}
+
+
+def _limit_value(value: Any, default: float) -> float:
+    if value is None:
+        return default
+    value = float(value)
+    return default if math.isnan(value) else value
+
+
+def _limits_from_urdf(
+    names: Sequence[str], continuous: NDArray[np.bool_], joints: Mapping[str, Any], path: Path
+) -> JointLimits:
+    n = len(names)
+    lower = np.full(n, -np.inf)
+    upper = np.full(n, np.inf)
+    velocity = np.full(n, np.inf)
+    effort = np.full(n, np.inf)
+    for i, name in enumerate(names):
+        joint = joints.get(name)
+        if joint is None:
+            raise URDFError(
+                f"Joint {name!r} built by Pinocchio is missing from the yourdfpy parse of "
+                f"{str(path)!r}; the two URDF readers disagree."
+            )
+        limit = joint.limit
+        if limit is None:
+            continue
+        if not continuous[i] and joint.type != "continuous":
+            lower[i] = _limit_value(limit.lower, -np.inf)
+            upper[i] = _limit_value(limit.upper, np.inf)
+        velocity[i] = abs(_limit_value(limit.velocity, np.inf))
+        effort[i] = abs(_limit_value(limit.effort, np.inf))
+    return JointLimits(lower, upper, velocity, effort)
+
+
+def _friction_from_urdf(names: Sequence[str], joints: Mapping[str, Any]) -> Friction:
+    viscous = np.zeros(len(names))
+    coulomb = np.zeros(len(names))
+    for i, name in enumerate(names):
+        dyn = joints[name].dynamics
+        if dyn is None:
+            continue
+        viscous[i] = _limit_value(dyn.damping, 0.0)
+        coulomb[i] = _limit_value(dyn.friction, 0.0)
+    return Friction(viscous, coulomb)
