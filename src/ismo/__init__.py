@@ -21,7 +21,15 @@ from ismo.errors import (
     URDFNotFoundError,
 )
 from ismo.friction import Friction
+from ismo.gains import ISMOGains
+from ismo.observers import (
+    IntegralSlidingModeObserver,
+    Observer,
+    ObserverResult,
+    ObserverStep,
+)
 from ismo.robot import JointLimits, Robot
+from ismo.simulation import SimulationResult, simulate
 
 __version__ = "0.1.0"
 
@@ -29,19 +37,26 @@ __all__ = [
     "ConfigError",
     "Friction",
     "GainConditionError",
+    "ISMOGains",
+    "IntegralSlidingModeObserver",
     "InvalidParameterError",
     "IsmoError",
     "JointLimits",
     "LogFormatError",
     "MissingDependencyError",
     "NonFiniteError",
+    "Observer",
     "ObserverDivergedError",
+    "ObserverResult",
+    "ObserverStep",
     "Robot",
     "ShapeError",
+    "SimulationResult",
     "URDFError",
     "URDFNotFoundError",
     "UnknownJointError",
     "UnknownRobotError",
     "UnsupportedModelError",
     "__version__",
+    "simulate",
 ]

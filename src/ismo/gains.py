@@ -1,0 +1,144 @@
+"""Gains of the integral sliding mode observer (settings, not state).
+
+The gains are those of the observer (16)–(17) with the boundary layers of (50). They are a
+frozen dataclass validated on construction; the observer never changes them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ismo._validation import positive_diagonal
+from ismo.errors import InvalidParameterError
+
+__all__ = ["ISMOGains"]
+
+Diagonal = float | tuple[float, ...]
+
+
+def _diag_field(name: str, value: Any) -> Diagonal:
+    """Normalise a scalar or per-joint diagonal gain to a float or a tuple of floats."""
+    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, str) else None
+    if arr is None or arr.ndim > 1:
+        raise InvalidParameterError(
+            f"Gain {name!r} must be a positive scalar or a 1-D sequence of per-joint "
+            f"values, but got {value!r}."
+        )
+    if arr.ndim == 0:
+        return _scalar_field(name, float(arr), strictly_positive=True)
+    if arr.size == 0:
+        raise InvalidParameterError(f"Gain {name!r} must not be an empty sequence.")
+    for i, v in enumerate(arr):
+        if not math.isfinite(v) or v <= 0.0:
+            raise InvalidParameterError(
+                f"Gain {name!r} must be finite and > 0 on every joint, but entry {i} is "
+                f"{float(v)!r}."
+            )
+    return tuple(float(v) for v in arr)
+
+
+def _scalar_field(name: str, value: Any, *, strictly_positive: bool) -> float:
+    """Validate a scalar gain: finite and > 0 (or >= 0 for boundary layers)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(
+            f"Gain {name!r} must be a real number, but got {value!r}."
+        ) from exc
+    bad = v <= 0.0 if strictly_positive else v < 0.0
+    if not math.isfinite(v) or bad:
+        bound = "> 0" if strictly_positive else ">= 0"
+        raise InvalidParameterError(f"Gain {name!r} must be finite and {bound}, but got {v!r}.")
+    return v
+
+
+@dataclass(frozen=True)
+class ISMOGains:
+    """Gains of the integral sliding mode observer, eqs. (16), (17) and (50).
+
+    Attributes:
+        alpha_s: α_s of (17), gain of the unit-vector term in e1 [rad/s].
+        rho_s: ϱ_s of (17), switching gain on s; Theorem 1 (26) asks
+            ϱ_s ≥ √(K_O/m_o) + ϱ_0 [rad/s].
+        eps_s: ε_s of (17), amplitude of the injection u2; Theorem 2 (35) asks
+            ε_s > ε_0 + h_O + d_O [rad/s²].
+        gamma1: Γ1 of (16), scalar or per-joint diagonal [1/s].
+        gamma2: Γ2 of (16), scalar or per-joint diagonal; (35) asks
+            Γ2 > (c_O/m_o)‖x̂2‖ [1/s].
+        delta_e: δ_e of (50), boundary layer of the e1 unit vector [rad].
+        delta_s: δ_s of (50), boundary layer of the s unit vector [rad].
+        delta_u: δ_u of (50), boundary layer of the u1 unit vector [rad/s].
+
+    A boundary layer of 0 gives the discontinuous unit-vector control of (17).
+    """
+
+    alpha_s: float
+    rho_s: float
+    eps_s: float
+    gamma1: Diagonal
+    gamma2: Diagonal
+    delta_e: float
+    delta_s: float
+    delta_u: float
+
+    def __post_init__(self) -> None:
+        """Validate every gain; boundary layers may be zero, all other gains must be > 0."""
+        for name in ("alpha_s", "rho_s", "eps_s"):
+            object.__setattr__(
+                self, name, _scalar_field(name, getattr(self, name), strictly_positive=True)
+            )
+        for name in ("delta_e", "delta_s", "delta_u"):
+            object.__setattr__(
+                self, name, _scalar_field(name, getattr(self, name), strictly_positive=False)
+            )
+        for name in ("gamma1", "gamma2"):
+            object.__setattr__(self, name, _diag_field(name, getattr(self, name)))
+
+    @classmethod
+    def paper(cls) -> ISMOGains:
+        """Return Table V of the paper.
+
+        Table V prints the e1 boundary layer as δ_a; it is the δ_e of (50).
+        """
+        return cls(
+            alpha_s=10.0,
+            rho_s=240.0,
+            eps_s=190.0,
+            gamma1=112.0,
+            gamma2=175.0,
+            delta_e=0.2,
+            delta_s=0.1,
+            delta_u=0.3,
+        )
+
+    def gamma1_vector(self, nv: int) -> NDArray[np.float64]:
+        """Return Γ1 as its diagonal, shape (nv,) [1/s]."""
+        return positive_diagonal("gamma1", self.gamma1, nv)
+
+    def gamma2_vector(self, nv: int) -> NDArray[np.float64]:
+        """Return Γ2 as its diagonal, shape (nv,) [1/s]."""
+        return positive_diagonal("gamma2", self.gamma2, nv)
+
+    def replace(self, **changes: Any) -> ISMOGains:
+        """Return a copy with some fields changed (validated again)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        unknown = set(changes) - set(values)
+        if unknown:
+            raise InvalidParameterError(
+                f"Unknown gain field(s) {sorted(unknown)}; valid fields are {sorted(values)}."
+            )
+        values.update(changes)
+        return ISMOGains(**values)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the gains as a plain mapping (tuples become lists)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out

@@ -1,0 +1,315 @@
+"""The integral sliding mode observer (ISMO) of Zhang, Leibold and Wollherr.
+
+Equations refer to the paper "Integral Sliding Mode Observer Based Disturbance Estimation
+for Euler-Lagrangian Systems" (shared/paper). See docs/theory.md for the discretisation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import pinocchio as pin
+
+from ismo._validation import as_vector, positive_scalar
+from ismo.errors import InvalidParameterError, ObserverDivergedError
+from ismo.gains import ISMOGains
+from ismo.observers.base import FloatArray, Observer
+
+if TYPE_CHECKING:
+    from ismo.robot import Robot
+
+__all__ = ["IntegralSlidingModeObserver", "shrink_factor"]
+
+#: Default τ of the filter (25) [s]; see docs/theory.md, "Choice of the filter constant".
+DEFAULT_FILTER_TIME_CONSTANT = 2e-3
+
+
+def shrink_factor(p: float, g: float, delta: float) -> float:
+    """Solve the backward-Euler step of a boundary-layer unit-vector term in closed form.
+
+    The implicit update x = w − g·x/(‖x‖ + δ) has a solution parallel to w, x = f·w,
+    whose norm r = f·‖w‖ is the positive root of r² + (δ + g − p) r − p δ = 0 with
+    p = ‖w‖. For δ = 0 it is r = max(p − g, 0), the exact sign-function step.
+
+    Args:
+        p: ‖w‖, norm of the explicit prediction.
+        g: step times gain, dt·k [same unit as p].
+        delta: boundary layer δ [same unit as p].
+
+    Returns:
+        The factor f = r/p in [0, 1] (1 when p = 0).
+    """
+    if p <= 0.0:
+        return 1.0
+    bq = delta + g - p
+    if bq > 0.0:
+        # Stable form of the positive root when b > 0 (no cancellation).
+        r = 2.0 * p * delta / (bq + math.sqrt(bq * bq + 4.0 * p * delta))
+    else:
+        r = 0.5 * (-bq + math.sqrt(bq * bq + 4.0 * p * delta))
+    return r / p
+
+
+class IntegralSlidingModeObserver(Observer):
+    r"""Integral sliding mode observer of joint velocity and external joint torque.
+
+    The observer (16) with the boundary-layer inputs (50):
+
+    .. math::
+
+        \dot{\hat x}_1 &= \hat x_2 - \Gamma_1 e_1 + u_1, \qquad e_1 = \hat x_1 - x_1 \\
+        \dot{\hat x}_2 &= \hat M^{-1}(x_1)\,(\tau - \hat C(x_1,\hat x_2)\hat x_2
+                          - \hat G(x_1) - \hat F(\hat x_2)) + \Gamma_2 u_1 + u_2 \\
+        u_1 &= -\frac{\alpha_s e_1}{\|e_1\|+\delta_e}
+               - (\varrho_s + \|\hat x_2\|)\frac{s}{\|s\|+\delta_s} \\
+        u_2 &= \frac{\epsilon_s u_1}{\|u_1\| + \delta_u} \\
+        s &= e_1 + \int_0^t \Big(\frac{\alpha_s e_1}{\|e_1\|+\delta_e}
+             + \Gamma_1 e_1\Big)\,d\tau - e_1(0)          \quad (18), (50)
+
+    The switching function obeys ṡ = e2 − (ϱ_s + ‖x̂2‖) s/(‖s‖ + δ_s) with
+    e2 = x̂2 − x2, from (29).
+
+    Disturbance extraction. From (20), when e1 and e2 rest near zero the whole injection
+    Γ2 u1 + u2 balances d + h, so the estimate is the filtered injection (24), (25):
+
+    .. math::
+
+        \hat d = F(s)\,[\Gamma_2 u_1 + u_2], \qquad \hat d_{ext} = \hat M(q)\,\hat d,
+        \qquad F(s) = 1/(\tau s + 1).
+
+    The paper takes u2 alone (23); with boundary layers Γ2 u1 carries a large share of
+    the disturbance, so u2 alone underestimates it (docs/theory.md).
+
+    Discretisation (``discretization``):
+        * ``"implicit"`` (default): the two unit-vector terms of u1 are integrated by
+          backward Euler, each in closed form (:func:`shrink_factor`); the dynamics term
+          and the u2 injection are explicit. This removes the sample-rate chattering of
+          explicit Euler, whose s-loop gain dt·(ϱ_s+‖x̂2‖)/δ_s is 2.4 with Table V at
+          1 kHz. When dt·(Γ2 + ε_s/δ_u) exceeds 1.5 the interval is split into
+          internal substeps with linearly interpolated positions.
+        * ``"euler"``: forward Euler on (16), as in the paper.
+
+    Args:
+        robot: the observer's model (M̂, Ĉ, Ĝ, F̂ come from it).
+        gains: observer gains, e.g. ``ISMOGains.paper()`` (Table V).
+        dt: sample period [s].
+        filter_time_constant: τ of (25) [s]; default 2 ms.
+        discretization: ``"implicit"`` or ``"euler"``.
+        substeps: internal substeps per sample for ``"implicit"``; ``None`` chooses
+            the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 1.5.
+        divergence_threshold: a velocity estimate with a larger norm [rad/s] raises
+            :class:`~ismo.ObserverDivergedError`.
+    """
+
+    name = "ismo"
+
+    def __init__(
+        self,
+        robot: Robot,
+        gains: ISMOGains,
+        dt: float,
+        *,
+        filter_time_constant: float = DEFAULT_FILTER_TIME_CONSTANT,
+        discretization: Literal["implicit", "euler"] = "implicit",
+        substeps: int | None = None,
+        divergence_threshold: float = 1e4,
+    ) -> None:
+        """Build the observer; see the class docstring for the arguments."""
+        super().__init__(robot, dt)
+        if not isinstance(gains, ISMOGains):
+            raise InvalidParameterError(
+                f"gains must be an ismo.ISMOGains, but got {type(gains).__name__}; "
+                "use ISMOGains.paper() or ismo.design_gains(...)."
+            )
+        if discretization not in ("implicit", "euler"):
+            raise InvalidParameterError(
+                f"discretization must be 'implicit' or 'euler', but got {discretization!r}."
+            )
+        self.gains = gains
+        self.discretization = discretization
+        self.filter_time_constant = positive_scalar("filter_time_constant", filter_time_constant)
+        self.divergence_threshold = positive_scalar("divergence_threshold", divergence_threshold)
+        n = self.nv
+        self._g1 = gains.gamma1_vector(n)
+        self._g2 = gains.gamma2_vector(n)
+        loop_gain = float(self._g2.max()) + (
+            gains.eps_s / gains.delta_u if gains.delta_u > 0 else math.inf
+        )
+        if substeps is None:
+            m = 1 if not math.isfinite(loop_gain) else max(1, math.ceil(dt * loop_gain / 1.5))
+        else:
+            if int(substeps) != substeps or substeps < 1:
+                raise InvalidParameterError(
+                    f"substeps must be a positive integer or None, but got {substeps!r}."
+                )
+            m = int(substeps)
+        self.substeps = m
+        h = self.dt / m
+        self._h = h
+        self._beta = -math.expm1(-h / self.filter_time_constant)
+        self._c1 = 1.0 - h * self._g1  # e1 decay by Γ1 over one (sub)step
+        # The observer's own pinocchio objects: never touch robot.model.
+        self._model = robot.model
+        self._data = robot.model.createData()
+        # M̂(q)·d̂ by RNEA at zero velocity on a gravity-free copy of the model.
+        self._model0 = pin.Model(robot.model)
+        self._model0.gravity = pin.Motion.Zero()
+        self._data0 = self._model0.createData()
+        self._zero = np.zeros(n)
+        self._to_pin = robot.to_pinocchio
+        self._identity_config = not bool(np.any(robot.continuous))
+        self._friction = None if robot.friction.is_zero else robot.friction
+        # State (allocated once; reset() fills it).
+        self._e1 = np.zeros(n)
+        self._s_prev = np.zeros(n)
+        self._q_prev = np.zeros(n)
+        self._x2 = np.zeros(n)
+        self._acc = np.zeros(n)
+        self._dh = np.zeros(n)
+        self._b = np.zeros(n)
+        self._y = np.zeros(n)
+        self._u1 = np.zeros(n)
+        self._x1_0 = np.zeros(n)
+
+    # -- state ---------------------------------------------------------------------------
+    def _reset(
+        self, q0: FloatArray, *, q0_hat: Any = None, v0_hat: Any = None, **extra: Any
+    ) -> None:
+        """Set x̂1(0) = ``q0_hat`` (default q0) and x̂2(0) = ``v0_hat`` (default 0)."""
+        if extra:
+            raise TypeError(f"reset() got unexpected keyword(s) {sorted(extra)}")
+        n = self.nv
+        self._x1_0[:] = q0 if q0_hat is None else as_vector("q0_hat", q0_hat, n)
+        self._x2[:] = 0.0 if v0_hat is None else as_vector("v0_hat", v0_hat, n)
+        self._s_prev[:] = 0.0
+        self._dh[:] = 0.0
+        self._acc[:] = 0.0
+        self._b[:] = 0.0
+        self._y[:] = 0.0
+
+    @property
+    def position_error(self) -> FloatArray:
+        """e1 = x̂1 − x1 at the last sample [rad] (a copy)."""
+        return self._e1.copy()
+
+    @property
+    def position_estimate(self) -> FloatArray:
+        """x̂1 at the last sample [rad] (a copy)."""
+        return self._q_prev + self._e1
+
+    # -- one sample ----------------------------------------------------------------------
+    def _step(
+        self,
+        k: int,
+        q: FloatArray,
+        tau: FloatArray,
+        v: FloatArray | None,
+        out_velocity: FloatArray,
+        out_tau_ext: FloatArray,
+        out_sliding: FloatArray,
+    ) -> bool:
+        if v is not None:
+            raise InvalidParameterError(
+                "The ISMO does not use a measured velocity; call it without v."
+            )
+        x2 = self._x2
+        if k == 0:
+            # s(0) = 0 by construction of (18): no reaching phase.
+            np.subtract(self._x1_0, q, out=self._e1)
+            self._s_prev[:] = 0.0
+            if self.discretization == "euler":
+                self._euler_inputs(q)
+        elif self.discretization == "implicit":
+            m = self.substeps
+            dq = q - self._q_prev
+            if m > 1:
+                dq /= m
+            for _ in range(m):
+                self._implicit_substep(dq)
+        else:
+            self._euler_step(q)
+        self._q_prev[:] = q
+        nx2 = math.sqrt(float(x2 @ x2))
+        if not nx2 < self.divergence_threshold:
+            raise ObserverDivergedError(
+                f"ISMO diverged at sample {k}: ‖x̂2‖ = {nx2!r} rad/s exceeds "
+                f"divergence_threshold = {self.divergence_threshold} rad/s. Check that the "
+                "gains suit dt (ismo.design_gains) and that q is in radians.",
+                step=k,
+            )
+        out_velocity[:] = x2
+        out_sliding[:] = self._s_prev
+        # d̂_ext = M̂(q) d̂ (24): RNEA at zero velocity and gravity.
+        qp = q if self._identity_config else self._to_pin(q)
+        out_tau_ext[:] = pin.rnea(self._model0, self._data0, qp, self._zero, self._dh)
+        # Model acceleration for the next interval, with τ_k held until t_{k+1}.
+        torque = tau if self._friction is None else tau - self._friction(x2)
+        self._acc[:] = pin.aba(self._model, self._data, qp, x2, torque)
+        return True
+
+    def _implicit_substep(self, dq: FloatArray) -> None:
+        """Advance one (sub)step of length h with backward-Euler unit-vector terms."""
+        g = self.gains
+        h = self._h
+        x2 = self._x2
+        s_prev = self._s_prev
+        # Explicit prediction of s from ṡ = e2 + u1 + α e1/(‖e1‖+δe): the Γ1 terms
+        # cancel, leaving s⁻ = s_{k-1} + h x̂2 − Δq.
+        sm = h * x2
+        sm += s_prev
+        sm -= dq
+        x2 += h * self._acc
+        ks = g.rho_s + math.sqrt(float(x2 @ x2))
+        f = shrink_factor(math.sqrt(float(sm @ sm)), h * ks, g.delta_s)
+        s = f * sm
+        b = ((f - 1.0) / h) * sm
+        # e1 prediction with the s correction, then the implicit α_s term.
+        w = self._c1 * self._e1
+        w += s
+        w -= s_prev
+        fe = shrink_factor(math.sqrt(float(w @ w)), h * g.alpha_s, g.delta_e)
+        u1 = ((fe - 1.0) / h) * w
+        u1 += b
+        self._e1[:] = fe * w
+        s_prev[:] = s
+        nu1 = math.sqrt(float(u1 @ u1))
+        # Whole injection Γ2 u1 + u2, with u2 = ε_s u1/(‖u1‖+δ_u).
+        u2g = g.eps_s / (nu1 + g.delta_u) if nu1 > 0.0 or g.delta_u > 0.0 else 0.0
+        y = self._g2 + u2g
+        y *= u1
+        x2 += h * y
+        dh = self._dh
+        y -= dh
+        y *= self._beta
+        dh += y
+
+    def _euler_inputs(self, q: FloatArray) -> None:
+        """Evaluate u1 and the injection at the current state (explicit scheme)."""
+        g = self.gains
+        e1 = self._e1
+        s = self._s_prev
+        x2 = self._x2
+        ne1 = math.sqrt(float(e1 @ e1))
+        ns = math.sqrt(float(s @ s))
+        a = (-g.alpha_s / (ne1 + g.delta_e)) * e1 if ne1 > 0 else np.zeros(self.nv)
+        ks = g.rho_s + math.sqrt(float(x2 @ x2))
+        b = (-ks / (ns + g.delta_s)) * s if ns > 0 else np.zeros(self.nv)
+        u1 = a + b
+        nu1 = math.sqrt(float(u1 @ u1))
+        u2g = g.eps_s / (nu1 + g.delta_u) if nu1 > 0.0 else 0.0
+        self._b[:] = b
+        self._u1 = u1
+        self._y[:] = (self._g2 + u2g) * u1
+        self._dh += self._beta * (self._y - self._dh)
+
+    def _euler_step(self, q: FloatArray) -> None:
+        """Forward Euler on (16) over one sample, then evaluate the inputs at t_k."""
+        dt = self.dt
+        dq = q - self._q_prev
+        # ṡ = e2 − k_s s/(‖s‖+δs), ė1 = x̂2 − ẋ1 − Γ1 e1 + u1, both at t_{k-1}.
+        self._s_prev += dt * self._x2 + dt * self._b - dq
+        self._e1 += dt * (self._x2 - self._g1 * self._e1 + self._u1) - dq
+        self._x2 += dt * (self._acc + self._y)
+        self._euler_inputs(q)
