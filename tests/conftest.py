@@ -1,0 +1,44 @@
+"""Shared fixtures: robots are loaded once per session; randomness is seeded."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ismo import Robot
+
+PANDA_FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
+
+# Table IV of the paper.
+ALPHA = (1.0425, 0.4398, 0.1788)
+BETA = (0.0405, 0.1742, 0.0281)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(0)
+
+
+@pytest.fixture(scope="session")
+def paper_arm() -> Robot:
+    return Robot.paper_arm()
+
+
+@pytest.fixture(scope="session")
+def panda() -> Robot:
+    return Robot.from_example_robot_data("panda", locked_joints=PANDA_FINGERS)
+
+
+@pytest.fixture(scope="session", params=["paper_arm", "panda"])
+def any_robot(request: pytest.FixtureRequest) -> Robot:
+    return request.getfixturevalue(request.param)
+
+
+def random_state(robot: Robot, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A random configuration inside the position limits and a random velocity."""
+    lower, upper = robot.position_limits
+    lo = np.where(np.isfinite(lower), lower, -np.pi)
+    hi = np.where(np.isfinite(upper), upper, np.pi)
+    q = rng.uniform(lo, hi)
+    v = rng.uniform(-2.0, 2.0, robot.nv)
+    return q, v

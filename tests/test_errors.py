@@ -1,0 +1,161 @@
+"""Error paths: every failure raises an IsmoError subclass with a helpful message."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ismo
+from ismo import (
+    InvalidParameterError,
+    IsmoError,
+    NonFiniteError,
+    ObserverDivergedError,
+    Robot,
+    ShapeError,
+    UnknownJointError,
+    UnknownRobotError,
+    UnsupportedModelError,
+    URDFError,
+    URDFNotFoundError,
+)
+from ismo._validation import as_samples, as_vector, positive_diagonal, positive_scalar
+
+INERTIAL = (
+    '<inertial><mass value="1"/>'
+    '<inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'
+)
+
+FLOATING_URDF = f"""<?xml version="1.0"?>
+<robot name="flyer">
+  <link name="world"/>
+  <link name="body">{INERTIAL}</link>
+  <joint name="free_joint" type="floating">
+    <parent link="world"/><child link="body"/>
+  </joint>
+</robot>
+"""
+
+
+def test_all_errors_are_ismo_errors():
+    names = [n for n in ismo.__all__ if n.endswith("Error")]
+    assert len(names) >= 13
+    for name in names:
+        assert issubclass(getattr(ismo, name), IsmoError)
+        assert getattr(ismo, name).__doc__
+
+
+def test_builtin_bases():
+    assert issubclass(URDFNotFoundError, FileNotFoundError)
+    assert issubclass(URDFNotFoundError, URDFError)
+    assert issubclass(URDFError, ValueError)
+    assert issubclass(ObserverDivergedError, RuntimeError)
+    assert issubclass(ismo.MissingDependencyError, ImportError)
+    assert ObserverDivergedError("diverged at step 7", step=7).step == 7
+
+
+def test_missing_urdf(tmp_path):
+    path = tmp_path / "does_not_exist.urdf"
+    with pytest.raises(URDFNotFoundError) as info:
+        Robot.from_urdf(path)
+    assert isinstance(info.value, FileNotFoundError)
+    assert isinstance(info.value, IsmoError)
+    assert str(path) in str(info.value)
+
+
+def test_malformed_xml(tmp_path):
+    path = tmp_path / "broken.urdf"
+    path.write_text('<robot name="x"><link name="a"></robot>')
+    with pytest.raises(URDFError) as info:
+        Robot.from_urdf(path)
+    assert "broken.urdf" in str(info.value)
+    assert "XML" in str(info.value)
+
+
+def test_not_a_robot(tmp_path):
+    path = tmp_path / "other.urdf"
+    path.write_text("<sdf/>")
+    with pytest.raises(URDFError, match="other.urdf"):
+        Robot.from_urdf(path)
+
+
+def test_floating_base_refused(tmp_path):
+    path = tmp_path / "flyer.urdf"
+    path.write_text(FLOATING_URDF)
+    with pytest.raises(UnsupportedModelError, match="free_joint"):
+        Robot.from_urdf(path)
+
+
+def test_free_flyer_model_refused():
+    import pinocchio as pin
+
+    model = pin.buildSampleModelHumanoidRandom()
+    with pytest.raises(UnsupportedModelError) as info:
+        Robot(model, source="humanoid")
+    assert "JointModelFreeFlyer" in str(info.value)
+
+
+def test_unknown_locked_joint(paper_arm):
+    with pytest.raises(UnknownJointError) as info:
+        Robot.from_urdf(ismo.robot.robots_dir() / "paper_arm.urdf", locked_joints=("elbow",))
+    msg = str(info.value)
+    assert "'elbow'" in msg and "'joint1'" in msg and "'joint3'" in msg
+    assert info.value.joint == "elbow"
+    assert info.value.valid == paper_arm.joint_names
+
+
+def test_unknown_example_robot():
+    with pytest.raises(UnknownRobotError) as info:
+        Robot.from_example_robot_data("no_such_robot")
+    assert isinstance(info.value, ValueError)
+    assert "panda" in str(info.value) or "valid names" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "method, args",
+    [
+        ("mass_matrix", (np.zeros(2),)),
+        ("gravity", (np.zeros((3, 1)),)),
+        ("coriolis_matrix", (np.zeros(3), np.zeros(4))),
+        ("forward_dynamics", (np.zeros(3), np.zeros(3), np.zeros(2))),
+        ("to_pinocchio", (np.zeros(4),)),
+    ],
+)
+def test_wrong_vector_length(paper_arm, method, args):
+    with pytest.raises(ShapeError, match=r"\(3,\)") as info:
+        getattr(paper_arm, method)(*args)
+    assert info.value.expected == (3,)
+
+
+def test_nan_input(paper_arm):
+    with pytest.raises(NonFiniteError, match="'v'") as info:
+        paper_arm.coriolis_matrix(np.zeros(3), [0.0, np.nan, 0.0])
+    assert info.value.index == 1
+    with pytest.raises(NonFiniteError, match="'q'"):
+        paper_arm.mass_matrix([np.inf, 0.0, 0.0])
+
+
+def test_validation_helpers():
+    np.testing.assert_array_equal(as_vector("x", [1, 2], 2), [1.0, 2.0])
+    with pytest.raises(ShapeError, match="'x'"):
+        as_vector("x", "abc", 2)
+    s = as_samples("q", np.arange(4.0), 1)
+    assert s.shape == (4, 1)
+    with pytest.raises(ShapeError):
+        as_samples("q", np.zeros((0, 3)), 3)
+    with pytest.raises(ShapeError):
+        as_samples("q", np.zeros(4), 3)
+    bad = np.zeros((5, 3))
+    bad[3, 2] = np.nan
+    with pytest.raises(NonFiniteError, match="sample 3") as info:
+        as_samples("q", bad, 3)
+    assert info.value.index == (3, 2)
+    assert positive_scalar("dt", 1e-3) == 1e-3
+    for value in (0.0, -1.0, np.nan, np.inf, [1.0, 2.0], "x"):
+        with pytest.raises(InvalidParameterError, match="'dt'"):
+            positive_scalar("dt", value)
+    np.testing.assert_array_equal(positive_diagonal("G", 112.0, 3), [112.0] * 3)
+    with pytest.raises(InvalidParameterError, match="entry 1"):
+        positive_diagonal("G", [1.0, 0.0, 2.0], 3)
+    with pytest.raises(ShapeError):
+        positive_diagonal("G", [1.0, 2.0], 3)
