@@ -159,3 +159,8 @@ def test_validation_helpers():
         positive_diagonal("G", [1.0, 0.0, 2.0], 3)
     with pytest.raises(ShapeError):
         positive_diagonal("G", [1.0, 2.0], 3)
+
+
+def test_unknown_friction_keyword():
+    with pytest.raises(InvalidParameterError, match="friction"):
+        Robot.from_urdf(ismo.robot.robots_dir() / "paper_arm.urdf", friction="sdf")  # type: ignore[arg-type]

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from ismo._validation import as_vector
 from ismo.errors import (
+    InvalidParameterError,
     ShapeError,
     UnknownJointError,
     UnknownRobotError,
@@ -288,7 +289,7 @@ class Robot:
         limits = _limits_from_urdf(names, probe.continuous, urdf_joints, path)
         if isinstance(friction, str):
             if friction != "urdf":
-                raise URDFError(
+                raise InvalidParameterError(
                     f"friction={friction!r} is not understood; use None, 'urdf' or a Friction."
                 )
             fric: Friction | None = _friction_from_urdf(names, urdf_joints)
