@@ -46,9 +46,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
             "settling_time_s": settling_time(t, res.tau_ext, run.tau_ext),
             "rms_error_pct_max": 100.0 * float(rms.max()),
             "max_s_norm_after_0.1s": float(np.linalg.norm(res.sliding[late], axis=1).max()),
-            "velocity_rms_rad_s": float(
-                np.sqrt(np.mean((res.velocity[late] - run.v[late]) ** 2))
-            ),
+            "velocity_rms_rad_s": float(np.sqrt(np.mean((res.velocity[late] - run.v[late]) ** 2))),
         }
         summary[disc] = m
         print(f"[{disc}]")

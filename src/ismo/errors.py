@@ -21,6 +21,7 @@ __all__ = [
     "MissingDependencyError",
     "NonFiniteError",
     "ObserverDivergedError",
+    "ObserverStateError",
     "ShapeError",
     "URDFError",
     "URDFNotFoundError",
@@ -152,3 +153,7 @@ class LogFormatError(IsmoError, ValueError):
 
 class MissingDependencyError(IsmoError, ImportError):
     """An optional dependency (e.g. matplotlib) is needed but not installed."""
+
+
+class ObserverStateError(IsmoError, RuntimeError):
+    """An observer method was called in the wrong state (e.g. ``update`` before ``reset``)."""

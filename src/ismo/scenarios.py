@@ -90,7 +90,8 @@ def computed_torque_pd(
     Args:
         robot: the controller's model.
         reference: callable t -> (q_d [rad], q̇_d [rad/s], q̈_d [rad/s²]).
-        kp: K_P [1/s²]; kd: K_D [1/s].
+        kp: proportional gain K_P [1/s²].
+        kd: derivative gain K_D [1/s].
     """
 
     def control(t: float, q: FloatArray, v: FloatArray) -> FloatArray:

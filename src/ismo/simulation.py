@@ -137,5 +137,5 @@ def simulate(
                 step=k,
             )
     return SimulationResult(
-        t=dt * np.arange(n), q=out_q, v=out_v, tau=out_tau, tau_ext=out_d, dt=dt
+        t=np.arange(n, dtype=np.float64) * dt, q=out_q, v=out_v, tau=out_tau, tau_ext=out_d, dt=dt
     )

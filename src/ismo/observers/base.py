@@ -12,6 +12,7 @@ the torque τ_k, commanded at t_k and held until t_{k+1}. Estimate k uses sample
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -19,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ismo._validation import as_samples, as_vector, positive_scalar
-from ismo.errors import ShapeError
+from ismo.errors import NonFiniteError, ObserverStateError, ShapeError
 
 if TYPE_CHECKING:
     from ismo.robot import Robot
@@ -58,7 +59,7 @@ class ObserverResult:
         return int(self.t.shape[0])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ObserverStep:
     """Estimates at one sample. Per-joint arrays have shape (nv,) and are copies.
 
@@ -132,14 +133,14 @@ class Observer(abc.ABC):
         """
         if self._k < 0:
             raise_not_reset(type(self).__name__)
-        q = as_vector("q", q, self.nv)
-        tau = as_vector("tau", tau, self.nv)
+        k = self._k
+        q = self._sample("q", q, k)
+        tau = self._sample("tau", tau, k)
         v = measurements.pop("v", None)
         if measurements:
             raise TypeError(f"update() got unexpected keyword(s) {sorted(measurements)}")
         if v is not None:
-            v = as_vector("v", v, self.nv)
-        k = self._k
+            v = self._sample("v", v, k)
         valid = self._step(k, q, tau, v, self._v, self._tau, self._s)
         self._k = k + 1
         return ObserverStep(
@@ -150,6 +151,20 @@ class Observer(abc.ABC):
             sliding=self._s.copy(),
             valid=bool(valid),
         )
+
+    def _sample(self, name: str, x: Any, k: int) -> FloatArray:
+        """Validate one streamed sample cheaply; errors name the argument and sample k."""
+        arr = np.asarray(x, dtype=np.float64) if not isinstance(x, np.ndarray) else x
+        if arr.dtype != np.float64 or arr.shape != (self.nv,):
+            arr = as_vector(name, x, self.nv)
+        if not math.isfinite(float(arr @ arr)):
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:  # otherwise only the square overflowed: the values are finite
+                i = int(bad[0])
+                raise NonFiniteError(
+                    name, (k, i), float(arr[i]), detail=f"sample {k} (joint column {i})"
+                )
+        return arr
 
     # -- batch ---------------------------------------------------------------------------
     def estimate(
@@ -227,9 +242,6 @@ class Observer(abc.ABC):
 
 def raise_not_reset(cls_name: str) -> None:
     """Raise the error for :meth:`Observer.update` called before :meth:`Observer.reset`."""
-    from ismo.errors import IsmoError
-
-    class _NotReset(IsmoError, RuntimeError):
-        pass
-
-    raise _NotReset(f"{cls_name}.update() was called before reset(q0); call reset(q0) first.")
+    raise ObserverStateError(
+        f"{cls_name}.update() was called before reset(q0); call reset(q0) first."
+    )

@@ -99,6 +99,8 @@ class IntegralSlidingModeObserver(Observer):
         discretization: ``"implicit"`` or ``"euler"``.
         substeps: internal substeps per sample for ``"implicit"``; ``None`` chooses
             the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 1.5.
+        extraction: ``"injection"`` (default) filters the whole injection Γ2 u1 + u2;
+            ``"u2"`` filters u2 alone, as (23) reads (kept to show the bias).
         divergence_threshold: a velocity estimate with a larger norm [rad/s] raises
             :class:`~ismo.ObserverDivergedError`.
     """
@@ -114,6 +116,7 @@ class IntegralSlidingModeObserver(Observer):
         filter_time_constant: float = DEFAULT_FILTER_TIME_CONSTANT,
         discretization: Literal["implicit", "euler"] = "implicit",
         substeps: int | None = None,
+        extraction: Literal["injection", "u2"] = "injection",
         divergence_threshold: float = 1e4,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
@@ -127,8 +130,14 @@ class IntegralSlidingModeObserver(Observer):
             raise InvalidParameterError(
                 f"discretization must be 'implicit' or 'euler', but got {discretization!r}."
             )
+        if extraction not in ("injection", "u2"):
+            raise InvalidParameterError(
+                f"extraction must be 'injection' or 'u2', but got {extraction!r}."
+            )
         self.gains = gains
         self.discretization = discretization
+        self.extraction = extraction
+        self._u2_only = extraction == "u2"
         self.filter_time_constant = positive_scalar("filter_time_constant", filter_time_constant)
         self.divergence_threshold = positive_scalar("divergence_threshold", divergence_threshold)
         n = self.nv
@@ -171,6 +180,11 @@ class IntegralSlidingModeObserver(Observer):
         self._b = np.zeros(n)
         self._y = np.zeros(n)
         self._u1 = np.zeros(n)
+        self._hacc = np.zeros(n)
+        self._buf_sm = np.zeros(n)
+        self._buf_w = np.zeros(n)
+        self._buf_u1 = np.zeros(n)
+        self._g2_scalar = float(self._g2[0]) if np.all(self._g2 == self._g2[0]) else None
         self._x1_0 = np.zeros(n)
 
     # -- state ---------------------------------------------------------------------------
@@ -186,6 +200,7 @@ class IntegralSlidingModeObserver(Observer):
         self._s_prev[:] = 0.0
         self._dh[:] = 0.0
         self._acc[:] = 0.0
+        self._hacc[:] = 0.0
         self._b[:] = 0.0
         self._y[:] = 0.0
 
@@ -246,40 +261,59 @@ class IntegralSlidingModeObserver(Observer):
         out_tau_ext[:] = pin.rnea(self._model0, self._data0, qp, self._zero, self._dh)
         # Model acceleration for the next interval, with τ_k held until t_{k+1}.
         torque = tau if self._friction is None else tau - self._friction(x2)
-        self._acc[:] = pin.aba(self._model, self._data, qp, x2, torque)
+        acc = pin.aba(self._model, self._data, qp, x2, torque)
+        if self.discretization == "implicit":
+            np.multiply(acc, self._h, out=self._hacc)
+        else:
+            self._acc[:] = acc
         return True
 
     def _implicit_substep(self, dq: FloatArray) -> None:
-        """Advance one (sub)step of length h with backward-Euler unit-vector terms."""
+        """Advance one (sub)step of length h with backward-Euler unit-vector terms.
+
+        Works in place on preallocated buffers: this is the 1 kHz inner loop.
+        """
         g = self.gains
         h = self._h
         x2 = self._x2
-        s_prev = self._s_prev
+        s = self._s_prev
+        e1 = self._e1
+        sm = self._buf_sm
+        w = self._buf_w
+        u1 = self._buf_u1
         # Explicit prediction of s from ṡ = e2 + u1 + α e1/(‖e1‖+δe): the Γ1 terms
         # cancel, leaving s⁻ = s_{k-1} + h x̂2 − Δq.
-        sm = h * x2
-        sm += s_prev
+        np.multiply(x2, h, out=sm)
+        sm += s
         sm -= dq
-        x2 += h * self._acc
+        x2 += self._hacc
         ks = g.rho_s + math.sqrt(float(x2 @ x2))
         f = shrink_factor(math.sqrt(float(sm @ sm)), h * ks, g.delta_s)
-        s = f * sm
-        b = ((f - 1.0) / h) * sm
-        # e1 prediction with the s correction, then the implicit α_s term.
-        w = self._c1 * self._e1
+        # e1 prediction c1·e1 + (s − s_prev), with s = f·s⁻ from the implicit s step.
+        np.multiply(self._c1, e1, out=w)
+        w -= s
+        np.multiply(sm, f, out=s)
         w += s
-        w -= s_prev
         fe = shrink_factor(math.sqrt(float(w @ w)), h * g.alpha_s, g.delta_e)
-        u1 = ((fe - 1.0) / h) * w
-        u1 += b
-        self._e1[:] = fe * w
-        s_prev[:] = s
+        # u1 = a + b with a = (e1 − w)/h and b = (s − s⁻)/h.
+        np.multiply(w, (fe - 1.0) / h, out=u1)
+        sm *= (f - 1.0) / h
+        u1 += sm
+        np.multiply(w, fe, out=e1)
         nu1 = math.sqrt(float(u1 @ u1))
-        # Whole injection Γ2 u1 + u2, with u2 = ε_s u1/(‖u1‖+δ_u).
-        u2g = g.eps_s / (nu1 + g.delta_u) if nu1 > 0.0 or g.delta_u > 0.0 else 0.0
-        y = self._g2 + u2g
-        y *= u1
-        x2 += h * y
+        # Whole injection y = Γ2 u1 + u2, with u2 = ε_s u1/(‖u1‖+δ_u).
+        den = nu1 + g.delta_u
+        u2g = g.eps_s / den if den > 0.0 else 0.0
+        y = w  # reuse: w is no longer needed
+        if self._g2_scalar is not None:
+            np.multiply(u1, self._g2_scalar + u2g, out=y)
+        else:
+            np.add(self._g2, u2g, out=y)
+            y *= u1
+        np.multiply(y, h, out=sm)
+        x2 += sm
+        if self._u2_only:
+            np.multiply(u1, u2g, out=y)
         dh = self._dh
         y -= dh
         y *= self._beta
@@ -302,7 +336,8 @@ class IntegralSlidingModeObserver(Observer):
         self._b[:] = b
         self._u1 = u1
         self._y[:] = (self._g2 + u2g) * u1
-        self._dh += self._beta * (self._y - self._dh)
+        extracted = u2g * u1 if self._u2_only else self._y
+        self._dh += self._beta * (extracted - self._dh)
 
     def _euler_step(self, q: FloatArray) -> None:
         """Forward Euler on (16) over one sample, then evaluate the inputs at t_k."""

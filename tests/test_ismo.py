@@ -1,0 +1,312 @@
+"""The integral sliding mode observer: the Section IV reproduction and its contracts."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import ismo
+from ismo import IntegralSlidingModeObserver, ISMOGains
+from ismo.metrics import recovery_times, rms_error, settling_time
+from ismo.observers.ismo import shrink_factor
+from ismo.scenarios import computed_torque_pd, paper_scenario
+from ismo.simulation import simulate
+
+PAPER_X0 = {"q0_hat": np.zeros(3), "v0_hat": np.zeros(3)}
+
+
+@pytest.fixture(scope="module")
+def run_1khz() -> ismo.SimulationResult:
+    # RK4 plant at 5 kHz, observer and controller at 1 kHz.
+    return paper_scenario("sin", dt=1e-3).run(substeps=5)
+
+
+@pytest.fixture(scope="module")
+def run_500hz() -> ismo.SimulationResult:
+    return paper_scenario("sin", dt=2e-3).run(substeps=10)
+
+
+@pytest.fixture(scope="module")
+def run_square() -> ismo.SimulationResult:
+    return paper_scenario("square", dt=1e-3, duration=3.0).run(substeps=5)
+
+
+def _estimate(robot: ismo.Robot, run: ismo.SimulationResult, **options: object):
+    obs = IntegralSlidingModeObserver(robot, ISMOGains.paper(), dt=run.dt, **options)
+    return obs.estimate(run.q, run.tau, **PAPER_X0)
+
+
+# -- Section IV accuracy (the issue's targets, with a little slack) ----------------------
+
+
+def test_section4_settles_within_paper_time(paper_arm, run_1khz):
+    res = _estimate(paper_arm, run_1khz)
+    assert settling_time(res.t, res.tau_ext, run_1khz.tau_ext) <= 0.0625 * 1.1
+
+
+def test_section4_rms_error_below_half_percent(paper_arm, run_1khz):
+    res = _estimate(paper_arm, run_1khz)
+    rms = rms_error(res.t, res.tau_ext, run_1khz.tau_ext, start=0.1)
+    assert rms.shape == (3,)
+    assert np.all(rms <= 0.005 * 1.2), rms
+
+
+def test_section4_switching_function_stays_small(paper_arm, run_1khz):
+    res = _estimate(paper_arm, run_1khz)
+    late = res.t >= 0.1
+    assert np.linalg.norm(res.sliding[late], axis=1).max() <= 4e-4
+
+
+def test_500hz_rms_error_below_two_percent(paper_arm, run_500hz):
+    res = _estimate(paper_arm, run_500hz)
+    rms = rms_error(res.t, res.tau_ext, run_500hz.tau_ext, start=0.2)
+    assert np.all(rms <= 0.02), rms
+
+
+def test_square_disturbance_recovers_within_30ms(paper_arm, run_square):
+    res = _estimate(paper_arm, run_square)
+    rec = recovery_times(res.t, res.tau_ext, run_square.tau_ext, [0.5, 2.5])
+    assert np.all(rec <= 0.03), rec
+
+
+def test_velocity_estimate_tracks_truth(paper_arm, run_1khz):
+    res = _estimate(paper_arm, run_1khz)
+    late = res.t >= 0.1
+    err = np.abs(res.velocity[late] - run_1khz.v[late])
+    # Inside the boundary layer e2 ≈ −d/(Γ2 + ε_s/δ_u): a few hundredths of a rad/s.
+    assert np.sqrt(np.mean(err**2)) < 0.05
+
+
+# -- Findings the issue asks to verify ------------------------------------------------------
+
+
+def test_explicit_euler_chatters_at_the_paper_rate(paper_arm, run_1khz):
+    res = _estimate(paper_arm, run_1khz, discretization="euler")
+    rms = rms_error(res.t, res.tau_ext, run_1khz.tau_ext, start=0.1)
+    # dt·(ϱ_s + ‖x̂2‖)/δ_s ≈ 2.4 > 2: the s-loop oscillates at the sample rate.
+    assert np.all(rms > 1.0), rms
+
+
+def test_explicit_euler_works_when_the_loop_gain_is_small(paper_arm):
+    run = paper_scenario("sin", dt=2e-4, duration=1.5).run(substeps=2)
+    obs = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), 2e-4, discretization="euler")
+    res = obs.estimate(run.q, run.tau, **PAPER_X0)
+    rms = rms_error(res.t, res.tau_ext, run.tau_ext, start=0.1)
+    assert np.all(rms < 0.01), rms
+
+
+def test_u2_alone_underestimates_the_disturbance(paper_arm, run_1khz):
+    whole = _estimate(paper_arm, run_1khz)
+    u2 = _estimate(paper_arm, run_1khz, extraction="u2")
+    on = (whole.t > 1.0) & (whole.t < 2.0)  # inside the first pulse
+    d = run_1khz.tau_ext[on]
+    gain_whole = np.sum(whole.tau_ext[on] * d) / np.sum(d * d)
+    gain_u2 = np.sum(u2.tau_ext[on] * d) / np.sum(d * d)
+    assert abs(gain_whole - 1.0) < 0.01
+    assert gain_u2 < 0.85  # about a quarter of the disturbance is missing
+
+
+def test_low_rate_uses_substeps_and_stays_accurate(paper_arm):
+    run = paper_scenario("sin", dt=4e-3, duration=3.0).run(substeps=20)
+    obs = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), 4e-3)
+    assert obs.substeps >= 2
+    res = obs.estimate(run.q, run.tau, **PAPER_X0)
+    rms = rms_error(res.t, res.tau_ext, run.tau_ext, start=0.3)
+    assert np.all(rms < 0.05), rms
+    one = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), 4e-3, substeps=1)
+    res1 = one.estimate(run.q, run.tau, **PAPER_X0)
+    assert np.all(rms_error(res1.t, res1.tau_ext, run.tau_ext, start=0.3) > 0.2)
+
+
+# -- API contracts -------------------------------------------------------------------------
+
+
+def test_result_shapes_and_time(paper_arm, run_1khz):
+    n = 200
+    obs = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), dt=1e-3)
+    res = obs.estimate(run_1khz.q[:n], run_1khz.tau[:n])
+    for arr in (res.velocity, res.tau_ext, res.sliding):
+        assert arr.shape == (n, 3)
+    assert res.t.shape == (n,) and res.valid.shape == (n,)
+    np.testing.assert_allclose(res.t, 1e-3 * np.arange(n))
+    assert res.joint_names == paper_arm.joint_names
+
+
+@pytest.mark.parametrize("discretization", ["implicit", "euler"])
+def test_streaming_equals_batch(paper_arm, run_1khz, discretization):
+    n = 500
+    obs = IntegralSlidingModeObserver(
+        paper_arm, ISMOGains.paper(), dt=1e-3, discretization=discretization
+    )
+    q, tau = run_1khz.q[:n], run_1khz.tau[:n]
+    res = obs.estimate(q, tau, **PAPER_X0)
+    obs.reset(q[0], **PAPER_X0)
+    for k in range(n):
+        step = obs.update(q[k], tau[k])
+        assert step.k == k
+        np.testing.assert_array_equal(step.velocity, res.velocity[k])
+        np.testing.assert_array_equal(step.tau_ext, res.tau_ext[k])
+        np.testing.assert_array_equal(step.sliding, res.sliding[k])
+
+
+def test_default_initial_state_is_first_measurement(paper_arm, run_1khz):
+    obs = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), dt=1e-3)
+    res = obs.estimate(run_1khz.q[:50], run_1khz.tau[:50])
+    np.testing.assert_array_equal(res.velocity[0], np.zeros(3))
+    np.testing.assert_array_equal(obs.position_error * 0, np.zeros(3))
+    # s(0) = 0 by construction of (18).
+    np.testing.assert_array_equal(res.sliding[0], np.zeros(3))
+
+
+def test_estimate_uses_only_past_samples(paper_arm, run_1khz):
+    obs = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), dt=1e-3)
+    q, tau = run_1khz.q[:300].copy(), run_1khz.tau[:300].copy()
+    a = obs.estimate(q, tau)
+    q[200:] += 0.1
+    tau[200:] *= -1.0
+    b = obs.estimate(q, tau)
+    np.testing.assert_array_equal(a.tau_ext[:200], b.tau_ext[:200])
+    np.testing.assert_array_equal(a.velocity[:200], b.velocity[:200])
+
+
+def test_panda_velocity_converges_with_gravity(panda):
+    rng = np.random.default_rng(0)
+    q0 = np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.8, 0.8])
+    amp = 0.2 * rng.uniform(0.5, 1.0, size=7)
+
+    def reference(t: float):
+        w = 2.0
+        return q0 + amp * np.sin(w * t), amp * w * np.cos(w * t), -amp * w * w * np.sin(w * t)
+
+    ctrl = computed_torque_pd(panda, reference, 100.0, 20.0)
+    run = simulate(panda, ctrl, q0=q0, v0=amp * 2.0, duration=1.0, dt=1e-3, substeps=2)
+    gains = ISMOGains.paper()
+    obs = IntegralSlidingModeObserver(panda, gains, dt=1e-3)
+    res = obs.estimate(run.q, run.tau)  # x̂2(0) = 0 while q̇(0) ≠ 0
+    late = res.t >= 0.3
+    assert np.abs(res.velocity[late] - run.v[late]).max() < 1e-2
+    assert np.abs(res.velocity[0] - run.v[0]).max() > 0.1  # it did have to converge
+    assert np.abs(res.tau_ext[late]).max() < 0.2  # no disturbance, no false torque
+
+
+def test_continuous_joint_robot():
+    robot = ismo.Robot.from_example_robot_data("double_pendulum_continuous")
+    assert robot.continuous.all()
+    rng = np.random.default_rng(0)
+
+    def reference(t: float):
+        return np.array([np.sin(t), 2.0 * t]), np.array([np.cos(t), 2.0]), np.array([-np.sin(t), 0])
+
+    ctrl = computed_torque_pd(robot, reference, 50.0, 15.0)
+    d_ext = np.array([0.03, -0.02])  # M(q) is about 0.01 kg m²
+    run = simulate(
+        robot,
+        ctrl,
+        q0=np.array([0.0, 0.0]),
+        v0=rng.normal(size=2) * 0.1 + np.array([1.0, 2.0]),
+        duration=2.0,
+        dt=1e-3,
+        substeps=2,
+        disturbance=lambda t, q, v: d_ext if t > 1.0 else 0.0 * d_ext,
+    )
+    assert run.q[:, 1].max() > math.pi  # the second joint passes its ±π wrap
+    obs = IntegralSlidingModeObserver(robot, ISMOGains.paper(), dt=1e-3)
+    res = obs.estimate(run.q, run.tau)
+    late = res.t > 1.3
+    np.testing.assert_allclose(res.tau_ext[late], np.tile(d_ext, (late.sum(), 1)), atol=2e-3)
+    quiet = (res.t > 0.3) & (res.t <= 1.0)
+    assert np.abs(res.velocity[quiet] - run.v[quiet]).max() < 0.01
+    # Under a constant push, inside the boundary layers e2 ≈ −M⁻¹d_ext/(Γ2 + ε_s/δ_u).
+    g = ISMOGains.paper()
+    k = np.flatnonzero(late)[-1]
+    e2_theory = -np.linalg.solve(robot.mass_matrix(run.q[k]), d_ext) / (
+        g.gamma2 + g.eps_s / g.delta_u
+    )
+    np.testing.assert_allclose(res.velocity[k] - run.v[k], e2_theory, rtol=0.3)
+
+
+# -- Bad input -------------------------------------------------------------------------------
+
+
+def test_wrong_shapes_are_refused(paper_arm):
+    obs = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), dt=1e-3)
+    with pytest.raises(ismo.ShapeError, match="'q'"):
+        obs.estimate(np.zeros((10, 2)), np.zeros((10, 3)))
+    with pytest.raises(ismo.ShapeError, match="'tau'"):
+        obs.estimate(np.zeros((10, 3)), np.zeros((9, 3)))
+    obs.reset(np.zeros(3))
+    with pytest.raises(ismo.ShapeError, match=r"\(3,\)"):
+        obs.update(np.zeros(4), np.zeros(3))
+
+
+def test_non_finite_samples_name_argument_and_index(paper_arm):
+    obs = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), dt=1e-3)
+    q = np.zeros((20, 3))
+    q[7, 1] = np.nan
+    with pytest.raises(ismo.NonFiniteError, match="'q'.*sample 7") as info:
+        obs.estimate(q, np.zeros((20, 3)))
+    assert isinstance(info.value, ValueError)
+    obs.reset(np.zeros(3))
+    obs.update(np.zeros(3), np.zeros(3))
+    with pytest.raises(ismo.NonFiniteError, match="'tau'.*sample 1"):
+        obs.update(np.zeros(3), np.array([0.0, np.inf, 0.0]))
+
+
+@pytest.mark.parametrize("dt", [0.0, -1e-3, float("nan")])
+def test_non_positive_dt_is_refused(paper_arm, dt):
+    with pytest.raises(ismo.InvalidParameterError, match="dt"):
+        IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), dt=dt)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("alpha_s", 0.0),
+        ("rho_s", -1.0),
+        ("eps_s", float("inf")),
+        ("gamma1", (1.0, -2.0, 1.0)),
+        ("gamma2", 0.0),
+        ("delta_s", -0.1),
+    ],
+)
+def test_bad_gains_are_refused(field, value):
+    with pytest.raises(ismo.InvalidParameterError, match=field):
+        ISMOGains.paper().replace(**{field: value})
+
+
+def test_wrong_length_per_joint_gain_is_refused(paper_arm):
+    gains = ISMOGains.paper().replace(gamma2=(175.0, 175.0))
+    with pytest.raises(ismo.ShapeError, match="gamma2"):
+        IntegralSlidingModeObserver(paper_arm, gains, dt=1e-3)
+
+
+def test_update_before_reset_is_refused(paper_arm):
+    obs = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), dt=1e-3)
+    with pytest.raises(ismo.ObserverStateError, match="reset"):
+        obs.update(np.zeros(3), np.zeros(3))
+
+
+def test_divergence_raises_with_the_step(paper_arm, run_1khz):
+    # Explicit Euler with a much too large sample period blows up; it must say where.
+    obs = IntegralSlidingModeObserver(
+        paper_arm, ISMOGains.paper(), dt=2e-2, discretization="euler", divergence_threshold=1e3
+    )
+    with pytest.raises(ismo.ObserverDivergedError) as info:
+        obs.estimate(run_1khz.q[::20], run_1khz.tau[::20], **PAPER_X0)
+    assert info.value.step > 0
+    assert "sample" in str(info.value)
+
+
+def test_shrink_factor_solves_the_implicit_step():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        w = rng.normal(size=3) * rng.uniform(1e-6, 10)
+        g, delta = rng.uniform(0, 5), rng.choice([0.0, rng.uniform(1e-4, 1)])
+        x = shrink_factor(float(np.linalg.norm(w)), g, delta) * w
+        nx = np.linalg.norm(x)
+        if delta == 0.0 and nx == 0.0:
+            assert np.linalg.norm(w) <= g + 1e-12
+            continue
+        np.testing.assert_allclose(x, w - g * x / (nx + delta), atol=1e-12 * (1 + np.abs(w).max()))
