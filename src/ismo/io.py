@@ -1,0 +1,671 @@
+"""Recorded logs in and estimates out: CSV, NPZ and ROS 2 bags (sqlite3 or MCAP).
+
+Input logs (:func:`read_log`):
+    * **CSV** with a header row: ``t`` [s], ``q_<joint>`` [rad] and ``tau_<joint>`` [N m]
+      for every joint of the model, matched by joint name. Optional truth columns
+      ``tau_ext_<joint>`` [N m] and ``v_<joint>`` [rad/s] are kept for comparison; every
+      other column is ignored and its name is reported in :attr:`Log.ignored_columns`.
+    * **NPZ** with arrays ``t`` (N,), ``q`` (N, n), ``tau`` (N, n), an optional
+      ``joint_names`` (n,) that maps the columns to the model by name (without it the columns
+      must be in model order), and optional truth arrays ``tau_ext`` and ``v``.
+    * **ROS 2 bag** (a folder with ``metadata.yaml``, sqlite3 or MCAP storage, or a single
+      ``.db3``/``.mcap`` file), read with the pure-Python ``rosbags`` library (extra
+      ``ismo[ros]``, no ROS install): ``sensor_msgs/msg/JointState`` messages on
+      ``/joint_states`` (or ``topic``), ``position`` -> q and ``effort`` -> τ, mapped by
+      ``name``. Messages that name none of the model's joints (e.g. a gripper's own
+      publisher) are skipped. The time is the header stamp, or the bag time when the stamp
+      is zero. A full ``velocity`` field is kept as ``v``.
+
+Timestamps. The observer needs a uniform sample period. Let dt be the median of the
+intervals t_{k+1} − t_k. A log whose intervals all lie within 0.1 % of dt is uniform and is
+used as is (with t_k = t_0 + k·dt). Otherwise it is resampled on the grid
+t_0 + k·dt, k = 0 … ⌊(t_end − t_0)/dt⌋, and a :class:`ResampledLogWarning` names the largest
+interval and where it is:
+    * q (and the ``v``/``tau_ext`` truth) by linear interpolation between the neighbouring
+      samples; continuous joints are unwrapped first, so a ±π wrap is not smeared;
+    * τ by zero-order hold: the grid point takes the last command at or before it, because
+      a commanded torque is held until the next command.
+An interval longer than ``gap_threshold``·dt is refused with :class:`LogFormatError` unless
+``allow_gaps=True``: interpolating across a dropout would invent motion.
+
+Output (:func:`write_estimates`): CSV with the columns ``t``, ``v_<joint>``,
+``tau_ext_<joint>`` and ``s_<joint>``; NPZ with the same keys (one 1-D array per column),
+plus the stacked arrays ``v``, ``tau_ext``, ``s`` (N, nv), ``valid`` (N,) and
+``joint_names``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
+
+if TYPE_CHECKING:
+    from ismo.observers.base import ObserverResult
+    from ismo.robot import Robot
+
+__all__ = [
+    "DEFAULT_GAP_THRESHOLD",
+    "DEFAULT_TOPIC",
+    "Log",
+    "ResampledLogWarning",
+    "estimates_columns",
+    "log_format",
+    "read_log",
+    "resample_uniform",
+    "write_estimates",
+    "write_log",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Largest accepted interval between samples, in units of the median interval.
+DEFAULT_GAP_THRESHOLD = 10.0
+#: Topic read from a ROS 2 bag when none is given.
+DEFAULT_TOPIC = "/joint_states"
+#: Intervals within this fraction of the median count as uniform (CSV round-off, jitter).
+UNIFORM_RTOL = 1e-3
+JOINT_STATE = "sensor_msgs/msg/JointState"
+
+
+class ResampledLogWarning(UserWarning):
+    """A log with non-uniform timestamps was resampled to its median sample period."""
+
+
+@dataclass(frozen=True)
+class Log:
+    """A recorded log on a uniform time grid, columns in the model's joint order.
+
+    Attributes:
+        t: sample times t_k = t_0 + k·dt, shape (N,) [s].
+        q: measured joint positions, shape (N, nv) [rad].
+        tau: commanded joint torques, shape (N, nv) [N m], each held until the next sample.
+        joint_names: the model's joint names, the order of every column.
+        source: the file or folder the log was read from.
+        dt: sample period [s] (the median interval of the recording).
+        tau_ext: true (or separately measured) external torque, shape (N, nv) [N m], if
+            the log has it.
+        v: true (or measured) joint velocity, shape (N, nv) [rad/s], if the log has it.
+        ignored_columns: CSV columns / NPZ keys / bag joints that were not used.
+        resampled: True if the timestamps were not uniform and the log was resampled.
+        max_interval: the largest interval between original samples [s].
+    """
+
+    t: FloatArray
+    q: FloatArray
+    tau: FloatArray
+    joint_names: tuple[str, ...]
+    source: str
+    dt: float
+    tau_ext: FloatArray | None = None
+    v: FloatArray | None = None
+    ignored_columns: tuple[str, ...] = field(default=())
+    resampled: bool = False
+    max_interval: float = 0.0
+
+    def __len__(self) -> int:
+        """Return the number of samples N."""
+        return int(self.t.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Time covered by the log, t_{N-1} − t_0 [s]."""
+        return float(self.t[-1] - self.t[0])
+
+
+# -- format detection -----------------------------------------------------------------------
+def log_format(path: str | Path) -> str:
+    """Return ``"csv"``, ``"npz"`` or ``"rosbag"`` for a log path.
+
+    A folder, or a ``.db3``/``.mcap`` file, is a ROS 2 bag.
+
+    Raises:
+        LogFormatError: the suffix is none of the supported ones.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if p.is_dir() or suffix in (".db3", ".mcap"):
+        return "rosbag"
+    if suffix == ".csv":
+        return "csv"
+    if suffix == ".npz":
+        return "npz"
+    raise LogFormatError(
+        f"Log {str(p)!r} has an unsupported format {suffix or '(no suffix)'!r}; use a .csv "
+        "file, a .npz file, or a ROS 2 bag folder (sqlite3 or MCAP)."
+    )
+
+
+# -- reading --------------------------------------------------------------------------------
+def read_log(
+    path: str | Path,
+    robot: Robot,
+    *,
+    topic: str | None = None,
+    allow_gaps: bool = False,
+    gap_threshold: float = DEFAULT_GAP_THRESHOLD,
+) -> Log:
+    """Read a recorded log and map its columns to ``robot``'s joints by name.
+
+    Args:
+        path: a ``.csv`` or ``.npz`` file, or a ROS 2 bag (folder, ``.db3`` or ``.mcap``).
+        robot: the model whose joints the log must contain.
+        topic: ROS 2 bag topic of the ``sensor_msgs/msg/JointState`` messages; default
+            ``/joint_states``. Only for bags.
+        allow_gaps: accept intervals longer than ``gap_threshold``·dt (they are bridged by
+            the resampling described in the module docstring).
+        gap_threshold: largest accepted interval, in units of the median interval dt [-].
+
+    Returns:
+        The log on a uniform grid, columns in ``robot.joint_names`` order.
+
+    Raises:
+        FileNotFoundError: the path does not exist (a :class:`LogFormatError`).
+        LogFormatError: unknown format, a missing joint (the message lists the expected
+            columns), unreadable numbers, non-finite values, timestamps that do not
+            increase, or a gap longer than the threshold.
+        MissingDependencyError: a ROS 2 bag was given but ``rosbags`` is not installed.
+    """
+    if not (isinstance(gap_threshold, (int, float)) and gap_threshold > 1.0):
+        raise InvalidParameterError(
+            f"gap_threshold must be a number > 1 (a multiple of the median interval), "
+            f"but got {gap_threshold!r}."
+        )
+    p = Path(path)
+    if not p.exists():
+        raise _LogNotFoundError(f"Log {str(p)!r} does not exist; check the path.")
+    fmt = log_format(p)
+    if topic is not None and fmt != "rosbag":
+        raise InvalidParameterError(
+            f"topic={topic!r} only applies to ROS 2 bags, but {str(p)!r} is a {fmt} file; "
+            "drop the topic."
+        )
+    if fmt == "csv":
+        raw = _read_csv(p, robot)
+    elif fmt == "npz":
+        raw = _read_npz(p, robot)
+    else:
+        raw = _read_rosbag(p, robot, topic or DEFAULT_TOPIC)
+    return _finish(raw, robot, str(p), allow_gaps=allow_gaps, gap_threshold=gap_threshold)
+
+
+class _LogNotFoundError(LogFormatError, FileNotFoundError):
+    """The log path does not exist."""
+
+
+@dataclass
+class _Raw:
+    """Columns as read, before the time-grid check."""
+
+    t: FloatArray
+    q: FloatArray
+    tau: FloatArray
+    tau_ext: FloatArray | None
+    v: FloatArray | None
+    ignored: tuple[str, ...]
+
+
+def _missing(kind: str, source: Path, missing: Sequence[str], expected: Sequence[str]) -> None:
+    raise LogFormatError(
+        f"Log {str(source)!r} lacks {kind} {', '.join(repr(m) for m in missing)}; the model "
+        f"expects: {', '.join(expected)}. Check the joint names or pass --locked-joint for "
+        "joints the log does not record."
+    )
+
+
+def _read_csv(path: Path, robot: Robot) -> _Raw:
+    names = robot.joint_names
+    try:
+        with path.open(newline="") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header is None:
+                raise LogFormatError(f"Log {str(path)!r} is empty; it needs a header row.")
+            header = [h.strip() for h in header]
+            rows = [r for r in reader if r and any(c.strip() for c in r)]
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(f"Log {str(path)!r} is not a text CSV file ({exc}).") from exc
+    col = {h: i for i, h in enumerate(header)}
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise LogFormatError(
+            f"Log {str(path)!r} repeats the column(s) {dup}; column names must be unique."
+        )
+    needed = ["t"] + [f"q_{n}" for n in names] + [f"tau_{n}" for n in names]
+    missing = [c for c in needed if c not in col]
+    if missing:
+        _missing("the column(s)", path, missing, needed)
+    if not rows:
+        raise LogFormatError(f"Log {str(path)!r} has a header but no data rows.")
+    width = len(header)
+    data = np.empty((len(rows), width))
+    for i, r in enumerate(rows):
+        if len(r) != width:
+            raise LogFormatError(
+                f"Log {str(path)!r}, data row {i + 1} (line {i + 2}) has {len(r)} fields but "
+                f"the header has {width}."
+            )
+        try:
+            data[i] = [float(c) for c in r]
+        except ValueError:
+            bad = next(c for c in r if not _is_float(c))
+            j = r.index(bad)
+            raise LogFormatError(
+                f"Log {str(path)!r}, data row {i + 1} (line {i + 2}), column {header[j]!r}: "
+                f"{bad!r} is not a number."
+            ) from None
+    used = set(needed)
+    truth_ext = [f"tau_ext_{n}" for n in names]
+    truth_v = [f"v_{n}" for n in names]
+    tau_ext = data[:, [col[c] for c in truth_ext]] if all(c in col for c in truth_ext) else None
+    v = data[:, [col[c] for c in truth_v]] if all(c in col for c in truth_v) else None
+    if tau_ext is not None:
+        used.update(truth_ext)
+    if v is not None:
+        used.update(truth_v)
+    return _Raw(
+        t=data[:, col["t"]].copy(),
+        q=data[:, [col[f"q_{n}"] for n in names]],
+        tau=data[:, [col[f"tau_{n}"] for n in names]],
+        tau_ext=tau_ext,
+        v=v,
+        ignored=tuple(h for h in header if h not in used),
+    )
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _read_npz(path: Path, robot: Robot) -> _Raw:
+    names = robot.joint_names
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: np.asarray(z[k]) for k in z.files}
+    except (ValueError, OSError) as exc:
+        raise LogFormatError(f"Log {str(path)!r} is not a readable .npz file ({exc}).") from exc
+    missing = [k for k in ("t", "q", "tau") if k not in arrays]
+    if missing:
+        raise LogFormatError(
+            f"Log {str(path)!r} lacks the array(s) {missing}; an NPZ log needs 't' (N,) [s], "
+            "'q' (N, n) [rad], 'tau' (N, n) [N m] and optionally 'joint_names' (n,)."
+        )
+    t = _float_array(path, "t", arrays["t"]).reshape(-1)
+    n = t.shape[0]
+    ignored: list[str] = [
+        k for k in arrays if k not in ("t", "q", "tau", "tau_ext", "v", "joint_names")
+    ]
+    if "joint_names" in arrays:
+        file_names = [str(x) for x in np.asarray(arrays["joint_names"]).reshape(-1)]
+        missing_j = [j for j in names if j not in file_names]
+        if missing_j:
+            _missing("the joint(s)", path, missing_j, names)
+        order = [file_names.index(j) for j in names]
+        ignored += [f"joint {j!r}" for j in file_names if j not in names]
+    else:
+        file_names = list(names)
+        order = list(range(len(names)))
+
+    def cols(key: str) -> FloatArray:
+        a = _float_array(path, key, arrays[key])
+        if a.ndim == 1 and len(file_names) == 1:
+            a = a.reshape(-1, 1)
+        if a.ndim != 2 or a.shape != (n, len(file_names)):
+            raise LogFormatError(
+                f"Log {str(path)!r}: array {key!r} has shape {a.shape}, expected "
+                f"({n}, {len(file_names)}) (one row per time in 't', one column per joint"
+                f"{' in joint_names' if 'joint_names' in arrays else ' of the model'})."
+            )
+        return a[:, order]
+
+    return _Raw(
+        t=t,
+        q=cols("q"),
+        tau=cols("tau"),
+        tau_ext=cols("tau_ext") if "tau_ext" in arrays else None,
+        v=cols("v") if "v" in arrays else None,
+        ignored=tuple(ignored),
+    )
+
+
+def _float_array(path: Path, key: str, a: NDArray[Any]) -> FloatArray:
+    try:
+        return np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise LogFormatError(
+            f"Log {str(path)!r}: array {key!r} is not numeric (dtype {a.dtype})."
+        ) from exc
+
+
+def _rosbags() -> Any:
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError as exc:
+        raise MissingDependencyError(
+            "Reading ROS 2 bags needs the 'rosbags' package; install it with: "
+            "pip install 'ismo[ros]'."
+        ) from exc
+    return AnyReader, Stores, get_typestore
+
+
+def _read_rosbag(path: Path, robot: Robot, topic: str) -> _Raw:
+    any_reader, stores, get_typestore = _rosbags()
+    names = robot.joint_names
+    ts: list[float] = []
+    qs: list[list[float]] = []
+    taus: list[list[float]] = []
+    vs: list[list[float]] | None = []
+    others: set[str] = set()
+    try:
+        reader_cm = any_reader([path], default_typestore=get_typestore(stores.ROS2_HUMBLE))
+        with reader_cm as reader:
+            conns = [c for c in reader.connections if c.topic == topic]
+            if not conns:
+                found = sorted(f"{c.topic} ({c.msgtype})" for c in reader.connections) or ["(none)"]
+                raise LogFormatError(
+                    f"Bag {str(path)!r} has no topic {topic!r}; its topics are: "
+                    f"{', '.join(found)}. Pass the JointState topic with --topic."
+                )
+            bad = [c.msgtype for c in conns if c.msgtype != JOINT_STATE]
+            if bad:
+                raise LogFormatError(
+                    f"Bag {str(path)!r}: topic {topic!r} carries {bad[0]}, not {JOINT_STATE}."
+                )
+            for k, (conn, stamp_ns, raw) in enumerate(reader.messages(connections=conns)):
+                msg = reader.deserialize(raw, conn.msgtype)
+                mnames = list(msg.name)
+                idx = {j: i for i, j in enumerate(mnames)}
+                if not any(j in idx for j in names):
+                    others.update(mnames)
+                    continue
+                missing = [j for j in names if j not in idx]
+                if missing:
+                    _missing(f"(message {k}) the joint(s)", path, missing, names)
+                pos = np.asarray(msg.position, dtype=float)
+                eff = np.asarray(msg.effort, dtype=float)
+                if pos.shape[0] != len(mnames) or eff.shape[0] != len(mnames):
+                    raise LogFormatError(
+                        f"Bag {str(path)!r}, message {k} on {topic!r}: 'position' has "
+                        f"{pos.shape[0]} and 'effort' {eff.shape[0]} entries for "
+                        f"{len(mnames)} names; the observer needs position [rad] and the "
+                        "commanded effort [N m] of every joint."
+                    )
+                sel = [idx[j] for j in names]
+                stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+                ts.append(stamp if stamp > 0 else 1e-9 * stamp_ns)
+                qs.append(pos[sel].tolist())
+                taus.append(eff[sel].tolist())
+                vel = np.asarray(msg.velocity, dtype=float)
+                if vs is not None and vel.shape[0] == len(mnames):
+                    vs.append(vel[sel].tolist())
+                else:
+                    vs = None
+                others.update(j for j in mnames if j not in names)
+    except LogFormatError:
+        raise
+    except Exception as exc:  # rosbags raises several unrelated types for a bad bag
+        raise LogFormatError(
+            f"Bag {str(path)!r} could not be read by rosbags: {type(exc).__name__}: {exc}"
+        ) from exc
+    if not ts:
+        raise LogFormatError(
+            f"Bag {str(path)!r}: no JointState message on {topic!r} names the model's joints "
+            f"({', '.join(names)})."
+        )
+    return _Raw(
+        t=np.asarray(ts),
+        q=np.asarray(qs),
+        tau=np.asarray(taus),
+        tau_ext=None,
+        v=np.asarray(vs) if vs else None,
+        ignored=tuple(f"joint {j!r}" for j in sorted(others)),
+    )
+
+
+def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_threshold: float) -> Log:
+    names = robot.joint_names
+    arrays = {"t": raw.t.reshape(-1, 1), "q": raw.q, "tau": raw.tau}
+    if raw.tau_ext is not None:
+        arrays["tau_ext"] = raw.tau_ext
+    if raw.v is not None:
+        arrays["v"] = raw.v
+    for key, a in arrays.items():
+        bad = ~np.isfinite(a)
+        if bad.any():
+            row, c = divmod(int(np.flatnonzero(bad)[0]), a.shape[1])
+            what = "t" if key == "t" else f"{key}_{names[c]}"
+            raise LogFormatError(
+                f"Log {source!r}: sample {row} of {what!r} is {float(a[row, c])!r}; remove "
+                "or interpolate non-finite values first."
+            )
+    t = raw.t
+    if t.shape[0] < 2:
+        raise LogFormatError(f"Log {source!r} has {t.shape[0]} sample(s); it needs at least 2.")
+    d = np.diff(t)
+    nonpos = np.flatnonzero(d <= 0.0)
+    if nonpos.size:
+        k = int(nonpos[0])
+        raise LogFormatError(
+            f"Log {source!r}: timestamps must increase, but sample {k + 1} (t = {t[k + 1]!r} s) "
+            f"does not come after sample {k} (t = {t[k]!r} s); sort the log or drop duplicates."
+        )
+    dt = float(np.median(d))
+    kmax = int(np.argmax(d))
+    max_interval = float(d[kmax])
+    if max_interval > gap_threshold * dt and not allow_gaps:
+        raise LogFormatError(
+            f"Log {source!r} has a gap of {max_interval:.6g} s after t = {t[kmax]:.6g} s, "
+            f"{max_interval / dt:.3g} times its median interval {dt:.6g} s (threshold "
+            f"{gap_threshold:g}); pass --allow-gaps (allow_gaps=True) to bridge it by "
+            "interpolation, or split the log."
+        )
+    uniform = bool(np.all(np.abs(d - dt) <= UNIFORM_RTOL * dt))
+    q, tau, text, v = raw.q, raw.tau, raw.tau_ext, raw.v
+    if uniform:
+        grid = t[0] + dt * np.arange(t.shape[0])
+    else:
+        grid, (q, tau, text, v) = resample_uniform(
+            t, dt, q, tau, text, v, continuous=np.asarray(robot.continuous, dtype=bool)
+        )
+        warnings.warn(
+            f"Log {source!r} has non-uniform timestamps (largest interval {max_interval:.6g} s "
+            f"after t = {t[kmax]:.6g} s, median {dt:.6g} s); resampled to the median interval: "
+            "q linearly, tau by zero-order hold.",
+            ResampledLogWarning,
+            stacklevel=3,
+        )
+    return Log(
+        t=grid,
+        q=np.ascontiguousarray(q, dtype=float),
+        tau=np.ascontiguousarray(tau, dtype=float),
+        joint_names=tuple(names),
+        source=source,
+        dt=dt,
+        tau_ext=text,
+        v=v,
+        ignored_columns=raw.ignored,
+        resampled=not uniform,
+        max_interval=max_interval,
+    )
+
+
+def resample_uniform(
+    t: FloatArray,
+    dt: float,
+    q: FloatArray,
+    tau: FloatArray,
+    tau_ext: FloatArray | None = None,
+    v: FloatArray | None = None,
+    *,
+    continuous: NDArray[np.bool_] | None = None,
+) -> tuple[FloatArray, tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]]:
+    """Resample a log to the uniform grid t_0 + k·dt (see the module docstring).
+
+    Args:
+        t: increasing sample times, shape (N,) [s].
+        dt: the new sample period [s].
+        q: joint positions, shape (N, nv) [rad]; linear interpolation (continuous joints
+            are unwrapped first).
+        tau: commanded torques, shape (N, nv) [N m]; zero-order hold.
+        tau_ext: optional external torque truth (N, nv) [N m]; linear interpolation.
+        v: optional velocity truth (N, nv) [rad/s]; linear interpolation.
+        continuous: per-joint mask of continuous (unbounded revolute) joints.
+
+    Returns:
+        The grid, shape (M,) [s], and the resampled (q, tau, tau_ext, v).
+    """
+    m = int(math.floor((t[-1] - t[0]) / dt * (1.0 + 1e-12))) + 1
+    grid = t[0] + dt * np.arange(m)
+    qq = np.array(q, dtype=float)
+    if continuous is not None and np.any(continuous):
+        qq[:, continuous] = np.unwrap(qq[:, continuous], axis=0)
+
+    def lin(a: FloatArray) -> FloatArray:
+        return np.column_stack([np.interp(grid, t, a[:, j]) for j in range(a.shape[1])])
+
+    hold = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.shape[0] - 1)
+    return grid, (
+        lin(qq),
+        np.asarray(tau, dtype=float)[hold],
+        None if tau_ext is None else lin(tau_ext),
+        None if v is None else lin(v),
+    )
+
+
+# -- writing --------------------------------------------------------------------------------
+def estimates_columns(joint_names: Sequence[str]) -> list[str]:
+    """Return the output CSV header: ``t``, ``v_<joint>``, ``tau_ext_<joint>``, ``s_<joint>``."""
+    return (
+        ["t"]
+        + [f"v_{j}" for j in joint_names]
+        + [f"tau_ext_{j}" for j in joint_names]
+        + [f"s_{j}" for j in joint_names]
+    )
+
+
+def write_estimates(path: str | Path, result: ObserverResult) -> Path:
+    """Write an observer result to ``.csv`` or ``.npz`` (format by suffix).
+
+    CSV columns: ``t`` [s], ``v_<joint>`` [rad/s], ``tau_ext_<joint>`` [N m], ``s_<joint>``
+    [rad]. NPZ: the same keys as 1-D arrays, plus ``t``, ``v``, ``tau_ext``, ``s``
+    (N, nv), ``valid`` (N,) and ``joint_names``.
+
+    Args:
+        path: output file; its folder is created if needed.
+        result: the estimates, e.g. from :meth:`ismo.Observer.estimate`.
+
+    Returns:
+        The path written.
+
+    Raises:
+        LogFormatError: the suffix is neither ``.csv`` nor ``.npz``.
+    """
+    out = Path(path)
+    suffix = out.suffix.lower()
+    if suffix not in (".csv", ".npz"):
+        raise LogFormatError(
+            f"Output {str(out)!r} has an unsupported suffix {suffix or '(none)'!r}; "
+            "use .csv or .npz."
+        )
+    names = list(result.joint_names)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".csv":
+        table = np.column_stack([result.t, result.velocity, result.tau_ext, result.sliding])
+        _write_csv(out, estimates_columns(names), table)
+    else:
+        arrays: dict[str, Any] = {
+            "t": result.t,
+            "v": result.velocity,
+            "tau_ext": result.tau_ext,
+            "s": result.sliding,
+            "valid": result.valid,
+            "joint_names": np.array(names, dtype=str),
+        }
+        for j, n in enumerate(names):
+            arrays[f"v_{n}"] = result.velocity[:, j]
+            arrays[f"tau_ext_{n}"] = result.tau_ext[:, j]
+            arrays[f"s_{n}"] = result.sliding[:, j]
+        np.savez(out, **arrays)
+    return out
+
+
+def write_log(
+    path: str | Path,
+    t: Any,
+    q: Any,
+    tau: Any,
+    joint_names: Sequence[str],
+    *,
+    tau_ext: Any = None,
+    v: Any = None,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write an input log (``.csv`` or ``.npz``) that :func:`read_log` reads back.
+
+    Useful to turn a simulation (:class:`ismo.SimulationResult`) into a test log.
+
+    Args:
+        path: output file, ``.csv`` or ``.npz``.
+        t: sample times (N,) [s].
+        q: joint positions (N, n) [rad].
+        tau: commanded torques (N, n) [N m].
+        joint_names: the n joint names.
+        tau_ext: optional true external torque (N, n) [N m].
+        v: optional true velocity (N, n) [rad/s].
+        extra: optional extra 1-D columns/arrays (written, and ignored by :func:`read_log`).
+
+    Returns:
+        The path written.
+    """
+    out = Path(path)
+    names = list(joint_names)
+    blocks: list[tuple[str, FloatArray]] = [
+        ("q", np.asarray(q, dtype=float)),
+        ("tau", np.asarray(tau, dtype=float)),
+    ]
+    if tau_ext is not None:
+        blocks.append(("tau_ext", np.asarray(tau_ext, dtype=float)))
+    if v is not None:
+        blocks.append(("v", np.asarray(v, dtype=float)))
+    tt = np.asarray(t, dtype=float)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    suffix = out.suffix.lower()
+    if suffix == ".csv":
+        header = ["t"] + [f"{k}_{n}" for k, _ in blocks for n in names]
+        cols = [tt] + [a[:, j] for _, a in blocks for j in range(len(names))]
+        for k, a in (extra or {}).items():
+            header.append(k)
+            cols.append(np.asarray(a, dtype=float))
+        _write_csv(out, header, np.column_stack(cols))
+    elif suffix == ".npz":
+        arrays: dict[str, Any] = {"t": tt, "joint_names": np.array(names, dtype=str)}
+        arrays.update({k: a for k, a in blocks})
+        arrays.update(extra or {})
+        np.savez(out, **arrays)
+    else:
+        raise LogFormatError(
+            f"Log {str(out)!r} has an unsupported suffix {suffix or '(none)'!r}; use .csv or .npz."
+        )
+    return out
+
+
+def _write_csv(path: Path, header: Sequence[str], table: FloatArray) -> None:
+    # repr precision (17 significant digits), so a CSV round trip is exact.
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows([repr(float(x)) for x in row] for row in table)
