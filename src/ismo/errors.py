@@ -26,6 +26,7 @@ __all__ = [
     "URDFError",
     "URDFNotFoundError",
     "UnknownJointError",
+    "UnknownObserverError",
     "UnknownRobotError",
     "UnsupportedModelError",
 ]
@@ -157,3 +158,21 @@ class MissingDependencyError(IsmoError, ImportError):
 
 class ObserverStateError(IsmoError, RuntimeError):
     """An observer method was called in the wrong state (e.g. ``update`` before ``reset``)."""
+
+
+class UnknownObserverError(IsmoError, ValueError):
+    """An observer name is not registered; the message lists the valid names.
+
+    Attributes:
+        observer: the name that was not found.
+        valid: the registered observer names.
+    """
+
+    def __init__(self, observer: str, valid: Sequence[str]) -> None:
+        """Build the message from the unknown name and the registered names."""
+        self.observer = observer
+        self.valid = tuple(valid)
+        super().__init__(
+            f"Unknown observer {observer!r}; valid observer names are: "
+            f"{', '.join(repr(v) for v in self.valid)}. Use ismo.available_observers()."
+        )

@@ -1,0 +1,134 @@
+r"""Causal joint velocity from sampled joint positions, for observers that need q̇.
+
+The generalized momentum observer needs q̇; without a velocity sensor it is obtained
+from the encoder positions by a backward difference followed by a first-order low-pass,
+
+.. math::
+
+    w_k = \frac{q_k - q_{k-1}}{\Delta t}, \qquad
+    \hat v_k = \hat v_{k-1} + \beta\,(w_k - \hat v_{k-1}), \qquad
+    \beta = 1 - e^{-\Delta t/\tau_v},
+
+i.e. the filter 1/(τ_v s + 1) discretised exactly for a zero-order-hold input. The
+backward difference is the mean velocity over the last interval, so it lags by Δt/2; the
+low-pass adds a lag of about τ_v. With ``time_constant = 0`` the output is the plain
+backward difference (β = 1). Both steps use samples 0..k only (causal).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ismo._validation import as_samples, as_vector, positive_scalar
+from ismo.errors import InvalidParameterError
+
+__all__ = ["BackwardDifference", "DifferentiatorSettings", "differentiate"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class DifferentiatorSettings:
+    """Settings of the backward-difference differentiator.
+
+    Attributes:
+        time_constant: τ_v of the low-pass after the backward difference [s]; 0 gives the
+            raw backward difference.
+    """
+
+    time_constant: float = 2e-3
+
+    def __post_init__(self) -> None:
+        """Validate ``time_constant``: finite and >= 0."""
+        try:
+            tc = float(self.time_constant)
+        except (TypeError, ValueError) as exc:
+            raise InvalidParameterError(
+                f"time_constant must be a real number >= 0 [s], but got {self.time_constant!r}."
+            ) from exc
+        if not math.isfinite(tc) or tc < 0.0:
+            raise InvalidParameterError(
+                f"time_constant must be finite and >= 0 [s], but got {tc!r}; use 0 for the "
+                "raw backward difference."
+            )
+        object.__setattr__(self, "time_constant", tc)
+
+    def beta(self, dt: float) -> float:
+        """Return the low-pass weight β = 1 − exp(−dt/τ_v) (1 for τ_v = 0)."""
+        if self.time_constant == 0.0:
+            return 1.0
+        return -math.expm1(-dt / self.time_constant)
+
+
+class BackwardDifference:
+    """Streaming backward difference + first-order low-pass (see the module docstring).
+
+    Args:
+        dt: sample period [s].
+        nv: number of joints.
+        settings: the differentiator settings; default ``DifferentiatorSettings()``.
+    """
+
+    def __init__(self, dt: float, nv: int, settings: DifferentiatorSettings | None = None):
+        """Preallocate the state; call :meth:`reset` before :meth:`update`."""
+        self.dt = positive_scalar("dt", dt)
+        self.nv = int(nv)
+        self.settings = settings if settings is not None else DifferentiatorSettings()
+        if not isinstance(self.settings, DifferentiatorSettings):
+            raise InvalidParameterError(
+                "settings must be an ismo.differentiation.DifferentiatorSettings, but got "
+                f"{type(self.settings).__name__}."
+            )
+        self._beta = self.settings.beta(self.dt)
+        self._inv_dt = 1.0 / self.dt
+        self._q_prev = np.zeros(self.nv)
+        self._v = np.zeros(self.nv)
+        self._w = np.zeros(self.nv)
+
+    def reset(self, q0: Any, v0: Any = None) -> None:
+        """Start at position ``q0`` [rad] with velocity estimate ``v0`` [rad/s] (default 0)."""
+        self._q_prev[:] = as_vector("q0", q0, self.nv)
+        self._v[:] = 0.0 if v0 is None else as_vector("v0", v0, self.nv)
+
+    def update(self, q: FloatArray) -> FloatArray:
+        """Feed q_k [rad] and return v̂_k [rad/s] (a view of the state, updated in place)."""
+        w = self._w
+        np.subtract(q, self._q_prev, out=w)
+        w *= self._inv_dt
+        self._q_prev[:] = q
+        v = self._v
+        w -= v
+        w *= self._beta
+        v += w
+        return v
+
+
+def differentiate(
+    q: Any, dt: float, settings: DifferentiatorSettings | None = None, *, v0: Any = None
+) -> FloatArray:
+    """Differentiate a whole log of positions causally.
+
+    Args:
+        q: joint positions, shape (N, nv) [rad].
+        dt: sample period [s].
+        settings: differentiator settings; default ``DifferentiatorSettings()``.
+        v0: velocity estimate at sample 0 [rad/s]; default 0.
+
+    Returns:
+        v̂, shape (N, nv) [rad/s]; row k uses rows 0..k of ``q`` only.
+    """
+    arr = np.asarray(q)
+    nv = arr.shape[1] if arr.ndim == 2 else 1
+    qs = as_samples("q", q, nv)
+    d = BackwardDifference(dt, nv, settings)
+    d.reset(qs[0], v0)
+    out = np.empty_like(qs)
+    out[0] = d._v
+    for k in range(1, qs.shape[0]):
+        out[k] = d.update(qs[k])
+    return out

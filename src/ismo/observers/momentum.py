@@ -1,0 +1,175 @@
+r"""The generalized momentum observer (De Luca and Mattone; Haddadin et al. 2017).
+
+A baseline for the ISMO: the observer behind most industrial collision detection and
+KDL's ``ChainExternalWrenchEstimator``. Unlike the ISMO it needs the joint velocity.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from ismo._validation import as_vector, positive_diagonal
+from ismo.differentiation import BackwardDifference, DifferentiatorSettings
+from ismo.errors import InvalidParameterError
+from ismo.observers.base import FloatArray, Observer
+
+if TYPE_CHECKING:
+    from ismo.robot import Robot
+
+__all__ = ["DEFAULT_MOMENTUM_GAIN", "MomentumObserver"]
+
+#: Default K_O [1/s]: a 10 ms time constant, a common choice for collision detection.
+DEFAULT_MOMENTUM_GAIN = 100.0
+
+
+class MomentumObserver(Observer):
+    r"""Generalized momentum observer of the external joint torque.
+
+    Source: A. De Luca, R. Mattone, "Sensorless robot collision detection and hybrid
+    force/motion control", ICRA 2005; S. Haddadin, A. De Luca, A. Albu-Schäffer, "Robot
+    collisions: a survey on detection, isolation, and identification", IEEE T-RO 33(6),
+    2017, Sec. V-B.
+
+    With the generalized momentum p = M(q) q̇, the equation of motion (6) gives
+    ṗ = τ + d_ext + Cᵀ(q, q̇) q̇ − G(q) − F(q̇) (it uses Ṁ = C + Cᵀ). The residual
+
+    .. math::
+
+        r(t) = K_O\Big(p(t) - p(0) - \int_0^t \big(\tau + C^T(q,\dot q)\dot q - G(q)
+               - F(\dot q) + r\big)\,ds\Big)
+
+    obeys ṙ = K_O (d_ext − r): a first-order low-pass of d_ext with time constant 1/K_O,
+    and r(0) = 0 by construction.
+
+    Discrete-time form (exact for a zero-order-hold input). Write
+    h(q, q̇) = Cᵀ(q, q̇) q̇ − G(q) − F(q̇) and ṙ = K_O (w − r) with
+    w = ṗ − τ − h. Over [t_{k−1}, t_k] the torque τ_{k−1} is held (ZOH), ṗ is integrated
+    exactly by the momentum difference and h by the trapezoidal rule, so
+
+    .. math::
+
+        w_k &= \frac{p_k - p_{k-1}}{\Delta t} - \tau_{k-1} - \tfrac12 (h_{k-1} + h_k), \\
+        r_k &= a\,r_{k-1} + (1 - a)\,w_k, \qquad a = e^{-K_O \Delta t}, \qquad r_0 = 0,
+
+    the exact solution of ṙ = K_O (w − r) for w constant over the interval. With the true
+    velocity, w_k is the interval mean of d_ext up to the O(Δt²) trapezoidal error, so r
+    is the exact discrete low-pass of d_ext.
+
+    Velocity. ``update(q, tau, v=...)``/``estimate(q, tau, v=...)`` use a measured
+    velocity. Without one, q̇ is the causal backward difference with a first-order
+    low-pass of :mod:`ismo.differentiation` (lag ≈ Δt/2 + τ_v). The ``velocity`` output
+    is the velocity the observer used; ``sliding`` is zero.
+
+    Args:
+        robot: the observer's model (M, C, G and F come from it).
+        dt: sample period [s].
+        gain: K_O, observer gain, scalar or per-joint diagonal [1/s]; the estimate
+            follows d_ext with time constant 1/K_O [s]. This is its bandwidth parameter.
+        differentiator: settings of the velocity differentiator used when no ``v`` is
+            given; default ``DifferentiatorSettings()`` (τ_v = 2 ms).
+    """
+
+    name = "momentum"
+
+    def __init__(
+        self,
+        robot: Robot,
+        dt: float,
+        *,
+        gain: Any = DEFAULT_MOMENTUM_GAIN,
+        differentiator: DifferentiatorSettings | None = None,
+    ) -> None:
+        """Build the observer; see the class docstring for the arguments."""
+        super().__init__(robot, dt)
+        n = self.nv
+        self.gain = positive_diagonal("gain", gain, n)
+        if differentiator is not None and not isinstance(differentiator, DifferentiatorSettings):
+            raise InvalidParameterError(
+                "differentiator must be an ismo.differentiation.DifferentiatorSettings, "
+                f"but got {type(differentiator).__name__}."
+            )
+        self.differentiator = (
+            differentiator if differentiator is not None else DifferentiatorSettings()
+        )
+        self._diff = BackwardDifference(self.dt, n, self.differentiator)
+        self._a = np.exp(-self.gain * self.dt)
+        self._b = -np.expm1(-self.gain * self.dt)
+        self._inv_dt = 1.0 / self.dt
+        # Own pinocchio objects; M q̇ by RNEA at zero velocity on a gravity-free copy.
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._model0 = pin.Model(robot.model)
+        self._model0.gravity = pin.Motion.Zero()
+        self._data0 = self._model0.createData()
+        self._zero = np.zeros(n)
+        self._to_pin = robot.to_pinocchio
+        self._identity_config = not bool(np.any(robot.continuous))
+        self._friction = None if robot.friction.is_zero else robot.friction
+        # State.
+        self._r = np.zeros(n)
+        self._p_prev = np.zeros(n)
+        self._h_prev = np.zeros(n)
+        self._tau_prev = np.zeros(n)
+        self._w = np.zeros(n)
+        self._time_constant = 1.0 / self.gain
+
+    @property
+    def time_constant(self) -> FloatArray:
+        """1/K_O, the time constant of the low-pass r follows [s] (per joint)."""
+        return self._time_constant.copy()
+
+    def _reset(self, q0: FloatArray, *, v0_hat: Any = None, **extra: Any) -> None:
+        """Reset r to 0; ``v0_hat`` [rad/s] seeds the differentiator (default 0)."""
+        if extra:
+            raise TypeError(f"reset() got unexpected keyword(s) {sorted(extra)}")
+        v0 = None if v0_hat is None else as_vector("v0_hat", v0_hat, self.nv)
+        self._diff.reset(q0, v0)
+        self._r[:] = 0.0
+
+    def _momentum_terms(self, q: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Return p = M(q) v and h = Cᵀ(q, v) v − G(q) − F(v)."""
+        qp = q if self._identity_config else self._to_pin(q)
+        p = np.array(pin.rnea(self._model0, self._data0, qp, self._zero, v))
+        c = pin.computeCoriolisMatrix(self._model, self._data, qp, v)
+        h = c.T @ v
+        h -= pin.computeGeneralizedGravity(self._model, self._data, qp)
+        if self._friction is not None:
+            h -= self._friction(v)
+        return p, h
+
+    def _step(
+        self,
+        k: int,
+        q: FloatArray,
+        tau: FloatArray,
+        v: FloatArray | None,
+        out_velocity: FloatArray,
+        out_tau_ext: FloatArray,
+        out_sliding: FloatArray,
+    ) -> bool:
+        if k == 0:
+            vel = self._diff._v if v is None else v
+        else:
+            vd = self._diff.update(q)
+            vel = vd if v is None else v
+        p, h = self._momentum_terms(q, vel)
+        if k > 0:
+            w = self._w
+            np.subtract(p, self._p_prev, out=w)
+            w *= self._inv_dt
+            w -= self._tau_prev
+            w -= 0.5 * (self._h_prev + h)
+            r = self._r
+            r *= self._a
+            r += self._b * w
+        self._p_prev[:] = p
+        self._h_prev[:] = h
+        self._tau_prev[:] = tau
+        out_velocity[:] = vel
+        out_tau_ext[:] = self._r
+        out_sliding[:] = 0.0
+        return bool(math.isfinite(float(self._r.sum())))

@@ -1,0 +1,82 @@
+"""Build any observer by name: ``make_observer("momentum", robot, dt=1e-3, gain=200.0)``.
+
+Registered names:
+
+* ``"ismo"``: :class:`~ismo.observers.ismo.IntegralSlidingModeObserver`;
+* ``"momentum"``: :class:`~ismo.observers.momentum.MomentumObserver`;
+* ``"smo"``: :class:`~ismo.observers.smo.SlidingModeObserver`;
+* ``"super_twisting"``: :class:`~ismo.observers.super_twisting.SuperTwistingObserver`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from ismo.errors import InvalidParameterError, UnknownObserverError
+from ismo.gains import ISMOGains
+from ismo.observers.base import Observer
+from ismo.observers.ismo import IntegralSlidingModeObserver
+from ismo.observers.momentum import MomentumObserver
+from ismo.observers.smo import SlidingModeObserver
+from ismo.observers.super_twisting import SuperTwistingObserver
+
+if TYPE_CHECKING:
+    from ismo.robot import Robot
+
+__all__ = ["DEFAULT_DT", "available_observers", "make_observer"]
+
+#: Sample period used when ``dt`` is not given: the paper's 1 kHz [s].
+DEFAULT_DT = 1e-3
+
+_REGISTRY: dict[str, type[Observer]] = {
+    cls.name: cls
+    for cls in (
+        IntegralSlidingModeObserver,
+        MomentumObserver,
+        SlidingModeObserver,
+        SuperTwistingObserver,
+    )
+}
+
+
+def available_observers() -> tuple[str, ...]:
+    """Return the registered observer names, sorted."""
+    return tuple(sorted(_REGISTRY))
+
+
+def make_observer(name: str, robot: Robot, **options: Any) -> Observer:
+    """Build the observer registered under ``name`` for ``robot``.
+
+    Args:
+        name: one of :func:`available_observers`.
+        robot: the observer's model of the robot.
+        **options: keyword arguments of the observer's constructor. ``dt`` is the sample
+            period [s], default :data:`DEFAULT_DT` (1 ms). For ``"ismo"``, ``gains``
+            defaults to ``ISMOGains.paper()`` (Table V) when not given; pass your own
+            ``ISMOGains`` (e.g. from ``ismo.design_gains``) for another robot.
+
+    Returns:
+        A new observer, not yet reset.
+
+    Raises:
+        UnknownObserverError: ``name`` is not registered; the message lists valid names.
+        InvalidParameterError: an option is not accepted by that observer.
+    """
+    if not isinstance(name, str) or name not in _REGISTRY:
+        raise UnknownObserverError(str(name), available_observers())
+    cls = _REGISTRY[name]
+    opts = dict(options)
+    dt = opts.pop("dt", DEFAULT_DT)
+    try:
+        if cls is IntegralSlidingModeObserver:
+            gains = opts.pop("gains", None)
+            return IntegralSlidingModeObserver(
+                robot, gains if gains is not None else ISMOGains.paper(), dt, **opts
+            )
+        return cls(robot, dt, **opts)
+    except TypeError as exc:
+        if "unexpected keyword" not in str(exc):
+            raise
+        raise InvalidParameterError(
+            f"make_observer({name!r}, ...): {exc}. See help({cls.__name__}) for its options."
+        ) from exc

@@ -1,0 +1,191 @@
+r"""The super-twisting observer of Davila, Fridman and Levant (2005).
+
+Velocity and external torque from joint positions only, with a second-order sliding
+mode on the position error, per joint.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from ismo._validation import as_vector, positive_scalar
+from ismo.errors import InvalidParameterError, ObserverDivergedError
+from ismo.observers.base import FloatArray, Observer
+from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
+
+if TYPE_CHECKING:
+    from ismo.robot import Robot
+
+__all__ = ["SuperTwistingGains", "SuperTwistingObserver"]
+
+
+@dataclass(frozen=True)
+class SuperTwistingGains:
+    """Gains of :class:`SuperTwistingObserver`, the same on every joint.
+
+    Attributes:
+        alpha: α, gain of the sign term in the velocity channel [rad/s²]; must exceed
+            the bound f⁺ of the unknown acceleration (Davila et al., Theorem 1).
+        lam: λ, gain of the |e|^{1/2} term in the position channel [rad^{1/2}/s].
+
+    The default α = 2000 rad/s², λ = 1.5·√α follows Levant's rule α = 1.1 f⁺,
+    λ = 1.5 √f⁺ for f⁺ ≈ 1800 rad/s², which covers the paper's Section IV disturbance
+    M⁻¹ d_ext on the 3-DOF arm.
+    """
+
+    alpha: float = 2000.0
+    lam: float = 1.5 * math.sqrt(2000.0)
+
+    def __post_init__(self) -> None:
+        """Validate: both gains finite and > 0."""
+        object.__setattr__(self, "alpha", positive_scalar("alpha", self.alpha))
+        object.__setattr__(self, "lam", positive_scalar("lam", self.lam))
+
+
+class SuperTwistingObserver(Observer):
+    r"""Super-twisting (second-order sliding mode) observer of velocity and d_ext.
+
+    Source: J. Davila, L. Fridman, A. Levant, "Second-order sliding-mode observer for
+    mechanical systems", IEEE Trans. Automatic Control 50(11), 2005, eq. (3), applied
+    per joint with the model acceleration f̂ of the robot:
+
+    .. math::
+
+        \dot{\hat x}_1 &= \hat x_2 + \lambda |e|^{1/2}\,\mathrm{sign}(e),
+            \qquad e = x_1 - \hat x_1, \\
+        \dot{\hat x}_2 &= \hat f(x_1, \hat x_2, \tau) + \alpha\,\mathrm{sign}(e),
+            \qquad \hat f = \hat M^{-1}(x_1)(\tau - \hat C(x_1, \hat x_2)\hat x_2
+            - \hat G(x_1) - \hat F(\hat x_2)).
+
+    In the second-order sliding mode e = ė = 0 the term α sign(e) equals, in the
+    equivalent (averaged) sense, the acceleration the model misses, M̂⁻¹ d_ext, so
+    d̂ = F(s)[α sign(e)], d̂_ext = M̂(q) d̂, with the low-pass F(s) = 1/(τ_f s + 1).
+
+    Discretisation: implicit (backward) Euler of both sign terms, solved in closed form
+    per joint (B. Brogliato, A. Polyakov, D. Efimov, "The implicit discretization of the
+    super-twisting sliding-mode control algorithm", IEEE TAC 65(8), 2020). With the
+    explicit prediction p = x_{1,k} − x̂_{1,k−1} − h x̂_2 − h² f̂, the new error e solves
+    e = p − hλ|e|^{1/2}ξ − h²αξ, ξ ∈ Sign(e): if |p| ≤ h²α then e = 0, ξ = p/(h²α);
+    otherwise sign(e) = sign(p) and √|e| = (−hλ + √(h²λ² + 4(|p| − h²α)))/2. This removes
+    the sample-rate chattering of explicit Euler, whose sign term has unbounded loop gain.
+
+    Args:
+        robot: the observer's model (M̂, Ĉ, Ĝ, F̂ come from it).
+        dt: sample period [s].
+        gains: α and λ; default ``SuperTwistingGains()``.
+        filter_time_constant: τ_f of the injection low-pass [s]; the bandwidth parameter.
+        divergence_threshold: ‖x̂2‖ above this [rad/s] raises ObserverDivergedError.
+    """
+
+    name = "super_twisting"
+
+    def __init__(
+        self,
+        robot: Robot,
+        dt: float,
+        *,
+        gains: SuperTwistingGains | None = None,
+        filter_time_constant: float = DEFAULT_FILTER_TIME_CONSTANT,
+        divergence_threshold: float = 1e4,
+    ) -> None:
+        """Build the observer; see the class docstring for the arguments."""
+        super().__init__(robot, dt)
+        if gains is None:
+            gains = SuperTwistingGains()
+        if not isinstance(gains, SuperTwistingGains):
+            raise InvalidParameterError(
+                "gains must be an ismo.observers.super_twisting.SuperTwistingGains, but got "
+                f"{type(gains).__name__}; use SuperTwistingGains(alpha=..., lam=...)."
+            )
+        self.gains = gains
+        self.filter_time_constant = positive_scalar("filter_time_constant", filter_time_constant)
+        self.divergence_threshold = positive_scalar("divergence_threshold", divergence_threshold)
+        n = self.nv
+        h = self.dt
+        self._hl = h * gains.lam
+        self._h2a = h * h * gains.alpha
+        self._beta = -math.expm1(-h / self.filter_time_constant)
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._model0 = pin.Model(robot.model)
+        self._model0.gravity = pin.Motion.Zero()
+        self._data0 = self._model0.createData()
+        self._zero = np.zeros(n)
+        self._to_pin = robot.to_pinocchio
+        self._identity_config = not bool(np.any(robot.continuous))
+        self._friction = None if robot.friction.is_zero else robot.friction
+        self._x1 = np.zeros(n)
+        self._x2 = np.zeros(n)
+        self._acc = np.zeros(n)
+        self._dh = np.zeros(n)
+        self._e = np.zeros(n)
+        self._xi = np.zeros(n)
+
+    def _reset(
+        self, q0: FloatArray, *, q0_hat: Any = None, v0_hat: Any = None, **extra: Any
+    ) -> None:
+        """Set x̂1(0) = ``q0_hat`` (default q0) and x̂2(0) = ``v0_hat`` (default 0)."""
+        if extra:
+            raise TypeError(f"reset() got unexpected keyword(s) {sorted(extra)}")
+        n = self.nv
+        self._x1[:] = q0 if q0_hat is None else as_vector("q0_hat", q0_hat, n)
+        self._x2[:] = 0.0 if v0_hat is None else as_vector("v0_hat", v0_hat, n)
+        self._dh[:] = 0.0
+        self._acc[:] = 0.0
+        self._xi[:] = 0.0
+
+    def _step(
+        self,
+        k: int,
+        q: FloatArray,
+        tau: FloatArray,
+        v: FloatArray | None,
+        out_velocity: FloatArray,
+        out_tau_ext: FloatArray,
+        out_sliding: FloatArray,
+    ) -> bool:
+        if v is not None:
+            raise InvalidParameterError(
+                "The super-twisting observer does not use a measured velocity; call it without v."
+            )
+        x1, x2 = self._x1, self._x2
+        h = self.dt
+        if k == 0:
+            np.subtract(q, x1, out=self._e)
+        else:
+            # Explicit prediction of e, then the implicit sign terms in closed form.
+            x2 += h * self._acc
+            p = q - x1 - h * x2
+            ap = np.abs(p)
+            inside = ap <= self._h2a
+            hl = self._hl
+            root = 0.5 * (-hl + np.sqrt(hl * hl + 4.0 * np.maximum(ap - self._h2a, 0.0)))
+            e = np.where(inside, 0.0, np.sign(p) * root * root)
+            xi = np.where(inside, p / self._h2a, np.sign(p))
+            # x̂1 = x̂1 + h x̂2⁺ + h λ √|e| ξ with x̂2⁺ = x̂2 + h f̂ + h α ξ, i.e. x̂1 = q − e.
+            x2 += (h * self.gains.alpha) * xi
+            np.subtract(q, e, out=x1)
+            self._e[:] = e
+            self._xi[:] = xi
+            dh = self._dh
+            dh += self._beta * (self.gains.alpha * xi - dh)
+        nx2 = math.sqrt(float(x2 @ x2))
+        if not nx2 < self.divergence_threshold:
+            raise ObserverDivergedError(
+                f"Super-twisting observer diverged at sample {k}: ‖x̂2‖ = {nx2!r} rad/s "
+                f"exceeds divergence_threshold = {self.divergence_threshold} rad/s; check α, "
+                "λ and that q is in radians.",
+                step=k,
+            )
+        out_velocity[:] = x2
+        out_sliding[:] = self._e
+        qp = q if self._identity_config else self._to_pin(q)
+        out_tau_ext[:] = pin.rnea(self._model0, self._data0, qp, self._zero, self._dh)
+        torque = tau if self._friction is None else tau - self._friction(x2)
+        self._acc[:] = pin.aba(self._model, self._data, qp, x2, torque)
+        return True
