@@ -24,6 +24,8 @@ __all__ = ["IntegralSlidingModeObserver", "shrink_factor"]
 
 #: Default τ of the filter (25) [s]; see docs/theory.md, "Choice of the filter constant".
 DEFAULT_FILTER_TIME_CONSTANT = 2e-3
+#: Largest dt·(Γ2 + ε_s/δ_u) run without substeps; explicit first-order loops need < 2.
+_MAX_EXPLICIT_LOOP_GAIN = 2.0
 
 
 def shrink_factor(p: float, g: float, delta: float) -> float:
@@ -87,8 +89,9 @@ class IntegralSlidingModeObserver(Observer):
           backward Euler, each in closed form (:func:`shrink_factor`); the dynamics term
           and the u2 injection are explicit. This removes the sample-rate chattering of
           explicit Euler, whose s-loop gain dt·(ϱ_s+‖x̂2‖)/δ_s is 2.4 with Table V at
-          1 kHz. When dt·(Γ2 + ε_s/δ_u) exceeds 1.5 the interval is split into
-          internal substeps with linearly interpolated positions.
+          1 kHz. When dt·(Γ2 + ε_s/δ_u) exceeds 2, the stability limit of an
+          explicit first-order loop, the interval is split into internal substeps
+          with linearly interpolated positions.
         * ``"euler"``: forward Euler on (16), as in the paper.
 
     Args:
@@ -98,7 +101,7 @@ class IntegralSlidingModeObserver(Observer):
         filter_time_constant: τ of (25) [s]; default 2 ms.
         discretization: ``"implicit"`` or ``"euler"``.
         substeps: internal substeps per sample for ``"implicit"``; ``None`` chooses
-            the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 1.5.
+            the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2.
         extraction: ``"injection"`` (default) filters the whole injection Γ2 u1 + u2;
             ``"u2"`` filters u2 alone, as (23) reads (kept to show the bias).
         divergence_threshold: a velocity estimate with a larger norm [rad/s] raises
@@ -147,7 +150,11 @@ class IntegralSlidingModeObserver(Observer):
             gains.eps_s / gains.delta_u if gains.delta_u > 0 else math.inf
         )
         if substeps is None:
-            m = 1 if not math.isfinite(loop_gain) else max(1, math.ceil(dt * loop_gain / 1.5))
+            m = (
+                1
+                if not math.isfinite(loop_gain)
+                else max(1, math.ceil(dt * loop_gain / _MAX_EXPLICIT_LOOP_GAIN))
+            )
         else:
             if int(substeps) != substeps or substeps < 1:
                 raise InvalidParameterError(

@@ -1,0 +1,147 @@
+"""Benchmark of the ISMO against the targets of issue 3 (Section IV, 1 kHz, Table V).
+
+Prints every measured figure beside its target. Timings are ratios measured in the same
+process: one `update` of the ISMO on the Panda (7 DOF, fingers locked) against one
+`pinocchio.aba` plus one `pinocchio.rnea` call on the same model.
+
+Usage:
+    python tests/benchmarks/bench_observer.py
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+
+import numpy as np
+import pinocchio as pin
+
+import ismo
+from ismo.metrics import recovery_times, rms_error, settling_time
+from ismo.scenarios import paper_scenario
+
+X0 = {"q0_hat": np.zeros(3), "v0_hat": np.zeros(3)}
+ROWS: list[tuple[str, str, str, bool]] = []
+
+
+def row(metric: str, value: str, target: str, ok: bool) -> None:
+    """Record and print one line of the table."""
+    ROWS.append((metric, value, target, ok))
+    print(f"| {metric} | {value} | {target} | {'yes' if ok else 'NO'} |", flush=True)
+
+
+def accuracy() -> None:
+    """The Section IV rows of the target table, both discretisations."""
+    robot = ismo.Robot.paper_arm()
+    run = paper_scenario("sin", dt=1e-3).run(substeps=10)
+    for disc in ("implicit", "euler"):
+        obs = ismo.IntegralSlidingModeObserver(
+            robot, ismo.ISMOGains.paper(), 1e-3, discretization=disc
+        )
+        res = obs.estimate(run.q, run.tau, **X0)
+        ts = settling_time(res.t, res.tau_ext, run.tau_ext)
+        rms = rms_error(res.t, res.tau_ext, run.tau_ext, start=0.1)
+        smax = float(np.linalg.norm(res.sliding[res.t >= 0.1], axis=1).max())
+        # The targets are for the default scheme; the paper's explicit one is reported.
+        info = disc != "implicit"
+        tag = f"{disc} (info: the paper's scheme)" if info else disc
+        row(f"settling time, {tag}", f"{ts:.4f} s", "≤ 0.0625 s", info or ts <= 0.0625)
+        row(
+            f"RMS error t∈[0.1,6] per joint, {tag}",
+            ", ".join(f"{100 * r:.3f}%" for r in rms),
+            "≤ 0.5%",
+            info or bool(np.all(rms <= 0.005)),
+        )
+        row(f"max ‖s‖ t ≥ 0.1 s, {tag}", f"{smax:.3g}", "≤ 4e-4", info or smax <= 4e-4)
+    u2 = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 1e-3, extraction="u2")
+    res = u2.estimate(run.q, run.tau, **X0)
+    on = (res.t > 0.5) & (res.t <= 2.5) | (res.t > 4.0)
+    d = run.tau_ext[on]
+    gain = float(np.sum(res.tau_ext[on] * d) / np.sum(d * d))
+    row("u2-only extraction, fitted gain d̂/d (info)", f"{gain:.3f}", "1 = unbiased", True)
+
+    run5 = paper_scenario("sin", dt=2e-3).run(substeps=20)
+    obs = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 2e-3)
+    res = obs.estimate(run5.q, run5.tau, **X0)
+    rms = rms_error(res.t, res.tau_ext, run5.tau_ext, start=0.2)
+    row(
+        f"500 Hz RMS t∈[0.2,6] per joint (substeps={obs.substeps})",
+        ", ".join(f"{100 * r:.3f}%" for r in rms),
+        "≤ 2%",
+        bool(np.all(rms <= 0.02)),
+    )
+    runsq = paper_scenario("square", dt=1e-3).run(substeps=10)
+    obs = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 1e-3)
+    res = obs.estimate(runsq.q, runsq.tau, **X0)
+    rec = recovery_times(res.t, res.tau_ext, runsq.tau_ext, [0.5, 2.5, 4.0])
+    row(
+        "square (55): back within 5% after jumps at 0.5, 2.5, 4 s",
+        ", ".join(f"{r * 1e3:.0f} ms" for r in rec),
+        "≤ 30 ms",
+        bool(np.all(rec <= 0.03)),
+    )
+
+
+def cost(n: int = 20000, repeats: int = 5) -> None:
+    """Cost of one `update` on the Panda against aba + rnea in the same process."""
+    robot = ismo.Robot.from_example_robot_data(
+        "panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2")
+    )
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(0)
+    q0 = pin.neutral(model)
+    qs = q0 + 1e-3 * np.cumsum(rng.normal(size=(n, 7)), axis=0) * 0.01
+    tau = robot.gravity(q0)
+    v = rng.normal(size=7) * 0.1
+    obs = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 1e-3)
+
+    def bare() -> float:
+        t0 = time.perf_counter()
+        for k in range(n):
+            pin.aba(model, data, qs[k], v, tau)
+            pin.rnea(model, data, qs[k], v, v)
+        return (time.perf_counter() - t0) / n
+
+    def update() -> float:
+        obs.reset(qs[0])
+        t0 = time.perf_counter()
+        for k in range(n):
+            obs.update(qs[k], tau)
+        return (time.perf_counter() - t0) / n
+
+    def batch() -> float:
+        t0 = time.perf_counter()
+        obs.estimate(qs, np.tile(tau, (n, 1)))
+        return (time.perf_counter() - t0) / n
+
+    # Interleave and keep the best of each: the machine is shared and noisy.
+    tb, tu, te = [], [], []
+    for _ in range(repeats):
+        tb.append(bare())
+        tu.append(update())
+        te.append(batch())
+    b, u, e = min(tb), min(tu), min(te)
+    print(
+        f"# Panda: aba+rnea {b * 1e6:.2f} us, update {u * 1e6:.2f} us, "
+        f"estimate per sample {e * 1e6:.2f} us"
+    )
+    row("Panda `update` cost / (aba + rnea)", f"{u / b:.2f}×", "≤ 3×", u / b <= 3.0)
+    row("Panda `estimate` cost per sample / (aba + rnea) (info)", f"{e / b:.2f}×", "—", True)
+
+
+def main() -> None:
+    """Run the benchmark and print the table."""
+    print(
+        f"# machine: {platform.machine()}, {platform.python_implementation()} "
+        f"{platform.python_version()}, pinocchio {pin.__version__}"
+    )
+    print("| metric | measured | target | met |")
+    print("|---|---|---|---|")
+    accuracy()
+    cost()
+    missed = [r[0] for r in ROWS if not r[3]]
+    print(f"# targets missed: {missed if missed else 'none'}")
+
+
+if __name__ == "__main__":
+    main()
