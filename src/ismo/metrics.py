@@ -5,12 +5,22 @@ All functions take sample times t, shape (N,) [s], and per-joint arrays of shape
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
-from ismo.errors import ShapeError
+from ismo.errors import InvalidParameterError, ShapeError
 
-__all__ = ["peak", "recovery_times", "rms_error", "settling_time"]
+__all__ = [
+    "delay",
+    "noise_rms",
+    "peak",
+    "peak_error",
+    "recovery_times",
+    "rms_error",
+    "settling_time",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -87,3 +97,113 @@ def recovery_times(
         else:
             out.append(float(t[m[bad[-1] + 1]] - tj))
     return np.array(out)
+
+
+def peak_error(
+    t: FloatArray,
+    estimate: FloatArray,
+    truth: FloatArray,
+    *,
+    start: float = -np.inf,
+    stop: float = np.inf,
+    relative: bool = False,
+) -> FloatArray:
+    """Per-joint max |estimate − truth| over start ≤ t ≤ stop, shape (nv,).
+
+    With ``relative`` it is divided by each joint's peak |truth| over the whole run.
+    """
+    est, tru = _check(estimate, truth)
+    m = (t >= start) & (t <= stop)
+    if not m.any():
+        raise InvalidParameterError(
+            f"peak_error: no sample in [{start}, {stop}] s; pick a window inside the run."
+        )
+    e = np.abs(est[m] - tru[m]).max(axis=0)
+    return e / peak(tru) if relative else e
+
+
+def delay(
+    t: FloatArray,
+    estimate: FloatArray,
+    truth: FloatArray,
+    *,
+    start: float = -np.inf,
+    stop: float = np.inf,
+    max_lag: float = 0.1,
+) -> float:
+    """Lag of best normalised cross-correlation of the estimate against the truth [s].
+
+    For lags L = 0, 1, …, round(max_lag/dt) samples, the correlation
+    c(L) = Σ_k ⟨x̂_{k+L}, x_k⟩ / √(Σ‖x̂_{k+L}‖² Σ‖x_k‖²) over the samples k in
+    [start, stop] (all joints pooled) is computed; the maximising lag is refined by a
+    parabola through its neighbours. A causal estimate lags, so L ≥ 0. A sharp
+    disturbance (the square pulse (55)) gives a well-defined peak; a slow one a flat one.
+
+    Returns:
+        The delay [s].
+    """
+    est, tru = _check(estimate, truth)
+    dt = float(t[1] - t[0])
+    idx = np.flatnonzero((t >= start) & (t <= stop))
+    if idx.size < 3:
+        raise InvalidParameterError(
+            f"delay: fewer than 3 samples in [{start}, {stop}] s; widen the window."
+        )
+    nlag = int(round(max_lag / dt))
+    i0, i1 = int(idx[0]), int(idx[-1]) + 1
+    x = tru[i0:i1]
+    sx = float(np.sum(x * x))
+    if sx == 0.0:
+        raise InvalidParameterError(
+            "delay: the truth is zero in the window; pick a window with a disturbance."
+        )
+    c = np.full(nlag + 1, -np.inf)
+    for lag in range(nlag + 1):
+        j1 = min(i1 + lag, len(t))
+        y = est[i0 + lag : j1]
+        xx = x[: y.shape[0]]
+        sy = float(np.sum(y * y))
+        if y.shape[0] < 2 or sy == 0.0:
+            continue
+        c[lag] = float(np.sum(y * xx)) / np.sqrt(sy * float(np.sum(xx * xx)))
+    best = int(np.argmax(c))
+    frac = 0.0
+    if 0 < best < nlag and np.isfinite(c[best - 1]) and np.isfinite(c[best + 1]):
+        a, b, d = c[best - 1], c[best], c[best + 1]
+        den = a - 2.0 * b + d
+        if den < 0.0:
+            frac = 0.5 * (a - d) / den
+    return (best + frac) * dt
+
+
+def noise_rms(
+    t: FloatArray,
+    estimate: FloatArray,
+    windows: Sequence[tuple[float, float]],
+    *,
+    remove_mean: bool = True,
+) -> FloatArray:
+    """Per-joint RMS of an estimate inside windows where the truth is zero, shape (nv,).
+
+    Args:
+        t: sample times [s].
+        estimate: estimate, shape (N, nv), e.g. d̂_ext [N m].
+        windows: (start, end) intervals [s] with no disturbance.
+        remove_mean: subtract each window's per-joint mean first, so a bias (e.g. from
+            model mismatch) is not counted as noise.
+    """
+    est = np.asarray(estimate, dtype=float)
+    if est.ndim != 2 or est.shape[0] != len(t):
+        raise ShapeError("estimate", f"({len(t)}, nv)", est.shape)
+    parts = []
+    for a, b in windows:
+        m = (t >= a) & (t <= b)
+        if m.any():
+            seg = est[m]
+            parts.append(seg - seg.mean(axis=0) if remove_mean else seg)
+    if not parts:
+        raise InvalidParameterError(
+            f"noise_rms: no sample in the windows {list(windows)}; pick windows inside the run."
+        )
+    allp = np.concatenate(parts)
+    return np.sqrt(np.mean(allp**2, axis=0))

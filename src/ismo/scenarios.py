@@ -27,12 +27,15 @@ from ismo.robot import Robot
 from ismo.simulation import Controller, Disturbance, SimulationResult, simulate
 
 __all__ = [
+    "PANDA_K_DST",
     "PAPER_K_DST",
     "PAPER_K_POS",
     "Scenario",
     "computed_torque_pd",
+    "panda_scenario",
     "paper_scenario",
     "pulse_disturbance",
+    "scaled_inertia",
     "waveform",
 ]
 
@@ -184,4 +187,100 @@ def paper_scenario(
         duration=duration,
         dt=dt,
         disturbance_windows=tuple((t0, t0 + 2.0) for t0 in onsets),
+    )
+
+
+#: Panda home configuration used by :func:`panda_scenario` [rad].
+PANDA_Q_HOME = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+#: Amplitude of the sinusoidal joint motion of :func:`panda_scenario` [rad].
+PANDA_K_POS = np.array([0.4, 0.3, 0.4, 0.3, 0.4, 0.3, 0.4])
+#: Disturbance amplitude k_dst of :func:`panda_scenario` [N m].
+PANDA_K_DST = np.array([6.0, 10.0, 6.0, 8.0, 2.0, 2.0, 1.0])
+#: Joint friction of the Panda plant in :func:`panda_scenario`.
+PANDA_VISCOUS = np.array([0.6, 0.6, 0.6, 0.6, 0.3, 0.3, 0.3])  # [N m s/rad]
+PANDA_COULOMB = np.array([0.5, 0.5, 0.5, 0.5, 0.3, 0.3, 0.3])  # [N m]
+
+
+def panda_scenario(
+    kind: str = "square",
+    *,
+    dt: float = 1e-3,
+    duration: float = 4.0,
+    friction: bool = True,
+    onsets: Sequence[float] = (1.0,),
+) -> Scenario:
+    """A Franka Panda run with gravity, a tracking controller and joint friction.
+
+    The 7 arm joints (fingers locked) follow q_d(t) = q_home + k_pos sin(π/2 t) under the
+    computed-torque PD (51) with K_P = 100 I [1/s²], K_D = 20 I [1/s], built on the
+    frictionless model, so the plant's friction F(q̇) = 0.6/0.3 q̇ + 0.5/0.3 sign(q̇)
+    is a disturbance to the controller. Pulses of waveform ``kind`` with amplitude
+    ``PANDA_K_DST`` start at ``onsets``. The scenario's plant carries the friction; pass
+    ``plant.with_friction(None)`` to an observer for unmodelled friction.
+
+    Args:
+        kind: ``"sin"`` (54), ``"square"`` (55) or ``"triangle"`` (56).
+        dt: sample period [s].
+        duration: run length [s].
+        friction: include the joint friction in the plant.
+        onsets: pulse onsets [s].
+    """
+    from ismo.friction import Friction
+
+    nominal = Robot.from_example_robot_data(
+        "panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2")
+    )
+    plant = (
+        nominal.with_friction(Friction(viscous=PANDA_VISCOUS, coulomb=PANDA_COULOMB))
+        if friction
+        else nominal
+    )
+    w = 0.5 * math.pi
+
+    def reference(t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        return (
+            PANDA_Q_HOME + math.sin(w * t) * PANDA_K_POS,
+            w * math.cos(w * t) * PANDA_K_POS,
+            -w * w * math.sin(w * t) * PANDA_K_POS,
+        )
+
+    return Scenario(
+        name=f"panda-{kind}" + ("" if friction else "-nofriction"),
+        plant=plant,
+        controller=computed_torque_pd(nominal, reference, 100.0, 20.0),
+        disturbance=pulse_disturbance(kind, PANDA_K_DST, onsets),
+        q0=PANDA_Q_HOME.copy(),
+        v0=w * PANDA_K_POS,
+        duration=duration,
+        dt=dt,
+        disturbance_windows=tuple((t0, t0 + 2.0) for t0 in onsets),
+    )
+
+
+def scaled_inertia(robot: Robot, factor: float) -> Robot:
+    """Return a model-mismatch copy of ``robot`` with every body's mass and inertia scaled.
+
+    Each link's mass m and rotational inertia I (about its centre of mass, which is kept)
+    become factor·m and factor·I, on a NEW pinocchio model; ``robot.model`` is not
+    changed. Use ``factor = 1.1`` or ``0.9`` for ±10 % mismatch. Joint limits and
+    friction are kept.
+
+    Args:
+        robot: the nominal robot.
+        factor: the scale factor [1], > 0.
+    """
+    import pinocchio as pin
+
+    from ismo._validation import positive_scalar
+
+    f = positive_scalar("factor", factor)
+    model = pin.Model(robot.model)
+    for i in range(len(model.inertias)):
+        body = model.inertias[i]
+        model.inertias[i] = pin.Inertia(f * body.mass, body.lever.copy(), f * body.inertia)
+    return Robot(
+        model,
+        joint_limits=robot.joint_limits,
+        friction=robot.friction,
+        source=f"{robot.source} (mass and inertia x{f:g})",
     )
