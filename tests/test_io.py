@@ -1,0 +1,376 @@
+"""Log readers and writers: CSV, NPZ and ROS 2 bags, resampling and error messages."""
+
+from __future__ import annotations
+
+import csv
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ismo
+from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
+from ismo.io import (
+    ResampledLogWarning,
+    estimates_columns,
+    read_log,
+    resample_uniform,
+    write_estimates,
+    write_log,
+)
+from ismo.scenarios import paper_scenario
+
+
+@pytest.fixture(scope="module")
+def sim() -> ismo.SimulationResult:
+    """A short Section IV run (0.3 s, 301 samples) with the (52) disturbance."""
+    return paper_scenario("sin", duration=0.3, onsets=(0.05,)).run(substeps=2)
+
+
+def write_bag(
+    path: Path,
+    t: np.ndarray,
+    q: np.ndarray,
+    tau: np.ndarray,
+    names: list[str],
+    *,
+    v: np.ndarray | None = None,
+    topic: str = "/joint_states",
+    storage: str = "sqlite3",
+    extra_publisher: bool = False,
+) -> Path:
+    """Write sensor_msgs/JointState messages into a ROS 2 bag with rosbags."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    joint_state = ts.types["sensor_msgs/msg/JointState"]
+    header = ts.types["std_msgs/msg/Header"]
+    stamp_t = ts.types["builtin_interfaces/msg/Time"]
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        conn = w.add_connection(topic, joint_state.__msgtype__, typestore=ts)
+        for k in range(t.shape[0]):
+            ns = int(round(t[k] * 1e9))
+            vel = v[k] if v is not None else np.zeros(0)
+            msg = joint_state(
+                header=header(stamp=stamp_t(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=""),
+                name=list(names),
+                position=np.ascontiguousarray(q[k], dtype=float),
+                velocity=np.ascontiguousarray(vel, dtype=float),
+                effort=np.ascontiguousarray(tau[k], dtype=float),
+            )
+            w.write(conn, ns, ts.serialize_cdr(msg, joint_state.__msgtype__))
+            if extra_publisher:
+                grip = joint_state(
+                    header=header(stamp=stamp_t(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=""),
+                    name=["gripper_joint"],
+                    position=np.array([0.01]),
+                    velocity=np.zeros(0),
+                    effort=np.array([0.0]),
+                )
+                w.write(conn, ns + 1, ts.serialize_cdr(grip, joint_state.__msgtype__))
+    return path
+
+
+# -- CSV ------------------------------------------------------------------------------------
+def test_csv_round_trip_is_exact_and_reports_extra_columns(paper_arm, sim, tmp_path):
+    path = write_log(
+        tmp_path / "log.csv",
+        sim.t,
+        sim.q,
+        sim.tau,
+        paper_arm.joint_names,
+        tau_ext=sim.tau_ext,
+        v=sim.v,
+        extra={"temperature": np.full(sim.t.shape, 30.0)},
+    )
+    log = read_log(path, paper_arm)
+    np.testing.assert_array_equal(log.q, sim.q)
+    np.testing.assert_array_equal(log.tau, sim.tau)
+    np.testing.assert_array_equal(log.tau_ext, sim.tau_ext)
+    np.testing.assert_array_equal(log.v, sim.v)
+    np.testing.assert_allclose(log.t, sim.t, rtol=0, atol=1e-12)
+    assert log.dt == pytest.approx(1e-3, rel=1e-9)
+    assert log.ignored_columns == ("temperature",)
+    assert not log.resampled
+    assert log.joint_names == paper_arm.joint_names
+    assert log.q.shape == (len(sim.t), paper_arm.nv)
+
+
+def test_csv_columns_matched_by_name_not_position(paper_arm, sim, tmp_path):
+    names = list(paper_arm.joint_names)
+    header = ["tau_" + names[2], "q_" + names[1], "t", "q_" + names[2], "tau_" + names[0]]
+    header += ["q_" + names[0], "tau_" + names[1]]
+    cols = {"t": sim.t}
+    for j, n in enumerate(names):
+        cols["q_" + n] = sim.q[:, j]
+        cols["tau_" + n] = sim.tau[:, j]
+    with (tmp_path / "shuffled.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for k in range(len(sim.t)):
+            w.writerow([repr(float(cols[h][k])) for h in header])
+    log = read_log(tmp_path / "shuffled.csv", paper_arm)
+    np.testing.assert_array_equal(log.q, sim.q)
+    np.testing.assert_array_equal(log.tau, sim.tau)
+    assert log.tau_ext is None and log.v is None
+    assert log.ignored_columns == ()
+
+
+def test_csv_missing_joint_lists_expected_columns(paper_arm, sim, tmp_path):
+    names = list(paper_arm.joint_names)
+    path = write_log(tmp_path / "two.csv", sim.t, sim.q[:, :2], sim.tau[:, :2], names[:2])
+    with pytest.raises(LogFormatError) as info:
+        read_log(path, paper_arm)
+    msg = str(info.value)
+    assert f"'q_{names[2]}'" in msg and f"'tau_{names[2]}'" in msg
+    for n in names:
+        assert f"q_{n}" in msg.split("expects:")[1]
+
+
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [
+        ("", "empty"),
+        ("t,q_joint1\n", "lacks"),
+        ("t,q_joint1,q_joint2,q_joint3,tau_joint1,tau_joint2,tau_joint3\n", "no data rows"),
+        (
+            "t,q_joint1,q_joint2,q_joint3,tau_joint1,tau_joint2,tau_joint3\n0,1,2,3,4,5,6\n"
+            "0.001,1,2,x,4,5,6\n",
+            "row 2 (line 3), column 'q_joint3': 'x' is not a number",
+        ),
+        (
+            "t,q_joint1,q_joint2,q_joint3,tau_joint1,tau_joint2,tau_joint3\n0,1,2,3,4,5\n",
+            "has 6 fields but the header has 7",
+        ),
+        (
+            "t,q_joint1,q_joint2,q_joint3,tau_joint1,tau_joint2,tau_joint3\n0,1,2,3,4,5,6\n"
+            "0.001,1,2,3,nan,5,6\n",
+            "sample 1 of 'tau_joint1' is nan",
+        ),
+        (
+            "t,q_joint1,q_joint2,q_joint3,tau_joint1,tau_joint2,tau_joint3\n0,1,2,3,4,5,6\n"
+            "0,1,2,3,4,5,6\n",
+            "timestamps must increase",
+        ),
+        (
+            "t,q_joint1,q_joint2,q_joint3,tau_joint1,tau_joint2,tau_joint3\n0,1,2,3,4,5,6\n",
+            "at least 2",
+        ),
+        ("t,t,q_joint1\n", "repeats the column"),
+    ],
+)
+def test_bad_csv_gives_clear_error(paper_arm, tmp_path, content, fragment):
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    with pytest.raises(LogFormatError, match=None) as info:
+        read_log(path, paper_arm)
+    assert fragment in str(info.value)
+    assert str(path) in str(info.value)
+
+
+def test_missing_file_and_unknown_format(paper_arm, tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        read_log(tmp_path / "nope.csv", paper_arm)
+    (tmp_path / "log.txt").write_text("t\n")
+    with pytest.raises(LogFormatError, match=r"unsupported format '\.txt'"):
+        read_log(tmp_path / "log.txt", paper_arm)
+    with pytest.raises(InvalidParameterError, match="gap_threshold"):
+        read_log(tmp_path / "log.txt", paper_arm, gap_threshold=0.5)
+
+
+# -- NPZ ------------------------------------------------------------------------------------
+def test_npz_maps_joint_names_and_ignores_extra_joints(paper_arm, sim, tmp_path):
+    names = list(paper_arm.joint_names)
+    perm = [2, 0, 1]
+    file_names = [names[i] for i in perm] + ["extra_joint"]
+    q = np.column_stack([sim.q[:, perm], np.ones(len(sim.t))])
+    tau = np.column_stack([sim.tau[:, perm], np.zeros(len(sim.t))])
+    np.savez(
+        tmp_path / "log.npz",
+        t=sim.t,
+        q=q,
+        tau=tau,
+        joint_names=np.array(file_names),
+        comment=np.array([1.0]),
+    )
+    log = read_log(tmp_path / "log.npz", paper_arm)
+    np.testing.assert_array_equal(log.q, sim.q)
+    np.testing.assert_array_equal(log.tau, sim.tau)
+    assert "joint 'extra_joint'" in log.ignored_columns and "comment" in log.ignored_columns
+
+
+def test_npz_round_trip_with_truth(paper_arm, sim, tmp_path):
+    path = write_log(
+        tmp_path / "w.npz", sim.t, sim.q, sim.tau, paper_arm.joint_names, tau_ext=sim.tau_ext
+    )
+    log = read_log(path, paper_arm)
+    np.testing.assert_array_equal(log.tau_ext, sim.tau_ext)
+    np.testing.assert_array_equal(log.q, sim.q)
+
+
+def test_npz_errors(paper_arm, sim, tmp_path):
+    np.savez(tmp_path / "a.npz", t=sim.t, q=sim.q)
+    with pytest.raises(LogFormatError, match=r"lacks the array\(s\) \['tau'\]"):
+        read_log(tmp_path / "a.npz", paper_arm)
+    np.savez(tmp_path / "b.npz", t=sim.t, q=sim.q[:, :2], tau=sim.tau[:, :2])
+    shape_msg = r"array 'q' has shape \(301, 2\), expected \(301, 3\)"
+    with pytest.raises(LogFormatError, match=shape_msg):
+        read_log(tmp_path / "b.npz", paper_arm)
+    np.savez(
+        tmp_path / "c.npz", t=sim.t, q=sim.q, tau=sim.tau, joint_names=np.array(["a", "b", "c"])
+    )
+    with pytest.raises(LogFormatError, match="lacks the joint") as info:
+        read_log(tmp_path / "c.npz", paper_arm)
+    assert "joint1, joint2, joint3" in str(info.value)
+    (tmp_path / "d.npz").write_bytes(b"not a zip")
+    with pytest.raises(LogFormatError, match="not a readable .npz"):
+        read_log(tmp_path / "d.npz", paper_arm)
+
+
+# -- timestamps -----------------------------------------------------------------------------
+def _jittered(rng: np.random.Generator, n: int = 200, dt: float = 1e-3) -> np.ndarray:
+    return np.cumsum(np.r_[0.0, dt * rng.uniform(0.6, 1.4, n - 1)])
+
+
+def test_non_uniform_log_is_resampled_linear_q_zoh_tau(paper_arm, rng, tmp_path):
+    t = _jittered(rng)
+    n = t.shape[0]
+    # q linear in t: linear interpolation must reproduce it exactly.
+    slope = np.array([0.5, -1.0, 2.0])
+    q = 0.1 + np.outer(t, slope)
+    tau = rng.normal(size=(n, 3))
+    path = write_log(tmp_path / "j.csv", t, q, tau, paper_arm.joint_names)
+    with pytest.warns(ResampledLogWarning) as rec:
+        log = read_log(path, paper_arm)
+    d = np.diff(t)
+    dt = float(np.median(d))
+    msg = str(rec[0].message)
+    assert f"largest interval {d.max():.6g} s" in msg and f"after t = {t[np.argmax(d)]:.6g}" in msg
+    assert log.resampled and log.dt == pytest.approx(dt)
+    assert log.max_interval == pytest.approx(d.max())
+    np.testing.assert_allclose(np.diff(log.t), dt, rtol=1e-9)
+    assert log.t[0] == t[0] and log.t[-1] <= t[-1] + 1e-12 and t[-1] - log.t[-1] < dt
+    np.testing.assert_allclose(log.q, 0.1 + np.outer(log.t, slope), rtol=0, atol=1e-12)
+    # Zero-order hold: each grid point takes the last command at or before it.
+    for k, tk in enumerate(log.t):
+        last = max(i for i in range(n) if t[i] <= tk + 1e-15)
+        np.testing.assert_array_equal(log.tau[k], tau[last])
+
+
+def test_gap_is_refused_unless_allowed(paper_arm, sim, tmp_path):
+    t = sim.t.copy()
+    t[150:] += 0.05  # a 51 ms dropout in a 1 ms log
+    path = write_log(tmp_path / "gap.csv", t, sim.q, sim.tau, paper_arm.joint_names)
+    with pytest.raises(LogFormatError, match="--allow-gaps") as info:
+        read_log(path, paper_arm)
+    assert "gap of 0.051 s after t = 0.149 s" in str(info.value)
+    with pytest.warns(ResampledLogWarning, match="largest interval 0.051 s"):
+        log = read_log(path, paper_arm, allow_gaps=True)
+    assert len(log) == int(np.floor((t[-1] - t[0]) / 1e-3 + 1e-9)) + 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # A threshold above the gap accepts it without allow_gaps (still resampled).
+        with pytest.raises(ResampledLogWarning):
+            read_log(path, paper_arm, gap_threshold=100.0)
+
+
+def test_small_jitter_counts_as_uniform(paper_arm, sim, tmp_path):
+    t = np.round(sim.t, 6) + 1e-7 * np.sin(np.arange(len(sim.t)))  # 0.01 % jitter
+    path = write_log(tmp_path / "u.csv", t, sim.q, sim.tau, paper_arm.joint_names)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        log = read_log(path, paper_arm)
+    np.testing.assert_array_equal(log.q, sim.q)
+    np.testing.assert_allclose(np.diff(log.t), log.dt, rtol=1e-12)
+
+
+def test_resample_unwraps_continuous_joints():
+    t = np.array([0.0, 1.0, 2.5, 3.0])
+    wrapped = np.array([[3.0], [-3.0], [-2.5], [-2.0]])  # crosses +pi -> -pi
+    grid, (q, _, _, _) = resample_uniform(
+        t, 1.0, wrapped, np.zeros((4, 1)), continuous=np.array([True])
+    )
+    np.testing.assert_array_equal(grid, [0.0, 1.0, 2.0, 3.0])
+    un = np.unwrap(wrapped[:, 0])
+    np.testing.assert_allclose(q[:, 0], np.interp(grid, t, un))
+    assert abs(q[1, 0] - (2 * np.pi - 3.0)) < 1e-12  # not the -3 -> 3 average
+
+
+# -- writing estimates ----------------------------------------------------------------------
+def test_write_estimates_csv_and_npz(paper_arm, sim, tmp_path):
+    obs = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=1e-3)
+    res = obs.estimate(sim.q, sim.tau)
+    names = paper_arm.joint_names
+    write_estimates(tmp_path / "e.csv", res)
+    with (tmp_path / "e.csv").open() as fh:
+        header = next(csv.reader(fh))
+    assert header == estimates_columns(names)
+    assert header[:2] == ["t", "v_joint1"] and header[-1] == "s_joint3"
+    data = np.loadtxt(tmp_path / "e.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data[:, 0], res.t)
+    np.testing.assert_array_equal(data[:, 1:4], res.velocity)
+    np.testing.assert_array_equal(data[:, 4:7], res.tau_ext)
+    np.testing.assert_array_equal(data[:, 7:10], res.sliding)
+    write_estimates(tmp_path / "e.npz", res)
+    with np.load(tmp_path / "e.npz") as z:
+        for key in header:
+            assert key in z.files
+        np.testing.assert_array_equal(z["tau_ext"], res.tau_ext)
+        np.testing.assert_array_equal(z["tau_ext_joint2"], res.tau_ext[:, 1])
+        np.testing.assert_array_equal(z["s"], res.sliding)
+        assert list(z["joint_names"]) == list(names)
+    with pytest.raises(LogFormatError, match="use .csv or .npz"):
+        write_estimates(tmp_path / "e.json", res)
+
+
+# -- ROS 2 bags -----------------------------------------------------------------------------
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_rosbag_round_trip(paper_arm, sim, tmp_path, storage):
+    pytest.importorskip("rosbags", reason="rosbags (extra ismo[ros]) is not installed")
+    names = list(paper_arm.joint_names)
+    perm = [1, 2, 0]  # message order differs from the model order
+    bag = write_bag(
+        tmp_path / f"bag_{storage}",
+        sim.t + 100.0,
+        sim.q[:, perm],
+        sim.tau[:, perm],
+        [names[i] for i in perm],
+        v=sim.v[:, perm],
+        storage=storage,
+        extra_publisher=True,
+    )
+    log = read_log(bag, paper_arm)
+    np.testing.assert_array_equal(log.q, sim.q)
+    np.testing.assert_array_equal(log.tau, sim.tau)
+    np.testing.assert_array_equal(log.v, sim.v)
+    assert log.dt == pytest.approx(1e-3, rel=1e-6)
+    assert log.t[0] == pytest.approx(100.0)
+    assert log.ignored_columns == ("joint 'gripper_joint'",)
+
+
+def test_rosbag_topic_option_and_errors(paper_arm, sim, tmp_path):
+    pytest.importorskip("rosbags", reason="rosbags (extra ismo[ros]) is not installed")
+    names = list(paper_arm.joint_names)
+    bag = write_bag(tmp_path / "b", sim.t[:20], sim.q[:20], sim.tau[:20], names, topic="/arm/js")
+    with pytest.raises(LogFormatError, match=r"no topic '/joint_states'.*/arm/js") as info:
+        read_log(bag, paper_arm)
+    assert "--topic" in str(info.value)
+    log = read_log(bag, paper_arm, topic="/arm/js")
+    np.testing.assert_array_equal(log.q, sim.q[:20])
+    short = write_bag(tmp_path / "c", sim.t[:5], sim.q[:5, :2], sim.tau[:5, :2], names[:2])
+    with pytest.raises(LogFormatError, match="lacks .*'joint3'"):
+        read_log(short, paper_arm)
+    with pytest.raises(InvalidParameterError, match="only applies to ROS 2 bags"):
+        write_log(tmp_path / "x.csv", sim.t, sim.q, sim.tau, names)
+        read_log(tmp_path / "x.csv", paper_arm, topic="/js")
+
+
+def test_rosbag_without_rosbags_asks_for_the_extra(paper_arm, tmp_path, monkeypatch):
+    (tmp_path / "bag").mkdir()
+    monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)
+    with pytest.raises(MissingDependencyError, match=r"pip install 'ismo\[ros\]'"):
+        read_log(tmp_path / "bag", paper_arm)
