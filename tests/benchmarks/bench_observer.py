@@ -21,13 +21,14 @@ from ismo.metrics import recovery_times, rms_error, settling_time
 from ismo.scenarios import paper_scenario
 
 X0 = {"q0_hat": np.zeros(3), "v0_hat": np.zeros(3)}
-ROWS: list[tuple[str, str, str, bool]] = []
+ROWS: list[tuple[str, str, str, bool | None]] = []
 
 
-def row(metric: str, value: str, target: str, ok: bool) -> None:
-    """Record and print one line of the table."""
+def row(metric: str, value: str, target: str, ok: bool | None) -> None:
+    """Record and print one line of the table; ``ok=None`` marks an information row."""
     ROWS.append((metric, value, target, ok))
-    print(f"| {metric} | {value} | {target} | {'yes' if ok else 'NO'} |", flush=True)
+    met = "info" if ok is None else ("yes" if ok else "NO")
+    print(f"| {metric} | {value} | {target} | {met} |", flush=True)
 
 
 def accuracy() -> None:
@@ -44,21 +45,26 @@ def accuracy() -> None:
         smax = float(np.linalg.norm(res.sliding[res.t >= 0.1], axis=1).max())
         # The targets are for the default scheme; the paper's explicit one is reported.
         info = disc != "implicit"
-        tag = f"{disc} (info: the paper's scheme)" if info else disc
-        row(f"settling time, {tag}", f"{ts:.4f} s", "≤ 0.0625 s", info or ts <= 0.0625)
+        tag = f"{disc} (the paper's scheme)" if info else disc
+        row(f"settling time, {tag}", f"{ts:.4f} s", "≤ 0.0625 s", None if info else ts <= 0.0625)
         row(
             f"RMS error t∈[0.1,6] per joint, {tag}",
             ", ".join(f"{100 * r:.3f}%" for r in rms),
             "≤ 0.5%",
-            info or bool(np.all(rms <= 0.005)),
+            None if info else bool(np.all(rms <= 0.005)),
         )
-        row(f"max ‖s‖ t ≥ 0.1 s, {tag}", f"{smax:.3g}", "≤ 4e-4", info or smax <= 4e-4)
+        row(
+            f"max ‖s‖ t ≥ 0.1 s, {tag}",
+            f"{smax:.3g}",
+            "≤ 4e-4",
+            None if info else smax <= 4e-4,
+        )
     u2 = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 1e-3, extraction="u2")
     res = u2.estimate(run.q, run.tau, **X0)
     on = (res.t > 0.5) & (res.t <= 2.5) | (res.t > 4.0)
     d = run.tau_ext[on]
     gain = float(np.sum(res.tau_ext[on] * d) / np.sum(d * d))
-    row("u2-only extraction, fitted gain d̂/d (info)", f"{gain:.3f}", "1 = unbiased", True)
+    row("u2-only extraction, fitted gain d̂/d (info)", f"{gain:.3f}", "1 = unbiased", None)
 
     run5 = paper_scenario("sin", dt=2e-3).run(substeps=20)
     obs = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 2e-3)
@@ -126,7 +132,7 @@ def cost(n: int = 20000, repeats: int = 5) -> None:
         f"estimate per sample {e * 1e6:.2f} us"
     )
     row("Panda `update` cost / (aba + rnea)", f"{u / b:.2f}×", "≤ 3×", u / b <= 3.0)
-    row("Panda `estimate` cost per sample / (aba + rnea) (info)", f"{e / b:.2f}×", "—", True)
+    row("Panda `estimate` cost per sample / (aba + rnea)", f"{e / b:.2f}×", "—", None)
 
 
 def main() -> None:
@@ -139,7 +145,7 @@ def main() -> None:
     print("|---|---|---|---|")
     accuracy()
     cost()
-    missed = [r[0] for r in ROWS if not r[3]]
+    missed = [r[0] for r in ROWS if r[3] is False]
     print(f"# targets missed: {missed if missed else 'none'}")
 
 
