@@ -1,0 +1,248 @@
+"""The ``ismo`` command line, run end to end by subprocess on generated logs."""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ismo
+from ismo.cli import main, run_observer
+from ismo.io import estimates_columns, read_log, write_log
+from ismo.robot import robots_dir
+from ismo.scenarios import paper_scenario
+
+URDF = robots_dir() / "paper_arm.urdf"
+
+
+def run_cli(*args: str | Path, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run(
+        [sys.executable, "-m", "ismo", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=120,
+    )
+
+
+@pytest.fixture(scope="module")
+def sim() -> ismo.SimulationResult:
+    """0.4 s (401 samples) of the Section IV run with a sinusoidal pulse at 0.05 s."""
+    return paper_scenario("sin", duration=0.4, onsets=(0.05,)).run(substeps=2)
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory, sim, paper_arm) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("logs")
+    names = paper_arm.joint_names
+    out = {
+        "csv": write_log(
+            d / "run.csv",
+            sim.t,
+            sim.q,
+            sim.tau,
+            names,
+            tau_ext=sim.tau_ext,
+            v=sim.v,
+            extra={"motor_temp": np.zeros(len(sim.t))},
+        ),
+        "npz": write_log(d / "run.npz", sim.t, sim.q, sim.tau, names),
+    }
+    try:
+        import rosbags  # noqa: F401
+    except ImportError:
+        return out
+    from test_io import write_bag
+
+    out["rosbag"] = write_bag(d / "bag", sim.t, sim.q, sim.tau, list(names), storage="mcap")
+    return out
+
+
+def library_estimate(robot: ismo.Robot, path: Path) -> ismo.ObserverResult:
+    log = read_log(path, robot)
+    obs = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), dt=log.dt)
+    return obs.estimate(log.q, log.tau, t0=float(log.t[0]))
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    with path.open() as fh:
+        header = next(csv.reader(fh))
+    return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+@pytest.mark.parametrize("fmt", ["csv", "npz", "rosbag"])
+def test_estimate_matches_library(fmt, logs, paper_arm, tmp_path):
+    if fmt not in logs:
+        pytest.skip("rosbags (extra ismo[ros]) is not installed")
+    out = tmp_path / "est.csv"
+    r = run_cli("estimate", "--urdf", URDF, "--log", logs[fmt], "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert f"estimates: {out}" in r.stdout
+    header, data = read_csv(out)
+    assert header == estimates_columns(paper_arm.joint_names)
+    ref = library_estimate(paper_arm, logs[fmt])
+    assert data.shape == (len(ref), 1 + 3 * paper_arm.nv)
+    np.testing.assert_allclose(data[:, 0], ref.t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(data[:, 1:4], ref.velocity, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(data[:, 4:7], ref.tau_ext, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(data[:, 7:10], ref.sliding, rtol=1e-12, atol=1e-12)
+    if fmt == "csv":
+        assert "ignored: motor_temp" in r.stdout
+        assert "RMS error of tau_ext" in r.stdout
+
+
+def test_estimate_npz_output_plot_and_gains(logs, paper_arm, tmp_path):
+    gains = tmp_path / "gains.toml"
+    gains.write_text(
+        "[gains]\nalpha_s = 10.0\nrho_s = 240.0\neps_s = 190.0\ngamma1 = 112.0\n"
+        "gamma2 = 150.0\ndelta_e = 0.2\ndelta_s = 0.1\ndelta_u = 0.3\n"
+    )
+    out = tmp_path / "est.npz"
+    png = tmp_path / "fig.png"
+    r = run_cli(
+        "estimate", "--urdf", URDF, "--log", logs["csv"], "--out", out,
+        "--plot", png, "--gains", gains, "--discretization", "euler",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    log = read_log(logs["csv"], paper_arm)
+    g = ismo.ISMOGains.paper().replace(gamma2=150.0)
+    ref = ismo.IntegralSlidingModeObserver(paper_arm, g, dt=log.dt, discretization="euler")
+    res = ref.estimate(log.q, log.tau)
+    with np.load(out) as z:
+        np.testing.assert_allclose(z["tau_ext"], res.tau_ext, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(z["v_joint3"], res.velocity[:, 2], rtol=1e-12, atol=1e-12)
+        assert list(z["joint_names"]) == list(paper_arm.joint_names)
+
+
+def test_default_output_is_beside_the_log(logs, tmp_path):
+    log = tmp_path / "mylog.npz"
+    log.write_bytes(logs["npz"].read_bytes())
+    r = run_cli("estimate", "--urdf", URDF, "--log", log)
+    assert r.returncode == 0, r.stderr
+    header, data = read_csv(tmp_path / "mylog_estimates.csv")
+    assert header[0] == "t" and data.shape[0] == 401
+
+
+def test_usage_errors_exit_2():
+    r = run_cli()
+    assert r.returncode == 2 and "usage: ismo" in r.stderr
+    r = run_cli("estimate", "--urdf", URDF)
+    assert r.returncode == 2 and "--log" in r.stderr
+    r = run_cli("reproduce", "nothing")
+    assert r.returncode == 2 and "invalid choice" in r.stderr
+    assert main(["estimate", "--bogus"]) == 2
+
+
+@pytest.mark.parametrize("cmd", [[], ["reproduce"], ["estimate"], ["design-gains"], ["bounds"]])
+def test_help_is_complete_with_units(cmd, capsys):
+    assert main([*cmd, "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "usage: ismo" in text
+    if cmd == ["estimate"]:
+        for flag in ("--urdf", "--log", "--out", "--plot", "--gains", "--observer"):
+            assert flag in text
+        assert "--locked-joint" in text and "[N m]" in text and "[rad]" in text
+    if cmd == ["design-gains"]:
+        assert "--disturbance-bound" in text and "[N m]" in text and "[s]" in text
+    if cmd == ["reproduce"]:
+        assert "--out" in text and "[s]" in text
+
+
+def test_bad_logs_give_one_line_errors_exit_1(logs, paper_arm, tmp_path, sim, capsys):
+    bad = tmp_path / "two_joints.csv"
+    write_log(bad, sim.t, sim.q[:, :2], sim.tau[:, :2], paper_arm.joint_names[:2])
+    r = run_cli("estimate", "--urdf", URDF, "--log", bad)
+    assert r.returncode == 1
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ismo: error: ")
+    assert "'q_joint3'" in lines[0] and "q_joint1, q_joint2, q_joint3" in lines[0]
+    assert "Traceback" not in r.stderr
+    # Several user errors through main() in-process (same handler, no subprocess cost).
+    gap = tmp_path / "gap.csv"
+    t = sim.t.copy()
+    t[200:] += 0.1
+    write_log(gap, t, sim.q, sim.tau, paper_arm.joint_names)
+    cases = [
+        (["--log", tmp_path / "missing.csv"], "does not exist"),
+        (["--log", gap], "--allow-gaps"),
+        (["--log", logs["csv"], "--observer", "nosuch"], "nosuch"),
+        (["--log", logs["csv"], "--out", tmp_path / "x.txt"], "must end in .csv or .npz"),
+        (["--log", logs["csv"], "--locked-joint", "nope"], "nope"),
+    ]
+    capsys.readouterr()
+    for extra, fragment in cases:
+        rc = main(["estimate", "--urdf", str(URDF), *map(str, extra)])
+        err = capsys.readouterr().err
+        assert rc == 1, extra
+        assert err.startswith("ismo: error: ") and err.count("\n") == 1, err
+        assert fragment in err, (fragment, err)
+    r = run_cli("estimate", "--urdf", URDF, "--log", gap)
+    assert r.returncode == 1 and "gap of" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_in_process_error_messages(logs, tmp_path, capsys):
+    rc = main(["estimate", "--urdf", str(tmp_path / "no.urdf"), "--log", str(logs["csv"])])
+    err = capsys.readouterr().err
+    assert rc == 1 and err.count("\n") == 1 and "no.urdf" in err
+    rc = main(["estimate", "--urdf", str(URDF), "--log", str(logs["csv"]), "--observer", "zz"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "'zz'" in err and "Traceback" not in err
+
+
+def test_gap_allowed_resamples_with_warning(paper_arm, sim, tmp_path, capsys):
+    gap = tmp_path / "gap.csv"
+    t = sim.t.copy()
+    t[200:] += 0.1
+    write_log(gap, t, sim.q, sim.tau, paper_arm.joint_names)
+    out = tmp_path / "g.csv"
+    rc = main(
+        ["estimate", "--urdf", str(URDF), "--log", str(gap), "--allow-gaps", "--out", str(out)]
+    )
+    cap = capsys.readouterr()
+    assert rc == 0
+    assert "ismo: warning: " in cap.err and "largest interval 0.101 s" in cap.err
+    _, data = read_csv(out)
+    assert data.shape[0] == int(round((t[-1] - t[0]) / 1e-3)) + 1
+
+
+def test_progress_path_gives_the_same_numbers(paper_arm, logs):
+    log = read_log(logs["csv"], paper_arm)
+    obs = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=log.dt)
+    batch = run_observer(obs, log, progress=False)
+    streamed = run_observer(obs, log, progress=True)
+    np.testing.assert_array_equal(streamed.tau_ext, batch.tau_ext)
+    np.testing.assert_array_equal(streamed.velocity, batch.velocity)
+    np.testing.assert_array_equal(streamed.sliding, batch.sliding)
+    np.testing.assert_array_equal(streamed.t, batch.t)
+
+
+def test_no_progress_bar_when_not_a_terminal(logs, tmp_path):
+    # Subprocess output is a pipe, so no tqdm bar may appear even on a long log.
+    sim_long = paper_scenario("sin", duration=6.0).run(substeps=1)
+    long_log = write_log(tmp_path / "long.npz", sim_long.t, sim_long.q, sim_long.tau,
+                         ("joint1", "joint2", "joint3"))  # fmt: skip
+    r = run_cli("estimate", "--urdf", URDF, "--log", long_log, "--out", tmp_path / "o.csv")
+    assert r.returncode == 0, r.stderr
+    assert "estimating" not in r.stderr and "sample/s" not in r.stderr
+
+
+def test_reproduce_paper_writes_its_files(tmp_path):
+    out = tmp_path / "paper"
+    r = run_cli("reproduce", "paper", "--out", out, "--duration", "0.6")
+    assert r.returncode == 0, r.stderr
+    expected = [
+        "fig2_implicit.png", "fig2_euler.png", "fig5_sin.png", "fig6_square.png",
+        "fig7_triangle.png", "metrics.md",
+    ]  # fmt: skip
+    for name in expected:
+        assert (out / name).is_file(), name
+        assert str(out / name) in r.stdout
+    assert "(52) implicit" in (out / "metrics.md").read_text()
