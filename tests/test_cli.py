@@ -246,3 +246,52 @@ def test_reproduce_paper_writes_its_files(tmp_path):
         assert (out / name).is_file(), name
         assert str(out / name) in r.stdout
     assert "(52) implicit" in (out / "metrics.md").read_text()
+
+
+def test_bounds_command_prints_the_library_bounds(paper_arm, capsys):
+    bounds_mod = pytest.importorskip("ismo.bounds", reason="ismo.bounds (issue 4) missing")
+    assert main(["bounds", "--urdf", str(URDF), "--samples", "64", "--seed", "1"]) == 0
+    out = capsys.readouterr().out
+    ref = bounds_mod.compute_bounds(paper_arm, samples=64, seed=1)
+    values = dict(line.split(None, 1) for line in out.strip().splitlines())
+    assert float(values["m_min"]) == pytest.approx(ref.m_min, rel=1e-12)
+    assert float(values["c_max"]) == pytest.approx(ref.c_max, rel=1e-12)
+    assert main(["bounds", "--urdf", str(URDF), "--samples", "0"]) == 1
+    assert "--samples must be >= 1" in capsys.readouterr().err
+
+
+def test_design_gains_writes_toml_usable_by_estimate(paper_arm, logs, tmp_path, capsys):
+    design = pytest.importorskip("ismo.design", reason="ismo.design (issue 4) missing")
+    toml = tmp_path / "g.toml"
+    argv = ["design-gains", "--urdf", str(URDF), "--disturbance-bound", "30", "--dt", "1e-3"]
+    rc = main([*argv, "--samples", "64", "--out", str(toml)])
+    out = capsys.readouterr().out
+    assert rc == 0 and f"gains: {toml}" in out and "(26)" in out and "(35)" in out
+    ref = design.design_report(paper_arm, dt=1e-3, disturbance_bound=30.0, samples=64, seed=0)
+    from ismo.cli import _load_gains
+
+    assert _load_gains(toml) == ref.gains
+    est = tmp_path / "e.csv"
+    r = run_cli("estimate", "--urdf", URDF, "--log", logs["npz"], "--gains", toml, "--out", est)
+    assert r.returncode == 0, r.stderr
+    log = read_log(logs["npz"], paper_arm)
+    res = ismo.IntegralSlidingModeObserver(paper_arm, ref.gains, dt=log.dt).estimate(log.q, log.tau)
+    _, data = read_csv(est)
+    np.testing.assert_allclose(data[:, 4:7], res.tau_ext, rtol=1e-12, atol=1e-12)
+    assert (
+        main(["design-gains", "--urdf", str(URDF), "--disturbance-bound", "-1", "--dt", "1e-3"])
+        == 1
+    )
+    assert "--disturbance-bound must be > 0" in capsys.readouterr().err
+
+
+def test_other_observer_by_name(paper_arm, logs, capsys, tmp_path):
+    registry = pytest.importorskip("ismo.observers.registry", reason="registry (issue 5) missing")
+    out = tmp_path / "m.csv"
+    rc = main(["estimate", "--urdf", str(URDF), "--log", str(logs["npz"]), "--observer",
+               "momentum", "--out", str(out)])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    log = read_log(logs["npz"], paper_arm)
+    res = registry.make_observer("momentum", paper_arm, dt=log.dt).estimate(log.q, log.tau)
+    _, data = read_csv(out)
+    np.testing.assert_allclose(data[:, 4:7], res.tau_ext, rtol=1e-12, atol=1e-12)

@@ -504,47 +504,39 @@ def _cmd_design_gains(args: argparse.Namespace) -> int:
     if not args.dt > 0:
         raise InvalidParameterError(f"--dt must be > 0 [s], but got {args.dt}.")
     robot = _load_robot(args.urdf, args.locked_joint)
-    bounds = None
-    if args.samples is not None or args.seed != 0:
-        compute_bounds = _require_module("ismo.bounds", "ismo design-gains").compute_bounds
-        bounds = compute_bounds(robot, **_bounds_kwargs(args))
-    result = design.design_gains(
-        robot, dt=args.dt, disturbance_bound=args.disturbance_bound, bounds=bounds
+    report = design.design_report(
+        robot, dt=args.dt, disturbance_bound=args.disturbance_bound, **_bounds_kwargs(args)
     )
-    gains, report = _split_design(result)
-    if report is not None:
-        print(_describe(report))
-    print(_describe(gains))
+    gains = report.gains
+    print(_describe(report))
     if args.out is not None:
         _save_design(args.out, gains, report)
         print(f"gains: {args.out}")
     return 0
 
 
-def _split_design(result: Any) -> tuple[Any, Any]:
-    """Return (gains, report) from design_gains' result, whatever its exact shape."""
-    if isinstance(result, tuple) and len(result) == 2:
-        return result[0], result[1]
-    report = getattr(result, "report", None)
-    gains = getattr(result, "gains", result)
-    return gains, report
-
-
 def _save_design(path: Path, gains: Any, report: Any) -> None:
-    config = _require_module("ismo.config", "design-gains --out")
-    for name, args in (
-        ("save_design", (path, gains, report)),
-        ("save_gains", (path, gains)),
-        ("dump_gains", (gains, path)),
+    """Write the gains (and the report) as TOML: ``ismo.config`` if present, else [gains]."""
+    config = _optional_module("ismo.config")
+    for name, fargs in (
+        ("save_design_report", (report, path)),
+        ("save_report", (report, path)),
+        ("save_gains", (gains, path)),
     ):
         fn = getattr(config, name, None)
-        if fn is not None:
-            try:
-                fn(*args)
-            except TypeError:
-                continue
+        if callable(fn):
+            fn(*fargs)
             return
-    raise ConfigError("ismo.config has no TOML writer for gains (save_gains).")
+    lines = ["[gains]"]
+    for key, value in gains.to_dict().items():
+        text = (
+            "[" + ", ".join(repr(float(x)) for x in value) + "]"
+            if isinstance(value, list)
+            else repr(float(value))
+        )
+        lines.append(f"{key} = {text}")
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text("\n".join(lines) + "\n")
 
 
 def _describe(obj: Any) -> str:
