@@ -1,0 +1,131 @@
+"""One suite that every observer must pass: shapes, streaming == batch, convergence, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ismo
+from ismo import InvalidParameterError, NonFiniteError, Robot, ShapeError
+from ismo.errors import UnknownObserverError
+from ismo.observers.registry import available_observers, make_observer
+from ismo.scenarios import paper_scenario
+from ismo.simulation import SimulationResult
+
+NAMES = ("ismo", "momentum", "smo", "super_twisting")
+
+
+@pytest.fixture(scope="module")
+def arm() -> Robot:
+    return Robot.paper_arm()
+
+
+@pytest.fixture(scope="module")
+def quiet_run(arm: Robot) -> SimulationResult:
+    """Section IV trajectory with no disturbance, 1 s at 1 kHz."""
+    return paper_scenario("sin", duration=1.0, plant=arm, onsets=()).run(substeps=4)
+
+
+def test_registry_lists_all_four() -> None:
+    assert set(NAMES) == set(available_observers())
+
+
+def test_unknown_name_lists_valid_ones(arm: Robot) -> None:
+    with pytest.raises(UnknownObserverError) as info:
+        make_observer("kalman", arm)
+    assert isinstance(info.value, ismo.IsmoError) and isinstance(info.value, ValueError)
+    for name in NAMES:
+        assert repr(name) in str(info.value)
+
+
+def test_ismo_by_name_defaults_to_paper_gains(arm: Robot) -> None:
+    obs = make_observer("ismo", arm, dt=1e-3)
+    assert isinstance(obs, ismo.IntegralSlidingModeObserver)
+    assert obs.gains == ismo.ISMOGains.paper()
+    mine = ismo.ISMOGains.paper().replace(rho_s=300.0)
+    assert make_observer("ismo", arm, gains=mine).gains.rho_s == 300.0
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_unknown_option_is_a_clear_error(arm: Robot, name: str) -> None:
+    with pytest.raises(InvalidParameterError, match="bogus"):
+        make_observer(name, arm, bogus=1.0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_is_an_observer_with_shapes(arm: Robot, quiet_run: SimulationResult, name: str) -> None:
+    obs = make_observer(name, arm, dt=quiet_run.dt)
+    assert isinstance(obs, ismo.Observer) and obs.name == name
+    res = obs.estimate(quiet_run.q, quiet_run.tau)
+    assert isinstance(res, ismo.ObserverResult)
+    n = len(quiet_run.t)
+    for arr in (res.velocity, res.tau_ext, res.sliding):
+        assert arr.shape == (n, arm.nv)
+    assert res.t.shape == (n,) and res.valid.shape == (n,)
+    np.testing.assert_allclose(res.t, quiet_run.t, atol=1e-12)
+    assert res.observer == name and res.joint_names == arm.joint_names
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_streaming_equals_batch(arm: Robot, quiet_run: SimulationResult, name: str) -> None:
+    rng = np.random.default_rng(0)
+    q = quiet_run.q[:300] + rng.normal(0.0, 1e-5, (300, arm.nv))
+    tau = quiet_run.tau[:300]
+    init = {"v0_hat": quiet_run.v[0] * 0.5}
+    batch = make_observer(name, arm, dt=quiet_run.dt).estimate(q, tau, **init)
+    obs = make_observer(name, arm, dt=quiet_run.dt)
+    obs.reset(q[0], **init)
+    for k in range(len(q)):
+        step = obs.update(q[k], tau[k])
+        assert step.k == k
+        np.testing.assert_allclose(step.tau_ext, batch.tau_ext[k], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(step.velocity, batch.velocity[k], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(step.sliding, batch.sliding[k], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_converges_without_disturbance(arm: Robot, quiet_run: SimulationResult, name: str) -> None:
+    # Wrong initial velocity (x̂2(0) = 0, true q̇(0) ≈ [0.45, 0.73, 0.18] rad/s).
+    res = make_observer(name, arm, dt=quiet_run.dt).estimate(quiet_run.q, quiet_run.tau)
+    late = quiet_run.t >= 0.5
+    early = quiet_run.t < 0.05
+    # 1 % of the paper's disturbance amplitude k_dst = [15, 18, 12] N m.
+    assert np.abs(res.tau_ext[late]).max() < 0.15
+    assert np.abs(res.velocity[late] - quiet_run.v[late]).max() < 0.01
+    # It did converge from somewhere: the initial velocity error was large.
+    assert np.abs(res.velocity[early] - quiet_run.v[early]).max() > 0.1
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_wrong_shapes_and_nan_are_clear(arm: Robot, quiet_run: SimulationResult, name: str) -> None:
+    obs = make_observer(name, arm, dt=1e-3)
+    q, tau = quiet_run.q[:10], quiet_run.tau[:10]
+    with pytest.raises(ShapeError, match="'q'"):
+        obs.estimate(q[:, :2], tau)
+    with pytest.raises(ShapeError, match="'tau'"):
+        obs.estimate(q, tau[:5])
+    bad = q.copy()
+    bad[4, 1] = np.nan
+    with pytest.raises(NonFiniteError, match="sample 4"):
+        obs.estimate(bad, tau)
+    obs.reset(q[0])
+    with pytest.raises(ShapeError, match="'tau'"):
+        obs.update(q[1], tau[1, :2])
+    with pytest.raises(NonFiniteError, match="'q'"):
+        obs.update(np.array([0.1, np.inf, 0.0]), tau[1])
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("dt", [0.0, -1e-3, float("nan")])
+def test_bad_dt_is_clear(arm: Robot, name: str, dt: float) -> None:
+    with pytest.raises(InvalidParameterError, match="dt"):
+        make_observer(name, arm, dt=dt)
+
+
+@pytest.mark.parametrize("name", ["ismo", "smo", "super_twisting"])
+def test_position_only_observers_refuse_v(
+    arm: Robot, quiet_run: SimulationResult, name: str
+) -> None:
+    obs = make_observer(name, arm)
+    with pytest.raises(InvalidParameterError, match="velocity"):
+        obs.estimate(quiet_run.q[:5], quiet_run.tau[:5], v=quiet_run.v[:5])
