@@ -1,6 +1,7 @@
 """Recorded logs in and estimates out: CSV, NPZ and ROS 2 bags (sqlite3 or MCAP).
 
 Input logs (:func:`read_log`):
+
     * **CSV** with a header row: ``t`` [s], ``q_<joint>`` [rad] and ``tau_<joint>`` [N m]
       for every joint of the model, matched by joint name. Optional truth columns
       ``tau_ext_<joint>`` [N m] and ``v_<joint>`` [rad/s] are kept for comparison; every
@@ -21,10 +22,12 @@ intervals t_{k+1} − t_k. A log whose intervals all lie within 0.1 % of dt is u
 used as is (with t_k = t_0 + k·dt). Otherwise it is resampled on the grid
 t_0 + k·dt, k = 0 … ⌊(t_end − t_0)/dt⌋, and a :class:`ResampledLogWarning` names the largest
 interval and where it is:
+
     * q (and the ``v``/``tau_ext`` truth) by linear interpolation between the neighbouring
       samples; continuous joints are unwrapped first, so a ±π wrap is not smeared;
     * τ by zero-order hold: the grid point takes the last command at or before it, because
       a commanded torque is held until the next command.
+
 An interval longer than ``gap_threshold``·dt is refused with :class:`LogFormatError` unless
 ``allow_gaps=True``: interpolating across a dropout would invent motion.
 
