@@ -61,7 +61,8 @@ class RunMetrics:
         equation: the paper's disturbance equation, ``"52"``, ``"54"``, ``"55"`` or ``"56"``.
         waveform: ``"sin"``, ``"square"`` or ``"triangle"``.
         discretization: ``"implicit"`` or ``"euler"``.
-        settling_time: time after which the error of d̂_ext stays ≤ 5 % of the peak on every joint [s].
+        settling_time: time after which the error of d̂_ext stays within 5 % of the peak
+            on every joint [s].
         rms_error_pct: per-joint RMS error of d̂_ext after 0.1 s, % of the joint's peak [%].
         max_s_norm: max ‖s‖ after 0.1 s [rad].
         velocity_rms: RMS error of x̂2 after 0.1 s over all joints [rad/s].
