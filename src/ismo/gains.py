@@ -8,13 +8,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ismo._validation import positive_diagonal
 from ismo.errors import InvalidParameterError
+
+if TYPE_CHECKING:
+    from ismo.bounds import DynamicsBounds
+    from ismo.design import Inequality
+    from ismo.robot import Robot
 
 __all__ = ["ISMOGains"]
 
@@ -142,3 +147,60 @@ class ISMOGains:
             v = getattr(self, f.name)
             out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
+
+    def check(
+        self,
+        bounds: DynamicsBounds,
+        *,
+        disturbance_bound: Any = None,
+        contact_force_bound: float | None = None,
+        contact_frame: str | None = None,
+        uncertainty_bound: float = 0.0,
+        robot: Robot | None = None,
+        strict: bool = False,
+        dt: float | None = None,
+        discretization: str = "implicit",
+        velocity_hat_bound: float | None = None,
+        samples: int | None = None,
+        seed: int = 0,
+    ) -> list[Inequality]:
+        """Check Theorem 1 (26) and Theorem 2 (35) (and, with ``dt``, the discretisation).
+
+        ϱ_s > √(K_O/m_o) (26); α_s > 0, ε_s > h_O + d_O, Γ1 > 0, Γ2 > (c_O/m_o)‖x̂2‖ (35);
+        2Γ1δ_e ≥ α_s, so (39) holds outside the e1 boundary layer. The disturbance is
+        described as in :func:`ismo.design_gains`; without one, d_O = 0.
+
+        Args:
+            bounds: dynamics bounds from :func:`ismo.compute_bounds`.
+            disturbance_bound: scalar ball [N m], (nv,) box or (k, nv) polytope vertices.
+            contact_force_bound: ball of contact forces [N] at ``contact_frame``.
+            contact_frame: frame name for ``contact_force_bound``.
+            uncertainty_bound: h_O of (21) [rad/s²].
+            robot: needed for a box, polytope or contact-force disturbance.
+            strict: raise :class:`~ismo.GainConditionError` if any condition fails.
+            dt: sample period [s]; adds the discrete-time stability conditions.
+            discretization: ``"implicit"`` or ``"euler"``.
+            velocity_hat_bound: bound on ‖x̂2‖ for (35) [rad/s].
+            samples: configurations sampled for d_O (default of ismo.design).
+            seed: sampling seed.
+
+        Returns:
+            The violated inequalities (empty if all hold), each naming its equation.
+        """
+        from ismo.design import DEFAULT_SAMPLES, gains_check
+
+        return gains_check(
+            self,
+            bounds,
+            disturbance_bound=disturbance_bound,
+            contact_force_bound=contact_force_bound,
+            contact_frame=contact_frame,
+            uncertainty_bound=uncertainty_bound,
+            robot=robot,
+            strict=strict,
+            dt=dt,
+            discretization=discretization,
+            velocity_hat_bound=velocity_hat_bound,
+            samples=DEFAULT_SAMPLES if samples is None else samples,
+            seed=seed,
+        )

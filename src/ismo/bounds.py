@@ -1,0 +1,496 @@
+"""Bounds on the rigid-body dynamics over the joint limits: Properties 1–3 and Assumption 1.
+
+The sufficient conditions (26) and (35) of Zhang, Leibold, Wollherr need the scalars
+
+    m_o ≤ λ_i(M(q)) ≤ m_O                   (10)
+    ‖C(q, v)‖ ≤ c_O ‖v‖                     (11)
+    ‖G(q)‖ ≤ g_O                            (Property 3)
+    vᵀ M(q) v ≤ K_O                         (12)
+    ‖v‖ ≤ √(K_O / m_o)                      (14), Corollary 1
+
+:func:`compute_bounds` estimates them for any :class:`~ismo.Robot`: it evaluates the
+dynamics on a scrambled Halton sequence over the joint-limit box, then refines the worst
+samples by bounded local optimisation (L-BFGS-B). Sampled extremes are optimistic (they
+can only under-estimate a supremum), so the refined values are the ones to design with.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+from scipy.optimize import minimize  # type: ignore[import-untyped]
+from scipy.stats import qmc  # type: ignore[import-untyped]
+
+from ismo._validation import as_vector
+from ismo.errors import InvalidParameterError
+
+if TYPE_CHECKING:
+    from ismo.robot import Robot
+
+__all__ = [
+    "DEFAULT_SAMPLES",
+    "DynamicsBounds",
+    "compute_bounds",
+    "configuration_box",
+    "coriolis_slices",
+    "coriolis_norms",
+    "refine_extreme",
+    "sample_configurations",
+]
+
+FloatArray = NDArray[np.float64]
+Config = tuple[float, ...]
+
+#: Default number of quasi-random configurations.
+DEFAULT_SAMPLES = 4096
+#: How many of the worst samples each refinement starts from.
+REFINE_STARTS = 4
+#: Largest joint count for which K_O is maximised exactly over the 2^(n-1) box vertices.
+MAX_VERTEX_JOINTS = 14
+
+
+@dataclass(frozen=True)
+class DynamicsBounds:
+    """Bounds on M, C, G and the kinetic energy over the joint-limit box (10)–(14).
+
+    Every extreme is a supremum (or infimum) over configurations q estimated by sampling
+    plus local refinement; ``refined`` says whether the refinement ran. The ``*_sampled``
+    fields keep the sampled-only extremes, which are optimistic.
+
+    Attributes:
+        m_min: m_o of (10), the smallest eigenvalue of M(q) [kg m²].
+        m_max: m_O of (10), the largest eigenvalue of M(q) [kg m²].
+        c_max: c_O of (11) [kg m²/rad], the sup over q of a *guaranteed* per-configuration
+            bound b(q) ≥ max_{‖v‖=1} ‖C(q, v)‖₂. With C_i = C(q, e_i), C(q, v) = Σ v_i C_i, so
+            ‖C(q, v)‖₂ ≤ ‖C(q, v)‖_F ≤ σ_max([vec C_1 … vec C_n]) ‖v‖ and, by
+            Cauchy–Schwarz, ‖C(q, v)‖₂ ≤ √(Σ ‖C_i‖₂²) ‖v‖; b(q) is the smaller of the two.
+        c_max_unit_v: the *sampled* counterpart: the sup over q of max ‖C(q, v)‖₂ over unit
+            v found by alternating power iteration. It never exceeds the exact per-q value,
+            and c_max_unit_v ≤ c_max.
+        g_max: g_O of Property 3, the sup of ‖G(q)‖ [N m].
+        kinetic_max: K_O of (12), the sup of vᵀ M(q) v over q and the velocity set [J·2],
+            i.e. twice the kinetic energy as (12) defines it.
+        velocity_max: √(K_O/m_o) of Corollary 1 (14) [rad/s].
+        speed_limit: the largest ‖v‖ in the velocity set itself [rad/s] (a tighter bound
+            on ‖x2‖ than Corollary 1 when the velocity limits are known).
+        q_m_min: configuration attaining ``m_min`` [rad].
+        q_m_max: configuration attaining ``m_max`` [rad].
+        q_c_max: configuration attaining ``c_max`` [rad].
+        q_g_max: configuration attaining ``g_max`` [rad].
+        q_kinetic_max: configuration attaining ``kinetic_max`` [rad].
+        velocity_set: ``"box"`` (per-joint limits) or ``"ball"`` (a bound on ‖v‖).
+        velocity_limits: per-joint limits of the box, or (radius,) for a ball [rad/s].
+        lower: lower corner of the sampled configuration box [rad].
+        upper: upper corner of the sampled configuration box [rad].
+        samples: number of quasi-random configurations evaluated.
+        seed: seed of the scrambled Halton sequence.
+        refined: True if the worst samples were refined by local optimisation.
+        m_min_sampled: sampled-only m_o [kg m²]. m_max_sampled: sampled-only m_O [kg m²].
+        c_max_sampled: sampled-only c_O (guaranteed per-q bound) [kg m²/rad].
+        g_max_sampled: sampled-only g_O [N m].
+        kinetic_max_sampled: sampled-only K_O.
+    """
+
+    m_min: float
+    m_max: float
+    c_max: float
+    c_max_unit_v: float
+    g_max: float
+    kinetic_max: float
+    velocity_max: float
+    speed_limit: float
+    q_m_min: Config
+    q_m_max: Config
+    q_c_max: Config
+    q_g_max: Config
+    q_kinetic_max: Config
+    velocity_set: str
+    velocity_limits: Config
+    lower: Config
+    upper: Config
+    samples: int
+    seed: int
+    refined: bool
+    m_min_sampled: float
+    m_max_sampled: float
+    c_max_sampled: float
+    g_max_sampled: float
+    kinetic_max_sampled: float
+
+    def __post_init__(self) -> None:
+        """Validate values (finite, signs, ordering) and normalise tuples."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name.startswith("q_") or f.name in ("velocity_limits", "lower", "upper"):
+                object.__setattr__(self, f.name, _config(f.name, v))
+            elif f.name in ("samples", "seed"):
+                if isinstance(v, bool) or int(v) != v or v < 0:
+                    raise InvalidParameterError(
+                        f"DynamicsBounds.{f.name} must be a non-negative integer, got {v!r}."
+                    )
+                object.__setattr__(self, f.name, int(v))
+            elif f.name == "refined":
+                object.__setattr__(self, f.name, bool(v))
+            elif f.name == "velocity_set":
+                if v not in ("box", "ball"):
+                    raise InvalidParameterError(
+                        f"DynamicsBounds.velocity_set must be 'box' or 'ball', got {v!r}."
+                    )
+            else:
+                x = float(v)
+                positive = f.name.startswith(("m_", "kinetic", "velocity", "speed"))
+                if not math.isfinite(x) or x < 0.0 or (positive and x == 0.0):
+                    need = "> 0" if positive else ">= 0"
+                    raise InvalidParameterError(
+                        f"DynamicsBounds.{f.name} must be finite and {need}, got {x!r}."
+                    )
+                object.__setattr__(self, f.name, x)
+        if self.m_min > self.m_max:
+            raise InvalidParameterError(
+                f"DynamicsBounds.m_min = {self.m_min!r} exceeds m_max = {self.m_max!r}."
+            )
+        n = len(self.q_m_min)
+        for name in ("q_m_max", "q_c_max", "q_g_max", "q_kinetic_max", "lower", "upper"):
+            if len(getattr(self, name)) != n:
+                raise InvalidParameterError(
+                    f"DynamicsBounds.{name} has {len(getattr(self, name))} entries but "
+                    f"q_m_min has {n}; every configuration must have nv entries."
+                )
+
+    @property
+    def nv(self) -> int:
+        """Number of joints the bounds were computed for."""
+        return len(self.q_m_min)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the fields as a plain mapping (tuples become lists)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+
+def _config(name: str, value: Any) -> Config:
+    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    if arr.size == 0 or not np.all(np.isfinite(arr)):
+        raise InvalidParameterError(
+            f"DynamicsBounds.{name} must be a non-empty sequence of finite numbers, "
+            f"got {value!r}."
+        )
+    return tuple(float(x) for x in arr)
+
+
+# ------------------------------------------------------------------------ sampling
+def configuration_box(robot: Robot) -> tuple[FloatArray, FloatArray]:
+    """Return the box sampled for bounds: the joint limits, one full turn where unlimited.
+
+    A continuous joint, or a joint without limits, spans [−π, π]; a joint limited on one
+    side only spans one turn from that side [rad].
+    """
+    lower, upper = (np.array(x, dtype=np.float64) for x in robot.position_limits)
+    cont = np.asarray(robot.continuous, dtype=bool)
+    lo_inf = ~np.isfinite(lower) | cont
+    hi_inf = ~np.isfinite(upper) | cont
+    both = lo_inf & hi_inf
+    lower[both], upper[both] = -math.pi, math.pi
+    only_hi = hi_inf & ~lo_inf
+    upper[only_hi] = lower[only_hi] + 2.0 * math.pi
+    only_lo = lo_inf & ~hi_inf
+    lower[only_lo] = upper[only_lo] - 2.0 * math.pi
+    return lower, upper
+
+
+def sample_configurations(robot: Robot, samples: int, *, seed: int = 0) -> FloatArray:
+    """Quasi-random configurations in :func:`configuration_box`, shape (samples, nv) [rad].
+
+    Uses a scrambled Halton sequence (``scipy.stats.qmc``), reproducible from ``seed``.
+    """
+    n = _count("samples", samples)
+    lower, upper = configuration_box(robot)
+    halton = qmc.Halton(d=robot.nv, scramble=True, seed=np.random.default_rng(seed))
+    return np.asarray(qmc.scale(halton.random(n), lower, upper), dtype=np.float64)
+
+
+def _count(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise InvalidParameterError(f"{name} must be a positive integer, but got {value!r}.")
+    return int(value)
+
+
+class _Dyn:
+    """Own pinocchio data plus a fast q → pinocchio-configuration map (no validation)."""
+
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.nv = robot.nv
+        self.identity = not bool(np.any(robot.continuous))
+        self.basis = np.eye(self.nv)
+
+    def qp(self, q: FloatArray) -> FloatArray:
+        return q if self.identity else self.robot.to_pinocchio(q)
+
+    def mass(self, q: FloatArray) -> FloatArray:
+        m = np.array(pin.crba(self.model, self.data, self.qp(q)))
+        # CRBA fills the upper triangle; mirror it so M is exactly symmetric.
+        il = np.tril_indices(self.nv, -1)
+        m[il] = m.T[il]
+        return m
+
+    def gravity(self, q: FloatArray) -> FloatArray:
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, self.qp(q)))
+
+    def coriolis(self, q: FloatArray) -> FloatArray:
+        """C(q, e_i) for every i, shape (nv, nv, nv), slice i first."""
+        qp = self.qp(q)
+        return np.stack(
+            [pin.computeCoriolisMatrix(self.model, self.data, qp, e) for e in self.basis]
+        )
+
+
+def coriolis_slices(robot: Robot, q: Any) -> FloatArray:
+    """Return C(q, e_i) for i = 1..nv stacked, shape (nv, nv, nv); C(q, v) = Σ v_i C(q, e_i)."""
+    return _Dyn(robot).coriolis(as_vector("q", q, robot.nv))
+
+
+def coriolis_norms(slices: FloatArray, *, iterations: int = 6) -> tuple[FloatArray, FloatArray]:
+    """Guaranteed and sampled per-configuration bounds of ‖C(q, v)‖₂ over unit v.
+
+    Args:
+        slices: C(q, e_i) stacked, shape (N, nv, nv, nv) or (nv, nv, nv).
+        iterations: alternating power iterations for the sampled value.
+
+    Returns:
+        ``(guaranteed, sampled)``, each shape (N,) (or scalars' arrays of shape ()):
+        guaranteed = min(σ_max([vec C_i]), √(Σ‖C_i‖₂²)) ≥ max_{‖v‖=1}‖C(q, v)‖₂ ≥ sampled.
+    """
+    cs = np.asarray(slices, dtype=np.float64)
+    single = cs.ndim == 3
+    if single:
+        cs = cs[None]
+    gram = np.einsum("kijl,kmjl->kim", cs, cs)
+    w, vecs = np.linalg.eigh(gram)
+    flat = np.sqrt(np.maximum(w[:, -1], 0.0))
+    spec = np.linalg.norm(cs, ord=2, axis=(-2, -1))
+    guaranteed = np.minimum(flat, np.sqrt(np.sum(spec**2, axis=1)))
+    # Higher-order power method: maximise yᵀ C(v) x over unit v, x, y.
+    v = vecs[:, :, -1]
+    best = np.zeros(cs.shape[0])
+    for _ in range(iterations):
+        cv = np.einsum("kijl,ki->kjl", cs, v)
+        u, s, vt = np.linalg.svd(cv)
+        best = np.maximum(best, s[:, 0])
+        v = np.einsum("kj,kijl,kl->ki", u[:, :, 0], cs, vt[:, 0, :])
+        nrm = np.linalg.norm(v, axis=1, keepdims=True)
+        v = np.where(nrm > 0, v / np.where(nrm > 0, nrm, 1.0), v)
+    if single:
+        return guaranteed[0], best[0]
+    return guaranteed, best
+
+
+# ------------------------------------------------------------------------ refinement
+def refine_extreme(
+    objective: Callable[[FloatArray], float],
+    starts: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    *,
+    maxiter: int = 30,
+) -> tuple[float, FloatArray]:
+    """Minimise ``objective`` by L-BFGS-B in the box from each start; return the best.
+
+    Args:
+        objective: scalar function of q [rad] to minimise (negate to maximise).
+        starts: start configurations, shape (k, nv) [rad].
+        lower: lower corner of the box [rad].
+        upper: upper corner of the box [rad].
+        maxiter: iteration limit per start.
+
+    Returns:
+        ``(value, q)`` of the smallest value found (never worse than the best start).
+    """
+    box = list(zip(lower.tolist(), upper.tolist(), strict=True))
+    best_q = np.array(starts[0], dtype=np.float64)
+    best = objective(best_q)
+    for q0 in starts:
+        f0 = objective(q0)
+        if f0 < best:
+            best, best_q = f0, np.array(q0, dtype=np.float64)
+        res = minimize(
+            objective,
+            q0,
+            method="L-BFGS-B",
+            bounds=box,
+            options={"maxiter": maxiter, "eps": 1e-7},
+        )
+        # Clip: finite-difference steps may leave the box by eps.
+        q = np.clip(np.asarray(res.x, dtype=np.float64), lower, upper)
+        f = objective(q)
+        if f < best:
+            best, best_q = f, q
+    return float(best), best_q
+
+
+def _worst(values: FloatArray, k: int) -> NDArray[np.intp]:
+    """Indices of the k largest values, largest first."""
+    k = min(k, values.shape[0])
+    idx = np.argpartition(-values, k - 1)[:k]
+    return np.asarray(idx[np.argsort(-values[idx])], dtype=np.intp)
+
+
+def _velocity_set(robot: Robot, velocity_bound: Any) -> tuple[str, FloatArray]:
+    if velocity_bound is None:
+        lim = np.asarray(robot.velocity_limits, dtype=np.float64)
+        bad = ~np.isfinite(lim) | (lim <= 0.0)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InvalidParameterError(
+                f"Joint {robot.joint_names[i]!r} has no usable velocity limit in the URDF "
+                f"({float(lim[i])!r}); pass velocity_bound=<rad/s> (a bound on ‖v‖, or one "
+                "value per joint) to compute_bounds."
+            )
+        return "box", lim
+    arr = np.asarray(velocity_bound, dtype=np.float64)
+    if arr.ndim == 0:
+        r = float(arr)
+        if not math.isfinite(r) or r <= 0.0:
+            raise InvalidParameterError(
+                f"velocity_bound must be finite and > 0 [rad/s], but got {r!r}."
+            )
+        return "ball", np.array([r])
+    lim = as_vector("velocity_bound", arr, robot.nv)
+    if (lim <= 0.0).any():
+        i = int(np.flatnonzero(lim <= 0.0)[0])
+        raise InvalidParameterError(
+            f"velocity_bound must be > 0 on every joint, but entry {i} is {float(lim[i])!r}."
+        )
+    return "box", lim
+
+
+def _kinetic(mass: FloatArray, kind: str, lim: FloatArray) -> FloatArray:
+    """Sup of vᵀ M v over the velocity set, for M of shape (N, n, n) -> (N,)."""
+    n = mass.shape[-1]
+    if kind == "ball":
+        return np.asarray(np.linalg.eigvalsh(mass)[:, -1] * lim[0] ** 2, dtype=np.float64)
+    if n > MAX_VERTEX_JOINTS:
+        # Too many vertices: fall back to the guaranteed λ_max ‖v_lim‖².
+        return np.asarray(np.linalg.eigvalsh(mass)[:, -1] * float(lim @ lim), dtype=np.float64)
+    # vᵀMv is convex, so its max over the box is at a vertex; ±v give the same value.
+    signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * (n - 1)), indexing="ij")).reshape(n - 1, -1)
+    verts = np.vstack([np.ones(signs.shape[1]), signs]).T * lim  # (2^(n-1), n)
+    mv = mass @ verts.T
+    return np.asarray(np.max(np.sum(verts.T[None] * mv, axis=1), axis=1), dtype=np.float64)
+
+
+def compute_bounds(
+    robot: Robot,
+    *,
+    samples: int = DEFAULT_SAMPLES,
+    seed: int = 0,
+    velocity_bound: float | Sequence[float] | FloatArray | None = None,
+    refine: bool = True,
+) -> DynamicsBounds:
+    """Compute m_o, m_O, c_O, g_O, K_O of (10)–(12) and √(K_O/m_o) of Corollary 1.
+
+    The joint-limit box (:func:`configuration_box`) is sampled with a scrambled Halton
+    sequence; at each sample M(q) (CRBA), G(q) and the slices C(q, e_i) are evaluated on
+    the robot's model with a private ``pinocchio.Data``. Then the ``REFINE_STARTS``
+    worst samples of each quantity start a bounded L-BFGS-B search, which makes the
+    extremes trustworthy (the sampled ones are optimistic: ``*_sampled`` fields).
+
+    ``c_max`` is the guaranteed per-configuration bound of :func:`coriolis_norms`,
+    maximised over q; ``c_max_unit_v`` is the sampled (power-iteration) value.
+
+    Args:
+        robot: the robot; its model is only read.
+        samples: number of quasi-random configurations.
+        seed: seed of the scrambled Halton sequence.
+        velocity_bound: velocity set for K_O [rad/s]: None for the URDF velocity limits
+            (a box), a scalar for a ball ‖v‖ ≤ r, or one value per joint for a box.
+        refine: run the local refinement (recommended).
+
+    Returns:
+        The bounds, each with the configuration attaining it.
+
+    Raises:
+        InvalidParameterError: bad ``samples``, or no velocity limit and no
+            ``velocity_bound``.
+    """
+    n_samples = _count("samples", samples)
+    kind, vlim = _velocity_set(robot, velocity_bound)
+    lower, upper = configuration_box(robot)
+    qs = sample_configurations(robot, n_samples, seed=seed)
+    dyn = _Dyn(robot)
+    n = robot.nv
+    mass = np.empty((n_samples, n, n))
+    grav = np.empty(n_samples)
+    cs = np.empty((n_samples, n, n, n))
+    for k, q in enumerate(qs):
+        mass[k] = dyn.mass(q)
+        grav[k] = math.sqrt(float(np.sum(dyn.gravity(q) ** 2)))
+        cs[k] = dyn.coriolis(q)
+    eig = np.asarray(np.linalg.eigvalsh(mass), dtype=np.float64)
+    c_guar, c_samp = coriolis_norms(cs)
+    kin = _kinetic(mass, kind, vlim)
+    speed = float(vlim[0]) if kind == "ball" else float(np.linalg.norm(vlim))
+
+    objectives: dict[str, tuple[FloatArray, Callable[[FloatArray], float]]] = {
+        "m_min": (-eig[:, 0], lambda q: float(np.linalg.eigvalsh(dyn.mass(q))[0])),
+        "m_max": (eig[:, -1], lambda q: -float(np.linalg.eigvalsh(dyn.mass(q))[-1])),
+        "c_max": (c_guar, lambda q: -float(coriolis_norms(dyn.coriolis(q), iterations=0)[0])),
+        "g_max": (grav, lambda q: -float(np.linalg.norm(dyn.gravity(q)))),
+        "kinetic_max": (kin, lambda q: -float(_kinetic(dyn.mass(q)[None], kind, vlim)[0])),
+    }
+    sampled: dict[str, float] = {}
+    values: dict[str, float] = {}
+    configs: dict[str, FloatArray] = {}
+    for name, (score, fun) in objectives.items():
+        order = _worst(score, REFINE_STARTS)
+        sign = 1.0 if name == "m_min" else -1.0  # score is −value for m_min
+        sampled[name] = float(-score[order[0]]) if name == "m_min" else float(score[order[0]])
+        configs[name] = qs[order[0]].copy()
+        values[name] = sampled[name]
+        if refine:
+            best, q_best = refine_extreme(fun, qs[order], lower, upper)
+            values[name] = sign * best
+            configs[name] = q_best
+    # The sampled unit-v value at the refined c configuration can only raise c_max_unit_v.
+    c_unit = float(np.max(c_samp))
+    if refine:
+        c_unit = max(c_unit, float(coriolis_norms(dyn.coriolis(configs["c_max"]))[1]))
+    c_unit = min(c_unit, values["c_max"])
+    return DynamicsBounds(
+        m_min=values["m_min"],
+        m_max=values["m_max"],
+        c_max=values["c_max"],
+        c_max_unit_v=c_unit,
+        g_max=values["g_max"],
+        kinetic_max=values["kinetic_max"],
+        velocity_max=math.sqrt(values["kinetic_max"] / values["m_min"]),
+        speed_limit=speed,
+        q_m_min=tuple(configs["m_min"]),
+        q_m_max=tuple(configs["m_max"]),
+        q_c_max=tuple(configs["c_max"]),
+        q_g_max=tuple(configs["g_max"]),
+        q_kinetic_max=tuple(configs["kinetic_max"]),
+        velocity_set=kind,
+        velocity_limits=tuple(vlim),
+        lower=tuple(lower),
+        upper=tuple(upper),
+        samples=n_samples,
+        seed=int(seed),
+        refined=refine,
+        m_min_sampled=sampled["m_min"],
+        m_max_sampled=sampled["m_max"],
+        c_max_sampled=sampled["c_max"],
+        g_max_sampled=sampled["g_max"],
+        kinetic_max_sampled=sampled["kinetic_max"],
+    )

@@ -1,0 +1,188 @@
+"""Tests of ismo.design: d_O of (15), gains from (26)/(35), and ISMOGains.check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ismo import GainConditionError, InvalidParameterError, ISMOGains, Robot
+from ismo.bounds import DynamicsBounds, compute_bounds, sample_configurations
+from ismo.design import (
+    DesignReport,
+    compute_disturbance_bound,
+    convergence_times,
+    design_gains,
+    design_report,
+)
+from ismo.scenarios import PAPER_K_DST
+
+POLY = np.vstack([PAPER_K_DST, -PAPER_K_DST])
+
+
+@pytest.fixture(scope="module")
+def arm_bounds(paper_arm: Robot) -> DynamicsBounds:
+    return compute_bounds(paper_arm, samples=512)
+
+
+@pytest.fixture(scope="module")
+def arm_report(paper_arm: Robot, arm_bounds: DynamicsBounds) -> DesignReport:
+    return design_report(
+        paper_arm, dt=1e-3, disturbance_bound=POLY, bounds=arm_bounds, samples=512,
+        initial_error=(0.5, 1.0),
+    )
+
+
+def _grid_max(robot: Robot, fun) -> float:
+    grid = np.linspace(-math.pi, math.pi, 121)
+    return max(fun(robot.mass_matrix([0.0, a, b])) for a in grid for b in grid)
+
+
+def test_paper_arm_tight_d_o_is_about_62(paper_arm: Robot) -> None:
+    d = compute_disturbance_bound(paper_arm, disturbance_bound=POLY, samples=512)
+    exact = _grid_max(paper_arm, lambda m: np.linalg.norm(np.linalg.solve(m, PAPER_K_DST)))
+    assert d.d_max == pytest.approx(exact, rel=5e-3)
+    assert 60.0 < d.d_max < 64.0
+    assert d.d_max < ISMOGains.paper().eps_s  # Table V's ε_s = 190 satisfies (35)
+    assert d.d_max >= d.d_max_sampled
+
+
+def test_box_and_ball_are_looser(paper_arm: Robot, arm_bounds: DynamicsBounds) -> None:
+    box = compute_disturbance_bound(paper_arm, disturbance_bound=PAPER_K_DST, samples=512)
+    ball = compute_disturbance_bound(
+        paper_arm, disturbance_bound=float(np.linalg.norm(PAPER_K_DST)), samples=512
+    )
+    assert 400.0 < box.d_max < 430.0  # issue: about 415
+    assert 445.0 < ball.d_max < 475.0  # issue: about 460
+    assert ball.d_max == pytest.approx(np.linalg.norm(PAPER_K_DST) / arm_bounds.m_min, rel=1e-3)
+    # Box vertices are exact: a brute-force check over random box points never exceeds it.
+    rng = np.random.default_rng(0)
+    for q in sample_configurations(paper_arm, 50, seed=3):
+        minv = np.linalg.inv(paper_arm.mass_matrix(q))
+        d = rng.uniform(-1, 1, (200, 3)) * PAPER_K_DST
+        assert np.max(np.linalg.norm(d @ minv.T, axis=1)) <= box.d_max * (1 + 1e-9)
+
+
+def test_contact_force_bound(panda: Robot) -> None:
+    d = compute_disturbance_bound(
+        panda, contact_force_bound=20.0, contact_frame="panda_hand_tcp", samples=128
+    )
+    # At its configuration, random forces on the ball never exceed ‖M⁻¹Jᵀ‖·F.
+    import pinocchio as pin
+
+    model, data = panda.model, panda.model.createData()
+    q = np.array(d.q_d_max)
+    fid = model.getFrameId("panda_hand_tcp")
+    jac = pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    a = np.linalg.solve(panda.mass_matrix(q), jac[:3].T)
+    assert np.linalg.norm(a, 2) * 20.0 == pytest.approx(d.d_max, rel=1e-9)
+    naive = 30.0 / compute_bounds(panda, samples=128).m_min
+    assert naive > 5000.0  # the issue's naive bound of a 30 N m ball (≈ 7000)
+    with pytest.raises(InvalidParameterError, match="contact_frame"):
+        compute_disturbance_bound(panda, contact_force_bound=20.0, samples=8)
+    with pytest.raises(InvalidParameterError, match="not a frame"):
+        compute_disturbance_bound(panda, contact_force_bound=1.0, contact_frame="nope", samples=8)
+
+
+def test_designed_gains_satisfy_every_condition(
+    paper_arm: Robot, arm_bounds: DynamicsBounds, arm_report: DesignReport
+) -> None:
+    rep = arm_report
+    g = rep.gains
+    assert rep.violated == ()
+    assert g.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, dt=1e-3, samples=512) == []
+    # (26) and (35) with their margins.
+    assert g.rho_s > math.sqrt(arm_bounds.kinetic_max / arm_bounds.m_min)
+    assert g.eps_s > rep.d_max
+    assert min(g.gamma2_vector(3)) > arm_bounds.c_max / arm_bounds.m_min * rep.velocity_hat_bound
+    names = {i.equation for i in rep.inequalities}
+    assert {"(26)", "(35)", "(35)+(50)", "(39)+(50)"} <= names
+
+
+def test_boundary_layer_rule(paper_arm: Robot, arm_bounds: DynamicsBounds) -> None:
+    dt = 1e-3
+    q_step = 2 * math.pi / 2**14
+    rep = design_report(
+        paper_arm, dt=dt, disturbance_bound=POLY, bounds=arm_bounds, samples=256,
+        quantization=q_step,
+    )
+    g = rep.gains
+    l2 = float(np.max(g.gamma2_vector(3))) + g.eps_s / g.delta_u
+    # The e2 loop inside the layers is at most step_gain/dt: no substeps, no needless gain.
+    assert l2 * dt <= 0.8 + 1e-12
+    assert g.delta_s >= 3 * q_step * math.sqrt(3) - 1e-15
+    assert g.rho_s / g.delta_s >= 3 * l2 * (1 - 1e-12)  # s loop 3× faster than e2 loop
+    assert dt * max(g.gamma1_vector(3)) < 0.2
+    # A coarse encoder raises δ_s instead of amplifying its steps, and lowers the e2 loop.
+    coarse = design_report(
+        paper_arm, dt=dt, disturbance_bound=POLY, bounds=arm_bounds, samples=256,
+        quantization=1e-2,
+    )
+    assert coarse.gains.delta_s == pytest.approx(3e-2 * math.sqrt(3))
+    assert coarse.e2_loop_gain < rep.e2_loop_gain
+    assert any("floor" in n for n in coarse.notes)
+    # Explicit Euler: the s loop obeys dt·(ϱ_s+v̂)/δ_s ≤ 0.8 < 2.
+    eul = design_report(
+        paper_arm, dt=dt, disturbance_bound=POLY, bounds=arm_bounds, samples=256,
+        discretization="euler",
+    )
+    ge = eul.gains
+    assert dt * (ge.rho_s + eul.velocity_hat_bound) / ge.delta_s <= 0.8 + 1e-9
+    assert eul.violated == ()
+
+
+def test_convergence_times_in_report(arm_report: DesignReport) -> None:
+    g = arm_report.gains
+    b = arm_report.bounds
+    eps0 = g.eps_s - arm_report.d_max
+    assert arm_report.t1 == pytest.approx(0.5 / g.alpha_s)
+    assert arm_report.t2 == pytest.approx(
+        0.5 / g.alpha_s + math.sqrt(b.m_max) * 1.0 / (eps0 * math.sqrt(b.m_min))
+    )
+    assert convergence_times(1.0, 1.0, alpha_s=2.0, eps_0=0.0, m_min=1.0, m_max=1.0)[1] == math.inf
+    text = arm_report.summary()
+    assert "(26)" in text and "t1 <" in text and "d_O=" in text
+
+
+def test_check_reports_violations_and_strict_raises(
+    paper_arm: Robot, arm_bounds: DynamicsBounds
+) -> None:
+    bad = ISMOGains.paper().replace(rho_s=1.0, eps_s=10.0, gamma2=0.5)
+    violated = bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=256)
+    eqs = sorted(i.equation for i in violated)
+    assert eqs == ["(26)", "(35)", "(35)", "(35)+(50)"]
+    assert all(not i.satisfied and i.margin <= 0 for i in violated)
+    with pytest.raises(GainConditionError, match=r"\(26\)"):
+        bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=256, strict=True)
+    # A scalar ball needs no robot: d_O = r/m_o.
+    v = ISMOGains.paper().check(arm_bounds, disturbance_bound=1e4)
+    assert [i.name for i in v] == ["eps_s", "eps_s_layer"]
+    with pytest.raises(InvalidParameterError, match="robot"):
+        ISMOGains.paper().check(arm_bounds, disturbance_bound=POLY)
+    # Table V satisfies the paper's conditions on the paper arm at 1 kHz.
+    assert ISMOGains.paper().check(
+        arm_bounds, disturbance_bound=POLY, robot=paper_arm, dt=1e-3, samples=256
+    ) == []
+
+
+def test_design_gains_returns_gains_and_validates(paper_arm: Robot, arm_bounds) -> None:
+    g = design_gains(paper_arm, dt=1e-3, disturbance_bound=POLY, bounds=arm_bounds, samples=128)
+    assert isinstance(g, ISMOGains)
+    with pytest.raises(InvalidParameterError, match="disturbance"):
+        design_gains(paper_arm, dt=1e-3, bounds=arm_bounds)
+    with pytest.raises(InvalidParameterError, match="dt"):
+        design_gains(paper_arm, dt=0.0, disturbance_bound=1.0, bounds=arm_bounds)
+    with pytest.raises(InvalidParameterError, match="shape"):
+        design_gains(paper_arm, dt=1e-3, disturbance_bound=np.ones(5), bounds=arm_bounds)
+
+
+def test_panda_design_with_tight_polytope(panda: Robot) -> None:
+    b = compute_bounds(panda, samples=256)
+    k = np.array([6.0, 6.0, 4.0, 4.0, 1.0, 1.0, 0.5])
+    rep = design_report(panda, dt=1e-3, disturbance_bound=np.vstack([k, -k]), bounds=b,
+                        samples=256)
+    naive = np.linalg.norm(k) / b.m_min
+    assert rep.d_max < 0.2 * naive  # the tight d_O is far below ‖d_ext‖/m_o
+    assert rep.violated == ()
+    assert rep.gains.eps_s < 0.5 * naive
