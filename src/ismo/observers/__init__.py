@@ -2,10 +2,21 @@
 
 from ismo.observers.base import Observer, ObserverResult, ObserverStep
 from ismo.observers.ismo import IntegralSlidingModeObserver
+from ismo.observers.momentum import MomentumObserver
+from ismo.observers.registry import available_observers, make_observer
+from ismo.observers.smo import SlidingModeObserver, SMOGains
+from ismo.observers.super_twisting import SuperTwistingGains, SuperTwistingObserver
 
 __all__ = [
     "IntegralSlidingModeObserver",
+    "MomentumObserver",
     "Observer",
     "ObserverResult",
     "ObserverStep",
+    "SMOGains",
+    "SlidingModeObserver",
+    "SuperTwistingGains",
+    "SuperTwistingObserver",
+    "available_observers",
+    "make_observer",
 ]
