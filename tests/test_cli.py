@@ -101,8 +101,9 @@ def test_estimate_matches_library(fmt, logs, paper_arm, tmp_path):
 def test_estimate_npz_output_plot_and_gains(logs, paper_arm, tmp_path):
     gains = tmp_path / "gains.toml"
     gains.write_text(
-        "[gains]\nalpha_s = 10.0\nrho_s = 240.0\neps_s = 190.0\ngamma1 = 112.0\n"
-        "gamma2 = 150.0\ndelta_e = 0.2\ndelta_s = 0.1\ndelta_u = 0.3\n"
+        'format = "ismo"\nversion = 1\n[gains]\nalpha_s = 10.0\nrho_s = 240.0\n'
+        "eps_s = 190.0\ngamma1 = 112.0\ngamma2 = 150.0\ndelta_e = 0.2\ndelta_s = 0.1\n"
+        "delta_u = 0.3\n"
     )
     out = tmp_path / "est.npz"
     png = tmp_path / "fig.png"
@@ -226,9 +227,10 @@ def test_progress_path_gives_the_same_numbers(paper_arm, logs):
 
 def test_no_progress_bar_when_not_a_terminal(logs, tmp_path):
     # Subprocess output is a pipe, so no tqdm bar may appear even on a long log.
-    sim_long = paper_scenario("sin", duration=6.0).run(substeps=1)
-    long_log = write_log(tmp_path / "long.npz", sim_long.t, sim_long.q, sim_long.tau,
-                         ("joint1", "joint2", "joint3"))  # fmt: skip
+    t = 1e-3 * np.arange(6001)  # 6 s, longer than PROGRESS_MIN_DURATION
+    q = 0.1 * np.sin(np.outer(t, [1.0, 2.0, 3.0]))
+    names = ("joint1", "joint2", "joint3")
+    long_log = write_log(tmp_path / "long.npz", t, q, np.zeros_like(q), names)
     r = run_cli("estimate", "--urdf", URDF, "--log", long_log, "--out", tmp_path / "o.csv")
     assert r.returncode == 0, r.stderr
     assert "estimating" not in r.stderr and "sample/s" not in r.stderr

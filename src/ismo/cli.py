@@ -527,7 +527,7 @@ def _save_design(path: Path, gains: Any, report: Any) -> None:
         if callable(fn):
             fn(*fargs)
             return
-    lines = ["[gains]"]
+    lines = ['format = "ismo"', "version = 1", "", "[gains]"]
     for key, value in gains.to_dict().items():
         text = (
             "[" + ", ".join(repr(float(x)) for x in value) + "]"
