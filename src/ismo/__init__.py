@@ -24,6 +24,7 @@ from ismo.errors import (
 )
 from ismo.friction import Friction
 from ismo.gains import ISMOGains
+from ismo.io import Log, read_log, write_estimates
 from ismo.observers import (
     IntegralSlidingModeObserver,
     MomentumObserver,
@@ -51,6 +52,7 @@ __all__ = [
     "InvalidParameterError",
     "IsmoError",
     "JointLimits",
+    "Log",
     "LogFormatError",
     "MissingDependencyError",
     "MomentumObserver",
@@ -75,6 +77,8 @@ __all__ = [
     "UnsupportedModelError",
     "available_observers",
     "make_observer",
+    "read_log",
     "simulate",
+    "write_estimates",
     "__version__",
 ]
