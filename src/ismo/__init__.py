@@ -4,6 +4,22 @@ Implements the integral sliding mode observer (ISMO) of Zhang, Leibold and Wollh
 of Pinocchio rigid-body dynamics for any fixed-base URDF robot.
 """
 
+from ismo.bounds import DynamicsBounds, compute_bounds
+from ismo.config import (
+    load_bounds,
+    load_gains,
+    load_report,
+    save_bounds,
+    save_gains,
+    save_report,
+)
+from ismo.design import (
+    DesignReport,
+    Inequality,
+    compute_disturbance_bound,
+    design_gains,
+    design_report,
+)
 from ismo.errors import (
     ConfigError,
     GainConditionError,
@@ -25,6 +41,13 @@ from ismo.errors import (
 from ismo.friction import Friction
 from ismo.gains import ISMOGains
 from ismo.io import Log, read_log, write_estimates
+from ismo.lyapunov import (
+    LyapunovTrace,
+    check_convergence_times,
+    check_sliding_from_start,
+    check_v1_rate,
+    lyapunov_trace,
+)
 from ismo.observers import (
     IntegralSlidingModeObserver,
     MomentumObserver,
@@ -45,15 +68,19 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ConfigError",
+    "DesignReport",
+    "DynamicsBounds",
     "Friction",
     "GainConditionError",
     "ISMOGains",
+    "Inequality",
     "IntegralSlidingModeObserver",
     "InvalidParameterError",
     "IsmoError",
     "JointLimits",
     "Log",
     "LogFormatError",
+    "LyapunovTrace",
     "MissingDependencyError",
     "MomentumObserver",
     "NonFiniteError",
@@ -76,8 +103,22 @@ __all__ = [
     "UnknownRobotError",
     "UnsupportedModelError",
     "available_observers",
+    "check_convergence_times",
+    "check_sliding_from_start",
+    "check_v1_rate",
+    "compute_bounds",
+    "compute_disturbance_bound",
+    "design_gains",
+    "design_report",
+    "load_bounds",
+    "load_gains",
+    "load_report",
+    "lyapunov_trace",
     "make_observer",
     "read_log",
+    "save_bounds",
+    "save_gains",
+    "save_report",
     "simulate",
     "write_estimates",
     "__version__",
