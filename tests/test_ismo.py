@@ -134,11 +134,13 @@ def test_result_shapes_and_time(paper_arm, run_1khz):
     assert res.joint_names == paper_arm.joint_names
 
 
-@pytest.mark.parametrize("discretization", ["implicit", "euler"])
-def test_streaming_equals_batch(paper_arm, run_1khz, discretization):
+@pytest.mark.parametrize(
+    "discretization, backend", [("implicit", "numpy"), ("implicit", "auto"), ("euler", "auto")]
+)
+def test_streaming_equals_batch(paper_arm, run_1khz, discretization, backend):
     n = 500
     obs = IntegralSlidingModeObserver(
-        paper_arm, ISMOGains.paper(), dt=1e-3, discretization=discretization
+        paper_arm, ISMOGains.paper(), dt=1e-3, discretization=discretization, backend=backend
     )
     q, tau = run_1khz.q[:n], run_1khz.tau[:n]
     res = obs.estimate(q, tau, **PAPER_X0)
@@ -149,6 +151,26 @@ def test_streaming_equals_batch(paper_arm, run_1khz, discretization):
         np.testing.assert_array_equal(step.velocity, res.velocity[k])
         np.testing.assert_array_equal(step.tau_ext, res.tau_ext[k])
         np.testing.assert_array_equal(step.sliding, res.sliding[k])
+
+
+@pytest.mark.parametrize("substeps", [None, 3])
+def test_compiled_and_numpy_backends_agree(paper_arm, run_1khz, substeps):
+    pytest.importorskip("numba", reason="the compiled backend needs numba (ismo[fast])")
+    out = {}
+    for backend in ("numpy", "numba"):
+        obs = IntegralSlidingModeObserver(
+            paper_arm, ISMOGains.paper(), dt=1e-3, backend=backend, substeps=substeps
+        )
+        assert obs.backend == backend
+        out[backend] = obs.estimate(run_1khz.q[:2000], run_1khz.tau[:2000], **PAPER_X0)
+    for field in ("velocity", "tau_ext", "sliding"):
+        a, b = getattr(out["numpy"], field), getattr(out["numba"], field)
+        np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-9 * np.abs(a).max())
+
+
+def test_unknown_backend_is_refused(paper_arm):
+    with pytest.raises(ismo.InvalidParameterError, match="backend"):
+        IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), dt=1e-3, backend="cuda")
 
 
 def test_default_initial_state_is_first_measurement(paper_arm, run_1khz):

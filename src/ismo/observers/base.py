@@ -100,6 +100,7 @@ class Observer(abc.ABC):
         self.nv = int(robot.nv)
         self.dt = positive_scalar("dt", dt)
         self._k = -1
+        self._shape = (self.nv,)
         self._t0 = 0.0
         self._v = np.zeros(self.nv)
         self._tau = np.zeros(self.nv)
@@ -131,40 +132,46 @@ class Observer(abc.ABC):
         Returns:
             The estimates at t_k.
         """
-        if self._k < 0:
-            raise_not_reset(type(self).__name__)
         k = self._k
-        q = self._sample("q", q, k)
-        tau = self._sample("tau", tau, k)
-        v = measurements.pop("v", None)
+        if k < 0:
+            raise_not_reset(type(self).__name__)
+        # Fast path for the 1 kHz loop: float64 vectors of the right shape pass as they are.
+        if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != self._shape:
+            q = as_vector("q", q, self.nv)
+        if type(tau) is not np.ndarray or tau.dtype != np.float64 or tau.shape != self._shape:
+            tau = as_vector("tau", tau, self.nv)
+        # One dot product checks both: a NaN or inf in q or τ makes q·τ non-finite.
+        if not math.isfinite(float(q @ tau)):
+            self._check_finite(k, q=q, tau=tau)
+        v = None
         if measurements:
-            raise TypeError(f"update() got unexpected keyword(s) {sorted(measurements)}")
-        if v is not None:
-            v = self._sample("v", v, k)
+            v = measurements.pop("v", None)
+            if measurements:
+                raise TypeError(f"update() got unexpected keyword(s) {sorted(measurements)}")
+            if v is not None:
+                v = as_vector("v", v, self.nv)
+                self._check_finite(k, v=v)
         valid = self._step(k, q, tau, v, self._v, self._tau, self._s)
         self._k = k + 1
         return ObserverStep(
-            k=k,
-            t=self._t0 + k * self.dt,
-            velocity=self._v.copy(),
-            tau_ext=self._tau.copy(),
-            sliding=self._s.copy(),
-            valid=bool(valid),
+            k,
+            self._t0 + k * self.dt,
+            self._v.copy(),
+            self._tau.copy(),
+            self._s.copy(),
+            bool(valid),
         )
 
-    def _sample(self, name: str, x: Any, k: int) -> FloatArray:
-        """Validate one streamed sample cheaply; errors name the argument and sample k."""
-        arr = np.asarray(x, dtype=np.float64) if not isinstance(x, np.ndarray) else x
-        if arr.dtype != np.float64 or arr.shape != (self.nv,):
-            arr = as_vector(name, x, self.nv)
-        if not math.isfinite(float(arr @ arr)):
+    @staticmethod
+    def _check_finite(k: int, **arrays: FloatArray) -> None:
+        """Raise NonFiniteError naming the argument, sample k and joint of a bad value."""
+        for name, arr in arrays.items():
             bad = np.flatnonzero(~np.isfinite(arr))
-            if bad.size:  # otherwise only the square overflowed: the values are finite
+            if bad.size:
                 i = int(bad[0])
                 raise NonFiniteError(
                     name, (k, i), float(arr[i]), detail=f"sample {k} (joint column {i})"
                 )
-        return arr
 
     # -- batch ---------------------------------------------------------------------------
     def estimate(

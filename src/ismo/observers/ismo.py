@@ -13,8 +13,9 @@ import numpy as np
 import pinocchio as pin
 
 from ismo._validation import as_vector, positive_scalar
-from ismo.errors import InvalidParameterError, ObserverDivergedError
+from ismo.errors import InvalidParameterError, MissingDependencyError, ObserverDivergedError
 from ismo.gains import ISMOGains
+from ismo.observers import _kernels
 from ismo.observers.base import FloatArray, Observer
 
 if TYPE_CHECKING:
@@ -106,6 +107,9 @@ class IntegralSlidingModeObserver(Observer):
             ``"u2"`` filters u2 alone, as (23) reads (kept to show the bias).
         divergence_threshold: a velocity estimate with a larger norm [rad/s] raises
             :class:`~ismo.ObserverDivergedError`.
+        backend: inner loop of the implicit scheme: ``"numba"`` (compiled, extra
+            ``ismo[fast]``), ``"numpy"``, or ``"auto"`` (numba when installed). Both give
+            the same numbers to round-off.
     """
 
     name = "ismo"
@@ -121,6 +125,7 @@ class IntegralSlidingModeObserver(Observer):
         substeps: int | None = None,
         extraction: Literal["injection", "u2"] = "injection",
         divergence_threshold: float = 1e4,
+        backend: Literal["auto", "numpy", "numba"] = "auto",
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
         super().__init__(robot, dt)
@@ -177,20 +182,52 @@ class IntegralSlidingModeObserver(Observer):
         self._to_pin = robot.to_pinocchio
         self._identity_config = not bool(np.any(robot.continuous))
         self._friction = None if robot.friction.is_zero else robot.friction
-        # State (allocated once; reset() fills it).
-        self._e1 = np.zeros(n)
-        self._s_prev = np.zeros(n)
-        self._q_prev = np.zeros(n)
-        self._x2 = np.zeros(n)
+        # State (allocated once; reset() fills it). The implicit scheme's vectors are rows
+        # of one array, so the compiled kernel takes them in a single argument.
+        packed = np.zeros((len(_kernels.ROWS), n))
+        self._packed = packed
+        row = {name: packed[i] for i, name in enumerate(_kernels.ROWS)}
+        self._x2 = row["x2"]
+        self._s_prev = row["s"]
+        self._e1 = row["e1"]
+        self._hacc = row["hacc"]
+        self._dh = row["dh"]
+        self._q_prev = row["q_prev"]
+        row["c1"][:] = self._c1
+        self._c1 = row["c1"]
+        row["g2"][:] = self._g2
+        self._buf_sm = row["sm"]
+        self._buf_w = row["w"]
+        self._buf_u1 = row["u1"]
+        self._params = _kernels.pack_params(
+            {
+                "h": h,
+                "rho_s": gains.rho_s,
+                "alpha_s": gains.alpha_s,
+                "eps_s": gains.eps_s,
+                "delta_e": gains.delta_e,
+                "delta_s": gains.delta_s,
+                "delta_u": gains.delta_u,
+                "beta": self._beta,
+                "substeps": m,
+            }
+        )
+        if backend not in ("auto", "numpy", "numba"):
+            raise InvalidParameterError(
+                f"backend must be 'auto', 'numpy' or 'numba', but got {backend!r}."
+            )
+        if backend == "numba" and not _kernels.HAVE_NUMBA:
+            raise MissingDependencyError(
+                "backend='numba' needs numba; install it with: pip install 'ismo[fast]'."
+            )
+        use_kernel = discretization == "implicit" and backend != "numpy" and _kernels.HAVE_NUMBA
+        self._kernel = _kernels.implicit_kernel if use_kernel else None
+        #: The backend that runs the inner loop: "numba" or "numpy".
+        self.backend = "numba" if use_kernel else "numpy"
         self._acc = np.zeros(n)
-        self._dh = np.zeros(n)
         self._b = np.zeros(n)
         self._y = np.zeros(n)
         self._u1 = np.zeros(n)
-        self._hacc = np.zeros(n)
-        self._buf_sm = np.zeros(n)
-        self._buf_w = np.zeros(n)
-        self._buf_u1 = np.zeros(n)
         self._g2_scalar = float(self._g2[0]) if np.all(self._g2 == self._g2[0]) else None
         self._x1_0 = np.zeros(n)
 
@@ -237,23 +274,26 @@ class IntegralSlidingModeObserver(Observer):
                 "The ISMO does not use a measured velocity; call it without v."
             )
         x2 = self._x2
-        if k == 0:
-            # s(0) = 0 by construction of (18): no reaching phase.
-            np.subtract(self._x1_0, q, out=self._e1)
-            self._s_prev[:] = 0.0
-            if self.discretization == "euler":
-                self._euler_inputs(q)
-        elif self.discretization == "implicit":
-            m = self.substeps
-            dq = q - self._q_prev
-            if m > 1:
-                dq /= m
-            for _ in range(m):
-                self._implicit_substep(dq)
+        if self._kernel is not None and k > 0:
+            nx2 = self._kernel(self._packed, self._params, q, self._u2_only)
         else:
-            self._euler_step(q)
-        self._q_prev[:] = q
-        nx2 = math.sqrt(float(x2 @ x2))
+            if k == 0:
+                # s(0) = 0 by construction of (18): no reaching phase.
+                np.subtract(self._x1_0, q, out=self._e1)
+                self._s_prev[:] = 0.0
+                if self.discretization == "euler":
+                    self._euler_inputs(q)
+            elif self.discretization == "implicit":
+                m = self.substeps
+                dq = q - self._q_prev
+                if m > 1:
+                    dq /= m
+                for _ in range(m):
+                    self._implicit_substep(dq)
+            else:
+                self._euler_step(q)
+            self._q_prev[:] = q
+            nx2 = math.sqrt(float(x2 @ x2))
         if not nx2 < self.divergence_threshold:
             raise ObserverDivergedError(
                 f"ISMO diverged at sample {k}: ‖x̂2‖ = {nx2!r} rad/s exceeds "
