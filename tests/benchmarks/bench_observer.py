@@ -99,7 +99,11 @@ def cost(n: int = 20000, repeats: int = 5) -> None:
     qs = q0 + 1e-3 * np.cumsum(rng.normal(size=(n, 7)), axis=0) * 0.01
     tau = robot.gravity(q0)
     v = rng.normal(size=7) * 0.1
-    obs = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 1e-3)
+    backends = ["numpy"] + (["numba"] if ismo.observers._kernels.HAVE_NUMBA else [])
+    observers = {
+        b: ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 1e-3, backend=b)
+        for b in backends
+    }
 
     def bare() -> float:
         t0 = time.perf_counter()
@@ -108,31 +112,45 @@ def cost(n: int = 20000, repeats: int = 5) -> None:
             pin.rnea(model, data, qs[k], v, v)
         return (time.perf_counter() - t0) / n
 
-    def update() -> float:
+    def update(obs: ismo.IntegralSlidingModeObserver) -> float:
         obs.reset(qs[0])
         t0 = time.perf_counter()
         for k in range(n):
             obs.update(qs[k], tau)
         return (time.perf_counter() - t0) / n
 
-    def batch() -> float:
+    def batch(obs: ismo.IntegralSlidingModeObserver) -> float:
         t0 = time.perf_counter()
         obs.estimate(qs, np.tile(tau, (n, 1)))
         return (time.perf_counter() - t0) / n
 
     # Interleave and keep the best of each: the machine is shared and noisy.
-    tb, tu, te = [], [], []
+    tb: list[float] = []
+    tu: dict[str, list[float]] = {b: [] for b in backends}
+    te: dict[str, list[float]] = {b: [] for b in backends}
     for _ in range(repeats):
         tb.append(bare())
-        tu.append(update())
-        te.append(batch())
-    b, u, e = min(tb), min(tu), min(te)
-    print(
-        f"# Panda: aba+rnea {b * 1e6:.2f} us, update {u * 1e6:.2f} us, "
-        f"estimate per sample {e * 1e6:.2f} us"
-    )
-    row("Panda `update` cost / (aba + rnea)", f"{u / b:.2f}×", "≤ 3×", u / b <= 3.0)
-    row("Panda `estimate` cost per sample / (aba + rnea)", f"{e / b:.2f}×", "—", None)
+        for b, obs in observers.items():
+            tu[b].append(update(obs))
+            te[b].append(batch(obs))
+    base = min(tb)
+    print(f"# Panda: aba+rnea {base * 1e6:.2f} us per sample")
+    for b in backends:
+        u, e = min(tu[b]), min(te[b])
+        print(f"# backend {b}: update {u * 1e6:.2f} us, estimate per sample {e * 1e6:.2f} us")
+        default = b == observers[backends[-1]].backend
+        row(
+            f"Panda `update` cost / (aba + rnea), backend {b}",
+            f"{u / base:.2f}×",
+            "≤ 3×",
+            (u / base <= 3.0) if default else None,
+        )
+        row(
+            f"Panda `estimate` cost per sample / (aba + rnea), backend {b}",
+            f"{e / base:.2f}×",
+            "—",
+            None,
+        )
 
 
 def main() -> None:
