@@ -25,6 +25,7 @@ __all__ = [
     "ShapeError",
     "URDFError",
     "URDFNotFoundError",
+    "UnknownFrameError",
     "UnknownJointError",
     "UnknownObserverError",
     "UnknownRobotError",
@@ -175,4 +176,23 @@ class UnknownObserverError(IsmoError, ValueError):
         super().__init__(
             f"Unknown observer {observer!r}; valid observer names are: "
             f"{', '.join(repr(v) for v in self.valid)}. Use ismo.available_observers()."
+        )
+
+
+class UnknownFrameError(IsmoError, ValueError):
+    """A frame name is not in the model; the message lists the valid frame names.
+
+    Attributes:
+        frame: the frame name that was not found.
+        valid: the frame names that do exist.
+    """
+
+    def __init__(self, frame: str, valid: Sequence[str], *, source: object = None) -> None:
+        """Build the message from the unknown name and the valid names."""
+        self.frame = frame
+        self.valid = tuple(valid)
+        where = f" of {source}" if source is not None else ""
+        super().__init__(
+            f"Unknown frame {frame!r}{where}; valid frame names are: "
+            f"{', '.join(repr(v) for v in self.valid) or '(none)'}."
         )

@@ -1,0 +1,273 @@
+"""Contact wrench at a robot frame from joint-space external torques.
+
+The paper compares its joint-space estimate d̂_ext with a force sensor by mapping the
+measured wrench into joint space (Section V.B)::
+
+    τ_m = Jᵀ(q) T(q) F_m
+
+:func:`joint_torque_from_wrench` is that map (with T absorbed into the choice of
+``reference``), and :func:`contact_wrench` is its damped least-squares inverse, which
+turns an estimate d̂_ext into a wrench at a named frame.
+
+Conventions:
+    * A wrench is a 6-vector ``[f_x, f_y, f_z, m_x, m_y, m_z]``: force first [N], then
+      moment [N m], applied at the origin of ``frame``.
+    * ``reference="world"`` (default): both parts are expressed in the world (base) axes,
+      with the moment taken about the frame origin. This is Pinocchio's
+      ``LOCAL_WORLD_ALIGNED`` Jacobian; a push of fixed world direction gives a constant
+      wrench whatever the orientation of the hand.
+    * ``reference="local"``: both parts are expressed in the frame's own axes (Pinocchio's
+      ``LOCAL`` Jacobian), as a wrist force sensor reports them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from ismo._validation import as_samples, positive_scalar
+from ismo.errors import InvalidParameterError, ShapeError, UnknownFrameError
+
+if TYPE_CHECKING:
+    from ismo.robot import Robot
+
+__all__ = [
+    "DEFAULT_OBSERVABILITY_THRESHOLD",
+    "Reference",
+    "WrenchEstimate",
+    "contact_wrench",
+    "frame_jacobians",
+    "joint_torque_from_wrench",
+]
+
+FloatArray = NDArray[np.float64]
+Reference = Literal["world", "local"]
+
+#: Smallest singular value of J below which a wrench direction counts as unobservable.
+#: J mixes units (linear rows [m/rad], angular rows [1]); 1e-2 is 1 cm of lever arm.
+DEFAULT_OBSERVABILITY_THRESHOLD = 1e-2
+
+_REFERENCE_FRAMES = {
+    "world": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+    "local": pin.ReferenceFrame.LOCAL,
+}
+
+
+@dataclass(frozen=True)
+class WrenchEstimate:
+    """Wrenches at a frame, one row per sample.
+
+    Attributes:
+        wrench: shape (N, 6), ``[f_x, f_y, f_z, m_x, m_y, m_z]``: force [N] first, then
+            moment about the frame origin [N m], in the axes given by ``reference``.
+        sigma_min: smallest of the six singular values of the map F ↦ Jᵀ(q) F, shape (N,)
+            [m/rad and 1, mixed]; 0 for a robot with fewer than six joints.
+        rank: number of singular values above ``threshold``, shape (N,): how many
+            independent wrench directions the joint torques can reveal.
+        observable: shape (N,) bool; True where all six wrench directions are observable
+            (``sigma_min > threshold``). Where it is False, the component of the wrench in
+            the unobservable directions is set to zero by the damped inverse, so
+            ``wrench`` is the smallest-norm wrench that explains the torques.
+        frame: the frame name.
+        reference: ``"world"`` or ``"local"``, see the module docstring.
+        threshold: the singular value threshold used for ``rank`` and ``observable``.
+        damping: λ of the damped least squares [same unit as J].
+    """
+
+    wrench: FloatArray
+    sigma_min: FloatArray
+    rank: NDArray[np.int_]
+    observable: NDArray[np.bool_]
+    frame: str
+    reference: str
+    threshold: float
+    damping: float
+
+    @property
+    def force(self) -> FloatArray:
+        """Force part of the wrench, shape (N, 3) [N]."""
+        return self.wrench[:, :3]
+
+    @property
+    def moment(self) -> FloatArray:
+        """Moment part of the wrench, shape (N, 3) [N m]."""
+        return self.wrench[:, 3:]
+
+    @property
+    def force_norm(self) -> FloatArray:
+        """Magnitude of the force, shape (N,) [N]."""
+        return np.linalg.norm(self.wrench[:, :3], axis=1)
+
+    def __len__(self) -> int:
+        """Return the number of samples N."""
+        return int(self.wrench.shape[0])
+
+
+def _frame_id(robot: Robot, frame: str) -> int:
+    model = robot.model
+    if not isinstance(frame, str) or not model.existFrame(frame):
+        names = [f.name for f in model.frames]
+        raise UnknownFrameError(str(frame), names, source=robot.source or None)
+    return int(model.getFrameId(frame))
+
+
+def _reference(reference: str) -> Any:
+    try:
+        return _REFERENCE_FRAMES[reference]
+    except (KeyError, TypeError):
+        raise InvalidParameterError(
+            f"reference must be 'world' (world axes at the frame origin) or 'local' "
+            f"(frame axes), but got {reference!r}."
+        ) from None
+
+
+def _samples(name: str, x: Any, n: int) -> FloatArray:
+    """Return ``x``, one (n,) sample or (N, n) samples, as an (N, n) array."""
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.ndim == 1 and arr.shape == (n,):
+        arr = arr.reshape(1, n)
+    return as_samples(name, arr, n)
+
+
+def frame_jacobians(
+    robot: Robot, q: Any, frame: str, *, reference: Reference = "world"
+) -> FloatArray:
+    """Frame Jacobians J(q), shape (N, 6, nv), mapping q̇ to ``[v; ω]`` of ``frame``.
+
+    Args:
+        robot: the robot model (not modified; a private ``pinocchio.Data`` is used).
+        q: joint positions [rad or m], shape (nv,) or (N, nv).
+        frame: frame name, e.g. ``"panda_hand"``.
+        reference: ``"world"`` or ``"local"`` axes, see the module docstring.
+
+    Returns:
+        Jacobians, shape (N, 6, nv): linear rows [m/rad] first, angular rows [1] last.
+
+    Raises:
+        UnknownFrameError: ``frame`` is not a frame of the model (lists the valid ones).
+    """
+    fid = _frame_id(robot, frame)
+    ref = _reference(reference)
+    qs = _samples("q", q, robot.nv)
+    model = robot.model
+    data = model.createData()
+    out = np.empty((qs.shape[0], 6, robot.nv))
+    to_pin = robot.to_pinocchio
+    for k in range(qs.shape[0]):
+        out[k] = pin.computeFrameJacobian(model, data, to_pin(qs[k]), fid, ref)
+    return out
+
+
+def joint_torque_from_wrench(
+    robot: Robot, q: Any, wrench: Any, frame: str, *, reference: Reference = "world"
+) -> FloatArray:
+    """Joint torque of a wrench applied at a frame, τ = Jᵀ(q) F (the paper's τ_m = Jᵀ T F_m).
+
+    Args:
+        robot: the robot model.
+        q: joint positions [rad or m], shape (nv,) or (N, nv).
+        wrench: ``[f; m]`` [N, N m] applied at the frame origin, shape (6,) or (N, 6), in
+            the axes of ``reference``. A single wrench is applied at every q and vice versa.
+        frame: frame name.
+        reference: ``"world"`` or ``"local"``, see the module docstring.
+
+    Returns:
+        Joint torque [N m or N]: shape (nv,) when both q and wrench are single samples,
+        else (N, nv).
+
+    Raises:
+        ShapeError: q and wrench have different numbers of samples (neither is single).
+        UnknownFrameError: ``frame`` is not a frame of the model.
+    """
+    nv = robot.nv
+    q_arr = np.asarray(q, dtype=np.float64)
+    w_arr = np.asarray(wrench, dtype=np.float64)
+    single = q_arr.ndim == 1 and w_arr.ndim == 1
+    qs = as_samples("q", q_arr.reshape(1, -1) if q_arr.ndim == 1 else q_arr, nv)
+    ws = as_samples("wrench", w_arr.reshape(1, -1) if w_arr.ndim == 1 else w_arr, 6)
+    if qs.shape[0] != ws.shape[0] and 1 not in (qs.shape[0], ws.shape[0]):
+        raise ShapeError(
+            "wrench",
+            (qs.shape[0], 6),
+            ws.shape,
+            hint="Pass one wrench per configuration, or a single wrench (6,).",
+        )
+    jac = frame_jacobians(robot, qs, frame, reference=reference)
+    tau = np.einsum("kij,ki->kj", jac, np.broadcast_to(ws, (max(len(qs), len(ws)), 6)))
+    return tau[0] if single else tau
+
+
+def contact_wrench(
+    robot: Robot,
+    q: Any,
+    tau_ext: Any,
+    frame: str,
+    *,
+    damping: float = 1e-3,
+    reference: Reference = "world",
+    threshold: float = DEFAULT_OBSERVABILITY_THRESHOLD,
+) -> WrenchEstimate:
+    """Wrench at ``frame`` that explains joint torques τ_ext = Jᵀ(q) F, by damped least squares.
+
+    Solves min ‖Jᵀ F − τ_ext‖² + λ² ‖F‖², i.e. (the inverse of Section V.B's τ_m = Jᵀ T F_m)
+
+        F = (J Jᵀ + λ² I₆)⁻¹ J τ_ext = U diag(σᵢ/(σᵢ² + λ²)) Vᵀ τ_ext,   J = U Σ Vᵀ,
+
+    which stays bounded (‖F‖ ≤ ‖τ_ext‖/(2λ)) at singularities, as in KDL's and libfranka's
+    damped pseudo-inverses. For an exact τ_ext = Jᵀ F the relative error is λ²/σ_min².
+
+    The whole τ_ext is attributed to a single contact at ``frame``: torques from contacts
+    elsewhere on the arm, or from model error, appear as a spurious wrench.
+
+    Args:
+        robot: the robot model.
+        q: joint positions [rad or m], shape (nv,) or (N, nv).
+        tau_ext: external joint torque, e.g. an observer's ``tau_ext`` [N m or N], shape
+            (nv,) or (N, nv), same number of samples as q.
+        frame: frame name, e.g. ``"panda_hand"``.
+        damping: λ > 0 [same unit as J]; larger values trade accuracy for boundedness.
+        reference: ``"world"`` (world axes at the frame origin, default) or ``"local"``.
+        threshold: singular value of J below which a wrench direction counts as
+            unobservable.
+
+    Returns:
+        The wrenches (always 2-D, shape (N, 6)), σ_min and the observability flags.
+
+    Raises:
+        ShapeError: q and tau_ext have the wrong shapes or different sample counts.
+        UnknownFrameError: ``frame`` is not a frame of the model (lists the valid ones).
+        InvalidParameterError: ``damping`` or ``threshold`` is not > 0, or a bad reference.
+    """
+    lam = positive_scalar("damping", damping)
+    thr = positive_scalar("threshold", threshold)
+    nv = robot.nv
+    qs = _samples("q", q, nv)
+    taus = _samples("tau_ext", tau_ext, nv)
+    if qs.shape[0] != taus.shape[0]:
+        raise ShapeError(
+            "tau_ext", qs.shape, taus.shape, hint="q and tau_ext need one row per sample."
+        )
+    jac = frame_jacobians(robot, qs, frame, reference=reference)
+    u, s, vh = np.linalg.svd(jac, full_matrices=False)  # u (N,6,k), s (N,k), vh (N,k,nv)
+    gain = s / (s * s + lam * lam)
+    coeff = gain * np.einsum("nkj,nj->nk", vh, taus)
+    wrench = np.einsum("nik,nk->ni", u, coeff)
+    if s.shape[1] < 6:
+        sigma_min = np.zeros(qs.shape[0])
+    else:
+        sigma_min = s[:, -1].copy()
+    rank = np.count_nonzero(s > thr, axis=1)
+    return WrenchEstimate(
+        wrench=wrench,
+        sigma_min=sigma_min,
+        rank=rank,
+        observable=sigma_min > thr,
+        frame=frame,
+        reference=reference,
+        threshold=thr,
+        damping=lam,
+    )
