@@ -7,13 +7,15 @@ zero-order-hold input, so its time constant does not depend on the sample period
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ismo._validation import positive_scalar
+from ismo.errors import ShapeError
 
-__all__ = ["FirstOrderLowPass"]
+__all__ = ["FirstOrderLowPass", "SecondOrderLowPass", "filter_samples"]
 
 
 class FirstOrderLowPass:
@@ -44,3 +46,103 @@ class FirstOrderLowPass:
         s = self.state
         s += self.beta * (u - s)
         return s
+
+
+def _expm(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Matrix exponential by scaling and squaring of a Taylor series (small matrices)."""
+    norm = float(np.abs(a).sum(axis=1).max())
+    squarings = max(0, math.ceil(math.log2(norm)) + 1) if norm > 0.5 else 0
+    x = a / 2.0**squarings
+    out = np.eye(a.shape[0])
+    term = np.eye(a.shape[0])
+    for i in range(1, 20):
+        term = term @ x / i
+        out = out + term
+    for _ in range(squarings):
+        out = out @ out
+    return out
+
+
+class SecondOrderLowPass:
+    """Second-order low-pass, F(s) = ω²/(s² + 2ζω s + ω²), one channel per joint.
+
+    A candidate replacement for the first-order filter (25) when extracting the equivalent
+    output injection: at equal delay it rolls off at −40 dB/decade instead of −20, so it
+    passes less of the high-frequency (quantisation) part of the injection. Unit DC gain,
+    so a constant injection is extracted without bias, as with (25).
+
+    Discrete form, exact for an input held over (t_{k−1}, t_k] (the convention of
+    :class:`FirstOrderLowPass`, whose output reacts to u_k at step k):
+        x_k = Φ x_{k−1} + Γ u_k,  y_k = x_k[0],  [Φ Γ] from exp([[A, B], [0, 0]]·dt),
+        A = [[0, 1], [−ω², −2ζω]],  B = [0, ω²]ᵀ.
+
+    Args:
+        natural_frequency: ω [rad/s].
+        dt: sample period [s].
+        n: number of channels.
+        damping_ratio: ζ [1]; 1 is critically damped (two cascaded 1/(s/ω + 1)),
+            1/√2 is a Butterworth filter.
+    """
+
+    def __init__(
+        self, natural_frequency: float, dt: float, n: int, *, damping_ratio: float = 1.0
+    ) -> None:
+        """Build the filter with zero initial state."""
+        self.natural_frequency = positive_scalar("natural_frequency", natural_frequency)
+        self.dt = positive_scalar("dt", dt)
+        self.damping_ratio = positive_scalar("damping_ratio", damping_ratio)
+        w, z = self.natural_frequency, self.damping_ratio
+        aug = np.zeros((3, 3))
+        aug[0, 1] = 1.0
+        aug[1, 0] = -w * w
+        aug[1, 1] = -2.0 * z * w
+        aug[1, 2] = w * w
+        e = _expm(aug * self.dt)
+        self._phi = e[:2, :2].copy()
+        self._gamma = e[:2, 2].copy()
+        self._x = np.zeros((2, n))
+        self.state: NDArray[np.float64] = self._x[0]
+
+    @classmethod
+    def critically_damped(cls, time_constant: float, dt: float, n: int) -> SecondOrderLowPass:
+        """Two cascaded first-order stages 1/(τ s + 1): ω = 1/τ, ζ = 1; delay ≈ 2τ [s]."""
+        return cls(1.0 / positive_scalar("time_constant", time_constant), dt, n)
+
+    @classmethod
+    def butterworth(cls, cutoff: float, dt: float, n: int) -> SecondOrderLowPass:
+        """Butterworth filter with −3 dB cutoff ``cutoff`` [Hz]: ω = 2π·cutoff, ζ = 1/√2."""
+        w = 2.0 * math.pi * positive_scalar("cutoff", cutoff)
+        return cls(w, dt, n, damping_ratio=1.0 / math.sqrt(2.0))
+
+    def reset(self, value: float | NDArray[np.float64] = 0.0) -> None:
+        """Set the output to ``value`` at rest (zero rate), in place."""
+        self._x[0] = value
+        self._x[1] = 0.0
+
+    def update(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Feed one sample and return the filter output (a view, updated in place)."""
+        x = self._x
+        p, g = self._phi, self._gamma
+        y0 = p[0, 0] * x[0] + p[0, 1] * x[1] + g[0] * u
+        x[1] = p[1, 0] * x[0] + p[1, 1] * x[1] + g[1] * u
+        x[0] = y0
+        return self.state
+
+
+def filter_samples(filt: FirstOrderLowPass | SecondOrderLowPass, u: Any) -> NDArray[np.float64]:
+    """Run a filter over a log offline, from its current state.
+
+    Args:
+        filt: the filter (its state is advanced).
+        u: input samples, shape (N, n).
+
+    Returns:
+        The filter outputs, shape (N, n).
+    """
+    arr = np.asarray(u, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != filt.state.shape[0]:
+        raise ShapeError("u", f"(N, {filt.state.shape[0]})", arr.shape)
+    out = np.empty_like(arr)
+    for k in range(arr.shape[0]):
+        out[k] = filt.update(arr[k])
+    return out
