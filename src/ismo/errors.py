@@ -15,6 +15,7 @@ from collections.abc import Sequence
 __all__ = [
     "ConfigError",
     "GainConditionError",
+    "InertiaError",
     "InvalidParameterError",
     "IsmoError",
     "LogFormatError",
@@ -196,3 +197,10 @@ class UnknownFrameError(IsmoError, ValueError):
             f"Unknown frame {frame!r}{where}; valid frame names are: "
             f"{', '.join(repr(v) for v in self.valid) or '(none)'}."
         )
+
+
+class InertiaError(URDFError):
+    """A link's mass or inertia is physically impossible, or it makes M(q) singular.
+
+    The message names the file (or model), the link or joint, and the fix.
+    """

@@ -13,11 +13,25 @@ Conventions:
       :attr:`Robot.joint_names`. For continuous joints it is the (unbounded) angle; Pinocchio
       stores ``(cos, sin)`` internally, see :meth:`Robot.to_pinocchio`.
     * All methods return new arrays, never views into ``pinocchio.Data``.
+
+Model checks (see docs/reliability.md). Pinocchio's URDF parser drops an ``<inertial>``
+it cannot parse (a missing ``ixy``, ``mass value="nan"``) without raising, so
+:meth:`Robot.from_urdf` parses every ``<inertial>`` itself first and refuses what it cannot
+read. With ``check_inertia=True`` (default) a model is also refused with
+:class:`~ismo.errors.InertiaError` when a link has negative mass, zero mass but rotational
+inertia, an inertia tensor that is not positive semi-definite or that breaks the triangle
+inequality I_a + I_b ≥ I_c of its principal moments, when a moving joint moves no mass, or
+when M(q) (Property 1) is not positive definite at the neutral and a few seeded
+configurations. Point masses and thin rods (zero principal moments) are accepted: they
+are idealisations URDFs use, and the M(q) check catches them where they make M singular.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -30,6 +44,7 @@ from numpy.typing import NDArray
 
 from ismo._validation import as_vector
 from ismo.errors import (
+    InertiaError,
     InvalidParameterError,
     ShapeError,
     UnknownJointError,
@@ -46,6 +61,13 @@ FloatArray = NDArray[np.float64]
 
 _PAPER_ARM_FILE = "paper_arm.urdf"
 _UNSUPPORTED_URDF_TYPES = ("floating", "planar")
+_MOVING_URDF_TYPES = ("revolute", "continuous", "prismatic")
+#: Relative tolerance of the inertia checks (URDF values are printed rounded).
+_INERTIA_RTOL = 1e-6
+#: M(q) counts as singular when λ_min(M) ≤ this times λ_max(M).
+_MASS_MATRIX_RCOND = 1e-10
+#: Seeded configurations (besides the neutral one) at which M(q) is checked.
+_MASS_MATRIX_SAMPLES = 4
 
 
 def robots_dir() -> Path:
@@ -137,9 +159,14 @@ class Robot:
             with continuous joints unbounded.
         friction: joint friction; ``None`` means no friction (as in the paper's simulation).
         source: path or name of where the model came from, used in messages.
+        check_inertia: refuse physically impossible inertias and a singular M(q) (see
+            the module docstring). Only turn it off to inspect a broken model.
 
     Raises:
-        UnsupportedModelError: a joint has ``nv != 1`` (free flyer, planar, spherical, ...).
+        UnsupportedModelError: a joint has ``nv != 1`` (free flyer, planar, spherical, ...),
+            or the model has no moving joint.
+        InertiaError: ``check_inertia`` and a body's inertia is impossible, a moving joint
+            moves no mass, or M(q) is not positive definite.
         ShapeError: ``joint_limits`` or ``friction`` do not have ``nv`` entries.
     """
 
@@ -150,9 +177,15 @@ class Robot:
         joint_limits: JointLimits | None = None,
         friction: Friction | None = None,
         source: str | Path | None = None,
+        check_inertia: bool = True,
     ) -> None:
         """Validate the model and precompute the configuration index maps."""
         self._source = str(source) if source is not None else str(getattr(model, "name", ""))
+        if int(model.nv) == 0:
+            raise UnsupportedModelError(
+                f"{self._source or 'The model'} has no moving joint (nv = 0); ismo needs at "
+                "least one revolute, prismatic or continuous joint. Do not lock every joint."
+            )
         joints = []
         for jid in range(1, model.njoints):  # joints[0] is the 'universe' placeholder
             joint = model.joints[jid]
@@ -183,6 +216,8 @@ class Robot:
                 "size; only revolute, prismatic and continuous joints are supported."
             )
         continuous.setflags(write=False)
+        if check_inertia:
+            _check_model_inertia(model, self._source or "the model")
         self._continuous = continuous
         idx_q = np.array([j[1] for j in joints], dtype=np.intp)
         v_idx = np.arange(self._nv, dtype=np.intp)
@@ -219,6 +254,7 @@ class Robot:
         locked_joints: Iterable[str] = (),
         package_dirs: Sequence[str | Path] | None = None,
         friction: Friction | Literal["urdf"] | None = None,
+        check_inertia: bool = True,
     ) -> Robot:
         """Load a fixed-base robot from a URDF file.
 
@@ -231,14 +267,21 @@ class Robot:
             friction: ``None`` (no friction), ``"urdf"`` (read ``<dynamics damping=...
                 friction=...>`` per joint: damping -> viscous, friction -> Coulomb), or a
                 :class:`~ismo.friction.Friction` for the joints left after locking.
+            check_inertia: refuse impossible masses/inertias and a singular M(q) (module
+                docstring). Unreadable ``<inertial>`` numbers are refused regardless.
 
         Returns:
             The robot, with limits read from the URDF by yourdfpy.
 
         Raises:
             URDFNotFoundError: the file does not exist.
-            URDFError: the file is not well-formed XML or Pinocchio cannot parse it.
-            UnsupportedModelError: the URDF has a floating/planar or multi-DOF joint.
+            URDFError: the file is not well-formed XML, an ``<inertial>``, ``<origin>`` or
+                ``<axis>`` has unreadable numbers, a moving joint has a zero axis, or
+                Pinocchio cannot parse it.
+            InertiaError: ``check_inertia`` and a link's mass or inertia is impossible, a
+                moving joint moves no mass, or M(q) is not positive definite.
+            UnsupportedModelError: the URDF has a floating/planar or multi-DOF joint, or no
+                moving joint.
             UnknownJointError: a locked joint is not in the model.
         """
         path = Path(path)
@@ -263,10 +306,24 @@ class Robot:
                     "supports fixed-base robots with revolute, prismatic or continuous joints "
                     "only. Remove the floating joint so the root link is the fixed base."
                 )
-        try:
-            full_model = pin.buildModelFromUrdf(str(path))
-        except (ValueError, RuntimeError) as exc:
-            raise URDFError(f"Pinocchio could not parse URDF file {str(path)!r}: {exc}") from exc
+        _check_urdf_numbers(root, path, check_inertia=check_inertia)
+        with _CapturedStderr() as urdfdom_log:
+            try:
+                full_model = pin.buildModelFromUrdf(str(path))
+                failure: Exception | None = None
+            except (ValueError, RuntimeError) as exc:
+                failure = exc
+        if failure is not None:
+            reasons = [
+                line.split("Error:", 1)[1].strip()
+                for line in urdfdom_log.text.splitlines()
+                if "Error:" in line
+            ]
+            why = "; ".join(r.rstrip(".") for r in reasons) if reasons else str(failure)
+            raise URDFError(
+                f"Pinocchio could not parse URDF file {str(path)!r}: {why}. Fix that element "
+                "of the file."
+            ) from failure
 
         urdf_joints = _read_urdf_joints(path)
 
@@ -274,9 +331,23 @@ class Robot:
         if isinstance(locked_joints, str):
             locked = (locked_joints,)
         valid = tuple(full_model.names[1:])
+        fixed = {j.get("name") for j in root.iter("joint") if j.get("type") == "fixed"}
         for name in locked:
+            if not isinstance(name, str):
+                raise InvalidParameterError(
+                    f"locked_joints must be joint names (str), but got {name!r}."
+                )
+            if name in fixed:
+                raise UnknownJointError(
+                    name, valid, source=f"{str(path)} (it is a fixed joint: nothing to lock)"
+                )
             if name not in valid:
                 raise UnknownJointError(name, valid, source=str(path))
+        if len(set(locked)) != len(locked):
+            dup = sorted({n for n in locked if locked.count(n) > 1})
+            raise InvalidParameterError(
+                f"locked_joints names {dup} more than once; give each joint once."
+            )
         if locked:
             ids = [full_model.getJointId(name) for name in locked]
             model = pin.buildReducedModel(full_model, ids, pin.neutral(full_model))
@@ -284,7 +355,7 @@ class Robot:
             model = full_model
 
         # Check the joints before mapping limits (gives the UnsupportedModelError first).
-        probe = cls(model, source=str(path))
+        probe = cls(model, source=str(path), check_inertia=False)
         names = probe.joint_names
         limits = _limits_from_urdf(names, probe.continuous, urdf_joints, path)
         if isinstance(friction, str):
@@ -295,7 +366,13 @@ class Robot:
             fric: Friction | None = _friction_from_urdf(names, urdf_joints)
         else:
             fric = friction
-        robot = cls(model, joint_limits=limits, friction=fric, source=str(path))
+        robot = cls(
+            model,
+            joint_limits=limits,
+            friction=fric,
+            source=str(path),
+            check_inertia=check_inertia,
+        )
         robot._package_dirs = tuple(str(p) for p in package_dirs or ())
         return robot
 
@@ -306,6 +383,7 @@ class Robot:
         *,
         locked_joints: Iterable[str] = (),
         friction: Friction | Literal["urdf"] | None = None,
+        check_inertia: bool = True,
     ) -> Robot:
         """Load a fixed-base robot shipped with the ``example-robot-data`` package.
 
@@ -316,6 +394,8 @@ class Robot:
             name: robot name, e.g. ``"panda"``, ``"ur5"``, ``"double_pendulum_continuous"``.
             locked_joints: joints to lock at the neutral configuration.
             friction: see :meth:`from_urdf`.
+            check_inertia: see :meth:`from_urdf`. A few shipped models (e.g. the Allegro
+                hand, Tiago's antennas) break the triangle inequality and need ``False``.
 
         Raises:
             UnknownRobotError: ``name`` is not an example-robot-data robot.
@@ -343,7 +423,11 @@ class Robot:
         urdf = Path(wrapper.urdf).resolve()
         package_dirs = [p.parent for p in urdf.parents if p.name == "robots"][:1]
         robot = cls.from_urdf(
-            urdf, locked_joints=locked_joints, package_dirs=package_dirs, friction=friction
+            urdf,
+            locked_joints=locked_joints,
+            package_dirs=package_dirs,
+            friction=friction,
+            check_inertia=check_inertia,
         )
         robot._source = f"example-robot-data:{name}"
         return robot
@@ -360,7 +444,11 @@ class Robot:
     def with_friction(self, friction: Friction | None) -> Robot:
         """Return a new Robot sharing the same (unmutated) model, with other friction."""
         robot = Robot(
-            self._model, joint_limits=self._limits, friction=friction, source=self._source
+            self._model,
+            joint_limits=self._limits,
+            friction=friction,
+            source=self._source,
+            check_inertia=False,  # this model was already accepted
         )
         robot._package_dirs = self._package_dirs
         return robot
@@ -652,3 +740,189 @@ def _friction_from_urdf(names: Sequence[str], joints: Mapping[str, Any]) -> Fric
         viscous[i] = _limit_value(dyn.damping, 0.0)
         coulomb[i] = _limit_value(dyn.friction, 0.0)
     return Friction(viscous, coulomb)
+
+
+# ---------------------------------------------------------------------- model checks
+class _CapturedStderr:
+    """Capture what C++ code writes to file descriptor 2 (urdfdom prints its reasons there)."""
+
+    text = ""
+
+    def __enter__(self) -> _CapturedStderr:
+        self._tmp = tempfile.TemporaryFile(mode="w+b")
+        try:
+            sys.stderr.flush()
+            self._saved: int | None = os.dup(2)
+            os.dup2(self._tmp.fileno(), 2)
+        except OSError:  # no usable fd 2 (embedded interpreters): just do not capture
+            self._saved = None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._saved is not None:
+            os.dup2(self._saved, 2)
+            os.close(self._saved)
+        self._tmp.seek(0)
+        self.text = self._tmp.read().decode("utf-8", errors="replace")
+        self._tmp.close()
+
+
+_INERTIA_ATTRS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _numbers(text: str | None, count: int, what: str, path: Path) -> list[float]:
+    """Parse ``count`` finite floats from an attribute (``None`` = all zeros)."""
+    if text is None:
+        return [0.0] * count
+    parts = text.split()
+    try:
+        values = [float(x) for x in parts]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise URDFError(
+            f"URDF file {str(path)!r}: {what} = {text!r} is not {count} finite number(s); "
+            "fix the value (Pinocchio would silently drop it)."
+        )
+    return values
+
+
+def _check_urdf_numbers(root: ET.Element, path: Path, *, check_inertia: bool) -> None:
+    """Parse every ``<inertial>`` and moving-joint ``<axis>``; refuse what is unreadable.
+
+    urdfdom (inside Pinocchio) skips an ``<inertial>`` it cannot parse and leaves the link
+    massless, so the numbers are checked here first. With ``check_inertia`` the values
+    are also checked for physical consistency.
+    """
+    for link in root.iter("link"):
+        name = link.get("name")
+        inertials = link.findall("inertial")
+        if len(inertials) > 1:
+            raise URDFError(
+                f"URDF file {str(path)!r}: link {name!r} has {len(inertials)} <inertial> "
+                "elements; Pinocchio keeps only the first. Merge them into one."
+            )
+        if not inertials:
+            continue
+        inertial = inertials[0]
+        where = f"link {name!r} <inertial>"
+        origin = inertial.find("origin")
+        if origin is not None:
+            _numbers(origin.get("xyz"), 3, f"{where} <origin xyz>", path)
+            _numbers(origin.get("rpy"), 3, f"{where} <origin rpy>", path)
+        mass_el = inertial.find("mass")
+        inertia_el = inertial.find("inertia")
+        if mass_el is None or inertia_el is None:
+            missing = "<mass>" if mass_el is None else "<inertia>"
+            raise URDFError(
+                f"URDF file {str(path)!r}: {where} has no {missing} element; give both "
+                '<mass value="..."/> [kg] and <inertia ixx=... izz=.../> [kg m²].'
+            )
+        mass = _numbers(mass_el.get("value", ""), 1, f"{where} <mass value>", path)[0]
+        moments = []
+        for attr in _INERTIA_ATTRS:
+            if attr not in inertia_el.attrib:
+                raise URDFError(
+                    f"URDF file {str(path)!r}: {where} <inertia> lacks the attribute {attr!r}; "
+                    "give all six of ixx, ixy, ixz, iyy, iyz, izz [kg m²]."
+                )
+            moments.append(_numbers(inertia_el.get(attr), 1, f"{where} <inertia {attr}>", path)[0])
+        if check_inertia:
+            ixx, ixy, ixz, iyy, iyz, izz = moments
+            tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+            _check_body(mass, tensor, f"URDF file {str(path)!r}: link {name!r}")
+    for joint in root.iter("joint"):
+        if joint.get("type") not in _MOVING_URDF_TYPES:
+            continue
+        axis_el = joint.find("axis")
+        if axis_el is None:
+            continue  # URDF default axis (1, 0, 0)
+        axis = _numbers(axis_el.get("xyz"), 3, f"joint {joint.get('name')!r} <axis xyz>", path)
+        if not any(axis):
+            raise URDFError(
+                f"URDF file {str(path)!r}: joint {joint.get('name')!r} has the zero axis "
+                f"{axis_el.get('xyz')!r}; give a unit axis such as '0 0 1'."
+            )
+
+
+def _check_body(mass: float, tensor: FloatArray, where: str) -> None:
+    """Refuse a mass [kg] and rotational inertia about the COM [kg m²] no body can have."""
+    fix = "Fix the URDF (or pass check_inertia=False to load it anyway)."
+    if mass < 0.0:
+        raise InertiaError(f"{where} has negative mass {mass!r} kg; masses must be >= 0. {fix}")
+    scale = float(np.abs(tensor).max())
+    if mass == 0.0:
+        if scale > 0.0:
+            raise InertiaError(
+                f"{where} has zero mass but a non-zero inertia tensor; a massless link has "
+                f"no rotational inertia. Give its mass [kg] or zero the inertia. {fix}"
+            )
+        return
+    eig = np.linalg.eigvalsh(tensor)
+    tol = _INERTIA_RTOL * scale
+    if eig[0] < -tol:
+        raise InertiaError(
+            f"{where} (mass {mass!r} kg) has an inertia tensor that is not positive "
+            f"semi-definite: principal moments {eig.tolist()} kg m². {fix}"
+        )
+    if eig[0] + eig[1] < eig[2] - tol:
+        raise InertiaError(
+            f"{where} (mass {mass!r} kg) has principal moments {eig.tolist()} kg m² that break "
+            f"the triangle inequality I1 + I2 >= I3 ({float(eig[0] + eig[1])!r} < "
+            f"{float(eig[2])!r}); no "
+            f"rigid body has them. {fix}"
+        )
+
+
+def _child_link(model: Any, jid: int) -> str:
+    """Name of the body frame (URDF link) attached to joint ``jid``, else the joint name."""
+    for frame in model.frames:
+        if frame.parentJoint == jid and str(frame.type).endswith("BODY"):
+            return str(frame.name)
+    return str(model.names[jid])
+
+
+def _check_model_inertia(model: Any, source: str) -> None:
+    """Refuse impossible body inertias, joints that move no mass, and a singular M(q)."""
+    for jid in range(1, model.njoints):
+        inertia = model.inertias[jid]
+        where = (
+            f"{source}: the body of joint {model.names[jid]!r} (link {_child_link(model, jid)!r} "
+            "and the links fixed to it)"
+        )
+        _check_body(float(inertia.mass), np.asarray(inertia.inertia, dtype=float), where)
+    for jid in range(1, model.njoints):
+        subtree = list(model.subtrees[jid])
+        if sum(float(model.inertias[i].mass) for i in subtree) <= 0.0:
+            link = _child_link(model, jid)
+            raise InertiaError(
+                f"{source}: joint {model.names[jid]!r} moves link {link!r} and its children, "
+                "which have no mass (no <inertial>, or zero mass); M(q) would be singular. "
+                f"Add an <inertial> with a positive mass to {link!r}, or make the joint fixed."
+            )
+    data = model.createData()
+    lower = np.asarray(model.lowerPositionLimit, dtype=float)
+    upper = np.asarray(model.upperPositionLimit, dtype=float)
+    ok = np.isfinite(lower) & np.isfinite(upper) & (upper - lower < 1e3)
+    lo = np.where(ok, lower, -math.pi)
+    hi = np.where(ok, upper, math.pi)
+    rng = np.random.default_rng(0)
+    configs = [("neutral", np.asarray(pin.neutral(model), dtype=float))]
+    for i in range(_MASS_MATRIX_SAMPLES):
+        q = pin.normalize(model, rng.uniform(lo, hi))  # (cos, sin) pairs of continuous joints
+        configs.append((f"seeded sample {i}", np.asarray(q, dtype=float)))
+    for label, q in configs:
+        upper_m = np.triu(pin.crba(model, data, q))
+        mass_matrix = upper_m + np.triu(upper_m, 1).T
+        eig, vec = np.linalg.eigh(mass_matrix)
+        if not (np.all(np.isfinite(eig)) and eig[0] > _MASS_MATRIX_RCOND * max(eig[-1], 0.0)):
+            j = int(np.argmax(np.abs(vec[:, 0])))
+            name = next(
+                model.names[k] for k in range(1, model.njoints) if model.joints[k].idx_v == j
+            )
+            raise InertiaError(
+                f"{source}: M(q) is not positive definite at the {label} configuration "
+                f"(eigenvalues {eig[0]!r} .. {eig[-1]!r}); the motion of joint {name!r} meets no "
+                "inertia. Check that joint's <axis> and the <inertial> of the links it moves "
+                "(a point mass on the joint axis has no inertia about it)."
+            )
