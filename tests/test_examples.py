@@ -1,0 +1,72 @@
+"""Run the example scripts in-process with short horizons."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+# Saved design_gains output for the Panda: skips the design's bound search (seconds) here.
+PANDA_GAINS = EXAMPLES / "gains_panda.toml"
+
+
+def _load(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(f"_example_{name}", EXAMPLES / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up here
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_panda_example(tmp_path: Path) -> None:
+    panda = _load("panda")
+    args = ["--duration", "1.3", "--substeps", "2", "--out", str(tmp_path)]
+    summary = panda.main(args + ["--gains", str(PANDA_GAINS), "--plot-joints", "0"])
+    # One push (0.6-1.1 s, 15 N) falls in the run: estimated, detected, no false contact.
+    (push,) = summary["pushes"]
+    assert push["force_N"] == pytest.approx(15.0)
+    assert push["rms_pct"] < 20.0
+    assert push["delay_ms"] <= 15.0
+    det = summary["detection"]
+    assert det.missed == 0 and det.false_positives == 0
+    assert 0.0 < det.delays[0] < 0.05
+    for fig in summary["figures"]:
+        assert fig.is_file() and fig.stat().st_size > 10_000
+
+
+def test_admittance_example() -> None:
+    adm = _load("admittance")
+    summary = adm.main(
+        ["--duration", "1.5", "--no-plot", "--kd-values", "50", "0.2", "--bisect", "0"]
+        + ["--gains", str(PANDA_GAINS)]
+    )
+    for name in ("paper_arm", "panda"):
+        entry = summary[name]
+        y = entry["yield"]
+        # It yields along the push and is on its way back at the end of the run.
+        assert y["hand_motion_along_push_mm"] > 1.0
+        assert y["joint_deflection_at_end_rad"] < 0.8 * y["joint_deflection_at_push_end_rad"]
+        assert entry["last_stable_kd"] == 50.0
+        assert entry["first_unstable_kd"] == 0.2
+        assert "figure" not in entry
+
+
+def test_paper_arm_example(tmp_path: Path) -> None:
+    paper = _load("paper_arm")
+    summary = paper.main(["--duration", "0.5", "--out", str(tmp_path)])
+    assert set(summary) == {"implicit", "euler"}
+    for metrics in summary.values():
+        assert all(isinstance(v, float) for v in metrics.values())
+        assert math.isfinite(metrics["velocity_rms_rad_s"])
+    assert any(tmp_path.iterdir())
+    assert np.isfinite(summary["implicit"]["max_s_norm_after_0.1s"])
