@@ -5,6 +5,7 @@ Commands::
     ismo reproduce paper [--out DIR]
     ismo estimate --urdf FILE --log FILE [--out FILE] [--plot FILE] [--gains FILE.toml]
                   [--observer NAME] [--locked-joint NAME ...] [--topic TOPIC] [--allow-gaps]
+                  [--no-unit-check]
     ismo design-gains --urdf FILE --disturbance-bound NM --dt S [--out FILE.toml]
     ismo bounds --urdf FILE
 
@@ -153,6 +154,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_GAP_THRESHOLD,
         metavar="X",
         help="largest accepted interval between samples, in multiples of the median dt [-]",
+    )
+    p.add_argument(
+        "--no-unit-check",
+        action="store_true",
+        help="skip the check that positions lie near the joint limits (it catches degrees)",
     )
     p.add_argument(
         "--discretization",
@@ -446,6 +452,11 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         allow_gaps=args.allow_gaps,
         gap_threshold=args.gap_threshold,
     )
+    if not args.no_unit_check:
+        from ismo._validation import check_positions_plausible
+
+        # Degrees in the log would give confident, wrong estimates: refuse them up front.
+        check_positions_plausible(robot, log.q, name=f"log {log.source!r} q")
     print(
         f"log: {log.source}: {len(log)} samples, dt = {log.dt:.6g} s, "
         f"{log.duration:.3f} s, joints {', '.join(log.joint_names)}"

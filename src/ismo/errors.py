@@ -15,6 +15,7 @@ from collections.abc import Sequence
 __all__ = [
     "ConfigError",
     "GainConditionError",
+    "ImplausibleInputError",
     "InertiaError",
     "InvalidParameterError",
     "IsmoError",
@@ -204,3 +205,22 @@ class InertiaError(URDFError):
 
     The message names the file (or model), the link or joint, and the fix.
     """
+
+
+class ImplausibleInputError(IsmoError, ValueError):
+    """Input values no robot state explains, such as positions in degrees instead of radians.
+
+    Attributes:
+        name: the argument or log column.
+        joint: the joint name.
+        sample: index of the first offending sample.
+        value: the offending value.
+    """
+
+    def __init__(self, message: str, *, name: str, joint: str, sample: int, value: float) -> None:
+        """Store where the implausible value is."""
+        self.name = name
+        self.joint = joint
+        self.sample = sample
+        self.value = value
+        super().__init__(message)

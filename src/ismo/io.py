@@ -42,6 +42,7 @@ from __future__ import annotations
 import csv
 import math
 import warnings
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -237,6 +238,11 @@ def _read_csv(path: Path, robot: Robot) -> _Raw:
             rows = [r for r in reader if r and any(c.strip() for c in r)]
     except UnicodeDecodeError as exc:
         raise LogFormatError(f"Log {str(path)!r} is not a text CSV file ({exc}).") from exc
+    except csv.Error as exc:  # NUL bytes, oversized fields
+        raise LogFormatError(
+            f"Log {str(path)!r} is not a readable CSV file ({exc}); write it as plain text "
+            "with one header row."
+        ) from exc
     col = {h: i for i, h in enumerate(header)}
     dup = sorted({h for h in header if header.count(h) > 1})
     if dup:
@@ -298,8 +304,12 @@ def _read_npz(path: Path, robot: Robot) -> _Raw:
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: np.asarray(z[k]) for k in z.files}
-    except (ValueError, OSError) as exc:
-        raise LogFormatError(f"Log {str(path)!r} is not a readable .npz file ({exc}).") from exc
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        # numpy raises all of these for truncated or corrupted archives
+        raise LogFormatError(
+            f"Log {str(path)!r} is not a readable .npz file ({type(exc).__name__}: {exc}); "
+            "write it with numpy.savez(path, t=..., q=..., tau=...)."
+        ) from exc
     missing = [k for k in ("t", "q", "tau") if k not in arrays]
     if missing:
         raise LogFormatError(
@@ -457,7 +467,11 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
             )
     t = raw.t
     if t.shape[0] < 2:
-        raise LogFormatError(f"Log {source!r} has {t.shape[0]} sample(s); it needs at least 2.")
+        raise LogFormatError(
+            f"Log {source!r} has {t.shape[0]} sample(s); a log needs at least 2, because the "
+            "sample period dt is inferred from its timestamps. To run an observer on single "
+            "samples, call Observer.reset() and Observer.update() with a known dt."
+        )
     d = np.diff(t)
     nonpos = np.flatnonzero(d <= 0.0)
     if nonpos.size:
