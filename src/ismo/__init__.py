@@ -49,6 +49,8 @@ from ismo.lyapunov import (
     lyapunov_trace,
 )
 from ismo.observers import (
+    Fault,
+    FaultSettings,
     IntegralSlidingModeObserver,
     MomentumObserver,
     Observer,
@@ -70,6 +72,8 @@ __all__ = [
     "ConfigError",
     "DesignReport",
     "DynamicsBounds",
+    "Fault",
+    "FaultSettings",
     "Friction",
     "GainConditionError",
     "ISMOGains",

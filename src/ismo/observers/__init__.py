@@ -1,6 +1,6 @@
 """Observers of joint velocity and external joint torque, one module per observer."""
 
-from ismo.observers.base import Observer, ObserverResult, ObserverStep
+from ismo.observers.base import Fault, FaultSettings, Observer, ObserverResult, ObserverStep
 from ismo.observers.ismo import IntegralSlidingModeObserver
 from ismo.observers.momentum import MomentumObserver
 from ismo.observers.registry import available_observers, make_observer
@@ -8,6 +8,8 @@ from ismo.observers.smo import SlidingModeObserver, SMOGains
 from ismo.observers.super_twisting import SuperTwistingGains, SuperTwistingObserver
 
 __all__ = [
+    "Fault",
+    "FaultSettings",
     "IntegralSlidingModeObserver",
     "MomentumObserver",
     "Observer",

@@ -15,9 +15,41 @@ import numpy as np
 __all__ = ["HAVE_NUMBA", "ROWS", "implicit_kernel"]
 
 #: Row layout of the packed state array ``S`` (shape (len(ROWS), nv)).
-ROWS = ("x2", "s", "e1", "hacc", "dh", "q_prev", "c1", "g2", "sm", "w", "u1")
+ROWS = (
+    "x2",
+    "s",
+    "e1",
+    "hacc",
+    "dh",
+    "q_prev",
+    "c1",
+    "g2",
+    "sm",
+    "w",
+    "u1",
+    "q_prev2",
+    "inv_effort",
+    "q_used",
+)
 #: Layout of the parameter vector ``P``.
-PARAMS = ("h", "rho_s", "alpha_s", "eps_s", "delta_e", "delta_s", "delta_u", "beta", "substeps")
+PARAMS = (
+    "h",
+    "rho_s",
+    "alpha_s",
+    "eps_s",
+    "delta_e",
+    "delta_s",
+    "delta_u",
+    "beta",
+    "substeps",
+    "glitch_threshold",
+    "check_saturation",
+    "faults_out",
+    "history",
+)
+#: Fault bits, as in ``ismo.observers.base.Fault``.
+_GLITCH = 4
+_SATURATION = 8
 
 
 def _shrink(p: float, g: float, delta: float) -> float:  # pragma: no cover - compiled
@@ -31,8 +63,13 @@ def _shrink(p: float, g: float, delta: float) -> float:  # pragma: no cover - co
     return r / p
 
 
-def _implicit(S: Any, P: Any, q: Any, u2_only: bool) -> float:  # pragma: no cover - compiled
-    """Advance one sample (all substeps) in place; return ‖x̂2‖ [rad/s]."""
+def _implicit(
+    S: Any, P: Any, q_in: Any, tau: Any, u2_only: bool
+) -> float:  # pragma: no cover - compiled
+    """Screen one sample, advance all its substeps in place; return ‖x̂2‖ [rad/s].
+
+    Writes the fault bits to ``P[faults_out]`` and the position it used to row q_used.
+    """
     n = S.shape[1]
     x2 = S[0]
     s = S[1]
@@ -45,6 +82,26 @@ def _implicit(S: Any, P: Any, q: Any, u2_only: bool) -> float:  # pragma: no cov
     sm = S[8]
     w = S[9]
     u1 = S[10]
+    q_prev2 = S[11]
+    inv_effort = S[12]
+    q = S[13]
+    # Same rules as Observer._screen: saturation flag, then spike rejection.
+    faults = 0
+    if P[10] > 0.0:
+        for i in range(n):
+            if abs(tau[i]) * inv_effort[i] >= 1.0:
+                faults |= _SATURATION
+                break
+    glitch = False
+    if P[12] >= 2.0:
+        for i in range(n):
+            if abs(q_in[i] - (2.0 * q_prev[i] - q_prev2[i])) > P[9]:
+                glitch = True
+                break
+    for i in range(n):
+        q[i] = 2.0 * q_prev[i] - q_prev2[i] if glitch else q_in[i]
+    if glitch:
+        faults |= _GLITCH
     h = P[0]
     rho = P[1]
     alpha = P[2]
@@ -93,8 +150,11 @@ def _implicit(S: Any, P: Any, q: Any, u2_only: bool) -> float:  # pragma: no cov
             dh[i] += (ext - dh[i]) * beta
     nx2 = 0.0
     for i in range(n):
+        q_prev2[i] = q_prev[i]
         q_prev[i] = q[i]
         nx2 += x2[i] * x2[i]
+    P[11] = faults
+    P[12] += 1.0
     return math.sqrt(nx2)
 
 

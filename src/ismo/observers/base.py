@@ -1,33 +1,99 @@
-"""The abstract observer and the result types shared by every observer.
+"""The abstract observer, its fault handling, and the result types shared by every observer.
 
 An observer is built once for a robot and a sample period, then either run on a whole
 log with :meth:`Observer.estimate` or fed one sample at a time with :meth:`Observer.reset`
 and :meth:`Observer.update`. Both paths run the same per-sample code, so they give the
-same numbers.
+same numbers, validity flags included.
 
 Sampling convention: sample k pairs the position q_k, measured at t_k = t_0 + k·dt, with
 the torque τ_k, commanded at t_k and held until t_{k+1}. Estimate k uses samples 0..k only.
+
+Faults (docs/reliability.md): every estimate carries fault bits (:class:`Fault`) and a
+validity flag, ``valid = (faults == 0)``. Gaps in explicit timestamps are integrated across
+or reset, isolated position spikes are rejected, saturated torque commands are flagged.
 """
 
 from __future__ import annotations
 
 import abc
+import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ismo._validation import as_samples, as_vector, positive_scalar
-from ismo.errors import NonFiniteError, ObserverStateError, ShapeError
+from ismo.errors import (
+    InvalidParameterError,
+    NonFiniteError,
+    ObserverDivergedError,
+    ObserverStateError,
+    ShapeError,
+)
 
 if TYPE_CHECKING:
     from ismo.robot import Robot
 
-__all__ = ["Observer", "ObserverResult", "ObserverStep"]
+__all__ = ["Fault", "FaultSettings", "Observer", "ObserverResult", "ObserverStep"]
 
 FloatArray = NDArray[np.float64]
+
+
+class Fault(enum.IntFlag):
+    """Why an estimate is not clean; bits of ``ObserverResult.faults``."""
+
+    NONE = 0
+    #: Samples were missing before this one; the observer integrated across the gap.
+    GAP = 1
+    #: The observer was re-initialised here (a gap longer than ``max_gap``, or a jump).
+    RESET = 2
+    #: This position sample was rejected as a spike and replaced by an extrapolation.
+    GLITCH = 4
+    #: A commanded torque was at or beyond the joint's effort limit.
+    SATURATION = 8
+    #: Within ``recovery_time`` after a GAP or RESET: the estimate is still settling.
+    RECOVERING = 16
+
+
+@dataclass(frozen=True)
+class FaultSettings:
+    """How an observer treats faults in its input (settings; validated on construction).
+
+    Attributes:
+        max_gap: longest gap in the timestamps that is integrated across [s]; a longer
+            one re-initialises the observer at the next sample.
+        recovery_time: how long estimates stay flagged after a gap or a reset [s].
+        glitch_threshold: largest plausible |q_k − 2q_{k−1} + q_{k−2}| per joint
+            [rad or m]; this second difference is dt²·q̈, so the default 1e-2 rad is an
+            acceleration of 10⁴ rad/s² at 1 kHz. A sample beyond it is rejected and
+            replaced by the linear extrapolation. ``None`` disables the check.
+        glitch_max_samples: more consecutive rejections than this are taken as a real
+            jump of the position: the observer is re-initialised there.
+        flag_saturation: flag samples whose |τ_i| reaches the effort limit of joint i.
+    """
+
+    max_gap: float = 0.05
+    recovery_time: float = 0.05
+    glitch_threshold: float | None = 1e-2
+    glitch_max_samples: int = 3
+    flag_saturation: bool = True
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        positive_scalar("max_gap", self.max_gap)
+        if not (math.isfinite(self.recovery_time) and self.recovery_time >= 0.0):
+            raise InvalidParameterError(
+                f"recovery_time must be finite and >= 0 [s], but got {self.recovery_time!r}."
+            )
+        if self.glitch_threshold is not None:
+            positive_scalar("glitch_threshold", self.glitch_threshold)
+        if int(self.glitch_max_samples) != self.glitch_max_samples or self.glitch_max_samples < 0:
+            raise InvalidParameterError(
+                "glitch_max_samples must be a whole number >= 0, but got "
+                f"{self.glitch_max_samples!r}."
+            )
 
 
 @dataclass(frozen=True)
@@ -41,9 +107,10 @@ class ObserverResult:
         sliding: switching function s of (18)/(50), shape (N, nv) [rad]; zeros for an
             observer without one.
         valid: per-sample validity mask, shape (N,); False where an estimate is known to
-            be affected by a fault.
+            be affected by a fault (``faults != 0``).
         joint_names: the joint order of every column.
         observer: the name of the observer that produced the result.
+        faults: per-sample :class:`Fault` bits, shape (N,) uint8.
     """
 
     t: FloatArray
@@ -53,6 +120,12 @@ class ObserverResult:
     valid: NDArray[np.bool_]
     joint_names: tuple[str, ...]
     observer: str
+    faults: NDArray[np.uint8] = field(default=None)  # type: ignore[arg-type]
+
+    def __post_init__(self) -> None:
+        """Fill ``faults`` from ``valid`` when a producer did not give them."""
+        if self.faults is None:
+            object.__setattr__(self, "faults", np.zeros(self.t.shape[0], dtype=np.uint8))
 
     def __len__(self) -> int:
         """Return the number of samples N."""
@@ -64,12 +137,13 @@ class ObserverStep:
     """Estimates at one sample. Per-joint arrays have shape (nv,) and are copies.
 
     Attributes:
-        k: sample index since the last reset.
+        k: sample index since the last :meth:`Observer.reset`.
         t: sample time [s].
         velocity: estimated joint velocity x̂2 [rad/s].
         tau_ext: estimated external joint torque d̂_ext [N m].
         sliding: switching function s [rad].
         valid: False when the estimate is known to be affected by a fault.
+        faults: the :class:`Fault` bits of this sample.
     """
 
     k: int
@@ -78,37 +152,69 @@ class ObserverStep:
     tau_ext: FloatArray
     sliding: FloatArray
     valid: bool
+    faults: int = 0
 
 
 class Observer(abc.ABC):
     """Abstract base of every velocity and external-torque observer.
 
     Subclasses implement :meth:`_reset` and :meth:`_step`; this class validates input,
-    keeps the sample counter and allocates results.
+    keeps the sample counter, handles timestamps, gaps, position spikes and torque
+    saturation (:class:`FaultSettings`), and allocates results.
 
     Args:
         robot: the observer's model of the robot (it is not modified).
         dt: sample period [s].
+        faults: fault handling; default :class:`FaultSettings()`.
     """
 
     #: Name under which :func:`ismo.make_observer` finds the observer.
     name: ClassVar[str] = ""
+    #: True when :meth:`_step` screens q and τ for spikes and saturation itself.
+    _screens_inside: bool = False
 
-    def __init__(self, robot: Robot, dt: float) -> None:
-        """Store the robot and the sample period."""
+    def __init__(self, robot: Robot, dt: float, *, faults: FaultSettings | None = None) -> None:
+        """Store the robot, the sample period and the fault settings."""
         self.robot = robot
         self.nv = int(robot.nv)
         self.dt = positive_scalar("dt", dt)
+        if faults is None:
+            faults = FaultSettings()
+        elif not isinstance(faults, FaultSettings):
+            raise InvalidParameterError(
+                f"faults must be an ismo.FaultSettings, but got {type(faults).__name__}."
+            )
+        self.fault_settings = faults
+        lim = np.asarray(robot.effort_limits, dtype=float)
+        usable = np.isfinite(lim) & (lim > 0.0)
+        # 1/limit, 0 where a joint has no limit: |τ|·inv ≥ 1 means saturated.
+        self._inv_effort = np.where(usable, 1.0 / np.where(usable, lim, 1.0), 0.0)
+        self._check_saturation = bool(faults.flag_saturation and usable.any())
+        self._glitch = (
+            math.inf if faults.glitch_threshold is None else float(faults.glitch_threshold)
+        )
         self._k = -1
+        self._kl = 0
+        self._index = 0
         self._shape = (self.nv,)
         self._t0 = 0.0
+        self._t_last = 0.0
+        self._recover_until = -math.inf
+        self._glitch_run = 0
+        self._n_hist = 0
+        self._q1 = np.zeros(self.nv)
+        self._q2 = np.zeros(self.nv)
+        self._q_last = np.zeros(self.nv)
+        self._tau_last = np.zeros(self.nv)
         self._v = np.zeros(self.nv)
         self._tau = np.zeros(self.nv)
         self._s = np.zeros(self.nv)
+        self._scratch = np.zeros((3, self.nv))
+        self._initial: dict[str, Any] = {}
 
     # -- streaming -----------------------------------------------------------------------
     def reset(self, q0: Any, *, t0: float = 0.0, **initial: Any) -> None:
-        """Reset the observer state before sample 0.
+        """Reset the observer state before sample 0 (also in the middle of a stream).
 
         Args:
             q0: first measured joint positions, shape (nv,) [rad].
@@ -116,21 +222,36 @@ class Observer(abc.ABC):
             **initial: observer-specific initial state (e.g. ``v0_hat``).
         """
         q0 = as_vector("q0", q0, self.nv)
+        if not math.isfinite(t0):
+            raise InvalidParameterError(f"t0 must be finite [s], but got {t0!r}.")
         self._t0 = float(t0)
+        self._t_last = self._t0 - self.dt
         self._k = 0
+        self._kl = 0
+        self._recover_until = -math.inf
+        self._glitch_run = 0
+        self._n_hist = 0
+        self._initial = dict(initial)
         self._reset(q0, **initial)
 
-    def update(self, q: Any, tau: Any, **measurements: Any) -> ObserverStep:
+    def update(
+        self, q: Any, tau: Any, *, t: float | None = None, **measurements: Any
+    ) -> ObserverStep:
         """Process one sample and return the estimates at its time.
 
         Args:
             q: measured joint positions q_k, shape (nv,) [rad].
             tau: commanded joint torque τ_k, shape (nv,) [N m], held until t_{k+1}.
+            t: time of this sample [s]; ``None`` means t_0 + k·dt. With explicit times,
+                gaps are integrated across or reset (:class:`FaultSettings`).
             **measurements: optional extra measurements an observer can use
                 (``v``: measured joint velocity [rad/s]).
 
         Returns:
             The estimates at t_k.
+
+        Raises:
+            ObserverDivergedError: the state diverged; call :meth:`reset` to go on.
         """
         k = self._k
         if k < 0:
@@ -151,16 +272,125 @@ class Observer(abc.ABC):
             if v is not None:
                 v = as_vector("v", v, self.nv)
                 self._check_finite(k, v=v)
-        valid = self._step(k, q, tau, v, self._v, self._tau, self._s)
+        if t is None:
+            tk = self._t0 + k * self.dt
+            gap = 1
+        else:
+            tk = float(t)
+            if not math.isfinite(tk) or tk <= self._t_last:
+                raise InvalidParameterError(
+                    f"Sample {k}: time t = {t!r} s does not come after the previous sample's "
+                    f"{self._t_last!r} s; timestamps must increase strictly."
+                )
+            gap = max(1, round((tk - self._t_last) / self.dt)) if k > 0 else 1
+        faults = self._process(k, tk, gap, q, tau, v, self._v, self._tau, self._s)
+        if t is not None:
+            self._q_last[:] = q
+            self._tau_last[:] = tau
         self._k = k + 1
         return ObserverStep(
-            k,
-            self._t0 + k * self.dt,
-            self._v.copy(),
-            self._tau.copy(),
-            self._s.copy(),
-            bool(valid),
+            k, tk, self._v.copy(), self._tau.copy(), self._s.copy(), faults == 0, faults
         )
+
+    def _process(
+        self,
+        k: int,
+        tk: float,
+        gap: int,
+        q: FloatArray,
+        tau: FloatArray,
+        v: FloatArray | None,
+        out_v: FloatArray,
+        out_tau: FloatArray,
+        out_s: FloatArray,
+    ) -> int:
+        """Run one sample through the fault rules and the observer; return its fault bits."""
+        self._index = k
+        faults = 0
+        try:
+            if gap > 1:
+                faults |= self._bridge(tk, gap, q)
+            q_use = q
+            if not self._screens_inside:
+                q_use, faults_in = self._screen(q, tau)
+                faults |= faults_in
+            faults |= self._step(self._kl, q_use, tau, v, out_v, out_tau, out_s)
+            self._kl += 1
+            if faults & Fault.GLITCH:
+                self._glitch_run += 1
+                if self._glitch_run > self.fault_settings.glitch_max_samples:
+                    # Too many in a row for a spike: the position really jumped.
+                    faults = (faults & ~Fault.GLITCH) | self._restart(
+                        q, tau, v, out_v, out_tau, out_s
+                    )
+            else:
+                self._glitch_run = 0
+        except ObserverDivergedError:
+            self._k = -1  # the state is unusable until reset()
+            raise
+        if faults & (Fault.GAP | Fault.RESET):
+            self._recover_until = tk + self.fault_settings.recovery_time
+        elif tk < self._recover_until:
+            faults |= Fault.RECOVERING
+        self._t_last = tk
+        return int(faults)
+
+    def _bridge(self, tk: float, gap: int, q: FloatArray) -> int:
+        """Integrate across ``gap − 1`` missing samples, or reset after a long gap."""
+        if tk - self._t_last > self.fault_settings.max_gap:
+            self._kl = 0
+            self._n_hist = 0
+            self._reset(q, **self._initial_for_restart())
+            return int(Fault.RESET)
+        # q linear between the samples, τ held: the best guess for what was not logged.
+        buf = self._scratch
+        q0 = self._q_last.copy()
+        for j in range(1, gap):
+            qj = q0 + (j / gap) * (q - q0)
+            if not self._screens_inside:
+                self._screen(qj, self._tau_last)
+            self._step(self._kl, qj, self._tau_last, None, buf[0], buf[1], buf[2])
+            self._kl += 1
+        return int(Fault.GAP)
+
+    def _restart(
+        self,
+        q: FloatArray,
+        tau: FloatArray,
+        v: FloatArray | None,
+        out_v: FloatArray,
+        out_tau: FloatArray,
+        out_s: FloatArray,
+    ) -> int:
+        """Re-initialise at the measured ``q`` and process it as a first sample."""
+        self._kl = 0
+        self._n_hist = 0
+        self._glitch_run = 0
+        self._reset(q, **self._initial_for_restart())
+        if not self._screens_inside:
+            self._screen(q, tau)
+        faults = self._step(0, q, tau, v, out_v, out_tau, out_s)
+        self._kl = 1
+        return int(faults & ~Fault.GLITCH) | int(Fault.RESET)
+
+    def _initial_for_restart(self) -> dict[str, Any]:
+        """Initial state for a fault-induced re-initialisation: the defaults."""
+        return {}
+
+    def _screen(self, q: FloatArray, tau: FloatArray) -> tuple[FloatArray, int]:
+        """Flag saturation, reject a position spike; return (q to use, fault bits)."""
+        faults = 0
+        if self._check_saturation and float(np.max(np.abs(tau) * self._inv_effort)) >= 1.0:
+            faults |= Fault.SATURATION
+        if self._n_hist >= 2:
+            extrap = 2.0 * self._q1 - self._q2
+            if float(np.max(np.abs(q - extrap))) > self._glitch:
+                q = extrap
+                faults |= Fault.GLITCH
+        self._q2[:] = self._q1
+        self._q1[:] = q
+        self._n_hist += 1
+        return q, int(faults)
 
     @staticmethod
     def _check_finite(k: int, **arrays: FloatArray) -> None:
@@ -180,6 +410,7 @@ class Observer(abc.ABC):
         tau: Any,
         *,
         v: Any = None,
+        t: Any = None,
         t0: float = 0.0,
         **initial: Any,
     ) -> ObserverResult:
@@ -190,7 +421,10 @@ class Observer(abc.ABC):
             tau: commanded joint torques, shape (N, nv) [N m].
             v: optional measured joint velocities, shape (N, nv) [rad/s], for observers
                 that use them.
-            t0: time of the first sample [s].
+            t: optional sample times, shape (N,) [s], strictly increasing; gaps in them
+                are handled by the rules of :class:`FaultSettings`. ``None`` means
+                t_k = t0 + k·dt.
+            t0: time of the first sample [s], when ``t`` is not given.
             **initial: observer-specific initial state, as for :meth:`reset`.
 
         Returns:
@@ -198,35 +432,76 @@ class Observer(abc.ABC):
         """
         q = as_samples("q", q, self.nv)
         tau = as_samples("tau", tau, self.nv)
-        if tau.shape[0] != q.shape[0]:
+        n = q.shape[0]
+        if tau.shape[0] != n:
             raise ShapeError("tau", q.shape, tau.shape, hint="q and tau need one row per sample.")
         vm = None
         if v is not None:
             vm = as_samples("v", v, self.nv)
-            if vm.shape[0] != q.shape[0]:
+            if vm.shape[0] != n:
                 raise ShapeError("v", q.shape, vm.shape, hint="v needs one row per sample.")
-        n = q.shape[0]
+        if t is None:
+            times = t0 + self.dt * np.arange(n)
+            gaps = None
+        else:
+            times = self._check_times(t, n)
+            t0 = float(times[0])
+            steps = np.rint(np.diff(times) / self.dt).astype(np.int64)
+            gaps = np.concatenate(([1], np.maximum(steps, 1)))
         vel = np.empty((n, self.nv))
         text = np.empty((n, self.nv))
         sl = np.empty((n, self.nv))
-        valid = np.ones(n, dtype=bool)
+        faults = np.zeros(n, dtype=np.uint8)
         self.reset(q[0], t0=t0, **initial)
-        step = self._step
+        process = self._process
         for k in range(n):
-            valid[k] = step(k, q[k], tau[k], None if vm is None else vm[k], vel[k], text[k], sl[k])
-        self._k = n
+            gap = 1 if gaps is None else int(gaps[k])
+            if gap > 1:
+                self._q_last[:] = q[k - 1]
+                self._tau_last[:] = tau[k - 1]
+            faults[k] = process(
+                k,
+                float(times[k]),
+                gap,
+                q[k],
+                tau[k],
+                None if vm is None else vm[k],
+                vel[k],
+                text[k],
+                sl[k],
+            )
+            self._k = k + 1
         self._v[:] = vel[-1]
         self._tau[:] = text[-1]
         self._s[:] = sl[-1]
         return ObserverResult(
-            t=t0 + self.dt * np.arange(n),
+            t=times,
             velocity=vel,
             tau_ext=text,
             sliding=sl,
-            valid=valid,
+            valid=faults == 0,
             joint_names=tuple(self.robot.joint_names),
             observer=self.name or type(self).__name__,
+            faults=faults,
         )
+
+    @staticmethod
+    def _check_times(t: Any, n: int) -> FloatArray:
+        """Validate sample times: shape (N,), finite, strictly increasing."""
+        times = np.array(t, dtype=np.float64)
+        if times.shape != (n,):
+            raise ShapeError("t", (n,), times.shape, hint="Give one time per sample.")
+        bad = np.flatnonzero(~np.isfinite(times))
+        if bad.size:
+            raise NonFiniteError("t", int(bad[0]), float(times[bad[0]]))
+        back = np.flatnonzero(np.diff(times) <= 0.0)
+        if back.size:
+            i = int(back[0]) + 1
+            raise InvalidParameterError(
+                f"Sample times must increase strictly, but t[{i}] = {times[i]!r} s comes "
+                f"after t[{i - 1}] = {times[i - 1]!r} s; sort the log or drop repeated rows."
+            )
+        return times
 
     # -- to implement --------------------------------------------------------------------
     @abc.abstractmethod
@@ -243,12 +518,17 @@ class Observer(abc.ABC):
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
-    ) -> bool:
-        """Process sample k, write the estimates into the ``out_*`` rows, return validity."""
+    ) -> int:
+        """Process sample k (0 = first after a reset) into the ``out_*`` rows.
+
+        Returns:
+            :class:`Fault` bits the observer found itself (0 when clean).
+        """
 
 
 def raise_not_reset(cls_name: str) -> None:
     """Raise the error for :meth:`Observer.update` called before :meth:`Observer.reset`."""
     raise ObserverStateError(
-        f"{cls_name}.update() was called before reset(q0); call reset(q0) first."
+        f"{cls_name}.update() needs reset(q0) first (never reset, or the state diverged); "
+        "call reset(q0)."
     )

@@ -16,7 +16,7 @@ from ismo._validation import as_vector, positive_scalar
 from ismo.errors import InvalidParameterError, MissingDependencyError, ObserverDivergedError
 from ismo.gains import ISMOGains
 from ismo.observers import _kernels
-from ismo.observers.base import FloatArray, Observer
+from ismo.observers.base import Fault, FaultSettings, FloatArray, Observer
 
 if TYPE_CHECKING:
     from ismo.robot import Robot
@@ -25,6 +25,8 @@ __all__ = ["IntegralSlidingModeObserver", "shrink_factor"]
 
 #: Default τ of the filter (25) [s]; see docs/theory.md, "Choice of the filter constant".
 DEFAULT_FILTER_TIME_CONSTANT = 2e-3
+_P_FAULTS = _kernels.PARAMS.index("faults_out")
+_P_HISTORY = _kernels.PARAMS.index("history")
 #: Largest dt·(Γ2 + ε_s/δ_u) run without substeps; explicit first-order loops need < 2.
 _MAX_EXPLICIT_LOOP_GAIN = 2.0
 
@@ -110,6 +112,7 @@ class IntegralSlidingModeObserver(Observer):
         backend: inner loop of the implicit scheme: ``"numba"`` (compiled, extra
             ``ismo[fast]``), ``"numpy"``, or ``"auto"`` (numba when installed). Both give
             the same numbers to round-off.
+        faults: fault handling (gaps, spikes, saturation); default ``FaultSettings()``.
     """
 
     name = "ismo"
@@ -126,9 +129,10 @@ class IntegralSlidingModeObserver(Observer):
         extraction: Literal["injection", "u2"] = "injection",
         divergence_threshold: float = 1e4,
         backend: Literal["auto", "numpy", "numba"] = "auto",
+        faults: FaultSettings | None = None,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
-        super().__init__(robot, dt)
+        super().__init__(robot, dt, faults=faults)
         if not isinstance(gains, ISMOGains):
             raise InvalidParameterError(
                 f"gains must be an ismo.ISMOGains, but got {type(gains).__name__}; "
@@ -210,8 +214,17 @@ class IntegralSlidingModeObserver(Observer):
                 "delta_u": gains.delta_u,
                 "beta": self._beta,
                 "substeps": m,
+                "glitch_threshold": self._glitch,
+                "check_saturation": 1.0 if self._check_saturation else 0.0,
+                "faults_out": 0.0,
+                "history": 0.0,
             }
         )
+        row["inv_effort"][:] = self._inv_effort
+        constant = {"c1", "g2", "inv_effort"}
+        self._state_rows = [i for i, r in enumerate(_kernels.ROWS) if r not in constant]
+        self._q_used = row["q_used"]
+        self._q_prev2 = row["q_prev2"]
         if backend not in ("auto", "numpy", "numba"):
             raise InvalidParameterError(
                 f"backend must be 'auto', 'numpy' or 'numba', but got {backend!r}."
@@ -222,6 +235,8 @@ class IntegralSlidingModeObserver(Observer):
             )
         use_kernel = discretization == "implicit" and backend != "numpy" and _kernels.HAVE_NUMBA
         self._kernel = _kernels.implicit_kernel if use_kernel else None
+        # The compiled kernel screens for spikes and saturation itself (same rules).
+        self._screens_inside = use_kernel
         #: The backend that runs the inner loop: "numba" or "numpy".
         self.backend = "numba" if use_kernel else "numpy"
         self._acc = np.zeros(n)
@@ -240,13 +255,17 @@ class IntegralSlidingModeObserver(Observer):
             raise TypeError(f"reset() got unexpected keyword(s) {sorted(extra)}")
         n = self.nv
         self._x1_0[:] = q0 if q0_hat is None else as_vector("q0_hat", q0_hat, n)
-        self._x2[:] = 0.0 if v0_hat is None else as_vector("v0_hat", v0_hat, n)
-        self._s_prev[:] = 0.0
-        self._dh[:] = 0.0
+        v0 = 0.0 if v0_hat is None else as_vector("v0_hat", v0_hat, n)
+        # Clear every state row (also after a divergence), keep the constant ones.
+        for i in self._state_rows:
+            self._packed[i] = 0.0
+        self._x2[:] = v0
+        self._params[_P_FAULTS] = 0.0
+        self._params[_P_HISTORY] = 0.0
         self._acc[:] = 0.0
-        self._hacc[:] = 0.0
         self._b[:] = 0.0
         self._y[:] = 0.0
+        self._u1[:] = 0.0
 
     @property
     def position_error(self) -> FloatArray:
@@ -268,14 +287,17 @@ class IntegralSlidingModeObserver(Observer):
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
-    ) -> bool:
+    ) -> int:
         if v is not None:
             raise InvalidParameterError(
                 "The ISMO does not use a measured velocity; call it without v."
             )
         x2 = self._x2
+        faults = 0
         if self._kernel is not None and k > 0:
-            nx2 = self._kernel(self._packed, self._params, q, self._u2_only)
+            nx2 = self._kernel(self._packed, self._params, q, tau, self._u2_only)
+            faults = int(self._params[_P_FAULTS])
+            q = self._q_used
         else:
             if k == 0:
                 # s(0) = 0 by construction of (18): no reaching phase.
@@ -283,6 +305,11 @@ class IntegralSlidingModeObserver(Observer):
                 self._s_prev[:] = 0.0
                 if self.discretization == "euler":
                     self._euler_inputs(q)
+                if self._kernel is not None:
+                    self._q_prev2[:] = q
+                    self._params[_P_HISTORY] = 1.0
+                    if self._check_saturation and np.any(np.abs(tau) * self._inv_effort >= 1.0):
+                        faults = int(Fault.SATURATION)
             elif self.discretization == "implicit":
                 m = self.substeps
                 dq = q - self._q_prev
@@ -296,10 +323,10 @@ class IntegralSlidingModeObserver(Observer):
             nx2 = math.sqrt(float(x2 @ x2))
         if not nx2 < self.divergence_threshold:
             raise ObserverDivergedError(
-                f"ISMO diverged at sample {k}: ‖x̂2‖ = {nx2!r} rad/s exceeds "
+                f"ISMO diverged at sample {self._index}: ‖x̂2‖ = {nx2!r} rad/s exceeds "
                 f"divergence_threshold = {self.divergence_threshold} rad/s. Check that the "
                 "gains suit dt (ismo.design_gains) and that q is in radians.",
-                step=k,
+                step=self._index,
             )
         out_velocity[:] = x2
         out_sliding[:] = self._s_prev
@@ -313,7 +340,7 @@ class IntegralSlidingModeObserver(Observer):
             np.multiply(acc, self._h, out=self._hacc)
         else:
             self._acc[:] = acc
-        return True
+        return faults
 
     def _implicit_substep(self, dq: FloatArray) -> None:
         """Advance one (sub)step of length h with backward-Euler unit-vector terms.

@@ -14,7 +14,7 @@ import pinocchio as pin
 
 from ismo._validation import as_vector, positive_diagonal
 from ismo.differentiation import BackwardDifference, DifferentiatorSettings
-from ismo.errors import InvalidParameterError
+from ismo.errors import InvalidParameterError, ObserverDivergedError
 from ismo.observers.base import FloatArray, Observer
 
 if TYPE_CHECKING:
@@ -150,7 +150,7 @@ class MomentumObserver(Observer):
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
-    ) -> bool:
+    ) -> int:
         if k == 0:
             vel = self._diff._v if v is None else v
         else:
@@ -172,4 +172,10 @@ class MomentumObserver(Observer):
         out_velocity[:] = vel
         out_tau_ext[:] = self._r
         out_sliding[:] = 0.0
-        return bool(math.isfinite(float(self._r.sum())))
+        if not math.isfinite(float(self._r.sum())):
+            raise ObserverDivergedError(
+                f"Momentum observer diverged at sample {self._index}: the residual is "
+                "non-finite. Check that q is in radians and the gain K_O suits dt.",
+                step=self._index,
+            )
+        return 0

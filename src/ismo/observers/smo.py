@@ -186,7 +186,7 @@ class SlidingModeObserver(Observer):
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
-    ) -> bool:
+    ) -> int:
         if v is not None:
             raise InvalidParameterError(
                 "The sliding mode observer does not use a measured velocity; call it without v."
@@ -215,7 +215,7 @@ class SlidingModeObserver(Observer):
         out_tau_ext[:] = pin.rnea(self._model0, self._data0, qp, self._zero, self._dh)
         torque = tau if self._friction is None else tau - self._friction(x2)
         self._acc[:] = pin.aba(self._model, self._data, qp, x2, torque)
-        return True
+        return 0
 
     def _substep(self, dq: FloatArray) -> None:
         """One (sub)step: explicit prediction, then the implicit unit-vector term."""

@@ -148,7 +148,7 @@ class SuperTwistingObserver(Observer):
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
-    ) -> bool:
+    ) -> int:
         if v is not None:
             raise InvalidParameterError(
                 "The super-twisting observer does not use a measured velocity; call it without v."
@@ -188,4 +188,4 @@ class SuperTwistingObserver(Observer):
         out_tau_ext[:] = pin.rnea(self._model0, self._data0, qp, self._zero, self._dh)
         torque = tau if self._friction is None else tau - self._friction(x2)
         self._acc[:] = pin.aba(self._model, self._data, qp, x2, torque)
-        return True
+        return 0

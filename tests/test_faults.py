@@ -1,0 +1,200 @@
+"""Faults during a run: gaps, spikes, jumps, saturation, resets and divergence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ismo
+from ismo import Fault, FaultSettings, IntegralSlidingModeObserver, ISMOGains
+from ismo.robot import JointLimits
+from ismo.scenarios import paper_scenario
+
+BACKENDS = ["numpy", "auto"]  # "auto" is the compiled kernel when numba is installed
+
+
+@pytest.fixture(scope="module")
+def run() -> ismo.SimulationResult:
+    return paper_scenario("sin", dt=1e-3, duration=3.0).run(substeps=4)
+
+
+def _obs(robot: ismo.Robot, backend: str = "auto", **kw: object) -> IntegralSlidingModeObserver:
+    return IntegralSlidingModeObserver(robot, ISMOGains.paper(), 1e-3, backend=backend, **kw)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_short_gap_is_integrated_across(paper_arm, run, backend):
+    keep = np.ones(len(run.t), dtype=bool)
+    keep[1500:1506] = False  # six samples lost in the middle of the first pulse
+    t, q, tau = run.t[keep], run.q[keep], run.tau[keep]
+    res = _obs(paper_arm, backend).estimate(q, tau, t=t)
+    np.testing.assert_array_equal(res.t, t)
+    k = int(np.flatnonzero(t > 1.5)[0])
+    assert res.faults[k] & Fault.GAP and not res.valid[k]
+    rec = (t > t[k]) & (t < t[k] + 0.05)
+    assert np.all(res.faults[rec] == Fault.RECOVERING)
+    assert res.valid[t > t[k] + 0.05].all() and res.valid[:k].all()
+    # Across the gap the estimate stays near the truth (τ was held and q interpolated, so
+    # it is off by a few percent, flagged), and is back within 5% once recovered.
+    err = np.abs(res.tau_ext - run.tau_ext[keep])
+    assert err[k:].max() < 0.1 * 18.0
+    assert err[t > t[k] + 0.05].max() < 0.05 * 18.0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_long_gap_resets(paper_arm, run, backend):
+    keep = np.ones(len(run.t), dtype=bool)
+    keep[1200:1400] = False  # 200 ms lost: longer than max_gap = 50 ms
+    t, q, tau = run.t[keep], run.q[keep], run.tau[keep]
+    res = _obs(paper_arm, backend).estimate(q, tau, t=t)
+    k = int(np.flatnonzero(t >= 1.4)[0])
+    assert res.faults[k] & Fault.RESET
+    np.testing.assert_array_equal(res.velocity[k], np.zeros(3))  # re-initialised: x̂2 = 0
+    late = t > 1.6
+    assert res.valid[late].all()
+    assert np.abs(res.tau_ext[late] - run.tau_ext[keep][late]).max() < 0.05 * 18.0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_position_spike_is_rejected(paper_arm, run, backend):
+    clean = _obs(paper_arm, backend).estimate(run.q, run.tau)
+    q = run.q.copy()
+    q[1000, 0] += 0.2  # one bad encoder sample
+    res = _obs(paper_arm, backend).estimate(q, run.tau)
+    assert res.faults[1000] == Fault.GLITCH and not res.valid[1000]
+    assert res.valid[np.arange(len(q)) != 1000].all()
+    # One bad sample must not produce a contact-sized torque estimate.
+    assert np.abs(res.tau_ext - clean.tau_ext).max() < 0.5
+    unguarded = _obs(paper_arm, backend, faults=FaultSettings(glitch_threshold=None))
+    spiky = unguarded.estimate(q, run.tau)
+    assert np.abs(spiky.tau_ext - clean.tau_ext).max() > 20.0  # what the check prevents
+
+
+def test_spike_rejection_works_for_baselines(paper_arm, run):
+    q = run.q.copy()
+    q[1000, 1] -= 0.1
+    obs = ismo.make_observer("momentum", paper_arm, dt=1e-3)
+    clean = obs.estimate(run.q, run.tau)
+    res = obs.estimate(q, run.tau)
+    assert res.faults[1000] == Fault.GLITCH
+    assert np.abs(res.tau_ext - clean.tau_ext).max() < 0.5
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_persistent_jump_is_taken_as_real(paper_arm, run, backend):
+    q = run.q.copy()
+    q[800:, 0] += 0.3  # the encoder was re-homed: joint 1 jumps for good
+    res = _obs(paper_arm, backend).estimate(q, run.tau)
+    assert np.all(res.faults[800:803] == Fault.GLITCH)
+    assert res.faults[803] & Fault.RESET
+    late = res.t > 1.0
+    assert res.valid[late].all()
+    # M does not depend on q1 for the planar arm, so the offset leaves the truth unchanged.
+    assert np.abs(res.tau_ext[late] - run.tau_ext[late]).max() < 0.05 * 18.0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_torque_saturation_is_flagged(run, backend):
+    base = ismo.Robot.paper_arm()
+    lim = base.joint_limits
+    low = JointLimits(lim.lower, lim.upper, lim.velocity, np.array([10.0, 10.0, 10.0]))
+    robot = ismo.Robot(base.model, joint_limits=low, source="paper arm, 10 N m limits")
+    res = _obs(robot, backend).estimate(run.q, run.tau)
+    saturated = np.any(np.abs(run.tau) >= 10.0, axis=1)
+    assert saturated.any() and not saturated.all()
+    np.testing.assert_array_equal((res.faults & Fault.SATURATION) != 0, saturated)
+    np.testing.assert_array_equal(res.valid, ~saturated)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_streaming_equals_batch_with_faults(paper_arm, run, backend):
+    keep = np.ones(len(run.t), dtype=bool)
+    keep[600:610] = False
+    t, q, tau = run.t[keep], run.q[keep].copy(), run.tau[keep]
+    q[900, 2] += 0.5
+    obs = _obs(paper_arm, backend)
+    res = obs.estimate(q, tau, t=t)
+    obs.reset(q[0], t0=t[0])
+    for k in range(len(t)):
+        step = obs.update(q[k], tau[k], t=t[k])
+        assert step.faults == res.faults[k] and step.valid == res.valid[k]
+        np.testing.assert_array_equal(step.tau_ext, res.tau_ext[k])
+        np.testing.assert_array_equal(step.velocity, res.velocity[k])
+    assert len(np.unique(res.faults)) >= 3  # the run really exercised the fault paths
+
+
+def test_backends_agree_on_faults(paper_arm, run):
+    pytest.importorskip("numba", reason="the compiled backend needs numba (ismo[fast])")
+    q = run.q.copy()
+    q[700, 1] += 0.05
+    q[1500:, 0] -= 0.2
+    a = _obs(paper_arm, "numpy").estimate(q, run.tau)
+    b = _obs(paper_arm, "numba").estimate(q, run.tau)
+    np.testing.assert_array_equal(a.faults, b.faults)
+    np.testing.assert_allclose(b.tau_ext, a.tau_ext, atol=1e-8)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_reset_in_the_middle_of_a_stream(paper_arm, run, backend):
+    obs = _obs(paper_arm, backend)
+    obs.reset(run.q[0])
+    for k in range(1000):
+        obs.update(run.q[k], run.tau[k])
+    obs.reset(run.q[1000])
+    steps = [obs.update(run.q[k], run.tau[k]) for k in range(1000, 1300)]
+    fresh = _obs(paper_arm, backend).estimate(run.q[1000:1300], run.tau[1000:1300])
+    for j, st in enumerate(steps):
+        assert st.k == j
+        np.testing.assert_array_equal(st.tau_ext, fresh.tau_ext[j])
+
+
+def test_divergence_is_raised_and_reset_recovers(paper_arm, run):
+    obs = IntegralSlidingModeObserver(
+        paper_arm, ISMOGains.paper(), dt=2e-2, discretization="euler", divergence_threshold=1e3
+    )
+    q, tau = run.q[::20], run.tau[::20]
+    obs.reset(np.zeros(3))
+    with pytest.raises(ismo.ObserverDivergedError) as info:
+        for k in range(len(q)):
+            obs.update(q[k], tau[k])
+    assert "divergence_threshold" in str(info.value)
+    with pytest.raises(ismo.ObserverStateError, match="reset"):
+        obs.update(q[0], tau[0])
+    # A good observer recovers after reset() and matches a fresh one.
+    good = _obs(paper_arm)
+    good.reset(run.q[0])
+    good.update(run.q[0], run.tau[0])
+    good._x2[:] = np.nan  # simulate a corrupted state
+    with pytest.raises(ismo.ObserverDivergedError):
+        good.update(run.q[1], run.tau[1])
+    good.reset(run.q[0])
+    steps = [good.update(run.q[k], run.tau[k]).tau_ext for k in range(50)]
+    np.testing.assert_array_equal(
+        np.array(steps), _obs(paper_arm).estimate(run.q[:50], run.tau[:50]).tau_ext
+    )
+
+
+def test_timestamps_must_increase(paper_arm, run):
+    t = run.t[:100].copy()
+    t[40] = t[39]
+    with pytest.raises(ismo.InvalidParameterError, match=r"t\[40\]"):
+        _obs(paper_arm).estimate(run.q[:100], run.tau[:100], t=t)
+    obs = _obs(paper_arm)
+    obs.reset(run.q[0])
+    obs.update(run.q[0], run.tau[0], t=0.0)
+    with pytest.raises(ismo.InvalidParameterError, match="increase"):
+        obs.update(run.q[1], run.tau[1], t=-1e-3)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"max_gap": 0.0},
+        {"recovery_time": -1.0},
+        {"glitch_threshold": 0.0},
+        {"glitch_max_samples": 1.5},
+    ],
+)
+def test_fault_settings_are_validated(kwargs):
+    with pytest.raises(ismo.InvalidParameterError):
+        FaultSettings(**kwargs)
