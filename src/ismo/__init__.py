@@ -48,6 +48,7 @@ from ismo.lyapunov import (
     check_v1_rate,
     lyapunov_trace,
 )
+from ismo.mujoco_plant import MujocoPlant, MujocoRun, Obstacle, Push
 from ismo.observers import (
     Fault,
     FaultSettings,
@@ -87,12 +88,16 @@ __all__ = [
     "LyapunovTrace",
     "MissingDependencyError",
     "MomentumObserver",
+    "MujocoPlant",
+    "MujocoRun",
     "NonFiniteError",
     "Observer",
     "ObserverDivergedError",
     "ObserverResult",
     "ObserverStateError",
     "ObserverStep",
+    "Obstacle",
+    "Push",
     "Robot",
     "SMOGains",
     "ShapeError",
