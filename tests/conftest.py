@@ -42,3 +42,18 @@ def random_state(robot: Robot, rng: np.random.Generator) -> tuple[np.ndarray, np
     q = rng.uniform(lo, hi)
     v = rng.uniform(-2.0, 2.0, robot.nv)
     return q, v
+
+
+def _hypothesis_home_outside_checkout() -> None:
+    """Keep hypothesis' cache (constants, unicode tables) out of the source tree."""
+    try:
+        from hypothesis import configuration
+    except ImportError:
+        return
+    import tempfile
+    from pathlib import Path
+
+    configuration.set_hypothesis_home_dir(Path(tempfile.gettempdir()) / "ismo-hypothesis")
+
+
+_hypothesis_home_outside_checkout()

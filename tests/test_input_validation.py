@@ -27,7 +27,7 @@ from ismo._validation import check_positions_plausible
 from ismo.cli import main
 from ismo.config import load_gains, save_gains
 from ismo.errors import ImplausibleInputError
-from ismo.io import read_log, write_log
+from ismo.io import ResampledLogWarning, read_log, write_log
 from ismo.robot import robots_dir
 from ismo.scenarios import paper_scenario
 
@@ -305,3 +305,24 @@ def test_toml_unknown_key_and_non_finite_value(tmp_path):
     path.write_text(text.replace('format = "ismo"', 'format = "ismo"\nextra = 1'))
     with pytest.raises(ConfigError, match="'extra'"):
         load_gains(path)
+
+
+def test_huge_gap_is_refused_even_with_allow_gaps(paper_arm, sim, tmp_path):
+    t = sim.t[:20].copy()
+    t[10:] += 1e9  # bridging it would allocate 10^12 samples
+    path = csv_log(tmp_path / "gap.csv", t, sim.q[:20], sim.tau[:20])
+    with pytest.raises(LogFormatError, match="Split the log"):
+        read_log(path, paper_arm, allow_gaps=True)
+    t = sim.t[:20].copy()
+    t[10:] += 0.5  # a 0.5 s dropout is bridged
+    path = csv_log(tmp_path / "ok.csv", t, sim.q[:20], sim.tau[:20])
+    with pytest.warns(ResampledLogWarning):
+        log = read_log(path, paper_arm, allow_gaps=True)
+    assert len(log) == int(round((t[-1] - t[0]) / 1e-3)) + 1
+
+
+def test_timestamps_without_a_finite_period(paper_arm, sim, tmp_path):
+    t = np.array([-1e308, 1e308, 1.5e308])
+    path = csv_log(tmp_path / "wide.csv", t, sim.q[:3], sim.tau[:3])
+    with pytest.raises(LogFormatError, match="no finite sample period"):
+        read_log(path, paper_arm, allow_gaps=True)

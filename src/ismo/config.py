@@ -134,6 +134,12 @@ def _read(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"Config file {str(p)!r} does not exist.") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"Config file {str(p)!r} is not valid TOML: {exc}.") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"Config file {str(p)!r} is not UTF-8 text ({exc}); save it as UTF-8."
+        ) from exc
+    except OSError as exc:  # a folder, no permission
+        raise ConfigError(f"Config file {str(p)!r} cannot be read: {exc}.") from exc
     if data.get("format") != FORMAT or data.get("version") != VERSION:
         raise ConfigError(
             f"Config file {str(p)!r} must start with format = \"{FORMAT}\" and version = "
@@ -173,7 +179,8 @@ def _gains_from(table: Any, where: str) -> ISMOGains:
         if isinstance(values[k], list):
             values[k] = tuple(values[k])
     for k, v in values.items():
-        if isinstance(v, (bool, str)) or not isinstance(v, (int, float, tuple)):
+        items = v if isinstance(v, tuple) else (v,)
+        if not items or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in items):
             raise ConfigError(f"{where}.{k} must be a number (or a list for Γ), got {v!r}.")
     gains: ISMOGains = _build(ISMOGains, values, where)
     return gains

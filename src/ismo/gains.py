@@ -28,7 +28,10 @@ Diagonal = float | tuple[float, ...]
 
 def _diag_field(name: str, value: Any) -> Diagonal:
     """Normalise a scalar or per-joint diagonal gain to a float or a tuple of floats."""
-    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, str) else None
+    try:
+        arr = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bytes)) else None
+    except (TypeError, ValueError, OverflowError):  # ragged, non-numeric or > float max
+        arr = None
     if arr is None or arr.ndim > 1:
         raise InvalidParameterError(
             f"Gain {name!r} must be a positive scalar or a 1-D sequence of per-joint "
@@ -51,7 +54,7 @@ def _scalar_field(name: str, value: Any, *, strictly_positive: bool) -> float:
     """Validate a scalar gain: finite and > 0 (or >= 0 for boundary layers)."""
     try:
         v = float(value)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidParameterError(
             f"Gain {name!r} must be a real number, but got {value!r}."
         ) from exc

@@ -76,6 +76,8 @@ FloatArray = NDArray[np.float64]
 DEFAULT_GAP_THRESHOLD = 10.0
 #: Topic read from a ROS 2 bag when none is given.
 DEFAULT_TOPIC = "/joint_states"
+#: A resampled log may have at most this many times the samples of the recording.
+MAX_RESAMPLED_GROWTH = 100.0
 #: Intervals within this fraction of the median count as uniform (CSV round-off, jitter).
 UNIFORM_RTOL = 1e-3
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -472,7 +474,8 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
             "sample period dt is inferred from its timestamps. To run an observer on single "
             "samples, call Observer.reset() and Observer.update() with a known dt."
         )
-    d = np.diff(t)
+    with np.errstate(over="ignore"):  # t spanning > 1.8e308 s: refused below as non-finite
+        d = np.diff(t)
     nonpos = np.flatnonzero(d <= 0.0)
     if nonpos.size:
         k = int(nonpos[0])
@@ -483,6 +486,11 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
     dt = float(np.median(d))
     kmax = int(np.argmax(d))
     max_interval = float(d[kmax])
+    if not (math.isfinite(dt) and math.isfinite(max_interval) and dt > 0.0):
+        raise LogFormatError(
+            f"Log {source!r}: the timestamps (t_0 = {t[0]!r} s, t_end = {t[-1]!r} s) give no "
+            f"finite sample period (median interval {dt!r} s); check the time column's unit."
+        )
     if max_interval > gap_threshold * dt and not allow_gaps:
         raise LogFormatError(
             f"Log {source!r} has a gap of {max_interval:.6g} s after t = {t[kmax]:.6g} s, "
@@ -495,6 +503,15 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
     if uniform:
         grid = t[0] + dt * np.arange(t.shape[0])
     else:
+        m = (t[-1] - t[0]) / dt + 1.0
+        if m > MAX_RESAMPLED_GROWTH * t.shape[0] + 1000:
+            # a huge gap bridged with allow_gaps: refuse instead of allocating for hours
+            raise LogFormatError(
+                f"Log {source!r}: resampling {t.shape[0]} samples spread over "
+                f"{t[-1] - t[0]:.6g} s at the median interval {dt:.6g} s would create "
+                f"{m:.3g} samples (more than {MAX_RESAMPLED_GROWTH:g}× the log); the gap "
+                f"after t = {t[kmax]:.6g} s is too long to bridge. Split the log there."
+            )
         grid, (q, tau, text, v) = resample_uniform(
             t, dt, q, tau, text, v, continuous=np.asarray(robot.continuous, dtype=bool)
         )
