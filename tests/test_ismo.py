@@ -332,3 +332,30 @@ def test_shrink_factor_solves_the_implicit_step():
             assert np.linalg.norm(w) <= g + 1e-12
             continue
         np.testing.assert_allclose(x, w - g * x / (nx + delta), atol=1e-12 * (1 + np.abs(w).max()))
+
+
+@pytest.mark.parametrize("kind", ["butterworth", "critically_damped"])
+def test_second_order_extraction_filters(paper_arm, run_1khz, kind):
+    obs = IntegralSlidingModeObserver(
+        paper_arm, ISMOGains.paper(), dt=1e-3, extraction_filter=kind, filter_time_constant=1e-3
+    )
+    res = obs.estimate(run_1khz.q, run_1khz.tau, **PAPER_X0)
+    # Unit DC gain: the slowly varying pulses are extracted without bias.
+    rms = rms_error(res.t, res.tau_ext, run_1khz.tau_ext, start=0.1)
+    assert np.all(rms < 0.01), rms
+    if pytest.importorskip("numba", reason="compare with the compiled backend") is not None:
+        obs_np = IntegralSlidingModeObserver(
+            paper_arm,
+            ISMOGains.paper(),
+            dt=1e-3,
+            extraction_filter=kind,
+            filter_time_constant=1e-3,
+            backend="numpy",
+        )
+        ref = obs_np.estimate(run_1khz.q, run_1khz.tau, **PAPER_X0)
+        np.testing.assert_allclose(res.tau_ext, ref.tau_ext, atol=1e-8)
+
+
+def test_unknown_extraction_filter_is_refused(paper_arm):
+    with pytest.raises(ismo.InvalidParameterError, match="extraction_filter"):
+        IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), 1e-3, extraction_filter="x")

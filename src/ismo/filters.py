@@ -41,6 +41,11 @@ class FirstOrderLowPass:
         """Set the filter output to ``value`` (in place)."""
         self.state[:] = value
 
+    @property
+    def transition(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(Φ, Γ) of the two-state form x_k = Φ x_{k−1} + Γ u_k used by the observer."""
+        return np.array([[1.0 - self.beta, 0.0], [0.0, 0.0]]), np.array([self.beta, 0.0])
+
     def update(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """Feed one sample and return the filter state (a view, updated in place)."""
         s = self.state
@@ -113,6 +118,11 @@ class SecondOrderLowPass:
         """Butterworth filter with −3 dB cutoff ``cutoff`` [Hz]: ω = 2π·cutoff, ζ = 1/√2."""
         w = 2.0 * math.pi * positive_scalar("cutoff", cutoff)
         return cls(w, dt, n, damping_ratio=1.0 / math.sqrt(2.0))
+
+    @property
+    def transition(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(Φ, Γ) of the discrete form x_k = Φ x_{k−1} + Γ u_k (copies)."""
+        return self._phi.copy(), self._gamma.copy()
 
     def reset(self, value: float | NDArray[np.float64] = 0.0) -> None:
         """Set the output to ``value`` at rest (zero rate), in place."""

@@ -30,6 +30,7 @@ ROWS = (
     "q_prev2",
     "inv_effort",
     "q_used",
+    "dh2",
 )
 #: Layout of the parameter vector ``P``.
 PARAMS = (
@@ -40,13 +41,25 @@ PARAMS = (
     "delta_e",
     "delta_s",
     "delta_u",
-    "beta",
     "substeps",
     "glitch_threshold",
     "check_saturation",
     "faults_out",
     "history",
+    "phi00",
+    "phi01",
+    "phi10",
+    "phi11",
+    "gam0",
+    "gam1",
 )
+_I = {name: i for i, name in enumerate(PARAMS)}
+_H, _RHO, _ALPHA, _EPS = _I["h"], _I["rho_s"], _I["alpha_s"], _I["eps_s"]
+_DE, _DS, _DU, _M = _I["delta_e"], _I["delta_s"], _I["delta_u"], _I["substeps"]
+_GLITCH_THR, _CHECK_SAT = _I["glitch_threshold"], _I["check_saturation"]
+_FAULTS, _HISTORY = _I["faults_out"], _I["history"]
+_PHI00, _PHI01, _PHI10, _PHI11 = _I["phi00"], _I["phi01"], _I["phi10"], _I["phi11"]
+_GAM0, _GAM1 = _I["gam0"], _I["gam1"]
 #: Fault bits, as in ``ismo.observers.base.Fault``.
 _GLITCH = 4
 _SATURATION = 8
@@ -85,32 +98,38 @@ def _implicit(
     q_prev2 = S[11]
     inv_effort = S[12]
     q = S[13]
+    dh2 = S[14]
+    phi00 = P[_PHI00]
+    phi01 = P[_PHI01]
+    phi10 = P[_PHI10]
+    phi11 = P[_PHI11]
+    gam0 = P[_GAM0]
+    gam1 = P[_GAM1]
     # Same rules as Observer._screen: saturation flag, then spike rejection.
     faults = 0
-    if P[10] > 0.0:
+    if P[_CHECK_SAT] > 0.0:
         for i in range(n):
             if abs(tau[i]) * inv_effort[i] >= 1.0:
                 faults |= _SATURATION
                 break
     glitch = False
-    if P[12] >= 2.0:
+    if P[_HISTORY] >= 2.0:
         for i in range(n):
-            if abs(q_in[i] - (2.0 * q_prev[i] - q_prev2[i])) > P[9]:
+            if abs(q_in[i] - (2.0 * q_prev[i] - q_prev2[i])) > P[_GLITCH_THR]:
                 glitch = True
                 break
     for i in range(n):
         q[i] = 2.0 * q_prev[i] - q_prev2[i] if glitch else q_in[i]
     if glitch:
         faults |= _GLITCH
-    h = P[0]
-    rho = P[1]
-    alpha = P[2]
-    eps = P[3]
-    de = P[4]
-    ds = P[5]
-    du = P[6]
-    beta = P[7]
-    m = int(P[8])
+    h = P[_H]
+    rho = P[_RHO]
+    alpha = P[_ALPHA]
+    eps = P[_EPS]
+    de = P[_DE]
+    ds = P[_DS]
+    du = P[_DU]
+    m = int(P[_M])
     for _ in range(m):
         nsm2 = 0.0
         nx2 = 0.0
@@ -147,14 +166,18 @@ def _implicit(
             y = u1[i] * (g2[i] + u2g)
             x2[i] += y * h
             ext = u1[i] * u2g if u2_only else y
-            dh[i] += (ext - dh[i]) * beta
+            # Extraction filter, two-state form x ← Φx + Γ·ext (first order: Φ01 = Γ1 = 0).
+            z1 = dh[i]
+            z2 = dh2[i]
+            dh[i] = phi00 * z1 + phi01 * z2 + gam0 * ext
+            dh2[i] = phi10 * z1 + phi11 * z2 + gam1 * ext
     nx2 = 0.0
     for i in range(n):
         q_prev2[i] = q_prev[i]
         q_prev[i] = q[i]
         nx2 += x2[i] * x2[i]
-    P[11] = faults
-    P[12] += 1.0
+    P[_FAULTS] = faults
+    P[_HISTORY] += 1.0
     return math.sqrt(nx2)
 
 

@@ -14,6 +14,7 @@ import pinocchio as pin
 
 from ismo._validation import as_vector, positive_scalar
 from ismo.errors import InvalidParameterError, MissingDependencyError, ObserverDivergedError
+from ismo.filters import FirstOrderLowPass, SecondOrderLowPass
 from ismo.gains import ISMOGains
 from ismo.observers import _kernels
 from ismo.observers.base import Fault, FaultSettings, FloatArray, Observer
@@ -55,6 +56,22 @@ def shrink_factor(p: float, g: float, delta: float) -> float:
     else:
         r = 0.5 * (-bq + math.sqrt(bq * bq + 4.0 * p * delta))
     return r / p
+
+
+def _extraction_filter(
+    kind: str, time_constant: float, h: float, n: int
+) -> FirstOrderLowPass | SecondOrderLowPass:
+    """Build the extraction filter for a (sub)step h; see ``extraction_filter``."""
+    if kind == "first_order":
+        return FirstOrderLowPass(time_constant, h, n)
+    if kind == "butterworth":
+        return SecondOrderLowPass(1.0 / time_constant, h, n, damping_ratio=math.sqrt(0.5))
+    if kind == "critically_damped":
+        return SecondOrderLowPass(1.0 / time_constant, h, n, damping_ratio=1.0)
+    raise InvalidParameterError(
+        "extraction_filter must be 'first_order', 'butterworth' or 'critically_damped', "
+        f"but got {kind!r}."
+    )
 
 
 class IntegralSlidingModeObserver(Observer):
@@ -107,6 +124,12 @@ class IntegralSlidingModeObserver(Observer):
             the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2.
         extraction: ``"injection"`` (default) filters the whole injection Γ2 u1 + u2;
             ``"u2"`` filters u2 alone, as (23) reads (kept to show the bias).
+        extraction_filter: the low-pass that extracts the equivalent injection:
+            ``"first_order"`` is (25), 1/(τ s + 1), delay τ; ``"butterworth"`` is
+            ω²/(s² + √2 ω s + ω²) with ω = 1/τ, delay ≈ √2 τ; ``"critically_damped"``
+            is 1/(τ s + 1)², delay ≈ 2τ. At equal delay the second-order filters pass
+            less of the injection's high-frequency (quantisation) content
+            (docs/theory.md, "Extraction filter").
         divergence_threshold: a velocity estimate with a larger norm [rad/s] raises
             :class:`~ismo.ObserverDivergedError`.
         backend: inner loop of the implicit scheme: ``"numba"`` (compiled, extra
@@ -127,6 +150,9 @@ class IntegralSlidingModeObserver(Observer):
         discretization: Literal["implicit", "euler"] = "implicit",
         substeps: int | None = None,
         extraction: Literal["injection", "u2"] = "injection",
+        extraction_filter: Literal["first_order", "butterworth", "critically_damped"] = (
+            "first_order"
+        ),
         divergence_threshold: float = 1e4,
         backend: Literal["auto", "numpy", "numba"] = "auto",
         faults: FaultSettings | None = None,
@@ -173,7 +199,11 @@ class IntegralSlidingModeObserver(Observer):
         self.substeps = m
         h = self.dt / m
         self._h = h
-        self._beta = -math.expm1(-h / self.filter_time_constant)
+        self._phi, self._gam = _extraction_filter(
+            extraction_filter, self.filter_time_constant, h, n
+        ).transition
+        self.extraction_filter = extraction_filter
+        self._first_order = extraction_filter == "first_order"
         self._c1 = 1.0 - h * self._g1  # e1 decay by Γ1 over one (sub)step
         # The observer's own pinocchio objects: never touch robot.model.
         self._model = robot.model
@@ -196,6 +226,7 @@ class IntegralSlidingModeObserver(Observer):
         self._e1 = row["e1"]
         self._hacc = row["hacc"]
         self._dh = row["dh"]
+        self._dh2 = row["dh2"]
         self._q_prev = row["q_prev"]
         row["c1"][:] = self._c1
         self._c1 = row["c1"]
@@ -212,12 +243,17 @@ class IntegralSlidingModeObserver(Observer):
                 "delta_e": gains.delta_e,
                 "delta_s": gains.delta_s,
                 "delta_u": gains.delta_u,
-                "beta": self._beta,
                 "substeps": m,
                 "glitch_threshold": self._glitch,
                 "check_saturation": 1.0 if self._check_saturation else 0.0,
                 "faults_out": 0.0,
                 "history": 0.0,
+                "phi00": self._phi[0, 0],
+                "phi01": self._phi[0, 1],
+                "phi10": self._phi[1, 0],
+                "phi11": self._phi[1, 1],
+                "gam0": self._gam[0],
+                "gam1": self._gam[1],
             }
         )
         row["inv_effort"][:] = self._inv_effort
@@ -388,10 +424,24 @@ class IntegralSlidingModeObserver(Observer):
         x2 += sm
         if self._u2_only:
             np.multiply(u1, u2g, out=y)
-        dh = self._dh
-        y -= dh
-        y *= self._beta
-        dh += y
+        self._filter(y)
+
+    def _filter(self, ext: FloatArray) -> None:
+        """Extraction filter x ← Φx + Γ·ext on (d̂, its second state); overwrites ``ext``."""
+        dh, dh2, phi, gam = self._dh, self._dh2, self._phi, self._gam
+        if self._first_order:
+            dh *= phi[0, 0]
+            ext *= gam[0]
+            dh += ext
+            return
+        z1 = dh.copy()
+        dh *= phi[0, 0]
+        dh += phi[0, 1] * dh2
+        dh += gam[0] * ext
+        dh2 *= phi[1, 1]
+        dh2 += phi[1, 0] * z1
+        ext *= gam[1]
+        dh2 += ext
 
     def _euler_inputs(self, q: FloatArray) -> None:
         """Evaluate u1 and the injection at the current state (explicit scheme)."""
@@ -410,8 +460,7 @@ class IntegralSlidingModeObserver(Observer):
         self._b[:] = b
         self._u1 = u1
         self._y[:] = (self._g2 + u2g) * u1
-        extracted = u2g * u1 if self._u2_only else self._y
-        self._dh += self._beta * (extracted - self._dh)
+        self._filter(u2g * u1 if self._u2_only else self._y.copy())
 
     def _euler_step(self, q: FloatArray) -> None:
         """Forward Euler on (16) over one sample, then evaluate the inputs at t_k."""
