@@ -13,6 +13,8 @@ from ismo.config import (
     save_gains,
     save_report,
 )
+from ismo.contact import WrenchEstimate, contact_wrench, joint_torque_from_wrench
+from ismo.control import AdmittanceController, AdmittanceSettings, simulate_admittance
 from ismo.design import (
     DesignReport,
     Inequality,
@@ -20,6 +22,7 @@ from ismo.design import (
     design_gains,
     design_report,
 )
+from ismo.detection import ContactDetector, ContactReport, DetectorSettings, detection_metrics
 from ismo.errors import (
     ConfigError,
     GainConditionError,
@@ -31,6 +34,7 @@ from ismo.errors import (
     ObserverDivergedError,
     ObserverStateError,
     ShapeError,
+    UnknownFrameError,
     UnknownJointError,
     UnknownObserverError,
     UnknownRobotError,
@@ -70,8 +74,13 @@ from ismo.simulation import SimulationResult, simulate
 __version__ = "0.1.0"
 
 __all__ = [
+    "AdmittanceController",
+    "AdmittanceSettings",
     "ConfigError",
+    "ContactDetector",
+    "ContactReport",
     "DesignReport",
+    "DetectorSettings",
     "DynamicsBounds",
     "Fault",
     "FaultSettings",
@@ -107,18 +116,23 @@ __all__ = [
     "SuperTwistingObserver",
     "URDFError",
     "URDFNotFoundError",
+    "UnknownFrameError",
     "UnknownJointError",
     "UnknownObserverError",
     "UnknownRobotError",
     "UnsupportedModelError",
+    "WrenchEstimate",
     "available_observers",
     "check_convergence_times",
     "check_sliding_from_start",
     "check_v1_rate",
     "compute_bounds",
     "compute_disturbance_bound",
+    "contact_wrench",
     "design_gains",
     "design_report",
+    "detection_metrics",
+    "joint_torque_from_wrench",
     "load_bounds",
     "load_gains",
     "load_report",
@@ -129,6 +143,7 @@ __all__ = [
     "save_gains",
     "save_report",
     "simulate",
+    "simulate_admittance",
     "write_estimates",
     "__version__",
 ]
