@@ -64,11 +64,17 @@ def rms_error(
     stop: float = np.inf,
     relative: bool = True,
 ) -> FloatArray:
-    """Per-joint RMS error over start ≤ t ≤ stop, relative to each joint's peak if asked."""
+    """Per-joint RMS error over start ≤ t ≤ stop, relative to each joint's peak if asked.
+
+    A joint whose truth is identically zero has no relative error: it is NaN there.
+    """
     est, tru = _check(estimate, truth)
     m = (t >= start) & (t <= stop)
     r = np.sqrt(np.mean((est[m] - tru[m]) ** 2, axis=0))
-    return r / peak(tru) if relative else r
+    if not relative:
+        return r
+    p = peak(tru)
+    return np.divide(r, p, out=np.full_like(r, np.nan), where=p > 0.0)
 
 
 def recovery_times(

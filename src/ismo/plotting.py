@@ -35,7 +35,9 @@ def _pyplot() -> Any:
 def _clip_to(ax: Any, truth: NDArray[np.float64]) -> None:
     """Scale the y axis to the truth, so an initial transient does not flatten the plot."""
     lo, hi = float(np.min(truth)), float(np.max(truth))
-    pad = 0.3 * max(hi - lo, 1e-9)
+    # A flat truth (e.g. a joint the contact force does not load) still gets a usable range.
+    span = max(hi - lo, 0.05 * max(abs(lo), abs(hi)), 1e-3)
+    pad = 0.3 * span
     ax.set_ylim(lo - pad, hi + pad)
 
 

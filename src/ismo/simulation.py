@@ -18,7 +18,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ismo._validation import as_vector, positive_scalar
-from ismo.errors import InvalidParameterError, ObserverDivergedError
+from ismo.errors import InvalidParameterError, NonFiniteError, ObserverDivergedError
 
 if TYPE_CHECKING:
     from ismo.robot import Robot
@@ -119,17 +119,20 @@ def simulate(
         out_d[k] = dext(t, q, v)
         if k == n - 1:
             break
-        for j in range(substeps):
-            tj = t + j * h
-            a1 = acc(tj, q, v, tau)
-            q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-            a2 = acc(tj + 0.5 * h, q2, v2, tau)
-            q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-            a3 = acc(tj + 0.5 * h, q3, v3, tau)
-            q4, v4 = q + h * v3, v + h * a3
-            a4 = acc(tj + h, q4, v4, tau)
-            q = q + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
-            v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        try:
+            for j in range(substeps):
+                tj = t + j * h
+                a1 = acc(tj, q, v, tau)
+                q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
+                a2 = acc(tj + 0.5 * h, q2, v2, tau)
+                q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
+                a3 = acc(tj + 0.5 * h, q3, v3, tau)
+                q4, v4 = q + h * v3, v + h * a3
+                a4 = acc(tj + h, q4, v4, tau)
+                q = q + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
+                v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        except NonFiniteError:
+            q = np.full(nv, np.nan)  # a stage went non-finite: report it below
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             raise ObserverDivergedError(
                 f"The simulated plant diverged after sample {k} (t = {t:.4f} s); "
