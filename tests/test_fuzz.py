@@ -1,23 +1,25 @@
-"""Property-based fuzzing (hypothesis) of estimate, update, the log readers and the TOML loader.
+"""Property-based fuzzing (hypothesis): estimate, update, log readers, TOML and URDF loaders.
 
 Property: every outcome is either a valid result (finite arrays of the documented shapes)
 or an :class:`ismo.IsmoError`; never a raw numpy/Pinocchio exception, a hang or NaN.
 
 The number of examples per test is ``ISMO_FUZZ_EXAMPLES`` (default 25), so the suite stays
-fast; ``tests/benchmarks/fuzz_long.py`` runs the same properties with many more.
+fast, and the examples are derandomized (the same every run) unless ``ISMO_FUZZ_RANDOM=1``;
+``tests/benchmarks/fuzz_long.py`` runs the same properties with many more, randomly.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
 import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -25,11 +27,14 @@ import ismo
 from ismo import IsmoError
 from ismo.config import load_gains, save_gains
 from ismo.io import ResampledLogWarning, read_log
+from ismo.robot import robots_dir
 
 N_EXAMPLES = int(os.environ.get("ISMO_FUZZ_EXAMPLES", "25"))
 FUZZ = settings(
     max_examples=N_EXAMPLES,
     deadline=None,
+    # the suite is seeded (same examples every run); the nightly fuzz explores
+    derandomize=os.environ.get("ISMO_FUZZ_RANDOM", "") != "1",
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     database=None,  # no example database written into the checkout
 )
@@ -93,8 +98,10 @@ def test_fuzz_estimate(arrays: tuple[np.ndarray, np.ndarray]) -> None:
     q, tau = arrays
     try:
         res = observer().estimate(q, tau)
-    except IsmoError:
+    except IsmoError as exc:
+        event(f"refused: {type(exc).__name__}")
         return
+    event("valid result")
     check_result(res, q.shape[0])
 
 
@@ -121,9 +128,11 @@ def test_fuzz_update(steps: list[tuple[np.ndarray, np.ndarray, bool]], q0: np.nd
             q = q_prev + 1e-3 * np.clip(np.nan_to_num(q), -1, 1)
         try:
             step = obs.update(q, tau)
-        except IsmoError:
+        except IsmoError as exc:
+            event(f"a step refused: {type(exc).__name__}")
             obs.reset(q_prev)  # streaming recovers with reset()
             continue
+        event("a valid step")
         q_prev = np.array(q, dtype=float)
         for arr in (step.velocity, step.tau_ext, step.sliding):
             assert arr.shape == (NV,)
@@ -131,20 +140,18 @@ def test_fuzz_update(steps: list[tuple[np.ndarray, np.ndarray, bool]], q0: np.nd
         assert isinstance(step.valid, bool)
 
 
-#: dt above this overflows dt·(Γ2 + ε_s/δ_u) in the substep count: covered separately by
-#: test_absurd_dt_is_an_ismo_error below.
-DT_MAX_FUZZED = 1e300
+def substep_count_overflows(gains: ismo.ISMOGains, dt: object) -> bool:
+    """The known bug of test_absurd_dt_is_an_ismo_error: dt·(Γ2 + ε_s/δ_u) overflows."""
+    try:
+        loop = float(np.max(gains.gamma2)) + gains.eps_s / gains.delta_u
+        return math.isfinite(loop) and not math.isfinite(float(dt) * loop)  # type: ignore[arg-type]
+    except (TypeError, ValueError, ZeroDivisionError):
+        return False
 
 
 @FUZZ
 @given(
-    st.one_of(
-        st.floats(allow_nan=True, allow_infinity=True).filter(
-            lambda x: not abs(x) > DT_MAX_FUZZED
-        ),
-        st.integers(-5, 5),
-        st.text(),
-    ),
+    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5), st.text()),
     st.dictionaries(
         st.sampled_from(["alpha_s", "rho_s", "eps_s", "gamma1", "gamma2", "delta_e", "delta_s",
                          "delta_u"]),
@@ -161,8 +168,15 @@ DT_MAX_FUZZED = 1e300
 def test_fuzz_gains_and_observer_settings(dt: object, changes: dict[str, object]) -> None:
     try:
         gains = ismo.ISMOGains.paper().replace(**changes)
+    except IsmoError:
+        return
+    try:
         obs = ismo.IntegralSlidingModeObserver(robot(), gains, dt)  # type: ignore[arg-type]
     except IsmoError:
+        return
+    except OverflowError:
+        # only the known, separately tracked bug may raise this (strict xfail below)
+        assert substep_count_overflows(gains, dt)
         return
     assert obs.dt > 0 and math.isfinite(obs.dt)
     assert obs.substeps >= 1
@@ -199,10 +213,10 @@ cell = st.one_of(
 def csv_texts(draw: st.DrawFn) -> str:
     """A CSV log: a valid header and rows most of the time, damaged in random ways."""
     header = list(COLUMNS[:7])
-    if draw(st.booleans()):
+    if draw(st.integers(0, 4)) == 0:
         header = draw(st.lists(st.sampled_from(COLUMNS), min_size=0, max_size=12))
     n = draw(st.integers(0, 30))
-    dt = draw(st.sampled_from([1e-3, 1e-3, 2e-3, 0.0, -1e-3, 1e300]))
+    dt = draw(st.sampled_from([1e-3, 1e-3, 1e-3, 2e-3, 0.0, -1e-3, 1e300]))
     rows = []
     for k in range(n):
         row = []
@@ -214,18 +228,18 @@ def csv_texts(draw: st.DrawFn) -> str:
             else:
                 row.append(repr(0.5))
         rows.append(row)
-    for _ in range(draw(st.integers(0, 4))):  # damage some cells
+    if rows and "t" in header and draw(st.integers(0, 4)) == 0:  # a gap, maybe a huge one
+        i = draw(st.integers(0, len(rows) - 1))
+        gap = draw(st.sampled_from([0.05, 1.0, 1e4, 1e12, 1e308]))
+        for r in rows[i:]:
+            r[header.index("t")] = repr(float(r[header.index("t")] or 0) + gap)
+    for _ in range(draw(st.sampled_from([0, 0, 1, 2, 4]))):  # damage some cells
         if rows and header:
             i = draw(st.integers(0, len(rows) - 1))
             j = draw(st.integers(0, len(header) - 1))
             rows[i][j] = draw(cell)
     if rows and draw(st.integers(0, 5)) == 0:
         rows[draw(st.integers(0, len(rows) - 1))].append("1")  # a ragged row
-    if rows and "t" in header and draw(st.integers(0, 4)) == 0:  # a gap, maybe a huge one
-        i = draw(st.integers(0, len(rows) - 1))
-        gap = draw(st.sampled_from([0.05, 1.0, 1e4, 1e12, 1e308]))
-        for r in rows[i:]:
-            r[header.index("t")] = repr(float(r[header.index("t")] or 0) + gap)
     if rows and draw(st.integers(0, 5)) == 0:  # shuffle or repeat timestamps
         rows.insert(draw(st.integers(0, len(rows))), list(rows[0]))
     text = "\n".join(",".join(r) for r in [header, *rows]) + "\n"
@@ -262,8 +276,10 @@ def test_fuzz_read_csv(text: str, allow_gaps: bool, as_bytes: bool) -> None:
             path.write_text(text, encoding="utf-8", errors="surrogatepass")
         try:
             log = read_quietly(path, allow_gaps)
-        except IsmoError:
+        except IsmoError as exc:
+            event(f"refused: {type(exc).__name__}")
             return
+        event("valid result")
         check_log(log)
 
 
@@ -290,15 +306,17 @@ def npz_dicts(draw: st.DrawFn) -> dict[str, np.ndarray]:
         "tau": np.full((n, NV), 0.5),
         "joint_names": np.array(list(NAMES)),
     }
-    for key, value in draw(st.dictionaries(npz_keys, npz_values, max_size=3)).items():
-        arrays[key] = value
-    for key in draw(st.lists(npz_keys, max_size=2)):
-        arrays.pop(key, None)
+    if draw(st.integers(0, 2)):
+        for key, value in draw(st.dictionaries(npz_keys, npz_values, max_size=2)).items():
+            arrays[key] = value
+    if draw(st.integers(0, 3)) == 0:
+        for key in draw(st.lists(npz_keys, max_size=2)):
+            arrays.pop(key, None)
     return arrays
 
 
 @FUZZ
-@given(npz_dicts(), st.booleans(), st.integers(-1, 400))
+@given(npz_dicts(), st.booleans(), st.one_of(st.just(-1), st.integers(-1, 400)))
 def test_fuzz_read_npz(arrays: dict[str, np.ndarray], allow_gaps: bool, cut: int) -> None:
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "log.npz"
@@ -309,13 +327,19 @@ def test_fuzz_read_npz(arrays: dict[str, np.ndarray], allow_gaps: bool, cut: int
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", np.exceptions.ComplexWarning)
                 log = read_quietly(path, allow_gaps)
-        except IsmoError:
+        except IsmoError as exc:
+            event(f"refused: {type(exc).__name__}")
             return
+        event("valid result")
         check_log(log)
 
 
 # ------------------------------------------------------------------ TOML loader
 toml_value = st.one_of(
+    st.floats(0.01, 1000.0).map(repr),
+    st.lists(st.floats(0.01, 1000.0).map(repr), min_size=1, max_size=4).map(
+        lambda x: "[" + ", ".join(x) + "]"
+    ),
     st.floats(allow_nan=True, allow_infinity=True).map(
         lambda x: "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf") if math.isinf(x)
         else repr(x)
@@ -331,7 +355,7 @@ toml_value = st.one_of(
 def toml_texts(draw: st.DrawFn) -> str:
     """A gains file from save_gains, with values, keys and lines replaced or cut."""
     lines = save_gains_text().splitlines()
-    for _ in range(draw(st.integers(0, 3))):
+    for _ in range(draw(st.sampled_from([0, 1, 1, 2, 3]))):
         i = draw(st.integers(0, len(lines) - 1))
         op = draw(st.integers(0, 4))
         if op == 0 and "=" in lines[i]:
@@ -361,7 +385,7 @@ def save_gains_text() -> str:
 
 
 @FUZZ
-@given(toml_texts(), st.booleans())
+@given(toml_texts(), st.integers(0, 3).map(lambda i: i == 0))
 def test_fuzz_load_gains(text: str, garble: bool) -> None:
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "gains.toml"
@@ -369,14 +393,70 @@ def test_fuzz_load_gains(text: str, garble: bool) -> None:
         path.write_bytes(data + b"\xff\xfe" if garble else data)
         try:
             gains = load_gains(path)
-        except IsmoError:
+        except IsmoError as exc:
+            event(f"refused: {type(exc).__name__}")
             return
+        event("valid result")
         for name in ("alpha_s", "rho_s", "eps_s"):
             value = getattr(gains, name)
             assert math.isfinite(value) and value > 0
         for name in ("gamma1", "gamma2"):
             vec = np.atleast_1d(np.asarray(getattr(gains, name), dtype=float))
             assert vec.size >= 1 and np.all(np.isfinite(vec)) and np.all(vec > 0)
+
+
+# ------------------------------------------------------------------ URDF loader
+urdf_value = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.sampled_from(["", "0", "-1", "0 0 0", "1 2", "a", "1e999", "nan", "0 0 1", "  3 "]),
+    st.text(max_size=4),
+)
+
+
+@st.composite
+def urdf_texts(draw: st.DrawFn) -> str:
+    """The paper arm's URDF with attribute values, joint types or elements replaced."""
+    text = (Path(robots_dir()) / "paper_arm.urdf").read_text()
+    for _ in range(draw(st.integers(1, 3))):
+        op = draw(st.integers(0, 3))
+        attrs = re.findall(r'(\w+)="([^"]*)"', text)
+        if op == 0 and attrs:  # an attribute value
+            name, old = attrs[draw(st.integers(0, len(attrs) - 1))]
+            text = text.replace(f'{name}="{old}"', f'{name}="{draw(urdf_value)}"', 1)
+        elif op == 1:  # a joint type
+            kind = draw(st.sampled_from(["fixed", "floating", "planar", "continuous",
+                                         "prismatic", "spherical", ""]))
+            text = text.replace('type="revolute"', f'type="{kind}"', 1)
+        elif op == 2:  # drop an element
+            tag = draw(st.sampled_from(["<inertial>", "<mass", "<inertia ", "<limit", "<axis",
+                                        "<parent", "<child"]))
+            i = text.find(tag)
+            if i >= 0:
+                j = text.find(">", i)
+                text = text[:i] + text[j + 1:] if tag != "<inertial>" else text.replace(
+                    text[i:text.find("</inertial>", i) + len("</inertial>")], "", 1)
+        else:  # cut the file
+            text = text[: draw(st.integers(0, len(text)))]
+    return text
+
+
+@FUZZ
+@given(urdf_texts())
+def test_fuzz_urdf(text: str) -> None:
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "arm.urdf"
+        path.write_text(text, encoding="utf-8", errors="surrogatepass")
+        try:
+            arm = ismo.Robot.from_urdf(path)
+        except IsmoError as exc:
+            event(f"refused: {type(exc).__name__}")
+            return
+        event("valid result")
+        m = arm.mass_matrix(np.zeros(arm.nv))
+        assert np.all(np.isfinite(m))
+        assert np.linalg.eigvalsh(m).min() > 0
+        acc = arm.forward_dynamics(np.zeros(arm.nv), np.zeros(arm.nv), np.ones(arm.nv))
+        assert np.all(np.isfinite(acc))
 
 
 def test_unedited_gains_file_loads() -> None:

@@ -100,8 +100,14 @@ def positive_scalar(name: str, x: Any) -> float:
     """Return ``x`` as a float that is finite and strictly positive.
 
     Raises:
-        InvalidParameterError: ``x`` is not a real scalar, not finite, or not > 0.
+        InvalidParameterError: ``x`` is not a real scalar (strings are refused, though numpy
+            would parse them), not finite, or not > 0.
     """
+    if isinstance(x, (str, bytes)):
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be a positive real number, but got the string {x!r}; "
+            "convert it with float() where it is read."
+        )
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:

@@ -28,7 +28,9 @@ def main() -> int:
     ap.add_argument("--examples", type=int, default=2000, help="examples per property")
     ap.add_argument("-k", default=None, help="pytest -k expression to select properties")
     args = ap.parse_args()
-    env = dict(os.environ, ISMO_FUZZ_EXAMPLES=str(args.examples), MPLBACKEND="Agg")
+    env = dict(
+        os.environ, ISMO_FUZZ_EXAMPLES=str(args.examples), ISMO_FUZZ_RANDOM="1", MPLBACKEND="Agg"
+    )
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
            str(TESTS / "test_fuzz.py"), "--hypothesis-show-statistics"]
     if args.k:
