@@ -120,10 +120,13 @@ def stream(
     update = obs.update
     rows_q = list(q)  # row views, so the loop indexes a list instead of slicing
     rows_tau = list(tau)
+    invalid = 0
     t_start = time.perf_counter()
     for p in range(periods):
         for k in range(STEPS_PER_PERIOD):
-            buf[k] = update(rows_q[k], rows_tau[k]).tau_ext
+            step = update(rows_q[k], rows_tau[k])
+            buf[k] = step.tau_ext
+            invalid += not step.valid
         err = buf - d
         sq_per_period[p] = np.einsum("ij,ij->j", err, err)
         if (p + 1) % PERIODS_PER_MINUTE == 0:
@@ -140,7 +143,11 @@ def stream(
     ratio = rms_last / rms_ref
     peak_d = np.abs(d).max(axis=0)
     tag = f"backend {obs.backend}"
-    print(f"\nstreaming, {tag}: {minutes} min = {steps} update calls", flush=True)
+    print(
+        f"\nstreaming, {tag}, extraction {getattr(obs, 'extraction_filter', 'first_order')}: "
+        f"{minutes} min = {steps} update calls",
+        flush=True,
+    )
     row(
         f"RMS error first minute after settling (t∈[{REFERENCE_START_PERIOD * PERIOD:g}, "
         f"{REFERENCE_START_PERIOD * PERIOD + 60:g}) s) per joint, {tag}",
@@ -184,6 +191,12 @@ def stream(
         f"{steps / elapsed:,.0f} ({1e6 * elapsed / steps:.2f} µs per update, {elapsed:.1f} s)",
         "report",
         None,
+    )
+    row(
+        f"steps flagged invalid (the data has no faults), {tag}",
+        f"{invalid} of {steps}",
+        "0",
+        invalid == 0,
     )
     print("VmRSS per minute [MiB]: " + " ".join(f"{x:.1f}" for x in rss), flush=True)
 
