@@ -95,7 +95,8 @@ def test_designed_gains_satisfy_every_condition(
     # (26) and (35) with their margins.
     assert g.rho_s > math.sqrt(arm_bounds.kinetic_max / arm_bounds.m_min)
     assert g.eps_s > rep.d_max
-    assert min(g.gamma2_vector(3)) > arm_bounds.c_max / arm_bounds.m_min * rep.velocity_hat_bound
+    # Γ2 from (47), the condition (35) stands in for (see test_gamma2_makes_47_hold).
+    assert min(g.gamma2_vector(3)) > arm_bounds.c_rel_max * rep.velocity_hat_bound
     names = {i.equation for i in rep.inequalities}
     assert {"(26)", "(35)", "(35)+(50)", "(39)+(50)"} <= names
 
@@ -151,7 +152,7 @@ def test_check_reports_violations_and_strict_raises(
     bad = ISMOGains.paper().replace(rho_s=1.0, eps_s=10.0, gamma2=0.5)
     violated = bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=256)
     eqs = sorted(i.equation for i in violated)
-    assert eqs == ["(26)", "(35)", "(35)", "(35)+(50)"]
+    assert eqs == ["(26)", "(35)", "(35)+(50)", "(47)"]
     assert all(not i.satisfied and i.margin <= 0 for i in violated)
     with pytest.raises(GainConditionError, match=r"\(26\)"):
         bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=256, strict=True)
@@ -160,6 +161,13 @@ def test_check_reports_violations_and_strict_raises(
     assert [i.name for i in v] == ["eps_s", "eps_s_layer"]
     with pytest.raises(InvalidParameterError, match="robot"):
         ISMOGains.paper().check(arm_bounds, disturbance_bound=POLY)
+    # A per-joint Γ2 is checked against the printed (35), which 0.5 violates too.
+    per_joint = bad.replace(gamma2=(0.5, 0.6, 0.7))
+    eqs = sorted(
+        i.equation
+        for i in per_joint.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=256)
+    )
+    assert eqs == ["(26)", "(35)", "(35)", "(35)+(50)"]
     # Table V satisfies the paper's conditions on the paper arm at 1 kHz.
     assert ISMOGains.paper().check(
         arm_bounds, disturbance_bound=POLY, robot=paper_arm, dt=1e-3, samples=256
@@ -186,3 +194,44 @@ def test_panda_design_with_tight_polytope(panda: Robot) -> None:
     assert rep.d_max < 0.2 * naive  # the tight d_O is far below ‖d_ext‖/m_o
     assert rep.violated == ()
     assert rep.gains.eps_s < 0.5 * naive
+
+
+@pytest.mark.parametrize("robot_name", ["paper_arm", "panda"])
+def test_gamma2_makes_47_hold(robot_name: str, request: pytest.FixtureRequest) -> None:
+    """Γ2 > c_rel·‖x̂2‖ makes Γ2 M + ½(C + Cᵀ)(q, x̂2) positive definite, and is tight."""
+    from ismo import compute_bounds
+    from ismo.bounds import sample_configurations
+
+    robot = request.getfixturevalue(robot_name)
+    b = compute_bounds(robot, samples=512)
+    rng = np.random.default_rng(0)
+    speed = 2.0
+    gamma2 = 1.0001 * b.c_rel_max * speed
+    worst = np.inf
+    for q in sample_configurations(robot, 200, seed=1):
+        m = robot.mass_matrix(q)
+        for _ in range(5):
+            v = rng.normal(size=robot.nv)
+            v *= speed / np.linalg.norm(v)
+            c = robot.coriolis_matrix(q, v)
+            worst = min(worst, float(np.linalg.eigvalsh(gamma2 * m + 0.5 * (c + c.T))[0]))
+    assert worst > 0.0
+    # Close to tight: at the attaining configuration, maximise λ_max(−L⁻¹ sym C(q, v) L⁻ᵀ)
+    # over unit v by alternating eigenvector / best-v steps; a Γ2 just below that fails.
+    from ismo.bounds import coriolis_slices, relative_coriolis
+
+    q = np.array(b.q_c_rel_max)
+    m = robot.mass_matrix(q)
+    a = relative_coriolis(m[None], coriolis_slices(robot, q)[None])[0]
+    v = rng.normal(size=robot.nv)
+    v /= np.linalg.norm(v)
+    for _ in range(100):
+        w, z = np.linalg.eigh(-np.einsum("i,iab->ab", v, a))
+        g = -np.einsum("a,iab,b->i", z[:, -1], a, z[:, -1])
+        v = g / np.linalg.norm(g)
+    achieved = float(np.linalg.eigvalsh(-np.einsum("i,iab->ab", v, a))[-1])
+    assert 0.5 * b.c_rel_max <= achieved <= b.c_rel_max * (1 + 1e-9)
+    c = robot.coriolis_matrix(q, speed * v)
+    assert np.linalg.eigvalsh(0.95 * achieved * speed * m + 0.5 * (c + c.T))[0] < 0.0
+    # The printed (35) asks far more wherever M is ill-conditioned.
+    assert b.c_rel_max <= b.c_max / b.m_min

@@ -112,7 +112,7 @@ def panda_case(panda: Robot):
     run = simulate(panda, computed_torque_pd(panda, ref, 100.0, 20.0), q0=qm, v0=amp * w,
                    duration=1.0, dt=1e-3, disturbance=pulse_disturbance("sin", PANDA_K, (0.3,)),
                    substeps=4)
-    tr = _trace(panda, rep.gains, run, q0_hat=qm + 0.05)
+    tr = _trace(panda, rep.gains, run, q0_hat=qm + 0.1)  # ‖e1(0)‖ = 0.26 rad > δ_e
     return rep, run, tr
 
 

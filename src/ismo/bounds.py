@@ -41,6 +41,7 @@ __all__ = [
     "coriolis_slices",
     "coriolis_norms",
     "refine_extreme",
+    "relative_coriolis",
     "sample_configurations",
 ]
 
@@ -95,6 +96,13 @@ class DynamicsBounds:
         c_max_sampled: sampled-only c_O (guaranteed per-q bound) [kg m²/rad].
         g_max_sampled: sampled-only g_O [N m].
         kinetic_max_sampled: sampled-only K_O.
+        c_rel_max: the sup over q of a *guaranteed* bound, per unit ‖v‖, of
+            λ_max(−L⁻¹ ½(C(q, v) + C(q, v)ᵀ) L⁻ᵀ) with M = L Lᵀ [1/rad]: a scalar
+            Γ2 > c_rel_max·‖x̂2‖ makes Γ2 M + ½(C + Cᵀ)(q, x̂2) positive definite, the
+            condition (47) that Theorem 2's proof needs. (35) asks the cruder
+            Γ2 > (c_O/m_o)‖x̂2‖, and c_rel_max ≤ c_O/m_o always.
+        q_c_rel_max: configuration attaining ``c_rel_max`` [rad].
+        c_rel_max_sampled: sampled-only ``c_rel_max``.
     """
 
     m_min: float
@@ -122,6 +130,9 @@ class DynamicsBounds:
     c_max_sampled: float
     g_max_sampled: float
     kinetic_max_sampled: float
+    c_rel_max: float
+    q_c_rel_max: Config
+    c_rel_max_sampled: float
 
     def __post_init__(self) -> None:
         """Validate values (finite, signs, ordering) and normalise tuples."""
@@ -156,7 +167,15 @@ class DynamicsBounds:
                 f"DynamicsBounds.m_min = {self.m_min!r} exceeds m_max = {self.m_max!r}."
             )
         n = len(self.q_m_min)
-        for name in ("q_m_max", "q_c_max", "q_g_max", "q_kinetic_max", "lower", "upper"):
+        for name in (
+            "q_m_max",
+            "q_c_max",
+            "q_g_max",
+            "q_kinetic_max",
+            "q_c_rel_max",
+            "lower",
+            "upper",
+        ):
             if len(getattr(self, name)) != n:
                 raise InvalidParameterError(
                     f"DynamicsBounds.{name} has {len(getattr(self, name))} entries but "
@@ -181,8 +200,7 @@ def _config(name: str, value: Any) -> Config:
     arr = np.asarray(value, dtype=np.float64).reshape(-1)
     if arr.size == 0 or not np.all(np.isfinite(arr)):
         raise InvalidParameterError(
-            f"DynamicsBounds.{name} must be a non-empty sequence of finite numbers, "
-            f"got {value!r}."
+            f"DynamicsBounds.{name} must be a non-empty sequence of finite numbers, got {value!r}."
         )
     return tuple(float(x) for x in arr)
 
@@ -259,6 +277,25 @@ class _Dyn:
 def coriolis_slices(robot: Robot, q: Any) -> FloatArray:
     """Return C(q, e_i) for i = 1..nv stacked, shape (nv, nv, nv); C(q, v) = Σ v_i C(q, e_i)."""
     return _Dyn(robot).coriolis(as_vector("q", q, robot.nv))
+
+
+def relative_coriolis(mass: FloatArray, slices: FloatArray) -> FloatArray:
+    """Return A_i = L⁻¹ ½(C_i + C_iᵀ) L⁻ᵀ with M = L Lᵀ, for every slice C_i = C(q, e_i).
+
+    The congruence keeps the signature: Γ2 M + ½(C + Cᵀ)(q, v) > 0 for a scalar Γ2 iff
+    Γ2 > λ_max(−Σ_i v_i A_i), which :func:`coriolis_norms` bounds by ‖v‖ times its
+    guaranteed value.
+
+    Args:
+        mass: M(q), shape (N, nv, nv).
+        slices: C(q, e_i), shape (N, nv, nv, nv), slice i on axis 1.
+
+    Returns:
+        The A_i, shape (N, nv, nv, nv).
+    """
+    li = np.linalg.inv(np.linalg.cholesky(mass))
+    sym = 0.5 * (slices + np.swapaxes(slices, -1, -2))
+    return np.einsum("kab,kibc,kdc->kiad", li, sym, li)
 
 
 def coriolis_norms(slices: FloatArray, *, iterations: int = 6) -> tuple[FloatArray, FloatArray]:
@@ -439,6 +476,7 @@ def compute_bounds(
         cs[k] = dyn.coriolis(q)
     eig = np.asarray(np.linalg.eigvalsh(mass), dtype=np.float64)
     c_guar, c_samp = coriolis_norms(cs)
+    rel_guar, _ = coriolis_norms(relative_coriolis(mass, cs))
     kin = _kinetic(mass, kind, vlim)
     speed = float(vlim[0]) if kind == "ball" else float(np.linalg.norm(vlim))
 
@@ -448,6 +486,16 @@ def compute_bounds(
         "c_max": (c_guar, lambda q: -float(coriolis_norms(dyn.coriolis(q), iterations=0)[0])),
         "g_max": (grav, lambda q: -float(np.linalg.norm(dyn.gravity(q)))),
         "kinetic_max": (kin, lambda q: -float(_kinetic(dyn.mass(q)[None], kind, vlim)[0])),
+        "c_rel_max": (
+            rel_guar,
+            lambda q: (
+                -float(
+                    coriolis_norms(
+                        relative_coriolis(dyn.mass(q)[None], dyn.coriolis(q)[None]), iterations=0
+                    )[0][0]
+                )
+            ),
+        ),
     }
     sampled: dict[str, float] = {}
     values: dict[str, float] = {}
@@ -493,4 +541,7 @@ def compute_bounds(
         c_max_sampled=sampled["c_max"],
         g_max_sampled=sampled["g_max"],
         kinetic_max_sampled=sampled["kinetic_max"],
+        c_rel_max=values["c_rel_max"],
+        q_c_rel_max=tuple(configs["c_rel_max"]),
+        c_rel_max_sampled=sampled["c_rel_max"],
     )

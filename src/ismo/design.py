@@ -218,8 +218,7 @@ def disturbance_sets(
             )
         if isinstance(s, Polytope) and len(s.vertices[0]) != nv:
             raise InvalidParameterError(
-                f"disturbance_bound vertices have {len(s.vertices[0])} entries, the robot "
-                f"has {nv}."
+                f"disturbance_bound vertices have {len(s.vertices[0])} entries, the robot has {nv}."
             )
     return tuple(out)
 
@@ -440,7 +439,9 @@ def check_conditions(
         else float(velocity_hat_bound)
     )
     v_cor = math.sqrt(bounds.kinetic_max / bounds.m_min)
-    g2_min = bounds.c_max / bounds.m_min * v_hat
+    g2_35 = bounds.c_max / bounds.m_min * v_hat
+    g2_47 = bounds.c_rel_max * v_hat
+    scalar_g2 = bool(np.all(g2 == g2[0]))
     out = [
         _ineq(
             "rho_s",
@@ -469,16 +470,27 @@ def check_conditions(
             uncertainty_bound + d_max,
             strict=True,
         ),
+        _ineq("gamma1", "(35)", f"min Γ1 = {g1.min():.6g} > 0", float(g1.min()), 0.0, strict=True),
+        # (35) is a sufficient condition for (47), Γ2 M + ½(C + Cᵀ)(q, x̂2) > 0, which is
+        # what the proof of Theorem 2 uses. For a scalar Γ2 (47) is checked itself: on the
+        # Panda it needs 150 times less than (35) as printed (docs/gain_design.md).
         _ineq(
-            "gamma1", "(35)", f"min Γ1 = {g1.min():.6g} > 0", float(g1.min()), 0.0, strict=True
-        ),
-        _ineq(
+            "gamma2",
+            "(47)",
+            f"Γ2 = {g2.min():.6g} > c_rel·‖x̂2‖ = {bounds.c_rel_max:.6g}·{v_hat:.6g}, so "
+            f"Γ2 M + ½(C + Cᵀ) > 0 (the printed (35) asks (c_O/m_o)‖x̂2‖ = {g2_35:.6g})",
+            float(g2.min()),
+            g2_47,
+            strict=True,
+        )
+        if scalar_g2
+        else _ineq(
             "gamma2",
             "(35)",
             f"min Γ2 = {g2.min():.6g} > (c_O/m_o)‖x̂2‖ = {bounds.c_max:.6g}/{bounds.m_min:.6g}"
-            f"·{v_hat:.6g}",
+            f"·{v_hat:.6g} (per-joint Γ2: the printed (35) is checked)",
             float(g2.min()),
-            g2_min,
+            g2_35,
             strict=True,
         ),
         _ineq(
@@ -509,12 +521,30 @@ def check_conditions(
                 gains.alpha_s / gains.delta_e if gains.delta_e > 0 else math.inf
             )
             out += [
-                _ineq("s_loop_dt", "(50) euler", f"2 > dt·(ϱ_s+‖x̂2‖)/δ_s = {dt * ks:.6g}",
-                      2.0, dt * ks, strict=True),
-                _ineq("e2_loop_dt", "(50) euler", f"2 > dt·(Γ2+ε_s/δ_u) = {dt * l2:.6g}",
-                      2.0, dt * l2, strict=True),
-                _ineq("e1_loop_dt", "(50) euler", f"2 > dt·(Γ1+α_s/δ_e) = {dt * l1:.6g}",
-                      2.0, dt * l1, strict=True),
+                _ineq(
+                    "s_loop_dt",
+                    "(50) euler",
+                    f"2 > dt·(ϱ_s+‖x̂2‖)/δ_s = {dt * ks:.6g}",
+                    2.0,
+                    dt * ks,
+                    strict=True,
+                ),
+                _ineq(
+                    "e2_loop_dt",
+                    "(50) euler",
+                    f"2 > dt·(Γ2+ε_s/δ_u) = {dt * l2:.6g}",
+                    2.0,
+                    dt * l2,
+                    strict=True,
+                ),
+                _ineq(
+                    "e1_loop_dt",
+                    "(50) euler",
+                    f"2 > dt·(Γ1+α_s/δ_e) = {dt * l1:.6g}",
+                    2.0,
+                    dt * l1,
+                    strict=True,
+                ),
             ]
     return tuple(out)
 
@@ -646,8 +676,11 @@ def design_report(
     * (35) with (50): ε_s = 2(1+margin)·(d_O + h_O), so ε_0 = (1+2·margin)·(d_O + h_O):
       inside the layer u2 = ε_s u1/(‖u1‖+δ_u) is only ε_s/2 at ‖u1‖ = δ_u, and e2
       stays in ‖e2‖ ≤ δ_u only if ε_s/2 + Γ2δ_u > d_O + h_O (Table V: 95 + 52 > 62);
-    * (35): Γ2 = (1+margin)·(c_O/m_o)·v̂, v̂ = ``velocity_hat_bound`` or
-      min(‖v_lim‖, √(K_O/m_o)) (both bound ‖x2‖; x̂2 tracks x2 in the sliding mode).
+    * (47): Γ2 = (1+margin)·c_rel·v̂ (``DynamicsBounds.c_rel_max``), v̂ =
+      ``velocity_hat_bound`` or min(‖v_lim‖, √(K_O/m_o)) (both bound ‖x2‖; x̂2 tracks x2
+      in the sliding mode). Theorem 2's proof needs Γ2 M + ½(C + Cᵀ) > 0, (47); (35)'s
+      Γ2 > (c_O/m_o)‖x̂2‖ is a sufficient condition for it that is far more conservative
+      when M is ill-conditioned (Panda: c_O/m_o = 843 against c_rel = 5.8 per rad/s).
 
     Boundary layers (inside them the observer is linear; rule calibrated on Table V, which
     it reproduces at 1 kHz up to ε_s and ϱ_s):
@@ -726,13 +759,14 @@ def design_report(
     rho_s = k * math.sqrt(bounds.kinetic_max / bounds.m_min)
     # Factor 2: at ‖u1‖ = δ_u the layer halves u2, and e2 must stay in ‖e2‖ ≤ δ_u.
     eps_s = 2.0 * k * (dist.d_max + h_o)
-    gamma2 = max(k * bounds.c_max / bounds.m_min * v_hat, 1e-9)
+    # Γ2 from (47), the condition (35) stands in for; see check_conditions.
+    gamma2 = max(k * bounds.c_rel_max * v_hat, 1e-9)
     l2_dt = step_gain / dt
     injection = max(l2_dt - gamma2, MIN_INJECTION_SHARE * l2_dt)
     l2 = gamma2 + injection
     if injection > l2_dt - gamma2:
         notes.append(
-            f"Γ2 = {gamma2:.6g}/s from (35) leaves no room at dt = {dt!r} s: the e2 loop is "
+            f"Γ2 = {gamma2:.6g}/s from (47) leaves no room at dt = {dt!r} s: the e2 loop is "
             f"{l2:.6g}/s, dt·L2 = {dt * l2:.3g}; the implicit observer substeps (use a "
             "smaller dt or a tighter velocity_hat_bound)."
         )
