@@ -11,14 +11,16 @@ thresholds from the contact-free start of the run, flags the contacts.
 Gains come from ``ismo.design.design_gains(robot, contact_force_bound=30.0,
 contact_frame="panda_hand", dt=1e-3)``, not from Table V (which is for the 3-DOF arm).
 
-Filter. With these gains the paper's encoder quantisation reaches d̂_ext as several N m
-of noise at the library's default 2 ms filter (25); the example uses 10 ms, which cuts
-the noise about fourfold for about 8 ms of delay (``--filter-tau 0.002`` shows the
-default, ``--encoder none`` the noise-free case).
+Filter. The paper's encoder quantisation reaches d̂_ext differentiated twice; the
+library's default extraction filter (a second-order Butterworth, τ = 2.5 ms) keeps it
+to a few percent of the push for about 5 ms of delay. ``--extraction-filter
+first_order`` shows the paper's filter (25) for comparison, ``--encoder none`` the
+noise-free case.
 
 Usage:
     python examples/panda.py [--out DIR] [--duration S] [--no-plot] [--substeps N]
-        [--filter-tau S] [--encoder paper|17bit|none] [--gains FILE.toml]
+        [--filter-tau S] [--extraction-filter KIND] [--encoder paper|17bit|none]
+        [--gains FILE.toml]
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import numpy as np
 import ismo
 from ismo.contact import contact_wrench, joint_torque_from_wrench
 from ismo.detection import ContactDetector, detection_metrics
+from ismo.observers.ismo import DEFAULT_EXTRACTION_FILTER, DEFAULT_FILTER_TIME_CONSTANT
 from ismo.scenarios import PANDA_K_POS, PANDA_Q_HOME, computed_torque_pd
 from ismo.sensors import EncoderQuantization, measure
 
@@ -125,6 +128,7 @@ def run(
     filter_tau: float,
     encoder_kind: str,
     gains_file: Path | None = None,
+    extraction_filter: str = DEFAULT_EXTRACTION_FILTER,
 ) -> dict[str, Any]:
     """Simulate, estimate, map to a wrench and detect contacts; return all arrays."""
     robot = load_panda()
@@ -149,7 +153,9 @@ def run(
     )
     quant = encoder(encoder_kind)
     q_meas = sim.q if quant is None else measure(sim.q, quant)
-    observer = ismo.IntegralSlidingModeObserver(robot, gains, DT, filter_time_constant=filter_tau)
+    observer = ismo.IntegralSlidingModeObserver(
+        robot, gains, DT, filter_time_constant=filter_tau, extraction_filter=extraction_filter
+    )
     est = observer.estimate(q_meas, sim.tau)
     wrench_hat = contact_wrench(robot, sim.q, est.tau_ext, FRAME)
     wrench_true = np.array([applied_wrench(t) for t in sim.t])
@@ -235,7 +241,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--duration", type=float, default=7.0, help="run length [s]")
     parser.add_argument("--substeps", type=int, default=5, help="RK4 steps per sample")
     parser.add_argument(
-        "--filter-tau", type=float, default=0.01, help="time constant of the filter (25) [s]"
+        "--filter-tau",
+        type=float,
+        default=DEFAULT_FILTER_TIME_CONSTANT,
+        help="time constant of the extraction filter [s]",
+    )
+    parser.add_argument(
+        "--extraction-filter",
+        choices=("first_order", "butterworth", "critically_damped"),
+        default=DEFAULT_EXTRACTION_FILTER,
+        help="extraction filter (first_order is the paper's (25))",
     )
     parser.add_argument("--encoder", choices=ENCODERS, default="paper", help="position sensor")
     parser.add_argument(
@@ -247,8 +262,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--no-plot", action="store_true", help="skip the figures")
     args = parser.parse_args(argv)
 
-    data = run(args.duration, args.substeps, args.filter_tau, args.encoder, args.gains)
-    print(f"encoder: {args.encoder}; filter (25) time constant: {1e3 * args.filter_tau:g} ms")
+    data = run(
+        args.duration,
+        args.substeps,
+        args.filter_tau,
+        args.encoder,
+        args.gains,
+        args.extraction_filter,
+    )
+    print(
+        f"encoder: {args.encoder}; extraction filter: {args.extraction_filter}, "
+        f"τ = {1e3 * args.filter_tau:g} ms"
+    )
     print(f"gains: {data['gains_source']}")
     print(f"  {data['gains']}")
     intervals = data["intervals"]

@@ -83,7 +83,14 @@ def test_velocity_estimate_tracks_truth(paper_arm, run_1khz):
 
 
 def test_explicit_euler_chatters_at_the_paper_rate(paper_arm, run_1khz):
-    res = _estimate(paper_arm, run_1khz, discretization="euler")
+    # The paper's scheme: explicit Euler, and its filter (25).
+    res = _estimate(
+        paper_arm,
+        run_1khz,
+        discretization="euler",
+        extraction_filter="first_order",
+        filter_time_constant=2e-3,
+    )
     rms = rms_error(res.t, res.tau_ext, run_1khz.tau_ext, start=0.1)
     # dt·(ϱ_s + ‖x̂2‖)/δ_s ≈ 2.4 > 2: the s-loop oscillates at the sample rate.
     assert np.all(rms > 1.0), rms
@@ -117,7 +124,11 @@ def test_low_rate_uses_substeps_and_stays_accurate(paper_arm):
     assert np.all(rms < 0.05), rms
     one = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), 4e-3, substeps=1)
     res1 = one.estimate(run.q, run.tau, **PAPER_X0)
-    assert np.all(rms_error(res1.t, res1.tau_ext, run.tau_ext, start=0.3) > 0.2)
+    # Without substeps the explicit e2 loop (dt·(Γ2 + ε_s/δ_u) = 3.2 > 2) oscillates at
+    # the sample rate: x̂2 jumps between samples instead of following the motion.
+    late = res.t >= 0.3
+    assert np.abs(np.diff(res.velocity[late], axis=0)).max() < 0.02
+    assert np.abs(np.diff(res1.velocity[late], axis=0)).max() > 0.1
 
 
 # -- API contracts -------------------------------------------------------------------------

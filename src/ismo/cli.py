@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ismo.errors import ConfigError, InvalidParameterError, IsmoError, MissingDependencyError
+from ismo.observers.ismo import DEFAULT_EXTRACTION_FILTER, DEFAULT_FILTER_TIME_CONSTANT
 
 if TYPE_CHECKING:
     from ismo.io import Log
@@ -169,9 +170,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--filter-time-constant",
         type=float,
-        default=2e-3,
+        default=DEFAULT_FILTER_TIME_CONSTANT,
         metavar="S",
-        help="time constant of the disturbance filter (25) [s] (only for --observer ismo)",
+        help="time constant τ of the disturbance extraction filter [s] "
+        f"(default {DEFAULT_FILTER_TIME_CONSTANT:g}; only for --observer ismo)",
+    )
+    p.add_argument(
+        "--extraction-filter",
+        choices=["first_order", "butterworth", "critically_damped"],
+        default=DEFAULT_EXTRACTION_FILTER,
+        help="extraction filter: first_order is the paper's (25); "
+        f"default {DEFAULT_EXTRACTION_FILTER} (only for --observer ismo)",
     )
     p.set_defaults(func=_cmd_estimate)
 
@@ -368,6 +377,7 @@ def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observe
             dt,
             discretization=args.discretization,
             filter_time_constant=args.filter_time_constant,
+            extraction_filter=args.extraction_filter,
         )
     registry = _optional_module("ismo.observers.registry")
     if registry is None:

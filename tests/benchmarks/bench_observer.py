@@ -36,8 +36,14 @@ def accuracy() -> None:
     robot = ismo.Robot.paper_arm()
     run = paper_scenario("sin", dt=1e-3).run(substeps=10)
     for disc in ("implicit", "euler"):
+        # "euler" is the paper's scheme: explicit Euler and its first-order filter (25).
+        paper = {"extraction_filter": "first_order", "filter_time_constant": 2e-3}
         obs = ismo.IntegralSlidingModeObserver(
-            robot, ismo.ISMOGains.paper(), 1e-3, discretization=disc
+            robot,
+            ismo.ISMOGains.paper(),
+            1e-3,
+            discretization=disc,
+            **(paper if disc == "euler" else {}),
         )
         res = obs.estimate(run.q, run.tau, **X0)
         ts = settling_time(res.t, res.tau_ext, run.tau_ext)

@@ -24,8 +24,9 @@ if TYPE_CHECKING:
 
 __all__ = ["IntegralSlidingModeObserver", "shrink_factor"]
 
-#: Default τ of the filter (25) [s]; see docs/theory.md, "Choice of the filter constant".
-DEFAULT_FILTER_TIME_CONSTANT = 2e-3
+#: Default extraction filter and its τ [s]; see docs/theory.md, "Extraction filter".
+DEFAULT_EXTRACTION_FILTER = "butterworth"
+DEFAULT_FILTER_TIME_CONSTANT = 2.5e-3
 _P_FAULTS = _kernels.PARAMS.index("faults_out")
 _P_HISTORY = _kernels.PARAMS.index("history")
 #: Largest dt·(Γ2 + ε_s/δ_u) run without substeps; explicit first-order loops need < 2.
@@ -94,15 +95,18 @@ class IntegralSlidingModeObserver(Observer):
     e2 = x̂2 − x2, from (29).
 
     Disturbance extraction. From (20), when e1 and e2 rest near zero the whole injection
-    Γ2 u1 + u2 balances d + h, so the estimate is the filtered injection (24), (25):
+    Γ2 u1 + u2 balances d + h, so the estimate is the filtered injection (24):
 
     .. math::
 
-        \hat d = F(s)\,[\Gamma_2 u_1 + u_2], \qquad \hat d_{ext} = \hat M(q)\,\hat d,
-        \qquad F(s) = 1/(\tau s + 1).
+        \hat d = F(s)\,[\Gamma_2 u_1 + u_2], \qquad \hat d_{ext} = \hat M(q)\,\hat d.
 
     The paper takes u2 alone (23); with boundary layers Γ2 u1 carries a large share of
-    the disturbance, so u2 alone underestimates it (docs/theory.md).
+    the disturbance, so u2 alone underestimates it (docs/theory.md). The paper's F is the
+    first-order (25), 1/(τ s + 1); the default here is the second-order Butterworth
+    ω²/(s² + √2 ω s + ω²), ω = 1/τ, τ = 2.5 ms: the injection carries encoder
+    quantisation differentiated twice, and at equal delay the second-order filter passes
+    several times less of it (docs/theory.md, "Extraction filter").
 
     Discretisation (``discretization``):
         * ``"implicit"`` (default): the two unit-vector terms of u1 are integrated by
@@ -118,7 +122,7 @@ class IntegralSlidingModeObserver(Observer):
         robot: the observer's model (M̂, Ĉ, Ĝ, F̂ come from it).
         gains: observer gains, e.g. ``ISMOGains.paper()`` (Table V).
         dt: sample period [s].
-        filter_time_constant: τ of (25) [s]; default 2 ms.
+        filter_time_constant: τ of the extraction filter [s]; default 2.5 ms.
         discretization: ``"implicit"`` or ``"euler"``.
         substeps: internal substeps per sample for ``"implicit"``; ``None`` chooses
             the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2.
@@ -150,9 +154,9 @@ class IntegralSlidingModeObserver(Observer):
         discretization: Literal["implicit", "euler"] = "implicit",
         substeps: int | None = None,
         extraction: Literal["injection", "u2"] = "injection",
-        extraction_filter: Literal["first_order", "butterworth", "critically_damped"] = (
-            "first_order"
-        ),
+        extraction_filter: Literal[
+            "first_order", "butterworth", "critically_damped"
+        ] = DEFAULT_EXTRACTION_FILTER,
         divergence_threshold: float = 1e4,
         backend: Literal["auto", "numpy", "numba"] = "auto",
         faults: FaultSettings | None = None,
