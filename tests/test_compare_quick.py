@@ -53,11 +53,15 @@ def test_measurements_are_quantised(case) -> None:  # type: ignore[no-untyped-de
 
 
 def test_sweeps_trade_delay_for_noise(sweeps) -> None:  # type: ignore[no-untyped-def]
-    ismo_rows = sorted(sweeps["ismo"], key=lambda r: r["param"])
-    delays = [r["delay"] for r in ismo_rows]
-    noise = [r["noise"] for r in ismo_rows]
-    # A longer filter constant: more delay, less noise (the trade-off the plot shows).
-    assert all(np.diff(delays) > 0) and all(np.diff(noise) < 0)
+    for kind in ("first_order", "butterworth"):
+        ismo_rows = sorted(
+            (r for r in sweeps["ismo"] if r["curve"] == kind), key=lambda r: r["param"]
+        )
+        delays = [r["delay"] for r in ismo_rows]
+        noise = [r["noise"] for r in ismo_rows]
+        # A longer filter constant: more delay, less noise (the trade-off the plot shows).
+        assert len(ismo_rows) >= 5
+        assert all(np.diff(delays) > 0) and all(np.diff(noise) < 0)
     mom = sorted((r for r in sweeps["momentum"] if r["tv"] == 0.0), key=lambda r: r["param"])
     assert all(np.diff([r["delay"] for r in mom]) < 0)  # K_O up: delay down
 

@@ -39,6 +39,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 OBSERVERS = ("ismo", "momentum", "smo", "super_twisting")
 #: Bandwidth sweeps: (option name, values). Momentum sweeps K_O for several τ_v.
 ISMO_TF = (5e-4, 1e-3, 2e-3, 3e-3, 5e-3, 1e-2, 2e-2)
+ISMO_FILTERS = ("first_order", "butterworth")
 MOMENTUM_K = (25.0, 50.0, 100.0, 200.0, 400.0, 800.0)
 MOMENTUM_TV = (0.0, 5e-4, 1e-3, 2e-3, 5e-3)
 #: Offset of x̂1(0) for the reaching-phase run [rad]; x̂2(0) = 0 there.
@@ -160,6 +161,14 @@ def sweep(case: Case, name: str) -> list[dict[str, float]]:
             for tv in MOMENTUM_TV
             for k in MOMENTUM_K
         ]
+    elif name == "ismo":
+        # The ISMO's filter family, like the momentum observer's τ_v family: each extraction
+        # filter is one curve, and the envelope takes the best at each delay.
+        grid = [
+            {"filter_time_constant": tf, "extraction_filter": kind}
+            for kind in ISMO_FILTERS
+            for tf in ISMO_TF
+        ]
     else:
         grid = [{"filter_time_constant": tf} for tf in ISMO_TF]
     for opts in grid:
@@ -171,6 +180,9 @@ def sweep(case: Case, name: str) -> list[dict[str, float]]:
         f["param"] = float(opts.get("gain", opts.get("filter_time_constant", np.nan)))
         if "differentiator" in opts:
             f["tv"] = opts["differentiator"].time_constant
+            f["curve"] = f"τ_v = {1e3 * f['tv']:g} ms"
+        if "extraction_filter" in opts:
+            f["curve"] = opts["extraction_filter"]
         rows.append(f)
     return rows
 
@@ -181,9 +193,9 @@ def lower_envelope(rows: list[dict[str, float]], key: str) -> Callable[[float], 
     Rows with a ``tv`` entry form one curve per τ_v (the momentum observer's 2-D sweep);
     outside a curve's delay range it does not count.
     """
-    curves: dict[float, list[dict[str, float]]] = {}
+    curves: dict[Any, list[dict[str, Any]]] = {}
     for r in rows:
-        curves.setdefault(r.get("tv", 0.0), []).append(r)
+        curves.setdefault(r.get("curve", ""), []).append(r)
 
     def at(dly: float) -> float:
         best = np.inf
@@ -311,12 +323,12 @@ def plot(all_cases: list[Case], sweeps: dict[str, list[dict[str, float]]], out: 
     paths = []
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for name, rows in sweeps.items():
-        curves: dict[float, list[dict[str, float]]] = {}
+        curves: dict[str, list[dict[str, Any]]] = {}
         for r in rows:
-            curves.setdefault(r.get("tv", -1.0), []).append(r)
-        for tv, c in sorted(curves.items()):
+            curves.setdefault(str(r.get("curve", "")), []).append(r)
+        for curve, c in sorted(curves.items()):
             c = sorted(c, key=lambda r: r["delay"])
-            label = name if tv < 0 else f"{name} (τ_v = {1e3 * tv:g} ms)"
+            label = f"{name} ({curve})" if curve else name
             x = [1e3 * r["delay"] for r in c]
             axes[0].plot(x, [r["noise"] for r in c], "o-", label=label)
             axes[1].plot(x, [r["rms"] for r in c], "o-", label=label)
@@ -435,12 +447,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
         "## Bandwidth sweeps on the target scenario",
         "",
-        "| observer | parameter | τ_v [ms] | delay [ms] | noise [N m] | RMS [N m] |",
+        "| observer | parameter | curve | delay [ms] | noise [N m] | RMS [N m] |",
         "|---|---|---|---|---|---|",
     ]
     for name, rows in sweeps.items():
         for r in rows:
-            tv = f"{1e3 * r['tv']:g}" if "tv" in r else ""
+            tv = str(r.get("curve", ""))
             pname = "K_O [1/s]" if name == "momentum" else "τ_f [ms]"
             pv = f"{r['param']:g}" if name == "momentum" else f"{1e3 * r['param']:g}"
             lines.append(
