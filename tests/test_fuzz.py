@@ -140,15 +140,6 @@ def test_fuzz_update(steps: list[tuple[np.ndarray, np.ndarray, bool]], q0: np.nd
         assert isinstance(step.valid, bool)
 
 
-def substep_count_overflows(gains: ismo.ISMOGains, dt: object) -> bool:
-    """The known bug of test_absurd_dt_is_an_ismo_error: dt·(Γ2 + ε_s/δ_u) overflows."""
-    try:
-        loop = float(np.max(gains.gamma2)) + gains.eps_s / gains.delta_u
-        return math.isfinite(loop) and not math.isfinite(float(dt) * loop)  # type: ignore[arg-type]
-    except (TypeError, ValueError, ZeroDivisionError):
-        return False
-
-
 @FUZZ
 @given(
     st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5), st.text()),
@@ -174,23 +165,19 @@ def test_fuzz_gains_and_observer_settings(dt: object, changes: dict[str, object]
         obs = ismo.IntegralSlidingModeObserver(robot(), gains, dt)  # type: ignore[arg-type]
     except IsmoError:
         return
-    except OverflowError:
-        # only the known, separately tracked bug may raise this (strict xfail below)
-        assert substep_count_overflows(gains, dt)
-        return
     assert obs.dt > 0 and math.isfinite(obs.dt)
     assert obs.substeps >= 1
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason="observers/ismo.py (not this helper's file): math.ceil(dt * loop_gain / 2) "
-    "overflows for dt ~ 1e306 s; validate dt·loop_gain is finite before the ceil",
-)
 def test_absurd_dt_is_an_ismo_error() -> None:
-    with pytest.raises(IsmoError):
+    with pytest.raises(IsmoError, match="substeps"):
         ismo.IntegralSlidingModeObserver(robot(), ismo.ISMOGains.paper(), 1e307)
+
+
+def test_stiff_gains_are_refused_not_looped() -> None:
+    stiff = ismo.ISMOGains.paper().replace(eps_s=1e12, delta_u=1e-6)
+    with pytest.raises(ismo.InvalidParameterError, match="too stiff"):
+        ismo.IntegralSlidingModeObserver(robot(), stiff, 1e-3)
 
 
 # ------------------------------------------------------------------ log readers

@@ -4,6 +4,7 @@ Implements the integral sliding mode observer (ISMO) of Zhang, Leibold and Wollh
 of Pinocchio rigid-body dynamics for any fixed-base URDF robot.
 """
 
+from ismo._validation import check_positions_plausible
 from ismo.bounds import DynamicsBounds, compute_bounds
 from ismo.config import (
     load_bounds,
@@ -26,6 +27,8 @@ from ismo.detection import ContactDetector, ContactReport, DetectorSettings, det
 from ismo.errors import (
     ConfigError,
     GainConditionError,
+    ImplausibleInputError,
+    InertiaError,
     InvalidParameterError,
     IsmoError,
     LogFormatError,
@@ -87,7 +90,9 @@ __all__ = [
     "Friction",
     "GainConditionError",
     "ISMOGains",
+    "ImplausibleInputError",
     "Inequality",
+    "InertiaError",
     "IntegralSlidingModeObserver",
     "InvalidParameterError",
     "IsmoError",
@@ -124,6 +129,7 @@ __all__ = [
     "WrenchEstimate",
     "available_observers",
     "check_convergence_times",
+    "check_positions_plausible",
     "check_sliding_from_start",
     "check_v1_rate",
     "compute_bounds",

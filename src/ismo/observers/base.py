@@ -57,6 +57,12 @@ class Fault(enum.IntFlag):
     RECOVERING = 16
 
 
+_GLITCH = int(Fault.GLITCH)
+_SATURATION = int(Fault.SATURATION)
+_RECOVERING = int(Fault.RECOVERING)
+_RESTARTED = int(Fault.GAP | Fault.RESET)
+
+
 @dataclass(frozen=True)
 class FaultSettings:
     """How an observer treats faults in its input (settings; validated on construction).
@@ -261,8 +267,8 @@ class Observer(abc.ABC):
             q = as_vector("q", q, self.nv)
         if type(tau) is not np.ndarray or tau.dtype != np.float64 or tau.shape != self._shape:
             tau = as_vector("tau", tau, self.nv)
-        # One dot product checks both: a NaN or inf in q or τ makes q·τ non-finite.
-        if not math.isfinite(float(q @ tau)):
+        # A NaN or inf makes the sum of squares non-finite (with no floating-point warning).
+        if not math.isfinite(float(q @ q) + float(tau @ tau)):
             self._check_finite(k, q=q, tau=tau)
         v = None
         if measurements:
@@ -305,35 +311,34 @@ class Observer(abc.ABC):
         out_s: FloatArray,
     ) -> int:
         """Run one sample through the fault rules and the observer; return its fault bits."""
+        # Plain ints, not Fault members: IntFlag arithmetic costs microseconds per sample.
         self._index = k
         faults = 0
         try:
             if gap > 1:
-                faults |= self._bridge(tk, gap, q)
-            q_use = q
-            if not self._screens_inside:
+                faults = self._bridge(tk, gap, q)
+            if self._screens_inside:
+                faults |= self._step(self._kl, q, tau, v, out_v, out_tau, out_s)
+            else:
                 q_use, faults_in = self._screen(q, tau)
-                faults |= faults_in
-            faults |= self._step(self._kl, q_use, tau, v, out_v, out_tau, out_s)
+                faults |= faults_in | self._step(self._kl, q_use, tau, v, out_v, out_tau, out_s)
             self._kl += 1
-            if faults & Fault.GLITCH:
+            if faults & _GLITCH:
                 self._glitch_run += 1
                 if self._glitch_run > self.fault_settings.glitch_max_samples:
                     # Too many in a row for a spike: the position really jumped.
-                    faults = (faults & ~Fault.GLITCH) | self._restart(
-                        q, tau, v, out_v, out_tau, out_s
-                    )
-            else:
+                    faults = (faults & ~_GLITCH) | self._restart(q, tau, v, out_v, out_tau, out_s)
+            elif self._glitch_run:
                 self._glitch_run = 0
         except ObserverDivergedError:
             self._k = -1  # the state is unusable until reset()
             raise
-        if faults & (Fault.GAP | Fault.RESET):
+        if faults & _RESTARTED:
             self._recover_until = tk + self.fault_settings.recovery_time
         elif tk < self._recover_until:
-            faults |= Fault.RECOVERING
+            faults |= _RECOVERING
         self._t_last = tk
-        return int(faults)
+        return faults
 
     def _bridge(self, tk: float, gap: int, q: FloatArray) -> int:
         """Integrate across ``gap − 1`` missing samples, or reset after a long gap."""
@@ -381,12 +386,12 @@ class Observer(abc.ABC):
         """Flag saturation, reject a position spike; return (q to use, fault bits)."""
         faults = 0
         if self._check_saturation and float(np.max(np.abs(tau) * self._inv_effort)) >= 1.0:
-            faults |= Fault.SATURATION
+            faults |= _SATURATION
         if self._n_hist >= 2:
             extrap = 2.0 * self._q1 - self._q2
             if float(np.max(np.abs(q - extrap))) > self._glitch:
                 q = extrap
-                faults |= Fault.GLITCH
+                faults |= _GLITCH
         self._q2[:] = self._q1
         self._q1[:] = q
         self._n_hist += 1

@@ -7,7 +7,7 @@ for Euler-Lagrangian Systems" (shared/paper). See docs/theory.md for the discret
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Final, Literal
 
 import numpy as np
 import pinocchio as pin
@@ -25,12 +25,14 @@ if TYPE_CHECKING:
 __all__ = ["IntegralSlidingModeObserver", "shrink_factor"]
 
 #: Default extraction filter and its τ [s]; see docs/theory.md, "Extraction filter".
-DEFAULT_EXTRACTION_FILTER = "butterworth"
+DEFAULT_EXTRACTION_FILTER: Final = "butterworth"
 DEFAULT_FILTER_TIME_CONSTANT = 2.5e-3
 _P_FAULTS = _kernels.PARAMS.index("faults_out")
 _P_HISTORY = _kernels.PARAMS.index("history")
 #: Largest dt·(Γ2 + ε_s/δ_u) run without substeps; explicit first-order loops need < 2.
 _MAX_EXPLICIT_LOOP_GAIN = 2.0
+#: Most internal substeps per sample; more means the gains do not suit dt.
+_MAX_SUBSTEPS = 1000
 
 
 def shrink_factor(p: float, g: float, delta: float) -> float:
@@ -189,15 +191,22 @@ class IntegralSlidingModeObserver(Observer):
             gains.eps_s / gains.delta_u if gains.delta_u > 0 else math.inf
         )
         if substeps is None:
-            m = (
-                1
-                if not math.isfinite(loop_gain)
-                else max(1, math.ceil(dt * loop_gain / _MAX_EXPLICIT_LOOP_GAIN))
+            need = (
+                self.dt * loop_gain / _MAX_EXPLICIT_LOOP_GAIN if math.isfinite(loop_gain) else 1.0
             )
-        else:
-            if int(substeps) != substeps or substeps < 1:
+            if not need <= _MAX_SUBSTEPS:
                 raise InvalidParameterError(
-                    f"substeps must be a positive integer or None, but got {substeps!r}."
+                    f"The e2 loop gain Γ2 + ε_s/δ_u = {loop_gain:.6g} 1/s is too stiff for "
+                    f"dt = {self.dt!r} s: it would need {need:.3g} internal substeps per sample "
+                    f"(at most {_MAX_SUBSTEPS}). Design gains for this dt with "
+                    "ismo.design_gains(robot, dt=...), or pass substeps= explicitly."
+                )
+            m = max(1, math.ceil(need))
+        else:
+            if int(substeps) != substeps or not 1 <= substeps <= _MAX_SUBSTEPS:
+                raise InvalidParameterError(
+                    f"substeps must be an integer in [1, {_MAX_SUBSTEPS}] or None, but got "
+                    f"{substeps!r}."
                 )
             m = int(substeps)
         self.substeps = m
