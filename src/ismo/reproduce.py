@@ -157,7 +157,11 @@ def reproduce_paper(
         for disc in discs:
             if progress is not None:
                 progress(f"estimating ({eq}) with the {disc} discretisation")
-            obs = IntegralSlidingModeObserver(robot, gains, dt=sim.dt, discretization=disc)
+            # "euler" is the paper's scheme: explicit Euler and its first-order filter (25).
+            paper = {"extraction_filter": "first_order", "filter_time_constant": 2e-3}
+            obs = IntegralSlidingModeObserver(
+                robot, gains, dt=sim.dt, discretization=disc, **(paper if disc == "euler" else {})
+            )
             # The paper's initial observer state x̂1(0) = 0, x̂2(0) = 0.
             res = obs.estimate(sim.q, sim.tau, q0_hat=zeros, v0_hat=zeros)
             t = res.t
