@@ -43,6 +43,7 @@ from ismo.contact import contact_wrench
 from ismo.detection import ContactDetector, detection_metrics
 from ismo.filters import FirstOrderLowPass, SecondOrderLowPass, filter_samples
 from ismo.mujoco_plant import MujocoPlant, Push
+from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
 from ismo.sensors import EncoderQuantization
 
 DT = 1e-3
@@ -256,7 +257,9 @@ def main() -> int:
         # Delay-noise trade-off: momentum observer sweep and the ISMO filter study.
         raw_free = raw_injection(robot, q_free, free.tau, est_free.velocity)
         raw_push = raw_injection(robot, q_push, pushed.tau, est_push.velocity)
-        tiny = IntegralSlidingModeObserver(robot, gains, DT, filter_time_constant=1e-9)
+        tiny = IntegralSlidingModeObserver(
+            robot, gains, DT, filter_time_constant=1e-9, extraction_filter="first_order"
+        )
         last_sub = tiny.estimate(q_push, pushed.tau).tau_ext
         curves: dict[str, list[tuple[float, float, float]]] = {}
 
@@ -286,12 +289,21 @@ def main() -> int:
             curves.setdefault("momentum observer", []).append(
                 (float(fig["delay"].mean()), noise_figures(ff, free.t)[0], float(fig["rms"].max()))
             )
-        check = force_of(robot, q_push, filter_samples(FirstOrderLowPass(2e-3, DT, 7), raw_push))
-        bad = force_of(robot, q_push, filter_samples(FirstOrderLowPass(2e-3, DT, 7), last_sub))
+
+        # The observer's own default filter, offline: the study's signal is the right one
+        # if this reproduces the observer's output.
+        def default_filter() -> SecondOrderLowPass:
+            return SecondOrderLowPass(
+                1.0 / DEFAULT_FILTER_TIME_CONSTANT, DT, 7, damping_ratio=math.sqrt(0.5)
+            )
+
+        check = force_of(robot, q_push, filter_samples(default_filter(), raw_push))
+        bad = force_of(robot, q_push, filter_samples(default_filter(), last_sub))
         rows.append(
             (
                 case,
-                "offline (25), τ 2 ms, on the sample-mean injection vs the observer's",
+                "offline default filter (Butterworth, τ 2.5 ms) on the sample-mean injection "
+                "vs the observer's",
                 f"RMS ΔF {np.sqrt(np.mean(np.sum((check - f_push) ** 2, 1))):.3f} N",
                 "—",
                 "check",
