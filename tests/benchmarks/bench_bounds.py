@@ -75,6 +75,9 @@ def timing() -> None:
         "sampled ≤ guaranteed", b.c_max_unit_v <= b.c_max)
     row("Panda naive d_O of a 30 N m ball = 30/m_o", f"{30 / b.m_min:.0f}", "≈ 7000 (issue)",
         None)
+    row("Panda Γ2 per rad/s: (47) c_rel_max vs (35) c_O/m_o",
+        f"{b.c_rel_max:.3f} vs {b.c_max / b.m_min:.1f}", "c_rel ≤ c_O/m_o",
+        b.c_rel_max <= b.c_max / b.m_min)
 
 
 def accuracy() -> None:
