@@ -25,7 +25,8 @@ exclude_patterns = ["_build", "figures/*.md", "**/.ipynb_checkpoints"]
 
 myst_enable_extensions = ["dollarmath"]
 myst_heading_anchors = 3
-suppress_warnings = ["myst.header"]
+# "ref.python": ambiguous short names such as ``nv`` in napoleon-parsed types.
+suppress_warnings = ["myst.header", "ref.python"]
 
 napoleon_google_docstring = True
 napoleon_numpy_docstring = False

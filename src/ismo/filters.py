@@ -71,13 +71,14 @@ def _expm(a: NDArray[np.float64]) -> NDArray[np.float64]:
 class SecondOrderLowPass:
     """Second-order low-pass, F(s) = ω²/(s² + 2ζω s + ω²), one channel per joint.
 
-    A candidate replacement for the first-order filter (25) when extracting the equivalent
-    output injection: at equal delay it rolls off at −40 dB/decade instead of −20, so it
-    passes less of the high-frequency (quantisation) part of the injection. Unit DC gain,
-    so a constant injection is extracted without bias, as with (25).
+    The ISMO's default extraction filter (as a Butterworth) in place of the first-order
+    filter (25): at equal delay it rolls off at −40 dB/decade instead of −20, so it passes
+    less of the high-frequency (quantisation) part of the injection. Unit DC gain, so a
+    constant injection is extracted without bias, as with (25).
 
     Discrete form, exact for an input held over (t_{k−1}, t_k] (the convention of
-    :class:`FirstOrderLowPass`, whose output reacts to u_k at step k):
+    :class:`FirstOrderLowPass`, whose output reacts to u_k at step k)::
+
         x_k = Φ x_{k−1} + Γ u_k,  y_k = x_k[0],  [Φ Γ] from exp([[A, B], [0, 0]]·dt),
         A = [[0, 1], [−ω², −2ζω]],  B = [0, ω²]ᵀ.
 
