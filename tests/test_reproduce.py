@@ -39,9 +39,15 @@ def test_metrics_equal_an_independent_recomputation(report):
     sc = paper_scenario("sin", duration=DURATION)
     sim = sc.run(substeps=4)
     z = np.zeros(3)
+    # The Euler run is the paper's scheme: explicit Euler with its first-order filter (25).
+    paper = {"extraction_filter": "first_order", "filter_time_constant": 2e-3}
     for disc in ("implicit", "euler"):
         obs = ismo.IntegralSlidingModeObserver(
-            sc.plant, ismo.ISMOGains.paper(), dt=sim.dt, discretization=disc
+            sc.plant,
+            ismo.ISMOGains.paper(),
+            dt=sim.dt,
+            discretization=disc,
+            **(paper if disc == "euler" else {}),
         )
         res = obs.estimate(sim.q, sim.tau, q0_hat=z, v0_hat=z)
         got = report.run(f"(52) {disc}")
