@@ -81,7 +81,8 @@ def _implicit(
 ) -> float:  # pragma: no cover - compiled
     """Screen one sample, advance all its substeps in place; return ‖x̂2‖ [rad/s].
 
-    Writes the fault bits to ``P[faults_out]`` and the position it used to row q_used.
+    Writes the fault bits to ``P[faults_out]`` and the position it used to row q_used;
+    ``P[faults_out] = −1`` means a non-finite q or τ, and nothing else was changed.
     """
     n = S.shape[1]
     x2 = S[0]
@@ -105,6 +106,11 @@ def _implicit(
     phi11 = P[_PHI11]
     gam0 = P[_GAM0]
     gam1 = P[_GAM1]
+    # Non-finite input: leave the state untouched and signal it (the caller raises).
+    for i in range(n):
+        if not (math.isfinite(q_in[i]) and math.isfinite(tau[i])):
+            P[_FAULTS] = -1.0
+            return 0.0
     # Same rules as Observer._screen: saturation flag, then spike rejection.
     faults = 0
     if P[_CHECK_SAT] > 0.0:

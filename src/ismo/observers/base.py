@@ -176,7 +176,8 @@ class Observer(abc.ABC):
 
     #: Name under which :func:`ismo.make_observer` finds the observer.
     name: ClassVar[str] = ""
-    #: True when :meth:`_step` screens q and τ for spikes and saturation itself.
+    #: True when :meth:`_step` screens q and τ itself: for non-finite values (raising
+    #: NonFiniteError through :meth:`_check_finite`), spikes and saturation.
     _screens_inside: bool = False
 
     def __init__(self, robot: Robot, dt: float, *, faults: FaultSettings | None = None) -> None:
@@ -267,8 +268,9 @@ class Observer(abc.ABC):
             q = as_vector("q", q, self.nv)
         if type(tau) is not np.ndarray or tau.dtype != np.float64 or tau.shape != self._shape:
             tau = as_vector("tau", tau, self.nv)
-        # A NaN or inf makes the sum of squares non-finite (with no floating-point warning).
-        if not math.isfinite(float(q @ q) + float(tau @ tau)):
+        # A NaN or inf makes the sum of squares non-finite (with no floating-point warning);
+        # an observer that screens inside its compiled step checks there instead.
+        if not self._screens_inside and not math.isfinite(float(q @ q) + float(tau @ tau)):
             self._check_finite(k, q=q, tau=tau)
         v = None
         if measurements:

@@ -346,6 +346,8 @@ class IntegralSlidingModeObserver(Observer):
         if self._kernel is not None and k > 0:
             nx2 = self._kernel(self._packed, self._params, q, tau, self._u2_only)
             faults = int(self._params[_P_FAULTS])
+            if faults < 0:
+                self._check_finite(self._index, q=q, tau=tau)
             q = self._q_used
         else:
             if k == 0:
@@ -355,6 +357,7 @@ class IntegralSlidingModeObserver(Observer):
                 if self.discretization == "euler":
                     self._euler_inputs(q)
                 if self._kernel is not None:
+                    self._check_finite(self._index, q=q, tau=tau)
                     self._q_prev2[:] = q
                     self._params[_P_HISTORY] = 1.0
                     if self._check_saturation and np.any(np.abs(tau) * self._inv_effort >= 1.0):
