@@ -33,6 +33,7 @@ import numpy as np
 import ismo
 from ismo.contact import contact_wrench, joint_torque_from_wrench
 from ismo.detection import ContactDetector, detection_metrics
+from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
 from ismo.scenarios import computed_torque_pd
 from ismo.sensors import EncoderQuantization, measure
 
@@ -90,8 +91,16 @@ def part_a() -> None:
     for enc_name, enc in encoders.items():
         qp = measure(pushed.q, enc)
         qf = measure(free.q, enc)
-        for tau_f in (2e-3, 10e-3):
-            obs = ismo.IntegralSlidingModeObserver(robot, gains, DT, filter_time_constant=tau_f)
+        # The library default (Butterworth, τ = 2.5 ms), the paper's (25) at 2 ms, and a
+        # slow Butterworth.
+        for kind, tau_f in (
+            ("butterworth", DEFAULT_FILTER_TIME_CONSTANT),
+            ("first_order", 2e-3),
+            ("butterworth", 10e-3),
+        ):
+            obs = ismo.IntegralSlidingModeObserver(
+                robot, gains, DT, filter_time_constant=tau_f, extraction_filter=kind
+            )
             est = obs.estimate(qp, pushed.tau)
             f_hat = contact_wrench(robot, pushed.q, est.tau_ext, ex.FRAME).force_norm
             m = ex.push_metrics(pushed.t, f_hat, intervals, mags)
@@ -102,7 +111,7 @@ def part_a() -> None:
             dm = detection_metrics(intervals, rep.intervals, tolerance=0.1)
             rms = max(x["rms_pct"] for x in m)
             delay = max(x["delay_ms"] for x in m)
-            print(f"\n[{enc_name}, filter {1e3 * tau_f:g} ms]")
+            print(f"\n[{enc_name}, {kind} filter {1e3 * tau_f:g} ms]")
             print(f"  force RMS from +50 ms, worst push   {rms:7.2f} %   target <= 10 %")
             print(f"  delay to half the push, worst       {delay:7.1f} ms  target <= 10 ms")
             print(f"  false contacts in 30 s free motion  {fp:7d}      target 0")
