@@ -218,17 +218,6 @@ class IntegralSlidingModeObserver(Observer):
         self.extraction_filter = extraction_filter
         self._first_order = extraction_filter == "first_order"
         self._c1 = 1.0 - h * self._g1  # e1 decay by Γ1 over one (sub)step
-        # The observer's own pinocchio objects: never touch robot.model.
-        self._model = robot.model
-        self._data = robot.model.createData()
-        # M̂(q)·d̂ by RNEA at zero velocity on a gravity-free copy of the model.
-        self._model0 = pin.Model(robot.model)
-        self._model0.gravity = pin.Motion.Zero()
-        self._data0 = self._model0.createData()
-        self._zero = np.zeros(n)
-        self._to_pin = robot.to_pinocchio
-        self._identity_config = not bool(np.any(robot.continuous))
-        self._friction = None if robot.friction.is_zero else robot.friction
         # State (allocated once; reset() fills it). The implicit scheme's vectors are rows
         # of one array, so the compiled kernel takes them in a single argument.
         packed = np.zeros((len(_kernels.ROWS), n))

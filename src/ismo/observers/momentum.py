@@ -99,16 +99,6 @@ class MomentumObserver(Observer):
         self._a = np.exp(-self.gain * self.dt)
         self._b = -np.expm1(-self.gain * self.dt)
         self._inv_dt = 1.0 / self.dt
-        # Own pinocchio objects; M q̇ by RNEA at zero velocity on a gravity-free copy.
-        self._model = robot.model
-        self._data = robot.model.createData()
-        self._model0 = pin.Model(robot.model)
-        self._model0.gravity = pin.Motion.Zero()
-        self._data0 = self._model0.createData()
-        self._zero = np.zeros(n)
-        self._to_pin = robot.to_pinocchio
-        self._identity_config = not bool(np.any(robot.continuous))
-        self._friction = None if robot.friction.is_zero else robot.friction
         # State.
         self._r = np.zeros(n)
         self._p_prev = np.zeros(n)

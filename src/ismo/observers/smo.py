@@ -149,15 +149,6 @@ class SlidingModeObserver(Observer):
         self._beta = -math.expm1(-self._h / self.filter_time_constant)
         self._c1 = 1.0 - self._h * gains.gamma1
         self._g2 = positive_diagonal("gamma2", gains.gamma2, n)
-        self._model = robot.model
-        self._data = robot.model.createData()
-        self._model0 = pin.Model(robot.model)
-        self._model0.gravity = pin.Motion.Zero()
-        self._data0 = self._model0.createData()
-        self._zero = np.zeros(n)
-        self._to_pin = robot.to_pinocchio
-        self._identity_config = not bool(np.any(robot.continuous))
-        self._friction = None if robot.friction.is_zero else robot.friction
         self._e1 = np.zeros(n)
         self._x1_0 = np.zeros(n)
         self._x2 = np.zeros(n)

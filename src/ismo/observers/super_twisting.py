@@ -110,15 +110,6 @@ class SuperTwistingObserver(Observer):
         self._hl = h * gains.lam
         self._h2a = h * h * gains.alpha
         self._beta = -math.expm1(-h / self.filter_time_constant)
-        self._model = robot.model
-        self._data = robot.model.createData()
-        self._model0 = pin.Model(robot.model)
-        self._model0.gravity = pin.Motion.Zero()
-        self._data0 = self._model0.createData()
-        self._zero = np.zeros(n)
-        self._to_pin = robot.to_pinocchio
-        self._identity_config = not bool(np.any(robot.continuous))
-        self._friction = None if robot.friction.is_zero else robot.friction
         self._x1 = np.zeros(n)
         self._x2 = np.zeros(n)
         self._acc = np.zeros(n)
