@@ -45,6 +45,26 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
     """Show defaults and keep the layout of the description and epilog."""
 
 
+def _add_locked_joint(p: argparse.ArgumentParser) -> None:
+    """The --locked-joint option shared by every command that loads a URDF."""
+    p.add_argument(
+        "--locked-joint",
+        action="extend",
+        nargs="+",
+        default=[],
+        metavar="NAME",
+        help="joint of the URDF to lock at its neutral position (repeatable)",
+    )
+
+
+def _add_sampling(p: argparse.ArgumentParser) -> None:
+    """The sampling options of the dynamics bounds (design-gains, bounds)."""
+    p.add_argument(
+        "--samples", type=int, default=None, metavar="N", help="configurations sampled for bounds"
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed of the sampling")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of the ``ismo`` command."""
     parser = argparse.ArgumentParser(
@@ -128,14 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--observer", default="ismo", metavar="NAME", help="observer to run (see ismo.observers)"
     )
-    p.add_argument(
-        "--locked-joint",
-        action="extend",
-        nargs="+",
-        default=[],
-        metavar="NAME",
-        help="joint of the URDF to lock at its neutral position (repeatable)",
-    )
+    _add_locked_joint(p)
     p.add_argument(
         "--topic",
         default=None,
@@ -187,10 +200,10 @@ def build_parser() -> argparse.ArgumentParser:
     # -- design-gains ---------------------------------------------------------------------
     p = sub.add_parser(
         "design-gains",
-        help="design observer gains from conditions (26) and (35)",
+        help="design observer gains from conditions (26), (35) and (47)",
         description=(
             "Design ISMO gains for a robot from the dynamics bounds and a bound on the "
-            "external joint torque, check conditions (26) and (35) and print the design "
+            "external joint torque, check conditions (26), (35) and (47) and print the design "
             "report."
         ),
         formatter_class=_Formatter,
@@ -207,18 +220,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out", type=Path, default=None, metavar="FILE.toml", help="save gains and report (TOML)"
     )
-    p.add_argument(
-        "--samples", type=int, default=None, metavar="N", help="configurations sampled for bounds"
-    )
-    p.add_argument("--seed", type=int, default=0, help="random seed of the sampling")
-    p.add_argument(
-        "--locked-joint",
-        action="extend",
-        nargs="+",
-        default=[],
-        metavar="NAME",
-        help="joint to lock at its neutral position (repeatable)",
-    )
+    _add_sampling(p)
+    _add_locked_joint(p)
     p.set_defaults(func=_cmd_design_gains)
 
     # -- bounds ---------------------------------------------------------------------------
@@ -233,18 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_Formatter,
     )
     p.add_argument("--urdf", required=True, type=Path, metavar="FILE", help="robot URDF file")
-    p.add_argument(
-        "--samples", type=int, default=None, metavar="N", help="configurations to sample"
-    )
-    p.add_argument("--seed", type=int, default=0, help="random seed of the sampling")
-    p.add_argument(
-        "--locked-joint",
-        action="extend",
-        nargs="+",
-        default=[],
-        metavar="NAME",
-        help="joint to lock at its neutral position (repeatable)",
-    )
+    _add_sampling(p)
+    _add_locked_joint(p)
     p.set_defaults(func=_cmd_bounds)
     return parser
 
