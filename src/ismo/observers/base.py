@@ -177,6 +177,8 @@ class Observer(abc.ABC):
 
     #: Name under which :func:`ismo.make_observer` finds the observer.
     name: ClassVar[str] = ""
+    #: Whether the observer uses a measured velocity ``v`` when one is given.
+    accepts_velocity: ClassVar[bool] = False
     #: True when :meth:`_step` screens q and τ itself: for non-finite values (raising
     #: NonFiniteError through :meth:`_check_finite`), spikes and saturation.
     _screens_inside: bool = False
@@ -290,6 +292,7 @@ class Observer(abc.ABC):
             if measurements:
                 raise TypeError(f"update() got unexpected keyword(s) {sorted(measurements)}")
             if v is not None:
+                self._refuse_velocity_if_unused()
                 v = as_vector("v", v, self.nv)
                 self._check_finite(k, v=v)
         if t is None:
@@ -411,6 +414,14 @@ class Observer(abc.ABC):
         self._n_hist += 1
         return q, int(faults)
 
+    def _refuse_velocity_if_unused(self) -> None:
+        """Raise for a measured velocity given to an observer that works without one."""
+        if not self.accepts_velocity:
+            raise InvalidParameterError(
+                f"The {self.name or type(self).__name__} observer does not use a measured "
+                "velocity; call it without v."
+            )
+
     @staticmethod
     def _check_finite(k: int, **arrays: FloatArray) -> None:
         """Raise NonFiniteError naming the argument, sample k and joint of a bad value."""
@@ -456,6 +467,7 @@ class Observer(abc.ABC):
             raise ShapeError("tau", q.shape, tau.shape, hint="q and tau need one row per sample.")
         vm = None
         if v is not None:
+            self._refuse_velocity_if_unused()
             vm = as_samples("v", v, self.nv)
             if vm.shape[0] != n:
                 raise ShapeError("v", q.shape, vm.shape, hint="v needs one row per sample.")

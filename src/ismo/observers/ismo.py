@@ -326,10 +326,6 @@ class IntegralSlidingModeObserver(Observer):
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
     ) -> int:
-        if v is not None:
-            raise InvalidParameterError(
-                "The ISMO does not use a measured velocity; call it without v."
-            )
         x2 = self._x2
         faults = 0
         if self._kernel is not None and k > 0:

@@ -74,6 +74,7 @@ class MomentumObserver(Observer):
     """
 
     name = "momentum"
+    accepts_velocity = True
 
     def __init__(
         self,

@@ -178,10 +178,6 @@ class SlidingModeObserver(Observer):
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
     ) -> int:
-        if v is not None:
-            raise InvalidParameterError(
-                "The sliding mode observer does not use a measured velocity; call it without v."
-            )
         if k == 0:
             np.subtract(self._x1_0, q, out=self._e1)
         else:

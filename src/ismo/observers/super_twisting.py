@@ -140,10 +140,6 @@ class SuperTwistingObserver(Observer):
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
     ) -> int:
-        if v is not None:
-            raise InvalidParameterError(
-                "The super-twisting observer does not use a measured velocity; call it without v."
-            )
         x1, x2 = self._x1, self._x2
         h = self.dt
         if k == 0:
