@@ -668,7 +668,7 @@ def design_report(
     samples: int = DEFAULT_SAMPLES,
     seed: int = 0,
 ) -> DesignReport:
-    r"""Design ISMO gains from (26) and (35) and return the full design report.
+    r"""Design ISMO gains from (26), (35) and (47) and return the full design report.
 
     Conditions (each gain exceeds its bound by the factor 1 + ``margin``):
 
@@ -855,7 +855,7 @@ def design_gains(
     margin: float = 0.25,
     **options: Any,
 ) -> ISMOGains:
-    """Design ISMO gains from (26) and (35); see :func:`design_report` for the rule.
+    """Design ISMO gains from (26), (35) and (47); see :func:`design_report` for the rule.
 
     Args:
         robot: the observer's model.

@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -158,7 +158,10 @@ def reproduce_paper(
             if progress is not None:
                 progress(f"estimating ({eq}) with the {disc} discretisation")
             # "euler" is the paper's scheme: explicit Euler and its first-order filter (25).
-            paper = {"extraction_filter": "first_order", "filter_time_constant": 2e-3}
+            paper: dict[str, Any] = {
+                "extraction_filter": "first_order",
+                "filter_time_constant": 2e-3,
+            }
             obs = IntegralSlidingModeObserver(
                 robot, gains, dt=sim.dt, discretization=disc, **(paper if disc == "euler" else {})
             )

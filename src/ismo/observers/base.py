@@ -395,6 +395,16 @@ class Observer(abc.ABC):
         self._kl = 1
         return int(faults & ~Fault.GLITCH) | int(Fault.RESET)
 
+    def _initial_state(
+        self, q0: FloatArray, q0_hat: Any, v0_hat: Any, extra: dict[str, Any]
+    ) -> tuple[FloatArray, FloatArray]:
+        """Validate the usual initial state: x̂1(0) (default q0) and x̂2(0) (default 0)."""
+        if extra:
+            raise TypeError(f"reset() got unexpected keyword(s) {sorted(extra)}")
+        x1 = q0 if q0_hat is None else as_vector("q0_hat", q0_hat, self.nv)
+        x2 = np.zeros(self.nv) if v0_hat is None else as_vector("v0_hat", v0_hat, self.nv)
+        return x1, x2
+
     def _initial_for_restart(self) -> dict[str, Any]:
         """Initial state for a fault-induced re-initialisation: the defaults."""
         return {}

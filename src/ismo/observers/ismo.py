@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, Final, Literal
 import numpy as np
 import pinocchio as pin
 
-from ismo._validation import as_vector, positive_scalar
+from ismo._validation import positive_scalar
 from ismo.errors import InvalidParameterError, MissingDependencyError, ObserverDivergedError
 from ismo.filters import FirstOrderLowPass, SecondOrderLowPass
 from ismo.gains import ISMOGains
@@ -289,11 +289,8 @@ class IntegralSlidingModeObserver(Observer):
         self, q0: FloatArray, *, q0_hat: Any = None, v0_hat: Any = None, **extra: Any
     ) -> None:
         """Set x̂1(0) = ``q0_hat`` (default q0) and x̂2(0) = ``v0_hat`` (default 0)."""
-        if extra:
-            raise TypeError(f"reset() got unexpected keyword(s) {sorted(extra)}")
-        n = self.nv
-        self._x1_0[:] = q0 if q0_hat is None else as_vector("q0_hat", q0_hat, n)
-        v0 = 0.0 if v0_hat is None else as_vector("v0_hat", v0_hat, n)
+        x1, v0 = self._initial_state(q0, q0_hat, v0_hat, extra)
+        self._x1_0[:] = x1
         # Clear every state row (also after a divergence), keep the constant ones.
         for i in self._state_rows:
             self._packed[i] = 0.0

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from ismo._validation import as_vector, positive_diagonal, positive_scalar
+from ismo._validation import positive_diagonal, positive_scalar
 from ismo.errors import InvalidParameterError, ObserverDivergedError
 from ismo.gains import ISMOGains
 from ismo.observers.base import FloatArray, Observer
@@ -160,11 +160,7 @@ class SlidingModeObserver(Observer):
         self, q0: FloatArray, *, q0_hat: Any = None, v0_hat: Any = None, **extra: Any
     ) -> None:
         """Set x̂1(0) = ``q0_hat`` (default q0) and x̂2(0) = ``v0_hat`` (default 0)."""
-        if extra:
-            raise TypeError(f"reset() got unexpected keyword(s) {sorted(extra)}")
-        n = self.nv
-        self._x1_0[:] = q0 if q0_hat is None else as_vector("q0_hat", q0_hat, n)
-        self._x2[:] = 0.0 if v0_hat is None else as_vector("v0_hat", v0_hat, n)
+        self._x1_0[:], self._x2[:] = self._initial_state(q0, q0_hat, v0_hat, extra)
         self._dh[:] = 0.0
         self._acc[:] = 0.0
 
