@@ -1,8 +1,9 @@
 """Quick version of tests/benchmarks/compare.py on a short quantised run (issue 5).
 
 Measured on this run: the ISMO's RMS error at the delay of its default setting is about
-0.94× the momentum observer's (q differentiated, best τ_v), not the 0.8× of the issue's
+0.99× the momentum observer's (q differentiated, best τ_v), not the 0.8× of the issue's
 target; that check is a strict xfail, so it turns into a failure once the target is met.
+The lag-floor test shows why: with no noise at all the ratio could not drop below 0.92.
 """
 
 from __future__ import annotations
@@ -35,10 +36,13 @@ def compare() -> ModuleType:
     return _load_compare()
 
 
+def case_scenario():  # type: ignore[no-untyped-def]
+    return paper_scenario("square", duration=1.2, onsets=(0.3,))
+
+
 @pytest.fixture(scope="module")
 def case(compare: ModuleType):  # type: ignore[no-untyped-def]
-    sc = paper_scenario("square", duration=1.2, onsets=(0.3,))
-    return compare.build_case("quick", sc, [EncoderQuantization.paper()], substeps=4)
+    return compare.build_case("quick", case_scenario(), [EncoderQuantization.paper()], substeps=4)
 
 
 @pytest.fixture(scope="module")
@@ -74,8 +78,9 @@ def test_ismo_has_smaller_reaching_transient_than_smo(compare: ModuleType, case)
 
 @pytest.mark.xfail(
     strict=True,
-    reason="Target of issue 5 not met: measured ISMO/momentum RMS ratio ≈ 0.94 at equal delay "
-    "on quantised data (target ≤ 0.8); see tests/benchmarks/README.md.",
+    reason="Target of issue 5 not met: measured ISMO/momentum RMS ratio ≈ 0.99 at equal delay "
+    "on quantised data (target ≤ 0.8; the noise-free lag floor alone is 0.92); see "
+    "tests/benchmarks/README.md.",
 )
 def test_ismo_ahead_of_momentum_at_equal_delay(compare: ModuleType, case, sweeps) -> None:  # type: ignore[no-untyped-def]
     res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.v[0]})
@@ -83,6 +88,32 @@ def test_ismo_ahead_of_momentum_at_equal_delay(compare: ModuleType, case, sweeps
     rows = compare.equal_delay_ratio(sweeps["ismo"], sweeps["momentum"], [d0])
     assert rows, "the momentum sweep does not reach the ISMO's delay"
     assert rows[0][3] <= 0.8
+
+
+def test_lag_floor_puts_the_target_out_of_reach_at_the_default_delay(
+    compare: ModuleType, case, sweeps
+) -> None:  # type: ignore[no-untyped-def]
+    # Why the strict xfail above fails: at the ISMO's default delay even the ISMO on exact
+    # (noise-free) positions, and the true d_ext through its extraction filter alone, keep
+    # an RMS error above 0.8× the momentum observer's on quantised data. The remaining
+    # error is the lag after the two jumps, √(n κ mean(A²) D / T_w), equal for every
+    # observer at equal delay.
+    exact = compare.build_case("quick exact", case_scenario(), [], substeps=4)
+    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.v[0]})
+    d0 = compare.figures(case, res)["delay"]
+    rows = compare.lag_floor(case, exact, sweeps, [d0])
+    assert rows, "the sweeps do not reach the ISMO's default delay"
+    row = rows[0]
+    assert row["bound"] > 0.8, row
+    # The floor is the lag: the noise-free ISMO is within 10 % of the ideal filter and of
+    # the jump formula with the κ measured on the ideal filters.
+    kappa = compare.jump_lag_constant(compare.ideal_filter_sweep(exact), exact)
+    lag = np.sqrt(kappa["n_jumps"] * kappa["butterworth"] * kappa["mean_A2"] * d0 / kappa["window"])
+    assert kappa["n_jumps"] == 1  # the 1.2 s run ends inside the pulse
+    assert abs(row["ismo_exact"] / row["ideal"] - 1.0) < 0.1, row
+    assert abs(row["ismo_exact"] / lag - 1.0) < 0.1, (row, lag)
+    # First-order theory: κ = 1/(2 ln 2) for a continuous filter; the sampled one is close.
+    assert abs(kappa["first_order"] * 2.0 * np.log(2.0) - 1.0) < 0.1, kappa
 
 
 def test_ismo_is_ahead_of_momentum_at_its_own_default_delay(

@@ -29,7 +29,9 @@ import numpy as np
 
 from ismo import ObserverDivergedError, Robot
 from ismo.differentiation import DifferentiatorSettings
+from ismo.filters import filter_samples
 from ismo.metrics import delay, noise_rms, peak_error, rms_error, settling_time
+from ismo.observers.ismo import _extraction_filter
 from ismo.observers.registry import make_observer
 from ismo.scenarios import Scenario, panda_scenario, paper_scenario, scaled_inertia
 from ismo.sensors import EncoderQuantization, GaussianNoise, SampleDelay, SensorModel, measure
@@ -42,6 +44,8 @@ ISMO_TF = (5e-4, 1e-3, 2e-3, 3e-3, 5e-3, 1e-2, 2e-2)
 ISMO_FILTERS = ("first_order", "butterworth")
 MOMENTUM_K = (25.0, 50.0, 100.0, 200.0, 400.0, 800.0)
 MOMENTUM_TV = (0.0, 5e-4, 1e-3, 2e-3, 5e-3)
+#: Delays at which the smooth pulses are compared, besides the ISMO's default [s].
+SMOOTH_DELAYS = (2.5e-3, 3.5e-3, 5e-3, 7.5e-3, 1e-2)
 #: Offset of x̂1(0) for the reaching-phase run [rad]; x̂2(0) = 0 there.
 Q0_OFFSET = 0.05
 
@@ -111,28 +115,33 @@ def run_observer(
     return res, (time.perf_counter() - t0) / len(case.truth.t)
 
 
-def figures(case: Case, res: Any) -> dict[str, float]:
-    """Accuracy figures of one result on a case (absolute, pooled over joints)."""
-    t, d, v = case.truth.t, case.truth.tau_ext, case.truth.v
+def rms_window(case: Case) -> tuple[float, float]:
+    """The window of the RMS, peak and delay figures: the first pulse, −0.1 s/+0.3 s [s]."""
     a, b = case.disturbance_windows[0]
-    a0 = max(a - 0.1, 0.2)
-    b0 = min(b + 0.3, float(t[-1]))
+    return max(a - 0.1, 0.2), min(b + 0.3, float(case.truth.t[-1]))
+
+
+def torque_figures(case: Case, tau_ext: np.ndarray) -> dict[str, float]:
+    """RMS, peak error, delay and noise of a d̂_ext history on a case [N m], [s]."""
+    t, d = case.truth.t, case.truth.tau_ext
+    a0, b0 = rms_window(case)
     e_rms = float(
-        np.sqrt(np.mean(rms_error(t, res.tau_ext, d, start=a0, stop=b0, relative=False) ** 2))
+        np.sqrt(np.mean(rms_error(t, tau_ext, d, start=a0, stop=b0, relative=False) ** 2))
     )
-    e_pk = float(peak_error(t, res.tau_ext, d, start=a0, stop=b0).max())
-    v_rms = float(np.sqrt(np.mean(rms_error(t, res.velocity, v, start=0.2, relative=False) ** 2)))
-    v_pk = float(peak_error(t, res.velocity, v, start=0.2).max())
-    lag = delay(t, res.tau_ext, d, start=a0, stop=b0, max_lag=0.08)
-    noise = float(np.sqrt(np.mean(noise_rms(t, res.tau_ext, case.quiet_windows) ** 2)))
     return {
         "rms": e_rms,
-        "peak": e_pk,
-        "v_rms": v_rms,
-        "v_peak": v_pk,
-        "delay": lag,
-        "noise": noise,
+        "peak": float(peak_error(t, tau_ext, d, start=a0, stop=b0).max()),
+        "delay": delay(t, tau_ext, d, start=a0, stop=b0, max_lag=0.08),
+        "noise": float(np.sqrt(np.mean(noise_rms(t, tau_ext, case.quiet_windows) ** 2))),
     }
+
+
+def figures(case: Case, res: Any) -> dict[str, float]:
+    """Accuracy figures of one result on a case (absolute, pooled over joints)."""
+    t, v = case.truth.t, case.truth.v
+    v_rms = float(np.sqrt(np.mean(rms_error(t, res.velocity, v, start=0.2, relative=False) ** 2)))
+    v_pk = float(peak_error(t, res.velocity, v, start=0.2).max())
+    return torque_figures(case, res.tau_ext) | {"v_rms": v_rms, "v_peak": v_pk}
 
 
 def reaching(case: Case, name: str, options: dict[str, Any]) -> dict[str, float]:
@@ -178,6 +187,7 @@ def sweep(case: Case, name: str) -> list[dict[str, float]]:
             continue
         f = figures(case, res)
         f["param"] = float(opts.get("gain", opts.get("filter_time_constant", np.nan)))
+        f["setting"] = repr(sorted(opts.items()))
         if "differentiator" in opts:
             f["tv"] = opts["differentiator"].time_constant
             f["curve"] = f"τ_v = {1e3 * f['tv']:g} ms"
@@ -211,17 +221,174 @@ def lower_envelope(rows: list[dict[str, float]], key: str) -> Callable[[float], 
 
 
 def equal_delay_ratio(
-    ismo_rows: list[dict[str, float]], other_rows: list[dict[str, float]], delays: Sequence[float]
+    ismo_rows: list[dict[str, float]],
+    other_rows: list[dict[str, float]],
+    delays: Sequence[float],
+    key: str = "rms",
 ) -> list[tuple[float, float, float, float]]:
-    """(delay, ISMO rms, other rms, ratio) at each delay both curves reach."""
-    fi = lower_envelope(ismo_rows, "rms")
-    fo = lower_envelope(other_rows, "rms")
+    """(delay, ISMO ``key``, other ``key``, ratio) at each delay both curves reach."""
+    fi = lower_envelope(ismo_rows, key)
+    fo = lower_envelope(other_rows, key)
     out = []
     for dly in delays:
         a, b = fi(dly), fo(dly)
         if np.isfinite(a) and np.isfinite(b):
             out.append((dly, a, b, a / b))
     return out
+
+
+def ideal_filter_sweep(case: Case) -> list[dict[str, float]]:
+    """The true d_ext through each extraction filter alone, one row per setting.
+
+    An "observer" that knew d_ext exactly and only low-passed it: no noise, no observer
+    dynamics. Its RMS error at a given delay is the lag floor of that filter family: the
+    error that remains however little noise the observer passes.
+    """
+    d = case.truth.tau_ext
+    rows = []
+    for kind in ISMO_FILTERS:
+        for tf in ISMO_TF:
+            y = filter_samples(_extraction_filter(kind, tf, case.truth.dt, d.shape[1]), d)
+            rows.append(torque_figures(case, y) | {"param": tf, "curve": kind})
+    return rows
+
+
+def jump_lag_constant(rows: list[dict[str, float]], case: Case) -> dict[str, float]:
+    """κ = ISE / (n_jumps · mean(A²) · delay) per filter family, from the ideal sweep.
+
+    For a step of height A through a low-pass whose step response crosses ½ at the delay
+    D, the integral of the squared error is κ A² D: κ = 1/(2 ln 2) ≈ 0.72 for a first-order
+    filter. The RMS over a window T_w with n jumps is then √(n κ mean(A²) D / T_w).
+    """
+    d = case.truth.tau_ext
+    a0, b0 = rms_window(case)
+    inside = (case.truth.t[1:] >= a0) & (case.truth.t[1:] <= b0)
+    jumps = np.abs(np.diff(d, axis=0)).max(axis=1) > 0.5 * np.abs(d).max()
+    n_jumps = int(np.count_nonzero(jumps & inside))
+    a2 = float(np.mean(np.abs(d).max(axis=0) ** 2))
+    out: dict[str, float] = {"n_jumps": n_jumps, "mean_A2": a2, "window": b0 - a0}
+    for kind in ISMO_FILTERS:
+        ks = [
+            r["rms"] ** 2 * (b0 - a0) / (n_jumps * a2 * r["delay"])
+            for r in rows
+            if r["curve"] == kind and 2e-3 <= r["param"] <= 1e-2 and r["delay"] > 0
+        ]
+        out[kind] = float(np.median(ks))
+    return out
+
+
+def lag_floor(
+    target: Case,
+    exact: Case,
+    sweeps: dict[str, list[dict[str, float]]],
+    delays: Sequence[float],
+) -> list[dict[str, float]]:
+    """At each delay: the noise-free RMS floor against the momentum observer's RMS.
+
+    ``ideal`` is the true d_ext through the ISMO's best extraction filter at that delay,
+    ``ismo_exact`` the ISMO on exact q, ``ismo`` and ``momentum`` both on quantised q.
+    ``bound`` = min(ideal, ismo_exact) / momentum is the smallest ISMO/momentum ratio any
+    filter setting of these families could reach if the ISMO passed no noise at all.
+    """
+    f_ideal = lower_envelope(ideal_filter_sweep(exact), "rms")
+    f_exact = lower_envelope(sweep(exact, "ismo"), "rms")
+    f_mom_exact = lower_envelope(sweep(exact, "momentum"), "rms")
+    f_ismo = lower_envelope(sweeps["ismo"], "rms")
+    f_mom = lower_envelope(sweeps["momentum"], "rms")
+    rows = []
+    for dly in delays:
+        row = {
+            "delay": dly,
+            "ideal": f_ideal(dly),
+            "ismo_exact": f_exact(dly),
+            "momentum_exact": f_mom_exact(dly),
+            "ismo": f_ismo(dly),
+            "momentum": f_mom(dly),
+        }
+        if not all(np.isfinite(v) for v in row.values()):
+            continue
+        row["bound"] = min(row["ideal"], row["ismo_exact"]) / row["momentum"]
+        rows.append(row)
+    return rows
+
+
+def smooth_equal_delay(
+    calibration: dict[str, list[dict[str, float]]], case: Case, delays: Sequence[float]
+) -> list[tuple[float, float, float, float]]:
+    """ISMO/momentum RMS ratio on ``case`` at equal delay, delays taken from ``calibration``.
+
+    On a pulse without jumps the cross-correlation peak is flat and the measured delay
+    depends on the waveform, so each setting keeps the delay measured on the square-pulse
+    sweeps (``calibration``); the RMS is that setting's on ``case``.
+    """
+    env = {}
+    for name in ("ismo", "momentum"):
+        cal = {r["setting"]: r["delay"] for r in calibration[name]}
+        env[name] = [
+            r | {"delay": cal[r["setting"]]} for r in sweep(case, name) if r["setting"] in cal
+        ]
+    return equal_delay_ratio(env["ismo"], env["momentum"], delays)
+
+
+def lag_floor_section(
+    rows: list[dict[str, float]],
+    kappa: dict[str, float],
+    noise_ratio: list[tuple[float, float, float, float]],
+    smooth: dict[str, list[tuple[float, float, float, float]]],
+) -> list[str]:
+    """Markdown: why the RMS target is out of reach on the square pulse, and where it isn't."""
+    n, a2, tw = kappa["n_jumps"], kappa["mean_A2"], kappa["window"]
+    lines = [
+        "",
+        "## Lag floor: the RMS a noise-free observer would have at the same delay",
+        "",
+        f"The square pulse has {n:.0f} jumps (mean A² = {a2:.0f} N² m²) in the "
+        f"{tw:.1f} s RMS window. A step through a low-pass whose response crosses ½ at the "
+        "delay D leaves a squared-error integral κ A² D, so the lag alone gives an RMS of "
+        "√(n κ mean(A²) D / T_w), whatever the observer. κ measured on the ideal filters: "
+        + ", ".join(f"{k} {kappa[k]:.3f}" for k in ISMO_FILTERS)
+        + " (first order in theory 1/(2 ln 2) = 0.721).",
+        "",
+        "| delay [ms] | ideal filter of the truth | ISMO, exact q | momentum, exact q "
+        "| ISMO, quantised | momentum, quantised | ratio | smallest ratio with zero ISMO "
+        "noise | √(n κ A² D/T_w), Butterworth κ |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        pred = np.sqrt(n * kappa["butterworth"] * a2 * r["delay"] / tw)
+        lines.append(
+            f"| {1e3 * r['delay']:.2f} | {r['ideal']:.3f} | {r['ismo_exact']:.3f} "
+            f"| {r['momentum_exact']:.3f} | {r['ismo']:.3f} | {r['momentum']:.3f} "
+            f"| {r['ismo'] / r['momentum']:.2f} | {r['bound']:.2f} | {pred:.3f} |"
+        )
+    lines += [
+        "",
+        "The first row is the ISMO's default delay. Where the last-but-one column exceeds 0.8 "
+        "the target cannot be met by any extraction filter of these families, because the "
+        "remaining error is the lag, which is the same for every observer at equal delay.",
+        "",
+        "### Noise at equal delay (quiet windows, N m)",
+        "",
+        "| delay [ms] | ISMO | momentum (best τ_v) | ratio |",
+        "|---|---|---|---|",
+    ]
+    for d0, a, b, r in noise_ratio:
+        lines.append(f"| {1e3 * d0:.2f} | {a:.3f} | {b:.3f} | {r:.2f} |")
+    if smooth:
+        lines += [
+            "",
+            "### RMS at equal delay on the pulses without jumps (N m)",
+            "",
+            "Each setting at the delay it has on the square pulse (first row: the ISMO's "
+            "default); the RMS is on the smooth pulse, quantised q.",
+            "",
+            "| scenario | delay [ms] | ISMO | momentum (best τ_v) | ratio |",
+            "|---|---|---|---|---|",
+        ]
+        for name, rs in smooth.items():
+            for d0, a, b, r in rs:
+                lines.append(f"| {name} | {1e3 * d0:.2f} | {a:.3f} | {b:.3f} | {r:.2f} |")
+    return lines
 
 
 def cases(quick: bool) -> list[Case]:
@@ -232,12 +399,12 @@ def cases(quick: bool) -> list[Case]:
     sq = paper_scenario("square", duration=dur, onsets=(0.5,))
     out = [
         build_case("paper square, quantised 8000x100", sq, [enc], cache=cache),
+        build_case("paper square, exact q", sq, [], cache=cache),
     ]
     if quick:
         return out
     arm = Robot.paper_arm()
     out += [
-        build_case("paper square, exact q", sq, [], cache=cache),
         build_case(
             "paper sin (54), quantised", paper_scenario("sin", duration=dur, onsets=(0.5,)), [enc]
         ),
@@ -389,10 +556,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"done: {c.name}", flush=True)
     target = all_cases[0]
     sweeps = {name: sweep(target, name) for name in OBSERVERS}
-    delays = [r["delay"] for r in sweeps["ismo"]]
+    delays = sorted(r["delay"] for r in sweeps["ismo"])
     ratio_mom = equal_delay_ratio(sweeps["ismo"], sweeps["momentum"], delays)
     ismo_default = target.runs["ismo"]
     at_default = equal_delay_ratio(sweeps["ismo"], sweeps["momentum"], [ismo_default["delay"]])
+    exact = all_cases[1]
+    floor_rows = lag_floor(target, exact, sweeps, [ismo_default["delay"], *delays])
+    kappa = jump_lag_constant(ideal_filter_sweep(exact), exact)
+    noise_ratio = equal_delay_ratio(
+        sweeps["ismo"], sweeps["momentum"], [ismo_default["delay"], *delays], key="noise"
+    )
+    smooth = {
+        c.name: smooth_equal_delay(sweeps, c, [ismo_default["delay"], *SMOOTH_DELAYS])
+        for c in all_cases
+        if c.name.startswith(("paper sin", "paper triangle"))
+    }
     tr_ismo = target.runs["ismo"]["transient"]
     tr_smo = target.runs["smo"]["transient"]
 
@@ -434,6 +612,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"| ISMO reaching transient ≤ SMO's (x̂1(0) off by {Q0_OFFSET} rad) | "
         f"{tr_ismo:.1f} N m vs {tr_smo:.1f} N m | {'yes' if tr_ismo <= tr_smo else 'NO'} |"
     )
+    lines += lag_floor_section(floor_rows, kappa, noise_ratio, smooth)
     lines += [
         "",
         "## Equal-delay comparison (RMS of d̂_ext [N m])",
