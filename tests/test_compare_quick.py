@@ -125,3 +125,16 @@ def test_ismo_is_ahead_of_momentum_at_its_own_default_delay(
     d0 = compare.figures(case, res)["delay"]
     rows = compare.equal_delay_ratio(sweeps["ismo"], sweeps["momentum"], [d0])
     assert rows and rows[0][3] < 1.0, rows
+
+
+def test_ismo_passes_less_noise_than_momentum_at_equal_delay(
+    compare: ModuleType, case, sweeps
+) -> None:  # type: ignore[no-untyped-def]
+    # Where the ISMO is ahead: noise at equal delay. Measured on this run at its default
+    # delay: 0.84× the best τ_v, 0.36× the plain backward difference (τ_v = 0).
+    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.v[0]})
+    d0 = compare.figures(case, res)["delay"]
+    rows = compare.equal_delay_ratio(sweeps["ismo"], sweeps["momentum"], [d0], key="noise")
+    assert rows and rows[0][3] < 0.95, rows
+    by_tv = {tv: noise_ratio for tv, _, _, _, noise_ratio in compare.per_differentiator(sweeps, d0)}
+    assert by_tv[0.0] < 0.5, by_tv

@@ -330,11 +330,32 @@ def smooth_equal_delay(
     return equal_delay_ratio(env["ismo"], env["momentum"], delays)
 
 
+def per_differentiator(
+    sweeps: dict[str, list[dict[str, float]]], dly: float
+) -> list[tuple[float, float, float, float, float]]:
+    """At one delay, the ISMO against each momentum curve τ_v on its own.
+
+    Returns (τ_v [s], momentum RMS, RMS ratio, momentum noise, noise ratio) per τ_v that
+    reaches the delay; ratios are ISMO / momentum.
+    """
+    rms_i = lower_envelope(sweeps["ismo"], "rms")(dly)
+    noise_i = lower_envelope(sweeps["ismo"], "noise")(dly)
+    out = []
+    for tv in MOMENTUM_TV:
+        rows = [r for r in sweeps["momentum"] if r["tv"] == tv]
+        rms_m = lower_envelope(rows, "rms")(dly)
+        noise_m = lower_envelope(rows, "noise")(dly)
+        if np.isfinite(rms_m):
+            out.append((tv, rms_m, rms_i / rms_m, noise_m, noise_i / noise_m))
+    return out
+
+
 def lag_floor_section(
     rows: list[dict[str, float]],
     kappa: dict[str, float],
     noise_ratio: list[tuple[float, float, float, float]],
     smooth: dict[str, list[tuple[float, float, float, float]]],
+    by_tv: list[tuple[float, float, float, float, float]],
 ) -> list[str]:
     """Markdown: why the RMS target is out of reach on the square pulse, and where it isn't."""
     n, a2, tw = kappa["n_jumps"], kappa["mean_A2"], kappa["window"]
@@ -366,6 +387,19 @@ def lag_floor_section(
         "The first row is the ISMO's default delay. Where the last-but-one column exceeds 0.8 "
         "the target cannot be met by any extraction filter of these families, because the "
         "remaining error is the lag, which is the same for every observer at equal delay.",
+        "",
+        "### Against each differentiator constant on its own, at the ISMO's default delay",
+        "",
+        "τ_v = 0 is the plain backward difference; the tables above take the best τ_v at "
+        "each delay.",
+        "",
+        "| τ_v [ms] | momentum RMS [N m] | ISMO / momentum RMS | momentum noise [N m] "
+        "| ISMO / momentum noise |",
+        "|---|---|---|---|---|",
+        *(
+            f"| {1e3 * tv:g} | {rm:.3f} | {rr:.2f} | {nm:.3f} | {nr:.2f} |"
+            for tv, rm, rr, nm, nr in by_tv
+        ),
         "",
         "### Noise at equal delay (quiet windows, N m)",
         "",
@@ -533,6 +567,44 @@ def plot(all_cases: list[Case], sweeps: dict[str, list[dict[str, float]]], out: 
     return paths
 
 
+def plot_lag_floor(rows: list[dict[str, float]], kappa: dict[str, float], out: Path) -> Path:
+    """RMS against delay on the square pulse: both observers, the noise-free floor, 0.8×."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = sorted(rows, key=lambda r: r["delay"])
+    x = np.array([r["delay"] for r in rows])
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(1e3 * x, [r["ismo"] for r in rows], "o-", label="ISMO, quantised q")
+    ax.plot(1e3 * x, [r["momentum"] for r in rows], "s-", label="momentum (best τ_v), quantised q")
+    ax.plot(1e3 * x, [r["ismo_exact"] for r in rows], "--", label="ISMO, exact q (no noise)")
+    ax.plot(1e3 * x, [r["ideal"] for r in rows], ":", label="true d_ext through the filter only")
+    dd = np.linspace(x[0], x[-1], 200)
+    lag = np.sqrt(kappa["n_jumps"] * kappa["butterworth"] * kappa["mean_A2"] * dd / kappa["window"])
+    ax.plot(1e3 * dd, lag, "k-", lw=0.8, label="√(n κ A² D / T_w)")
+    ax.plot(
+        1e3 * x, [0.8 * r["momentum"] for r in rows], "r-.", lw=0.8, label="target: 0.8 × momentum"
+    )
+    ax.set(xlabel="delay D [ms]", ylabel="RMS error of d̂_ext [N m]", xscale="log", yscale="log")
+    ax.set_title("Square pulse (55): the RMS error at equal delay is the lag")
+    from matplotlib.ticker import FormatStrFormatter, NullFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(FormatStrFormatter("%g"))
+        axis.set_minor_formatter(NullFormatter())
+    ax.set_xticks([1, 2, 3, 4, 5, 7, 10, 15])
+    ax.set_yticks([0.4, 0.6, 0.8, 1.0, 1.5])
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "lagfloor.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the comparison, print the figures beside the targets, write table and plots."""
     ap = argparse.ArgumentParser(description=__doc__)
@@ -612,7 +684,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"| ISMO reaching transient ≤ SMO's (x̂1(0) off by {Q0_OFFSET} rad) | "
         f"{tr_ismo:.1f} N m vs {tr_smo:.1f} N m | {'yes' if tr_ismo <= tr_smo else 'NO'} |"
     )
-    lines += lag_floor_section(floor_rows, kappa, noise_ratio, smooth)
+    by_tv = per_differentiator(sweeps, ismo_default["delay"])
+    lines += lag_floor_section(floor_rows, kappa, noise_ratio, smooth, by_tv)
     lines += [
         "",
         "## Equal-delay comparison (RMS of d̂_ext [N m])",
@@ -638,7 +711,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"| {name} | {pname} = {pv} | {tv} | {1e3 * r['delay']:.2f} "
                 f"| {r['noise']:.3f} | {r['rms']:.3f} |"
             )
-    paths = plot(all_cases, sweeps, args.out)
+    paths = [*plot(all_cases, sweeps, args.out), plot_lag_floor(floor_rows, kappa, args.out)]
     lines += [
         "",
         "Plots: " + ", ".join(p.name for p in paths),
