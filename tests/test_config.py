@@ -47,8 +47,9 @@ def test_dumps_round_trips_through_tomllib(rng: np.random.Generator) -> None:
 
 
 def test_gains_round_trip_exactly(tmp_path: Path, rng: np.random.Generator) -> None:
-    g = ISMOGains.paper().replace(gamma1=tuple(float(x) for x in rng.uniform(1, 100, 3)),
-                                  eps_s=float(rng.uniform(1, 300)))
+    g = ISMOGains.paper().replace(
+        gamma1=tuple(float(x) for x in rng.uniform(1, 100, 3)), eps_s=float(rng.uniform(1, 300))
+    )
     p = save_gains(g, tmp_path / "g.toml")
     assert load_gains(p) == g
     assert load_gains(save_gains(ISMOGains.paper(), tmp_path / "p.toml")) == ISMOGains.paper()
@@ -58,8 +59,12 @@ def test_bounds_and_report_round_trip_exactly(tmp_path: Path, paper_arm: Robot) 
     b = compute_bounds(paper_arm, samples=64)
     assert load_bounds(save_bounds(b, tmp_path / "b.toml")) == b
     rep = design_report(
-        paper_arm, dt=1e-3, disturbance_bound=np.vstack([PAPER_K_DST, -PAPER_K_DST]),
-        bounds=b, samples=64, quantization=1e-2,
+        paper_arm,
+        dt=1e-3,
+        disturbance_bound=np.vstack([PAPER_K_DST, -PAPER_K_DST]),
+        bounds=b,
+        samples=64,
+        quantization=1e-2,
     )
     back = load_report(save_report(rep, tmp_path / "r.toml"))
     assert back == rep

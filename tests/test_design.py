@@ -29,7 +29,11 @@ def arm_bounds(paper_arm: Robot) -> DynamicsBounds:
 @pytest.fixture(scope="module")
 def arm_report(paper_arm: Robot, arm_bounds: DynamicsBounds) -> DesignReport:
     return design_report(
-        paper_arm, dt=1e-3, disturbance_bound=POLY, bounds=arm_bounds, samples=512,
+        paper_arm,
+        dt=1e-3,
+        disturbance_bound=POLY,
+        bounds=arm_bounds,
+        samples=512,
         initial_error=(0.5, 1.0),
     )
 
@@ -105,7 +109,11 @@ def test_boundary_layer_rule(paper_arm: Robot, arm_bounds: DynamicsBounds) -> No
     dt = 1e-3
     q_step = 2 * math.pi / 2**14
     rep = design_report(
-        paper_arm, dt=dt, disturbance_bound=POLY, bounds=arm_bounds, samples=256,
+        paper_arm,
+        dt=dt,
+        disturbance_bound=POLY,
+        bounds=arm_bounds,
+        samples=256,
         quantization=q_step,
     )
     g = rep.gains
@@ -117,7 +125,11 @@ def test_boundary_layer_rule(paper_arm: Robot, arm_bounds: DynamicsBounds) -> No
     assert dt * max(g.gamma1_vector(3)) < 0.2
     # A coarse encoder raises δ_s instead of amplifying its steps, and lowers the e2 loop.
     coarse = design_report(
-        paper_arm, dt=dt, disturbance_bound=POLY, bounds=arm_bounds, samples=256,
+        paper_arm,
+        dt=dt,
+        disturbance_bound=POLY,
+        bounds=arm_bounds,
+        samples=256,
         quantization=1e-2,
     )
     assert coarse.gains.delta_s == pytest.approx(3e-2 * math.sqrt(3))
@@ -125,7 +137,11 @@ def test_boundary_layer_rule(paper_arm: Robot, arm_bounds: DynamicsBounds) -> No
     assert any("floor" in n for n in coarse.notes)
     # Explicit Euler: the s loop obeys dt·(ϱ_s+v̂)/δ_s ≤ 0.8 < 2.
     eul = design_report(
-        paper_arm, dt=dt, disturbance_bound=POLY, bounds=arm_bounds, samples=256,
+        paper_arm,
+        dt=dt,
+        disturbance_bound=POLY,
+        bounds=arm_bounds,
+        samples=256,
         discretization="euler",
     )
     ge = eul.gains
@@ -169,9 +185,12 @@ def test_check_reports_violations_and_strict_raises(
     )
     assert eqs == ["(26)", "(35)", "(35)", "(35)+(50)"]
     # Table V satisfies the paper's conditions on the paper arm at 1 kHz.
-    assert ISMOGains.paper().check(
-        arm_bounds, disturbance_bound=POLY, robot=paper_arm, dt=1e-3, samples=256
-    ) == []
+    assert (
+        ISMOGains.paper().check(
+            arm_bounds, disturbance_bound=POLY, robot=paper_arm, dt=1e-3, samples=256
+        )
+        == []
+    )
 
 
 def test_design_gains_returns_gains_and_validates(paper_arm: Robot, arm_bounds) -> None:
@@ -188,8 +207,7 @@ def test_design_gains_returns_gains_and_validates(paper_arm: Robot, arm_bounds) 
 def test_panda_design_with_tight_polytope(panda: Robot) -> None:
     b = compute_bounds(panda, samples=256)
     k = np.array([6.0, 6.0, 4.0, 4.0, 1.0, 1.0, 0.5])
-    rep = design_report(panda, dt=1e-3, disturbance_bound=np.vstack([k, -k]), bounds=b,
-                        samples=256)
+    rep = design_report(panda, dt=1e-3, disturbance_bound=np.vstack([k, -k]), bounds=b, samples=256)
     naive = np.linalg.norm(k) / b.m_min
     assert rep.d_max < 0.2 * naive  # the tight d_O is far below ‖d_ext‖/m_o
     assert rep.violated == ()

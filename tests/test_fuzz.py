@@ -109,8 +109,11 @@ def test_fuzz_estimate(arrays: tuple[np.ndarray, np.ndarray]) -> None:
 @given(
     st.lists(
         st.tuples(
-            hnp.arrays(np.float64, st.sampled_from([(NV,), (NV,), (NV,), (NV + 1,), (1, NV)]),
-                       elements=values),
+            hnp.arrays(
+                np.float64,
+                st.sampled_from([(NV,), (NV,), (NV,), (NV + 1,), (1, NV)]),
+                elements=values,
+            ),
             hnp.arrays(np.float64, st.sampled_from([(NV,), (NV,), (NV - 1,)]), elements=values),
             st.booleans(),
         ),
@@ -144,8 +147,9 @@ def test_fuzz_update(steps: list[tuple[np.ndarray, np.ndarray, bool]], q0: np.nd
 @given(
     st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5), st.text()),
     st.dictionaries(
-        st.sampled_from(["alpha_s", "rho_s", "eps_s", "gamma1", "gamma2", "delta_e", "delta_s",
-                         "delta_u"]),
+        st.sampled_from(
+            ["alpha_s", "rho_s", "eps_s", "gamma1", "gamma2", "delta_e", "delta_s", "delta_u"]
+        ),
         st.one_of(
             st.floats(allow_nan=True, allow_infinity=True),
             st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=4),
@@ -328,13 +332,30 @@ toml_value = st.one_of(
         lambda x: "[" + ", ".join(x) + "]"
     ),
     st.floats(allow_nan=True, allow_infinity=True).map(
-        lambda x: "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf") if math.isinf(x)
-        else repr(x)
+        lambda x: (
+            "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf") if math.isinf(x) else repr(x)
+        )
     ),
     st.integers(-(10**30), 10**400).map(str),
-    st.sampled_from(['"190"', "true", "[]", "[1.0, 2.0, 3.0]", "[1.0, -2.0]", '["a"]',
-                     "[[1.0], [2.0]]", "[true, 1.0]", "{ a = 1 }", "1979-05-27", "0x10",
-                     "1_000.0", "+inf", "", "[1.0, nan, 3.0]"]),
+    st.sampled_from(
+        [
+            '"190"',
+            "true",
+            "[]",
+            "[1.0, 2.0, 3.0]",
+            "[1.0, -2.0]",
+            '["a"]',
+            "[[1.0], [2.0]]",
+            "[true, 1.0]",
+            "{ a = 1 }",
+            "1979-05-27",
+            "0x10",
+            "1_000.0",
+            "+inf",
+            "",
+            "[1.0, nan, 3.0]",
+        ]
+    ),
 )
 
 
@@ -411,17 +432,28 @@ def urdf_texts(draw: st.DrawFn) -> str:
             name, old = attrs[draw(st.integers(0, len(attrs) - 1))]
             text = text.replace(f'{name}="{old}"', f'{name}="{draw(urdf_value)}"', 1)
         elif op == 1:  # a joint type
-            kind = draw(st.sampled_from(["fixed", "floating", "planar", "continuous",
-                                         "prismatic", "spherical", ""]))
+            kind = draw(
+                st.sampled_from(
+                    ["fixed", "floating", "planar", "continuous", "prismatic", "spherical", ""]
+                )
+            )
             text = text.replace('type="revolute"', f'type="{kind}"', 1)
         elif op == 2:  # drop an element
-            tag = draw(st.sampled_from(["<inertial>", "<mass", "<inertia ", "<limit", "<axis",
-                                        "<parent", "<child"]))
+            tag = draw(
+                st.sampled_from(
+                    ["<inertial>", "<mass", "<inertia ", "<limit", "<axis", "<parent", "<child"]
+                )
+            )
             i = text.find(tag)
             if i >= 0:
                 j = text.find(">", i)
-                text = text[:i] + text[j + 1:] if tag != "<inertial>" else text.replace(
-                    text[i:text.find("</inertial>", i) + len("</inertial>")], "", 1)
+                text = (
+                    text[:i] + text[j + 1 :]
+                    if tag != "<inertial>"
+                    else text.replace(
+                        text[i : text.find("</inertial>", i) + len("</inertial>")], "", 1
+                    )
+                )
         else:  # cut the file
             text = text[: draw(st.integers(0, len(text)))]
     return text
@@ -457,8 +489,11 @@ def test_unedited_gains_file_loads() -> None:
 @pytest.mark.parametrize("n", [2, 5])
 def test_fuzz_baseline_valid_csv_reads(n: int) -> None:
     # the fuzzers' undamaged CSV is a valid log (so the properties reach the success path)
-    text = "t," + ",".join(COLUMNS[1:7]) + "\n" + "\n".join(
-        f"{k * 1e-3!r}," + ",".join(["0.1"] * 3 + ["0.5"] * 3) for k in range(n)
+    text = (
+        "t,"
+        + ",".join(COLUMNS[1:7])
+        + "\n"
+        + "\n".join(f"{k * 1e-3!r}," + ",".join(["0.1"] * 3 + ["0.5"] * 3) for k in range(n))
     )
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "log.csv"

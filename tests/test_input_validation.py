@@ -135,22 +135,23 @@ def test_empty_and_single_sample_logs(paper_arm, sim, tmp_path):
     with pytest.raises(LogFormatError, match="no data rows"):
         read_log(header_only, paper_arm)
     for suffix in (".csv", ".npz"):
-        one = write_log(tmp_path / f"one{suffix}", sim.t[:1], sim.q[:1], sim.tau[:1],
-                        paper_arm.joint_names)
+        one = write_log(
+            tmp_path / f"one{suffix}", sim.t[:1], sim.q[:1], sim.tau[:1], paper_arm.joint_names
+        )
         with pytest.raises(LogFormatError) as info:
             read_log(one, paper_arm)
         assert "1 sample" in str(info.value)
         assert "dt" in str(info.value)
-    zero = write_log(tmp_path / "zero.npz", sim.t[:0], sim.q[:0], sim.tau[:0],
-                     paper_arm.joint_names)
+    zero = write_log(
+        tmp_path / "zero.npz", sim.t[:0], sim.q[:0], sim.tau[:0], paper_arm.joint_names
+    )
     with pytest.raises(LogFormatError, match="0 sample"):
         read_log(zero, paper_arm)
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".npz"])
 @pytest.mark.parametrize(("col", "value"), [("q", math.nan), ("tau", math.inf), ("t", math.nan)])
-def test_non_finite_log_value_names_column_and_sample(paper_arm, sim, tmp_path, suffix, col,
-                                                      value):
+def test_non_finite_log_value_names_column_and_sample(paper_arm, sim, tmp_path, suffix, col, value):
     t, q, tau = sim.t.copy(), sim.q.copy(), sim.tau.copy()
     if col == "t":
         t[33] = value
@@ -238,8 +239,7 @@ def test_prismatic_millimetres_and_continuous_joints(rng):
     q = rng.uniform(lo, hi, size=(20, panda.nv))
     check_positions_plausible(panda, q)
     q_mm = q.copy()
-    fingers = [panda.joint_names.index(n) for n in ("panda_finger_joint1",
-                                                    "panda_finger_joint2")]
+    fingers = [panda.joint_names.index(n) for n in ("panda_finger_joint1", "panda_finger_joint2")]
     q_mm[:, fingers] = 1000.0 * q[:, fingers]
     q_mm[:, fingers[0]] = 30.0  # 30 mm
     with pytest.raises(ImplausibleInputError, match="millimetres") as info:
@@ -251,14 +251,25 @@ def test_prismatic_millimetres_and_continuous_joints(rng):
 
 def test_cli_refuses_a_log_in_degrees_and_a_single_sample(sim, tmp_path, capsys):
     deg = csv_log(tmp_path / "deg.csv", sim.t, np.rad2deg(sim.q), sim.tau)
-    code = main(["estimate", "--urdf", str(URDF), "--log", str(deg),
-                 "--out", str(tmp_path / "o.csv")])
+    code = main(
+        ["estimate", "--urdf", str(URDF), "--log", str(deg), "--out", str(tmp_path / "o.csv")]
+    )
     err = capsys.readouterr().err
     assert code == 1
     assert "degrees" in err and "deg.csv" in err
     assert not (tmp_path / "o.csv").exists()
-    code = main(["estimate", "--urdf", str(URDF), "--log", str(deg), "--no-unit-check",
-                 "--out", str(tmp_path / "o.csv")])
+    code = main(
+        [
+            "estimate",
+            "--urdf",
+            str(URDF),
+            "--log",
+            str(deg),
+            "--no-unit-check",
+            "--out",
+            str(tmp_path / "o.csv"),
+        ]
+    )
     capsys.readouterr()
     assert code == 0
     assert (tmp_path / "o.csv").exists()
@@ -272,8 +283,16 @@ def test_cli_refuses_a_log_in_degrees_and_a_single_sample(sim, tmp_path, capsys)
 # ------------------------------------------------------------------ gains and config
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("alpha_s", 0.0), ("rho_s", -1.0), ("eps_s", math.nan), ("gamma1", math.inf),
-     ("gamma2", (1.0, -2.0, 3.0)), ("delta_e", -0.1), ("delta_u", math.inf), ("alpha_s", "x")],
+    [
+        ("alpha_s", 0.0),
+        ("rho_s", -1.0),
+        ("eps_s", math.nan),
+        ("gamma1", math.inf),
+        ("gamma2", (1.0, -2.0, 3.0)),
+        ("delta_e", -0.1),
+        ("delta_u", math.inf),
+        ("alpha_s", "x"),
+    ],
 )
 def test_bad_gain_names_the_field(field, value):
     with pytest.raises(InvalidParameterError) as info:

@@ -34,8 +34,7 @@ def arm_bounds(paper_arm: Robot) -> DynamicsBounds:
 
 @pytest.fixture(scope="module")
 def arm_design(paper_arm: Robot, arm_bounds: DynamicsBounds) -> DesignReport:
-    return design_report(paper_arm, dt=1e-3, disturbance_bound=POLY, bounds=arm_bounds,
-                         samples=256)
+    return design_report(paper_arm, dt=1e-3, disturbance_bound=POLY, bounds=arm_bounds, samples=256)
 
 
 @pytest.fixture(scope="module")
@@ -100,8 +99,9 @@ def test_table_v_passes_the_same_checks(paper_arm: Robot, arm_run, arm_design) -
 @pytest.fixture(scope="module")
 def panda_case(panda: Robot):
     b = compute_bounds(panda, samples=256)
-    rep = design_report(panda, dt=1e-3, disturbance_bound=np.vstack([PANDA_K, -PANDA_K]),
-                        bounds=b, samples=256)
+    rep = design_report(
+        panda, dt=1e-3, disturbance_bound=np.vstack([PANDA_K, -PANDA_K]), bounds=b, samples=256
+    )
     qm = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
     amp = np.array([0.3, 0.2, 0.3, 0.3, 0.4, 0.3, 0.5])
     w = 2.0
@@ -109,9 +109,16 @@ def panda_case(panda: Robot):
     def ref(t: float):
         return qm + amp * np.sin(w * t), amp * w * np.cos(w * t), -amp * w * w * np.sin(w * t)
 
-    run = simulate(panda, computed_torque_pd(panda, ref, 100.0, 20.0), q0=qm, v0=amp * w,
-                   duration=1.0, dt=1e-3, disturbance=pulse_disturbance("sin", PANDA_K, (0.3,)),
-                   substeps=4)
+    run = simulate(
+        panda,
+        computed_torque_pd(panda, ref, 100.0, 20.0),
+        q0=qm,
+        v0=amp * w,
+        duration=1.0,
+        dt=1e-3,
+        disturbance=pulse_disturbance("sin", PANDA_K, (0.3,)),
+        substeps=4,
+    )
     tr = _trace(panda, rep.gains, run, q0_hat=qm + 0.1)  # ‖e1(0)‖ = 0.26 rad > δ_e
     return rep, run, tr
 
@@ -144,8 +151,10 @@ def test_breaking_35_lets_e2_leave_its_layer(
     paper_arm: Robot, arm_design: DesignReport, arm_bounds, arm_run
 ) -> None:
     bad = arm_design.gains.replace(eps_s=0.1 * arm_design.d_max, gamma2=1.0)
-    eqs = {i.equation for i in bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm,
-                                         samples=128)}
+    eqs = {
+        i.equation
+        for i in bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=128)
+    }
     assert "(35)" in eqs
     tr = _trace(paper_arm, bad, arm_run, q0_hat=np.zeros(3))
     # The disturbance pulse (52) pushes e2 out of ‖e2‖ ≤ δ_u: the (36) check fails.

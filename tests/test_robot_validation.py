@@ -18,8 +18,14 @@ GOOD_INERTIAL = (
 LIMIT = '<limit lower="-1" upper="1" effort="10" velocity="2"/>'
 
 
-def two_link(link1: str = GOOD_INERTIAL, link2: str = GOOD_INERTIAL, *, j2: str = "revolute",
-             axis2: str = "0 0 1", extra: str = "") -> str:
+def two_link(
+    link1: str = GOOD_INERTIAL,
+    link2: str = GOOD_INERTIAL,
+    *,
+    j2: str = "revolute",
+    axis2: str = "0 0 1",
+    extra: str = "",
+) -> str:
     return f"""<?xml version="1.0"?>
 <robot name="two">
   <link name="base"/>
@@ -36,8 +42,16 @@ def two_link(link1: str = GOOD_INERTIAL, link2: str = GOOD_INERTIAL, *, j2: str 
 """
 
 
-def inertial(mass: str = "1", ixx: str = "0.1", iyy: str = "0.1", izz: str = "0.1",
-             ixy: str = "0", ixz: str = "0", iyz: str = "0", origin: str = "") -> str:
+def inertial(
+    mass: str = "1",
+    ixx: str = "0.1",
+    iyy: str = "0.1",
+    izz: str = "0.1",
+    ixy: str = "0",
+    ixz: str = "0",
+    iyz: str = "0",
+    origin: str = "",
+) -> str:
     return (
         f'<inertial>{origin}<mass value="{mass}"/><inertia ixx="{ixx}" iyy="{iyy}" '
         f'izz="{izz}" ixy="{ixy}" ixz="{ixz}" iyz="{iyz}"/></inertial>'
@@ -92,13 +106,17 @@ def test_good_two_link_loads_and_has_positive_definite_mass_matrix(tmp_path, rng
         (two_link(link2=inertial(mass="nan")), URDFError, ["'lower'", "'nan'"]),
         (two_link(link2=inertial(izz="inf")), URDFError, ["'lower'", "izz", "'inf'"]),
         (
-            two_link(link2='<inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1"/>'
-                           "</inertial>"),
+            two_link(
+                link2='<inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1"/></inertial>'
+            ),
             URDFError,
             ["'lower'", "'ixy'", "all six"],
         ),
-        (two_link(link2='<inertial><mass value="1"/></inertial>'), URDFError,
-         ["'lower'", "no <inertia>"]),
+        (
+            two_link(link2='<inertial><mass value="1"/></inertial>'),
+            URDFError,
+            ["'lower'", "no <inertia>"],
+        ),
         (
             two_link(link2=inertial(origin='<origin xyz="a 0 0"/>')),
             URDFError,
@@ -112,10 +130,24 @@ def test_good_two_link_loads_and_has_positive_definite_mass_matrix(tmp_path, rng
         ('<robot name="empty"/>', URDFError, ["No link"]),
     ],
     ids=[
-        "link-without-inertia", "zero-mass-subtree", "zero-mass-with-inertia", "negative-mass",
-        "negative-moment", "indefinite-products", "triangle", "mass-not-a-number", "mass-nan",
-        "inertia-inf", "missing-attribute", "missing-inertia", "bad-origin", "two-inertials",
-        "zero-axis", "unknown-joint-type", "missing-limit", "no-links",
+        "link-without-inertia",
+        "zero-mass-subtree",
+        "zero-mass-with-inertia",
+        "negative-mass",
+        "negative-moment",
+        "indefinite-products",
+        "triangle",
+        "mass-not-a-number",
+        "mass-nan",
+        "inertia-inf",
+        "missing-attribute",
+        "missing-inertia",
+        "bad-origin",
+        "two-inertials",
+        "zero-axis",
+        "unknown-joint-type",
+        "missing-limit",
+        "no-links",
     ],
 )
 def test_bad_urdf_is_refused_with_its_reason(tmp_path, urdf, error, fragments):
@@ -183,15 +215,21 @@ def test_floating_base_is_refused_in_urdf_and_model(tmp_path):
     )
     with pytest.raises(UnsupportedModelError, match="'free'.*fixed base"):
         Robot.from_urdf(write(tmp_path, two_link(extra=extra)))
-    model = pin.buildModelFromUrdf(str(write(tmp_path, two_link(), "ok.urdf")),
-                                   pin.JointModelFreeFlyer())
+    model = pin.buildModelFromUrdf(
+        str(write(tmp_path, two_link(), "ok.urdf")), pin.JointModelFreeFlyer()
+    )
     with pytest.raises(UnsupportedModelError, match="JointModelFreeFlyer"):
         Robot(model, source="flying two-link")
 
 
 def test_locked_joint_checks(tmp_path):
-    path = write(tmp_path, two_link(extra='<link name="tool"/><joint name="flange" type="fixed">'
-                                    '<parent link="lower"/><child link="tool"/></joint>'))
+    path = write(
+        tmp_path,
+        two_link(
+            extra='<link name="tool"/><joint name="flange" type="fixed">'
+            '<parent link="lower"/><child link="tool"/></joint>'
+        ),
+    )
     with pytest.raises(UnknownJointError) as info:
         Robot.from_urdf(path, locked_joints=("wrist",))
     assert "'wrist'" in str(info.value)

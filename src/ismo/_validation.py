@@ -195,9 +195,7 @@ def check_positions_plausible(robot: Robot, q: Any, *, name: str = "q") -> None:
     arr = as_samples(name, arr, nv)
     lower, upper = robot.position_limits
     model = robot.model
-    kinds = {
-        str(model.names[j]): model.joints[j].shortname() for j in range(1, model.njoints)
-    }
+    kinds = {str(model.names[j]): model.joints[j].shortname() for j in range(1, model.njoints)}
     for j, joint in enumerate(robot.joint_names):
         if robot.continuous[j]:
             continue

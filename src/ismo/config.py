@@ -142,7 +142,7 @@ def _read(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"Config file {str(p)!r} cannot be read: {exc}.") from exc
     if data.get("format") != FORMAT or data.get("version") != VERSION:
         raise ConfigError(
-            f"Config file {str(p)!r} must start with format = \"{FORMAT}\" and version = "
+            f'Config file {str(p)!r} must start with format = "{FORMAT}" and version = '
             f"{VERSION}; got format = {data.get('format')!r}, version = {data.get('version')!r}."
         )
     unknown = set(data) - {"format", "version", "gains", "bounds", "report"}
@@ -243,9 +243,7 @@ def save_report(report: DesignReport, path: str | Path) -> Path:
     for k in _REPORT_KEYS:
         v = getattr(report, k)
         rep[k] = list(v) if isinstance(v, tuple) else v
-    rep["inequalities"] = [
-        {k: getattr(i, k) for k in _INEQ_KEYS} for i in report.inequalities
-    ]
+    rep["inequalities"] = [{k: getattr(i, k) for k in _INEQ_KEYS} for i in report.inequalities]
     data = {
         **_header(),
         "gains": report.gains.to_dict(),
@@ -271,13 +269,17 @@ def load_report(path: str | Path) -> DesignReport:
     ineqs = []
     for j, item in enumerate(rep.pop("inequalities")):
         ineqs.append(
-            _build(Inequality, _exact_keys(item, _INEQ_KEYS, f"[[report.inequalities]] {j}"),
-                   "inequality")
+            _build(
+                Inequality,
+                _exact_keys(item, _INEQ_KEYS, f"[[report.inequalities]] {j}"),
+                "inequality",
+            )
         )
     for k in ("q_d_max", "notes"):
         rep[k] = tuple(rep[k])
     report: DesignReport = _build(
-        DesignReport, {**rep, "gains": gains, "bounds": bounds, "inequalities": tuple(ineqs)},
+        DesignReport,
+        {**rep, "gains": gains, "bounds": bounds, "inequalities": tuple(ineqs)},
         "[report]",
     )
     return report

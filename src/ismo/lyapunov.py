@@ -228,9 +228,7 @@ def check_v1_rate(trace: LyapunovTrace, *, tolerance: float = 0.0) -> CheckResul
     )
 
 
-def check_convergence_times(
-    trace: LyapunovTrace, *, eps_0: float, m_min: float
-) -> CheckResult:
+def check_convergence_times(trace: LyapunovTrace, *, eps_0: float, m_min: float) -> CheckResult:
     """(36): e1 reaches ‖e1‖ ≤ δ_e before t1 and e2 reaches ‖e2‖ ≤ δ_u before t2.
 
     t1 = ‖e1(0)‖/α_s; t2 = t1* + ‖ē2(t1*)‖/(ε_0√m_o) with t1* the measured entry time of

@@ -64,20 +64,38 @@ def timing() -> None:
     t0 = time.perf_counter()
     compute_bounds(panda, samples=10_000, refine=False)
     t_sampled = time.perf_counter() - t0
-    row("Panda compute_bounds, 10k samples, 1 core (best of 3)",
-        f"{t_best:.2f} s (runs {', '.join(f'{t:.2f}' for t in times)})", "≤ 10 s", t_best <= 10)
+    row(
+        "Panda compute_bounds, 10k samples, 1 core (best of 3)",
+        f"{t_best:.2f} s (runs {', '.join(f'{t:.2f}' for t in times)})",
+        "≤ 10 s",
+        t_best <= 10,
+    )
     row("  of which sampling only (refine=False)", f"{t_sampled:.2f} s", "—", None)
-    row("  ratio to bare pinocchio calls of the sampling pass",
-        f"{t_best / t_pin:.2f}× ({t_pin:.2f} s)", "—", None)
-    row("Panda m_o (refined / sampled)", f"{b.m_min:.5f} / {b.m_min_sampled:.5f}",
-        "≈ 0.004 (issue)", 0.003 < b.m_min < 0.005)
-    row("Panda c_O guaranteed / sampled unit v", f"{b.c_max:.4f} / {b.c_max_unit_v:.4f}",
-        "sampled ≤ guaranteed", b.c_max_unit_v <= b.c_max)
-    row("Panda naive d_O of a 30 N m ball = 30/m_o", f"{30 / b.m_min:.0f}", "≈ 7000 (issue)",
-        None)
-    row("Panda Γ2 per rad/s: (47) c_rel_max vs (35) c_O/m_o",
-        f"{b.c_rel_max:.3f} vs {b.c_max / b.m_min:.1f}", "c_rel ≤ c_O/m_o",
-        b.c_rel_max <= b.c_max / b.m_min)
+    row(
+        "  ratio to bare pinocchio calls of the sampling pass",
+        f"{t_best / t_pin:.2f}× ({t_pin:.2f} s)",
+        "—",
+        None,
+    )
+    row(
+        "Panda m_o (refined / sampled)",
+        f"{b.m_min:.5f} / {b.m_min_sampled:.5f}",
+        "≈ 0.004 (issue)",
+        0.003 < b.m_min < 0.005,
+    )
+    row(
+        "Panda c_O guaranteed / sampled unit v",
+        f"{b.c_max:.4f} / {b.c_max_unit_v:.4f}",
+        "sampled ≤ guaranteed",
+        b.c_max_unit_v <= b.c_max,
+    )
+    row("Panda naive d_O of a 30 N m ball = 30/m_o", f"{30 / b.m_min:.0f}", "≈ 7000 (issue)", None)
+    row(
+        "Panda Γ2 per rad/s: (47) c_rel_max vs (35) c_O/m_o",
+        f"{b.c_rel_max:.3f} vs {b.c_max / b.m_min:.1f}",
+        "c_rel ≤ c_O/m_o",
+        b.c_rel_max <= b.c_max / b.m_min,
+    )
 
 
 def accuracy() -> None:
@@ -94,25 +112,39 @@ def accuracy() -> None:
         tag = "refined" if refine else "sampled only"
         e_lo = abs(b.m_min - lo) / lo
         e_hi = abs(b.m_max - hi) / hi
-        row(f"paper arm m_o, {tag} vs 721² grid", f"{b.m_min:.6f} vs {lo:.6f} ({e_lo:.3%})",
-            "≤ 0.5 %" if refine else "info", (e_lo <= 0.005) if refine else None)
-        row(f"paper arm m_O, {tag} vs 721² grid", f"{b.m_max:.6f} vs {hi:.6f} ({e_hi:.3%})",
-            "≤ 0.5 %" if refine else "info", (e_hi <= 0.005) if refine else None)
+        row(
+            f"paper arm m_o, {tag} vs 721² grid",
+            f"{b.m_min:.6f} vs {lo:.6f} ({e_lo:.3%})",
+            "≤ 0.5 %" if refine else "info",
+            (e_lo <= 0.005) if refine else None,
+        )
+        row(
+            f"paper arm m_O, {tag} vs 721² grid",
+            f"{b.m_max:.6f} vs {hi:.6f} ({e_hi:.3%})",
+            "≤ 0.5 %" if refine else "info",
+            (e_hi <= 0.005) if refine else None,
+        )
     poly = np.vstack([PAPER_K_DST, -PAPER_K_DST])
     d_poly = compute_disturbance_bound(arm, disturbance_bound=poly).d_max
     d_box = compute_disturbance_bound(arm, disturbance_bound=PAPER_K_DST).d_max
     d_ball = compute_disturbance_bound(
         arm, disturbance_bound=float(np.linalg.norm(PAPER_K_DST))
     ).d_max
-    row("paper arm tight d_O of (52), polytope ±k_dst", f"{d_poly:.2f}", "≈ 62, < ε_s = 190",
-        abs(d_poly - 62) < 2 and d_poly < 190)
+    row(
+        "paper arm tight d_O of (52), polytope ±k_dst",
+        f"{d_poly:.2f}",
+        "≈ 62, < ε_s = 190",
+        abs(d_poly - 62) < 2 and d_poly < 190,
+    )
     row("paper arm d_O, box abs(d_i) ≤ k_dst,i", f"{d_box:.1f}", "≈ 415", abs(d_box - 415) < 10)
     row("paper arm d_O, ball ‖d‖ ≤ ‖k_dst‖", f"{d_ball:.1f}", "≈ 460", abs(d_ball - 460) < 10)
 
 
 if __name__ == "__main__":
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores (shared), "
-          f"Python {platform.python_version()}, pinocchio {pin.__version__}")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores (shared), "
+        f"Python {platform.python_version()}, pinocchio {pin.__version__}"
+    )
     print("| metric | measured | target | met |\n|---|---|---|---|")
     timing()
     accuracy()

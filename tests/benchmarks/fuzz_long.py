@@ -31,8 +31,16 @@ def main() -> int:
     env = dict(
         os.environ, ISMO_FUZZ_EXAMPLES=str(args.examples), ISMO_FUZZ_RANDOM="1", MPLBACKEND="Agg"
     )
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-           str(TESTS / "test_fuzz.py"), "--hypothesis-show-statistics"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-q",
+        "-p",
+        "no:cacheprovider",
+        str(TESTS / "test_fuzz.py"),
+        "--hypothesis-show-statistics",
+    ]
     if args.k:
         cmd += ["-k", args.k]
     t0 = time.perf_counter()
