@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import os
 import subprocess
@@ -12,7 +13,8 @@ import numpy as np
 import pytest
 
 import ismo
-from ismo.cli import main, run_observer
+from ismo.cli import build_parser, main, run_observer
+from ismo.errors import InvalidParameterError, MissingDependencyError
 from ismo.io import estimates_columns, read_log, write_log
 from ismo.robot import robots_dir
 from ismo.scenarios import paper_scenario
@@ -155,6 +157,128 @@ def test_help_is_complete_with_units(cmd, capsys):
         assert "--disturbance-bound" in text and "[N m]" in text and "[s]" in text
     if cmd == ["reproduce"]:
         assert "--out" in text and "[s]" in text
+    flat = " ".join(text.split())  # the wrapping depends on the terminal width
+    if cmd == ["reproduce"]:
+        assert "[% of peak]" in flat
+    if cmd == ["bounds"]:
+        for quantity in ("m_min, m_max", "c_max", "g_max", "kinetic_max", "velocity_max"):
+            assert quantity in flat
+        assert "[kg m^2]" in flat and "[kg m^2/rad]" in flat and "[N m]" in flat
+    if cmd == ["design-gains"]:
+        assert "eps_s [rad/s^2]" in flat and "gamma2 [1/s]" in flat
+    if cmd == ["estimate"]:
+        assert "--filter-time-constant S" in text and "(default: 0.0025)" in flat
+    assert "(default: None)" not in flat
+
+
+def subparsers() -> dict[str, argparse.ArgumentParser]:
+    """Every subcommand the parser knows, so a new one is covered without editing the tests."""
+    (sub,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(sorted(sub.choices.items()))
+
+
+def subcommands() -> list[str]:
+    return list(subparsers())
+
+
+def test_no_option_states_its_default_twice():
+    for name, parser in subparsers().items():
+        formatter = parser._get_formatter()
+        for action in parser._actions:
+            text = formatter._expand_help(action) if action.help else ""
+            assert text.count("default") <= 1, (name, action.dest, text)
+
+
+def test_help_has_no_escaped_percent(capsys):
+    # argparse unescapes %% only in help= strings; in a description it stays a literal %%.
+    assert {"reproduce", "estimate", "design-gains", "bounds"} <= set(subcommands())
+    for cmd in [[], *([c] for c in subcommands())]:
+        assert main([*cmd, "--help"]) == 0
+        text = capsys.readouterr().out
+        assert text.startswith("usage: ismo"), cmd
+        assert "%%" not in text, (cmd, text)
+        assert "%(" not in text, (cmd, text)
+
+
+def _assert_one_line_error(err: str, *fragments: str) -> None:
+    assert err.startswith("ismo: error: ") and err.count("\n") == 1, err
+    assert "Traceback" not in err, err
+    for fragment in fragments:
+        assert fragment in err, (fragment, err)
+
+
+@pytest.mark.parametrize(
+    ("plot", "fragments"),
+    [
+        ("fig.xyz", ("'.xyz'", "matplotlib cannot write", ".png", ".pdf", ".svg")),
+        ("fig.png.bak", ("'.bak'", ".png")),
+        ("fig", ("no file suffix", ".png")),
+        (".", ("is a directory",)),
+    ],
+)
+def test_bad_plot_path_fails_before_any_output(plot, fragments, logs, tmp_path, capsys):
+    log = tmp_path / "run.npz"
+    log.write_bytes(logs["npz"].read_bytes())
+    default_out = tmp_path / "run_estimates.csv"
+    plot_path = tmp_path / plot
+    capsys.readouterr()
+    rc = main(["estimate", "--urdf", str(URDF), "--log", str(log), "--plot", str(plot_path)])
+    cap = capsys.readouterr()
+    assert rc == 1
+    _assert_one_line_error(cap.err, f"--plot {str(plot_path)!r}", *fragments)
+    assert cap.out == ""  # refused before the log was even read
+    assert not default_out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.npz"]
+
+
+def test_bad_plot_suffix_end_to_end_has_no_traceback(logs, tmp_path):
+    out = tmp_path / "est.csv"
+    plot = tmp_path / "out.xyz"
+    r = run_cli("estimate", "--urdf", URDF, "--log", logs["csv"], "--out", out, "--plot", plot)
+    assert r.returncode == 1
+    _assert_one_line_error(r.stderr, "'.xyz'", ".png")
+    assert not out.exists() and not plot.exists()
+    assert "estimates:" not in r.stdout
+
+
+def test_plot_suffix_check_is_case_insensitive_and_knows_pgf(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import shutil
+
+    from ismo.plotting import check_figure_path, figure_formats
+
+    assert {"png", "pdf", "svg"} <= set(figure_formats())
+    assert check_figure_path(tmp_path / "Fig.PNG") == tmp_path / "Fig.PNG"
+    with pytest.raises(InvalidParameterError, match=r"'\.xyz'.*\.png"):
+        check_figure_path(tmp_path / "fig.xyz")
+    # Without TeX on PATH matplotlib cannot write .pgf: refused up front, not after the run.
+    monkeypatch.setattr(shutil, "which", lambda _name: None)
+    assert "pgf" not in figure_formats()
+    with pytest.raises(MissingDependencyError, match="TeX program"):
+        check_figure_path(tmp_path / "fig.pgf", what="--plot")
+
+
+def test_estimate_without_plot_does_not_import_matplotlib(logs, tmp_path):
+    # matplotlib is the optional extra ismo[plot]: only --plot may import it.
+    out = tmp_path / "est.csv"
+    code = (
+        "import sys; from ismo.cli import main; "
+        f"rc = main(['estimate', '--urdf', {str(URDF)!r}, '--log', {str(logs['npz'])!r}, "
+        f"'--out', {str(out)!r}]); "
+        "print('rc', rc, 'matplotlib' in sys.modules)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "rc 0 False", r.stdout
+    assert out.is_file()
+
+
+def test_urdf_directory_is_reported_as_a_directory(tmp_path, capsys):
+    rc = main(["bounds", "--urdf", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 1
+    _assert_one_line_error(err, "is a directory", ".urdf file")
+    assert "does not exist" not in err
 
 
 def test_bad_logs_give_one_line_errors_exit_1(logs, paper_arm, tmp_path, sim, capsys):

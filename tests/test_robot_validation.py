@@ -200,6 +200,28 @@ def test_missing_file_names_path(tmp_path):
         Robot.from_urdf(path)
 
 
+def test_directory_is_not_reported_as_missing(tmp_path):
+    # A directory exists: the message must say it is one and ask for the .urdf file in it.
+    with pytest.raises(URDFNotFoundError) as info:
+        Robot.from_urdf(tmp_path)
+    msg = str(info.value)
+    assert isinstance(info.value, FileNotFoundError) and isinstance(info.value, IsmoError)
+    assert str(tmp_path) in msg and "is a directory" in msg and ".urdf file" in msg
+    assert "does not exist" not in msg
+    write(tmp_path, two_link(), "arm.urdf")
+    with pytest.raises(URDFNotFoundError) as info:
+        Robot.from_urdf(tmp_path)
+    msg = str(info.value)
+    assert "is a directory" in msg and repr(str(tmp_path / "arm.urdf")) in msg
+    assert "does not exist" not in msg
+    assert Robot.from_urdf(tmp_path / "arm.urdf").nv == 2
+
+
+def test_missing_file_still_says_it_does_not_exist(tmp_path):
+    with pytest.raises(URDFNotFoundError, match="does not exist"):
+        Robot.from_urdf(tmp_path / "arm.urdf")
+
+
 def test_malformed_xml_names_file_and_line(tmp_path):
     path = write(tmp_path, two_link()[:-20], "cut.urdf")
     with pytest.raises(URDFError) as info:

@@ -3,7 +3,7 @@
 Commands::
 
     ismo reproduce paper [--out DIR]
-    ismo estimate --urdf FILE --log FILE [--out FILE] [--plot FILE] [--gains FILE.toml]
+    ismo estimate --urdf FILE --log FILE [--out FILE] [--plot FIGURE] [--gains FILE.toml]
                   [--observer NAME] [--locked-joint NAME ...] [--topic TOPIC] [--allow-gaps]
                   [--no-unit-check]
     ismo design-gains --urdf FILE --disturbance-bound NM --dt S [--out FILE.toml]
@@ -11,7 +11,8 @@ Commands::
 
 Exit codes: 0 on success, 2 on bad usage (argparse), 1 on a failure, with a one-line reason
 on stderr and no traceback for an error of the user's (any :class:`ismo.IsmoError` or
-``OSError``). Run it as ``ismo ...`` or ``python -m ismo ...``.
+``OSError``). Output paths are checked before any work is done, so a bad ``--out`` or
+``--plot`` suffix writes nothing. Run it as ``ismo ...`` or ``python -m ismo ...``.
 """
 
 from __future__ import annotations
@@ -42,7 +43,25 @@ PROGRESS_MIN_DURATION = 5.0
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Show defaults and keep the layout of the description and epilog."""
+    """Show defaults and keep the layout of the description and epilog.
+
+    A default is not appended when it says nothing (``None``, ``False`` or an empty list:
+    a required option, a flag, a repeatable option) or when the help text already states
+    it, so no option shows two contradicting defaults.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if (
+            action.required
+            or default is None
+            or default is False
+            or (isinstance(default, list) and not default)
+            or "default" in text
+        ):
+            return text
+        return super()._get_help_string(action)
 
 
 def _add_locked_joint(p: argparse.ArgumentParser) -> None:
@@ -59,8 +78,15 @@ def _add_locked_joint(p: argparse.ArgumentParser) -> None:
 
 def _add_sampling(p: argparse.ArgumentParser) -> None:
     """The sampling options of the dynamics bounds (design-gains, bounds)."""
+    bounds = _optional_module("ismo.bounds")
+    default_samples = getattr(bounds, "DEFAULT_SAMPLES", None)
     p.add_argument(
-        "--samples", type=int, default=None, metavar="N", help="configurations sampled for bounds"
+        "--samples",
+        type=int,
+        default=None,
+        metavar="N",
+        help="number of configurations sampled for the bounds"
+        + (f" (default: {default_samples})" if default_samples is not None else ""),
     )
     p.add_argument("--seed", type=int, default=0, help="random seed of the sampling")
 
@@ -90,7 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
             "disturbance (52) (both discretisations, like Fig. 2) and the sinusoidal (54), "
             "square (55) and triangular (56) pulses (like Figs. 5-7). Table V gains, "
             "dt = 1 ms, x̂1(0) = 0, x̂2(0) = 0. Writes one PNG per run and metrics.md "
-            "(settling time [s], RMS error [%% of peak], max ||s|| [rad], velocity RMS "
+            "(settling time [s], RMS error [% of peak], max ||s|| [rad], velocity RMS "
             "[rad/s]) and prints where they went."
         ),
         formatter_class=_Formatter,
@@ -136,7 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="output .csv or .npz (default: <log name>_estimates.csv beside the log)",
     )
     p.add_argument(
-        "--plot", type=Path, default=None, metavar="FILE", help="also write a figure (PNG/PDF/SVG)"
+        "--plot",
+        type=Path,
+        default=None,
+        metavar="FIGURE",
+        help="also write a figure of tau_ext [N m], velocity [rad/s] and s [rad] over t [s]; "
+        "the format follows the suffix (.png, .pdf, .svg, ... as matplotlib supports; "
+        "needs ismo[plot])",
     )
     p.add_argument(
         "--gains",
@@ -185,15 +217,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=DEFAULT_FILTER_TIME_CONSTANT,
         metavar="S",
-        help="time constant τ of the disturbance extraction filter [s] "
-        f"(default {DEFAULT_FILTER_TIME_CONSTANT:g}; only for --observer ismo)",
+        help="time constant τ of the disturbance extraction filter [s] (only for --observer ismo)",
     )
     p.add_argument(
         "--extraction-filter",
         choices=["first_order", "butterworth", "critically_damped"],
         default=DEFAULT_EXTRACTION_FILTER,
-        help="extraction filter: first_order is the paper's (25); "
-        f"default {DEFAULT_EXTRACTION_FILTER} (only for --observer ismo)",
+        help="extraction filter of the disturbance; first_order is the paper's (25) "
+        "(only for --observer ismo)",
     )
     p.set_defaults(func=_cmd_estimate)
 
@@ -202,9 +233,12 @@ def build_parser() -> argparse.ArgumentParser:
         "design-gains",
         help="design observer gains from conditions (26), (35) and (47)",
         description=(
-            "Design ISMO gains for a robot from the dynamics bounds and a bound on the "
-            "external joint torque, check conditions (26), (35) and (47) and print the design "
-            "report."
+            "Design ISMO gains for a robot from the dynamics bounds (as printed by ismo "
+            "bounds) and a bound on the external joint torque [N m], check conditions (26), "
+            "(35) and (47) and print the design report.\n\n"
+            "Gains: alpha_s, rho_s [rad/s]; eps_s [rad/s^2]; gamma1, gamma2 [1/s]; "
+            "delta_e, delta_s [rad]; delta_u [rad/s]. Disturbance bounds d_O, h_O [rad/s^2]; "
+            "convergence times t1, t2 [s]; loop rates [1/s]."
         ),
         formatter_class=_Formatter,
     )
@@ -229,9 +263,19 @@ def build_parser() -> argparse.ArgumentParser:
         "bounds",
         help="print the dynamics bounds of a robot",
         description=(
-            "Compute and print the bounds of the robot dynamics used by the gain design: "
-            "m_o, m_O (eigenvalues of M(q)) [kg m^2], c_O, g_O, over sampled configurations "
-            "inside the joint limits."
+            "Compute and print the bounds of the robot dynamics used by the gain design, over "
+            "sampled configurations inside the joint limits:\n\n"
+            "  m_min, m_max      m_o, m_O of (10): extreme eigenvalues of M(q) [kg m^2]\n"
+            "  c_max             c_O of (11): ||C(q, v)|| <= c_O ||v|| [kg m^2/rad]\n"
+            "  c_max_unit_v      sampled max of ||C(q, v)|| over unit v [kg m^2/rad]\n"
+            "  g_max             g_O of Property 3: ||G(q)|| <= g_O [N m]\n"
+            "  kinetic_max       K_O of (12): sup of v^T M(q) v [J] (twice the kinetic energy)\n"
+            "  velocity_max      sqrt(K_O/m_o) of (14) [rad/s]\n"
+            "  speed_limit       largest ||v|| in the velocity set [rad/s]\n"
+            "  velocity_limits   per-joint limits, or the radius of the ball [rad/s]\n"
+            "  c_rel_max         bound of condition (47) per unit ||v|| [1/rad]\n"
+            "  q_*, lower, upper configurations and the sampled box [rad]\n"
+            "  *_sampled         the sampled-only value, same unit as without the suffix"
         ),
         formatter_class=_Formatter,
     )
@@ -447,6 +491,12 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         raise InvalidParameterError(
             f"--out {str(out)!r} must end in .csv or .npz; pick one of the two formats."
         )
+    if args.plot is not None:
+        # Before any work: a figure format matplotlib cannot write (or no matplotlib) must
+        # not surface only after the estimates were written. Imports matplotlib only here.
+        from ismo.plotting import check_figure_path
+
+        check_figure_path(args.plot, what="--plot")
     robot = _load_robot(args.urdf, args.locked_joint)
     log = read_log(
         args.log,

@@ -88,6 +88,29 @@ def robots_dir() -> Path:
     )
 
 
+def _not_a_urdf_file(path: Path) -> str:
+    """Message for a URDF path that is not a regular file: missing, a directory, or other."""
+    resolved = f" (resolved to {str(path.resolve())!r})" if not path.is_absolute() else ""
+    if path.is_dir():
+        found = sorted(p.name for p in path.glob("*.urdf") if p.is_file())
+        if not found:
+            return (
+                f"URDF path {str(path)!r}{resolved} is a directory, not a URDF file, and holds "
+                "no .urdf file; pass the path of the robot's .urdf file."
+            )
+        listing = ", ".join(repr(n) for n in found[:5]) + (" ..." if len(found) > 5 else "")
+        return (
+            f"URDF path {str(path)!r}{resolved} is a directory, not a URDF file; pass the path "
+            f"of a .urdf file, e.g. {str(path / found[0])!r} (the directory holds {listing})."
+        )
+    if path.exists():
+        return (
+            f"URDF path {str(path)!r}{resolved} is not a regular file; pass the path of a "
+            ".urdf file."
+        )
+    return f"URDF file {str(path)!r} does not exist; check the path{resolved}."
+
+
 def _readonly(x: Any) -> FloatArray:
     arr = np.array(x, dtype=np.float64)
     arr.setflags(write=False)
@@ -274,7 +297,8 @@ class Robot:
             The robot, with limits read from the URDF by yourdfpy.
 
         Raises:
-            URDFNotFoundError: the file does not exist.
+            URDFNotFoundError: the path does not exist, is a directory or is not a regular
+                file.
             URDFError: the file is not well-formed XML, an ``<inertial>``, ``<origin>`` or
                 ``<axis>`` has unreadable numbers, a moving joint has a zero axis, or
                 Pinocchio cannot parse it.
@@ -286,10 +310,7 @@ class Robot:
         """
         path = Path(path)
         if not path.is_file():
-            raise URDFNotFoundError(
-                f"URDF file {str(path)!r} does not exist; check the path"
-                + (f" (resolved to {str(path.resolve())!r})." if not path.is_absolute() else ".")
-            )
+            raise URDFNotFoundError(_not_a_urdf_file(path))
         try:
             root = ET.parse(path).getroot()
         except ET.ParseError as exc:
