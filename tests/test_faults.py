@@ -81,6 +81,48 @@ def test_spike_rejection_works_for_baselines(paper_arm, run):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("k", [0, 1])
+def test_spike_in_the_first_two_samples_restarts(paper_arm, backend, k):
+    # At rest with no torque, d_ext = 0. Samples 0 and 1 have no second difference to test;
+    # a 0.2 rad spike there used to give |d̂| ≈ 2e3 N m flagged valid, then ≈ 2e4 N m.
+    q = np.tile([0.25, 0.4, 0.1], (300, 1))
+    q[k, 0] += 0.2
+    res = _obs(paper_arm, backend).estimate(q, np.zeros_like(q))
+    assert np.abs(res.tau_ext).max() < 0.5
+    # Restarted from each newer sample until two agree: at 1 (and at 2 for a spike at 1).
+    restarts = np.flatnonzero(res.faults & Fault.RESET)
+    np.testing.assert_array_equal(restarts, [1] if k == 0 else [1, 2])
+    assert not res.valid[1 : restarts[-1] + 50].any()  # flagged for recovery_time
+    assert res.valid[restarts[-1] + 51 :].all()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fast_start_is_not_restarted_forever(paper_arm, backend):
+    # Joint 1 moves at 30 rad/s from the first sample, far beyond its 3 rad/s limit: the
+    # first difference looks like a spike, but after glitch_max_samples restarts in a row
+    # the motion is taken as real and the observer runs on.
+    t = np.arange(200) * 1e-3
+    q = np.tile([-2.5, 0.4, 0.1], (200, 1))
+    q[:, 0] += 30.0 * t  # ends at 3.5 rad, inside the unit check's band around ±π
+    res = _obs(paper_arm, backend).estimate(q, np.zeros_like(q))
+    restarts = np.flatnonzero(res.faults & Fault.RESET)
+    np.testing.assert_array_equal(restarts, [1, 2, 3])
+    assert res.valid[3 + 51 :].all()
+
+
+def test_positions_in_degrees_are_refused(paper_arm, run):
+    deg = np.rad2deg(run.q)  # joint 1 reaches 57 "rad", far outside [−π, π]
+    obs = _obs(paper_arm)
+    with pytest.raises(ismo.ImplausibleInputError, match="degrees"):
+        obs.estimate(deg, run.tau)
+    with pytest.raises(ismo.ImplausibleInputError, match="q0"):
+        obs.reset(deg[-1])
+    # The check can be turned off, for a model whose limits are known to be wrong.
+    off = _obs(paper_arm, faults=FaultSettings(check_units=False))
+    assert off.estimate(deg[:10], run.tau[:10]).tau_ext.shape == (10, 3)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_persistent_jump_is_taken_as_real(paper_arm, run, backend):
     q = run.q.copy()
     q[800:, 0] += 0.3  # the encoder was re-homed: joint 1 jumps for good
@@ -193,6 +235,8 @@ def test_timestamps_must_increase(paper_arm, run):
         {"recovery_time": -1.0},
         {"glitch_threshold": 0.0},
         {"glitch_max_samples": 1.5},
+        {"check_units": "yes"},
+        {"flag_saturation": 1},
     ],
 )
 def test_fault_settings_are_validated(kwargs):

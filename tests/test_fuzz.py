@@ -133,7 +133,12 @@ def test_fuzz_update(steps: list[tuple[np.ndarray, np.ndarray, bool]], q0: np.nd
             step = obs.update(q, tau)
         except IsmoError as exc:
             event(f"a step refused: {type(exc).__name__}")
-            obs.reset(q_prev)  # streaming recovers with reset()
+            try:
+                obs.reset(q_prev)  # streaming recovers with reset()
+            except IsmoError as exc_reset:  # a q_prev far outside the limits (degrees?)
+                event(f"reset refused: {type(exc_reset).__name__}")
+                obs.reset(q0)
+                q_prev = q0.copy()
             continue
         event("a valid step")
         q_prev = np.array(q, dtype=float)

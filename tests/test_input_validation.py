@@ -1,7 +1,7 @@
 """Bad arrays, logs, gains and units: each gets an IsmoError naming the argument, joint or sample.
 
 Decisions tested here (docs/reliability.md, "Bad input"):
-    * one sample is a valid (1, nv) input of ``estimate``: it returns one estimate;
+    * ``estimate`` refuses a single sample (issue 8); ``reset``/``update`` take one;
     * a LOG with one sample is refused by ``read_log`` (and so by the CLI): dt cannot be
       inferred from a single timestamp.
 """
@@ -82,14 +82,13 @@ def test_update_wrong_shape_and_before_reset(observer, sim):
         observer.update(np.zeros((3, 1)), sim.tau[0])
 
 
-def test_single_sample_is_one_estimate(observer, sim):
-    res = observer.estimate(sim.q[:1], sim.tau[:1])
-    assert res.velocity.shape == res.tau_ext.shape == res.sliding.shape == (1, 3)
-    assert res.t.shape == res.valid.shape == (1,)
-    assert np.all(np.isfinite(res.tau_ext))
-    # the same as the first step of the streaming path
+def test_single_sample_is_refused_by_estimate(observer, sim):
+    with pytest.raises(ShapeError, match=r"N >= 2.*reset\(q0\) and update"):
+        observer.estimate(sim.q[:1], sim.tau[:1])
+    # the streaming path takes one sample: the same numbers as the first of a longer log
     observer.reset(sim.q[0])
     step = observer.update(sim.q[0], sim.tau[0])
+    res = observer.estimate(sim.q[:2], sim.tau[:2])
     np.testing.assert_array_equal(step.tau_ext, res.tau_ext[0])
     np.testing.assert_array_equal(step.velocity, res.velocity[0])
 

@@ -173,8 +173,10 @@ def check_positions_plausible(robot: Robot, q: Any, *, name: str = "q") -> None:
     Continuous joints are not checked (they may wind up). Values inside the limits pass,
     so small motions recorded in degrees are not detectable by any check of this kind.
 
-    The observers do not call it (they must not refuse a real out-of-limit excursion in a
-    stream); the command line runs it on every log, and library users call it on theirs.
+    The observers run it on ``reset(q0)`` and on every sample of ``estimate`` (switch it
+    off with ``FaultSettings(check_units=False)``), but not on each streaming ``update``:
+    a stream must not stop on one sample, and a lone far-off sample is a spike that the
+    spike rule rejects. The command line runs it on every log.
 
     Args:
         robot: the model whose joint limits apply.
@@ -192,7 +194,11 @@ def check_positions_plausible(robot: Robot, q: Any, *, name: str = "q") -> None:
     arr = _to_float_array(name, q)
     if arr.ndim == 1 and arr.shape == (nv,):
         arr = arr.reshape(1, nv)
-    arr = as_samples(name, arr, nv)
+    check_samples_plausible(robot, as_samples(name, arr, nv), name=name)
+
+
+def check_samples_plausible(robot: Robot, arr: FloatArray, *, name: str = "q") -> None:
+    """:func:`check_positions_plausible` on an already validated (N, nv) array, no copy."""
     lower, upper = robot.position_limits
     model = robot.model
     kinds = {str(model.names[j]): model.joints[j].shortname() for j in range(1, model.njoints)}

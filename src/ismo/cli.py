@@ -403,10 +403,13 @@ def _load_gains(path: Path) -> Any:
 
 def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observer:
     from ismo.gains import ISMOGains
+    from ismo.observers.base import FaultSettings
     from ismo.observers.ismo import IntegralSlidingModeObserver
 
     gains = _load_gains(args.gains) if args.gains is not None else None
     name = args.observer
+    # The log was checked above (or the user turned the check off): the observer need not.
+    faults = FaultSettings(check_units=False)
     if name == "ismo":
         return IntegralSlidingModeObserver(
             robot,
@@ -415,6 +418,7 @@ def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observe
             discretization=args.discretization,
             filter_time_constant=args.filter_time_constant,
             extraction_filter=args.extraction_filter,
+            faults=faults,
         )
     registry = _optional_module("ismo.observers.registry")
     if registry is None:
@@ -426,7 +430,7 @@ def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observe
         raise InvalidParameterError(
             f"--gains holds ISMO gains and applies only to --observer ismo, not {name!r}."
         )
-    obs: Observer = make_observer(name, robot, dt=dt)
+    obs: Observer = make_observer(name, robot, dt=dt, faults=faults)
     return obs
 
 

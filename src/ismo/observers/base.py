@@ -25,7 +25,13 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ismo._validation import as_samples, as_vector, positive_scalar
+from ismo._validation import (
+    as_samples,
+    as_vector,
+    check_positions_plausible,
+    check_samples_plausible,
+    positive_scalar,
+)
 from ismo.errors import (
     InvalidParameterError,
     NonFiniteError,
@@ -62,6 +68,9 @@ _GLITCH = int(Fault.GLITCH)
 _SATURATION = int(Fault.SATURATION)
 _RECOVERING = int(Fault.RECOVERING)
 _RESTARTED = int(Fault.GAP | Fault.RESET)
+#: Speed assumed for the first-difference test of a joint without a velocity limit
+#: [rad/s or m/s] (:class:`FaultSettings`).
+UNLIMITED_SPEED = 20.0
 
 
 @dataclass(frozen=True)
@@ -76,9 +85,16 @@ class FaultSettings:
             [rad or m]; this second difference is dt²·q̈, so the default 1e-2 rad is an
             acceleration of 10⁴ rad/s² at 1 kHz. A sample beyond it is rejected and
             replaced by the linear extrapolation. ``None`` disables the check.
+            The second sample after a (re)set has no second difference yet; there the
+            first difference |q_1 − q_0| is bounded by ``glitch_threshold`` + 2·dt·v_max
+            (v_max: the joint's velocity limit, or ``UNLIMITED_SPEED``), and beyond it
+            the observer is re-initialised at q_1, because either sample may be the bad one.
         glitch_max_samples: more consecutive rejections than this are taken as a real
             jump of the position: the observer is re-initialised there.
         flag_saturation: flag samples whose |τ_i| reaches the effort limit of joint i.
+        check_units: refuse positions far outside the joint limits, the mark of a log in
+            degrees or millimetres (:func:`ismo.check_positions_plausible`), in
+            :meth:`Observer.reset` and on every sample of :meth:`Observer.estimate`.
     """
 
     max_gap: float = 0.05
@@ -86,6 +102,7 @@ class FaultSettings:
     glitch_threshold: float | None = 1e-2
     glitch_max_samples: int = 3
     flag_saturation: bool = True
+    check_units: bool = True
 
     def __post_init__(self) -> None:
         """Validate every field."""
@@ -101,6 +118,11 @@ class FaultSettings:
                 "glitch_max_samples must be a whole number >= 0, but got "
                 f"{self.glitch_max_samples!r}."
             )
+        for name in ("flag_saturation", "check_units"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidParameterError(
+                    f"{name} must be True or False, but got {getattr(self, name)!r}."
+                )
 
 
 @dataclass(frozen=True)
@@ -214,6 +236,14 @@ class Observer(abc.ABC):
         self._glitch = (
             math.inf if faults.glitch_threshold is None else float(faults.glitch_threshold)
         )
+        # Bound of |q_1 − q_0| for the second sample after a (re)set, which has no second
+        # difference to test: the spike threshold plus twice the joint's speed limit.
+        vlim = np.asarray(robot.velocity_limits, dtype=float)
+        speed = np.where(np.isfinite(vlim) & (vlim > 0.0), vlim, UNLIMITED_SPEED)
+        self._first_max = self._glitch + 2.0 * self.dt * speed
+        self._check_first = faults.glitch_threshold is not None
+        self._q_first = np.zeros(self.nv)
+        self._early_restarts = 0
         self._k = -1
         self._kl = 0
         self._index = 0
@@ -241,16 +271,23 @@ class Observer(abc.ABC):
             q0: first measured joint positions, shape (nv,) [rad].
             t0: time of sample 0 [s].
             **initial: observer-specific initial state (e.g. ``v0_hat``).
+
+        Raises:
+            ImplausibleInputError: ``q0`` is far outside the joint limits (degrees?), unless
+                ``FaultSettings.check_units`` is off.
         """
         q0 = as_vector("q0", q0, self.nv)
         if not math.isfinite(t0):
             raise InvalidParameterError(f"t0 must be finite [s], but got {t0!r}.")
+        if self.fault_settings.check_units:
+            check_positions_plausible(self.robot, q0, name="q0")
         self._t0 = float(t0)
         self._t_last = self._t0 - self.dt
         self._k = 0
         self._kl = 0
         self._recover_until = -math.inf
         self._glitch_run = 0
+        self._early_restarts = 0
         self._n_hist = 0
         self._initial = dict(initial)
         self._reset(q0, **initial)
@@ -334,19 +371,38 @@ class Observer(abc.ABC):
         try:
             if gap > 1:
                 faults = self._bridge(tk, gap, q)
-            if self._screens_inside:
-                faults |= self._step(self._kl, q, tau, v, out_v, out_tau, out_s)
+            kl = self._kl
+            if (
+                kl == 1
+                and self._check_first
+                and self._early_restarts < self.fault_settings.glitch_max_samples
+                and float(np.max(np.abs(q - self._q_first) - self._first_max)) > 0.0
+            ):
+                # No second difference yet: q_0 or q_1 is a spike, or q jumped. Start again
+                # from the newer sample, so that no estimate builds on the bad one; after
+                # glitch_max_samples such restarts in a row the motion is taken as real.
+                self._early_restarts += 1
+                faults |= self._restart(q, tau, v, out_v, out_tau, out_s)
             else:
-                q_use, faults_in = self._screen(q, tau)
-                faults |= faults_in | self._step(self._kl, q_use, tau, v, out_v, out_tau, out_s)
-            self._kl += 1
-            if faults & _GLITCH:
-                self._glitch_run += 1
-                if self._glitch_run > self.fault_settings.glitch_max_samples:
-                    # Too many in a row for a spike: the position really jumped.
-                    faults = (faults & ~_GLITCH) | self._restart(q, tau, v, out_v, out_tau, out_s)
-            elif self._glitch_run:
-                self._glitch_run = 0
+                if kl == 1:
+                    self._early_restarts = 0
+                if kl == 0:
+                    self._q_first[:] = q
+                if self._screens_inside:
+                    faults |= self._step(kl, q, tau, v, out_v, out_tau, out_s)
+                else:
+                    q_use, faults_in = self._screen(q, tau)
+                    faults |= faults_in | self._step(kl, q_use, tau, v, out_v, out_tau, out_s)
+                self._kl = kl + 1
+                if faults & _GLITCH:
+                    self._glitch_run += 1
+                    if self._glitch_run > self.fault_settings.glitch_max_samples:
+                        # Too many in a row for a spike: the position really jumped.
+                        faults = (faults & ~_GLITCH) | self._restart(
+                            q, tau, v, out_v, out_tau, out_s
+                        )
+                elif self._glitch_run:
+                    self._glitch_run = 0
         except ObserverDivergedError:
             self._k = -1  # the state is unusable until reset()
             raise
@@ -391,6 +447,7 @@ class Observer(abc.ABC):
         self._reset(q, **self._initial_for_restart())
         if not self._screens_inside:
             self._screen(q, tau)
+        self._q_first[:] = q
         faults = self._step(0, q, tau, v, out_v, out_tau, out_s)
         self._kl = 1
         return int(faults & ~Fault.GLITCH) | int(Fault.RESET)
@@ -469,12 +526,28 @@ class Observer(abc.ABC):
 
         Returns:
             The estimates at every sample, arrays of shape (N, nv).
+
+        Raises:
+            ShapeError: wrong shapes, or fewer than two samples.
+            NonFiniteError: NaN or infinity in q, τ or v (names the sample and column).
+            ImplausibleInputError: positions far outside the joint limits (degrees?),
+                unless ``FaultSettings.check_units`` is off.
         """
         q = as_samples("q", q, self.nv)
         tau = as_samples("tau", tau, self.nv)
         n = q.shape[0]
+        if n < 2:
+            raise ShapeError(
+                "q",
+                f"(N, {self.nv}) with N >= 2",
+                q.shape,
+                hint="A log needs at least two samples; for a single sample use "
+                "reset(q0) and update(q0, tau0).",
+            )
         if tau.shape[0] != n:
             raise ShapeError("tau", q.shape, tau.shape, hint="q and tau need one row per sample.")
+        if self.fault_settings.check_units:
+            check_samples_plausible(self.robot, q)
         vm = None
         if v is not None:
             self._refuse_velocity_if_unused()

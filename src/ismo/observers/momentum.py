@@ -15,7 +15,7 @@ import pinocchio as pin
 from ismo._validation import as_vector, positive_diagonal
 from ismo.differentiation import BackwardDifference, DifferentiatorSettings
 from ismo.errors import InvalidParameterError, ObserverDivergedError
-from ismo.observers.base import FloatArray, Observer
+from ismo.observers.base import FaultSettings, FloatArray, Observer
 
 if TYPE_CHECKING:
     from ismo.robot import Robot
@@ -71,6 +71,7 @@ class MomentumObserver(Observer):
             follows d_ext with time constant 1/K_O [s]. This is its bandwidth parameter.
         differentiator: settings of the velocity differentiator used when no ``v`` is
             given; default ``DifferentiatorSettings()`` (τ_v = 2 ms).
+        faults: fault handling (gaps, spikes, saturation, units); default ``FaultSettings()``.
     """
 
     name = "momentum"
@@ -83,9 +84,10 @@ class MomentumObserver(Observer):
         *,
         gain: Any = DEFAULT_MOMENTUM_GAIN,
         differentiator: DifferentiatorSettings | None = None,
+        faults: FaultSettings | None = None,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
-        super().__init__(robot, dt)
+        super().__init__(robot, dt, faults=faults)
         n = self.nv
         self.gain = positive_diagonal("gain", gain, n)
         if differentiator is not None and not isinstance(differentiator, DifferentiatorSettings):

@@ -17,7 +17,7 @@ import pinocchio as pin
 from ismo._validation import positive_diagonal, positive_scalar
 from ismo.errors import InvalidParameterError, ObserverDivergedError
 from ismo.gains import ISMOGains
-from ismo.observers.base import FloatArray, Observer
+from ismo.observers.base import FaultSettings, FloatArray, Observer
 from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT, shrink_factor
 
 if TYPE_CHECKING:
@@ -116,6 +116,7 @@ class SlidingModeObserver(Observer):
             α_s, δ_e).
         filter_time_constant: τ_f of the injection low-pass [s]; the bandwidth parameter.
         divergence_threshold: ‖x̂2‖ above this [rad/s] raises ObserverDivergedError.
+        faults: fault handling (gaps, spikes, saturation, units); default ``FaultSettings()``.
     """
 
     name = "smo"
@@ -128,9 +129,10 @@ class SlidingModeObserver(Observer):
         gains: SMOGains | None = None,
         filter_time_constant: float = DEFAULT_FILTER_TIME_CONSTANT,
         divergence_threshold: float = 1e4,
+        faults: FaultSettings | None = None,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
-        super().__init__(robot, dt)
+        super().__init__(robot, dt, faults=faults)
         if gains is None:
             gains = SMOGains()
         if not isinstance(gains, SMOGains):

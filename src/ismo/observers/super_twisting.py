@@ -15,7 +15,7 @@ import pinocchio as pin
 
 from ismo._validation import positive_scalar
 from ismo.errors import InvalidParameterError, ObserverDivergedError
-from ismo.observers.base import FloatArray, Observer
+from ismo.observers.base import FaultSettings, FloatArray, Observer
 from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
 
 if TYPE_CHECKING:
@@ -80,6 +80,7 @@ class SuperTwistingObserver(Observer):
         gains: α and λ; default ``SuperTwistingGains()``.
         filter_time_constant: τ_f of the injection low-pass [s]; the bandwidth parameter.
         divergence_threshold: ‖x̂2‖ above this [rad/s] raises ObserverDivergedError.
+        faults: fault handling (gaps, spikes, saturation, units); default ``FaultSettings()``.
     """
 
     name = "super_twisting"
@@ -92,9 +93,10 @@ class SuperTwistingObserver(Observer):
         gains: SuperTwistingGains | None = None,
         filter_time_constant: float = DEFAULT_FILTER_TIME_CONSTANT,
         divergence_threshold: float = 1e4,
+        faults: FaultSettings | None = None,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
-        super().__init__(robot, dt)
+        super().__init__(robot, dt, faults=faults)
         if gains is None:
             gains = SuperTwistingGains()
         if not isinstance(gains, SuperTwistingGains):
