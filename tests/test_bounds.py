@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import inspect
 import math
+import re
+from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -172,3 +175,50 @@ def test_bad_arguments(paper_arm: Robot) -> None:
         compute_bounds(paper_arm, samples=8, velocity_bound=-1.0)
     with pytest.raises(InvalidParameterError, match="m_min"):
         DynamicsBounds(**{**compute_bounds(paper_arm, samples=8).to_dict(), "m_min": 10.0})
+
+
+def _attribute_docs(cls: type) -> dict[str, str]:
+    """The entries of the Google-style ``Attributes:`` section of a class docstring."""
+    section = inspect.cleandoc(cls.__doc__ or "").split("Attributes:", 1)[1]
+    entries: dict[str, str] = {}
+    name = ""
+    for line in section.splitlines()[1:]:
+        m = re.match(r"^    (\w+): (.*)$", line)
+        if m:
+            name = m[1]
+            entries[name] = m[2]
+        elif name and line.startswith("        "):
+            entries[name] += " " + line.strip()
+        else:
+            break
+    return entries
+
+
+def test_units_cover_every_field_and_match_the_docstring() -> None:
+    names = [f.name for f in fields(DynamicsBounds)]
+    assert list(DynamicsBounds.UNITS) == names
+    docs = _attribute_docs(DynamicsBounds)
+    assert list(docs) == names
+    for name, unit in DynamicsBounds.UNITS.items():
+        assert f"[{unit.replace('^2', '²')}]" in docs[name], (name, unit, docs[name])
+    assert DynamicsBounds.UNITS["m_min"] == "kg m^2"
+    assert DynamicsBounds.UNITS["c_rel_max"] == "1/rad"
+    assert DynamicsBounds.UNITS["kinetic_max"] == "J"
+    with pytest.raises(TypeError):
+        DynamicsBounds.UNITS["m_min"] = "kg"  # type: ignore[index]
+
+
+def test_summary_prints_every_field_with_its_unit(arm_bounds: DynamicsBounds) -> None:
+    lines = arm_bounds.summary().splitlines()
+    d = arm_bounds.to_dict()
+    assert "UNITS" not in d and len(lines) == len(d)
+    for line, (name, value) in zip(lines, d.items(), strict=True):
+        key, rest = line.split(None, 1)
+        text, unit = rest.rsplit("  [", 1)
+        assert key == name and unit == DynamicsBounds.UNITS[name] + "]"
+        assert text.strip() == str(value)
+    first = lines[0].split()
+    assert first[0] == "m_min" and float(first[1]) == arm_bounds.m_min
+    assert first[2:] == ["[kg", "m^2]"]
+    # The units are a class attribute, not a field: the dict and equality are unchanged.
+    assert DynamicsBounds(**d) == arm_bounds

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import ast
 import csv
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -374,16 +376,63 @@ def test_reproduce_paper_writes_its_files(tmp_path):
     assert "(52) implicit" in (out / "metrics.md").read_text()
 
 
+#: ``key  value  [unit]``: one line of ``ismo bounds``.
+BOUNDS_LINE = re.compile(r"^(\w+)\s+(.*\S)\s+\[([^\[\]]+)\]$")
+
+
+def _known_units() -> set[str]:
+    from ismo.bounds import DynamicsBounds
+    from ismo.design import GAIN_UNITS, INEQUALITY_UNITS, DesignReport
+
+    return {
+        *DynamicsBounds.UNITS.values(),
+        *DesignReport.UNITS.values(),
+        *GAIN_UNITS.values(),
+        *INEQUALITY_UNITS.values(),
+        "N m",
+        "N",
+    }
+
+
 def test_bounds_command_prints_the_library_bounds(paper_arm, capsys):
     bounds_mod = pytest.importorskip("ismo.bounds", reason="ismo.bounds (issue 4) missing")
     assert main(["bounds", "--urdf", str(URDF), "--samples", "64", "--seed", "1"]) == 0
     out = capsys.readouterr().out
     ref = bounds_mod.compute_bounds(paper_arm, samples=64, seed=1)
-    values = dict(line.split(None, 1) for line in out.strip().splitlines())
+    values, units = {}, {}
+    for line in out.strip().splitlines():
+        m = BOUNDS_LINE.match(line)
+        assert m, f"not 'key  value  [unit]': {line!r}"
+        values[m[1]], units[m[1]] = m[2], m[3]
+    assert units == dict(bounds_mod.DynamicsBounds.UNITS)
+    assert units["m_min"] == "kg m^2" and units["q_m_min"] == "rad" and units["samples"] == "-"
     assert float(values["m_min"]) == pytest.approx(ref.m_min, rel=1e-12)
     assert float(values["c_max"]) == pytest.approx(ref.c_max, rel=1e-12)
+    # Every field, in full precision: lists, flags and the label parse back too.
+    expected = ref.to_dict()
+    assert list(values) == list(expected)
+    for key, text in values.items():
+        if isinstance(expected[key], (str, bool, int)):
+            assert text == str(expected[key]), key
+        else:
+            assert ast.literal_eval(text) == pytest.approx(expected[key], rel=1e-12), key
     assert main(["bounds", "--urdf", str(URDF), "--samples", "0"]) == 1
     assert "--samples must be >= 1" in capsys.readouterr().err
+
+
+def test_every_printed_line_of_bounds_and_design_gains_carries_a_unit(capsys):
+    pytest.importorskip("ismo.design", reason="ismo.design (issue 4) missing")
+    known = _known_units()
+    common = ["--urdf", str(URDF), "--samples", "64"]
+    design = ["design-gains", *common, "--disturbance-bound", "30", "--dt", "1e-3"]
+    for argv in (["bounds", *common], design):
+        assert main(argv) == 0
+        lines = capsys.readouterr().out.strip().splitlines()
+        assert len(lines) > 5, argv
+        for line in lines:
+            found = set(re.findall(r"\[([^\[\]]+)\]", line)) & known
+            assert found, f"{argv[0]}: no bracketed unit in {line!r}"
+    assert "gains: alpha_s=" in "\n".join(lines) and " [rad/s^2]" in "\n".join(lines)
 
 
 def test_design_gains_writes_toml_usable_by_estimate(paper_arm, logs, tmp_path, capsys):

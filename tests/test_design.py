@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import inspect
 import math
+import re
+from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -10,7 +13,10 @@ import pytest
 from ismo import GainConditionError, InvalidParameterError, ISMOGains, Robot
 from ismo.bounds import DynamicsBounds, compute_bounds, sample_configurations
 from ismo.design import (
+    GAIN_UNITS,
+    INEQUALITY_UNITS,
     DesignReport,
+    Inequality,
     compute_disturbance_bound,
     convergence_times,
     design_gains,
@@ -159,7 +165,8 @@ def test_convergence_times_in_report(arm_report: DesignReport) -> None:
     )
     assert convergence_times(1.0, 1.0, alpha_s=2.0, eps_0=0.0, m_min=1.0, m_max=1.0)[1] == math.inf
     text = arm_report.summary()
-    assert "(26)" in text and "t1 <" in text and "d_O=" in text
+    assert "(26)" in text and "t1 ≤ " in text and "d_O=" in text
+    assert f"t1 ≤ {arm_report.t1:.6g} [s]" in text and f"‖e1(0)‖={0.5:.6g} [rad]" in text
 
 
 def test_check_reports_violations_and_strict_raises(
@@ -253,3 +260,78 @@ def test_gamma2_makes_47_hold(robot_name: str, request: pytest.FixtureRequest) -
     assert np.linalg.eigvalsh(0.95 * achieved * speed * m + 0.5 * (c + c.T))[0] < 0.0
     # The printed (35) asks far more wherever M is ill-conditioned.
     assert b.c_rel_max <= b.c_max / b.m_min
+
+
+def _attribute_docs(cls: type) -> dict[str, str]:
+    """The entries of the Google-style ``Attributes:`` section of a class docstring."""
+    section = inspect.cleandoc(cls.__doc__ or "").split("Attributes:", 1)[1]
+    entries: dict[str, str] = {}
+    name = ""
+    for line in section.splitlines()[1:]:
+        m = re.match(r"^    (\w+): (.*)$", line)
+        if m:
+            name = m[1]
+            entries[name] = m[2]
+        elif name and line.startswith("        "):
+            entries[name] += " " + line.strip()
+        else:
+            break
+    return entries
+
+
+@pytest.mark.parametrize(
+    ("cls", "units"),
+    [(ISMOGains, GAIN_UNITS), (DesignReport, DesignReport.UNITS)],
+    ids=["gains", "report"],
+)
+def test_unit_tables_match_the_docstrings(cls: type, units) -> None:
+    docs = _attribute_docs(cls)
+    assert list(docs) == [f.name for f in fields(cls)]
+    assert set(units) <= set(docs)
+    for name, unit in units.items():
+        assert f"[{unit.replace('^2', '²')}]" in docs[name], (name, unit, docs[name])
+    # Every numeric report field has a unit; the rest carry their own (or are text).
+    own = {"gains", "bounds", "disturbance", "discretization", "inequalities", "notes"}
+    if cls is DesignReport:
+        assert set(units) == set(docs) - own
+    else:
+        assert list(units) == list(docs)
+
+
+def test_every_line_of_the_summary_carries_a_unit(
+    paper_arm: Robot, arm_bounds: DynamicsBounds
+) -> None:
+    known = {
+        *DynamicsBounds.UNITS.values(),
+        *DesignReport.UNITS.values(),
+        *GAIN_UNITS.values(),
+        *INEQUALITY_UNITS.values(),
+        "N m",
+    }
+    # A coarse dt and a coarse encoder give both notes; euler adds the discrete conditions.
+    rep = design_report(
+        paper_arm,
+        dt=0.5,
+        disturbance_bound=POLY,
+        bounds=arm_bounds,
+        samples=64,
+        quantization=0.01,
+        discretization="euler",
+    )
+    assert len(rep.notes) == 2
+    names = {i.name for i in rep.inequalities}
+    assert names == set(INEQUALITY_UNITS)
+    lines = rep.summary().splitlines()
+    for line in lines:
+        assert set(re.findall(r"\[([^\[\]]+)\]", line)) & known, line
+    for ineq in rep.inequalities:
+        assert f"margin {ineq.margin:.6g} [{ineq.unit}]" in str(ineq)
+    text = "\n".join(lines)
+    g = rep.gains
+    assert f"alpha_s={g.alpha_s!r} [rad/s]" in text and f"eps_s={g.eps_s!r} [rad/s^2]" in text
+    assert f"gamma1={g.gamma1!r} [1/s]" in text and f"delta_u={g.delta_u!r} [rad/s]" in text
+    assert f"m_o={arm_bounds.m_min:.6g} [kg m^2]" in text and "polytope" in text
+    assert f"d_O={rep.d_max:.6g} [rad/s^2]" in text and "dt=0.5 [s]" in text
+    # An inequality of unknown name (an older file) prints without a unit.
+    odd = Inequality("old", "(1)", "a > b", 2.0, 1.0, True, True, 1.0)
+    assert odd.unit == "" and str(odd) == "(1) a > b: margin 1 (ok)"

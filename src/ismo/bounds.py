@@ -17,9 +17,10 @@ can only under-estimate a supremum), so the refined values are the ones to desig
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Any
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -64,6 +65,11 @@ class DynamicsBounds:
     plus local refinement; ``refined`` says whether the refinement ran. The ``*_sampled``
     fields keep the sampled-only extremes, which are optimistic.
 
+    Units are those of revolute joints: angles in rad, M in kg m², torques in N m (rad
+    taken as 1 where they combine, so vᵀMv is in J). The class
+    attribute :attr:`UNITS` maps every field to its unit in ASCII (``"kg m^2"`` for kg m²,
+    ``"-"`` for a count, flag or label), and :meth:`summary` prints every field with it.
+
     Attributes:
         m_min: m_o of (10), the smallest eigenvalue of M(q) [kg m²].
         m_max: m_O of (10), the largest eigenvalue of M(q) [kg m²].
@@ -72,11 +78,12 @@ class DynamicsBounds:
             ‖C(q, v)‖₂ ≤ ‖C(q, v)‖_F ≤ σ_max([vec C_1 … vec C_n]) ‖v‖ and, by
             Cauchy–Schwarz, ‖C(q, v)‖₂ ≤ √(Σ ‖C_i‖₂²) ‖v‖; b(q) is the smaller of the two.
         c_max_unit_v: the *sampled* counterpart: the sup over q of max ‖C(q, v)‖₂ over unit
-            v found by alternating power iteration. It never exceeds the exact per-q value,
-            and c_max_unit_v ≤ c_max.
+            v found by alternating power iteration [kg m²/rad]. It never exceeds the exact
+            per-q value, and c_max_unit_v ≤ c_max.
         g_max: g_O of Property 3, the sup of ‖G(q)‖ [N m].
-        kinetic_max: K_O of (12), the sup of vᵀ M(q) v over q and the velocity set [J·2],
-            i.e. twice the kinetic energy as (12) defines it.
+        kinetic_max: K_O of (12), the sup of vᵀ M(q) v over q and the velocity set [J]
+            (kg m²·(rad/s)² with rad taken as 1), i.e. twice the kinetic energy, as (12)
+            defines it.
         velocity_max: √(K_O/m_o) of Corollary 1 (14) [rad/s].
         speed_limit: the largest ‖v‖ in the velocity set itself [rad/s] (a tighter bound
             on ‖x2‖ than Corollary 1 when the velocity limits are known).
@@ -85,25 +92,60 @@ class DynamicsBounds:
         q_c_max: configuration attaining ``c_max`` [rad].
         q_g_max: configuration attaining ``g_max`` [rad].
         q_kinetic_max: configuration attaining ``kinetic_max`` [rad].
-        velocity_set: ``"box"`` (per-joint limits) or ``"ball"`` (a bound on ‖v‖).
+        velocity_set: ``"box"`` (per-joint limits) or ``"ball"`` (a bound on ‖v‖) [-].
         velocity_limits: per-joint limits of the box, or (radius,) for a ball [rad/s].
         lower: lower corner of the sampled configuration box [rad].
         upper: upper corner of the sampled configuration box [rad].
-        samples: number of quasi-random configurations evaluated.
-        seed: seed of the scrambled Halton sequence.
-        refined: True if the worst samples were refined by local optimisation.
-        m_min_sampled: sampled-only m_o [kg m²]. m_max_sampled: sampled-only m_O [kg m²].
+        samples: number of quasi-random configurations evaluated [-].
+        seed: seed of the scrambled Halton sequence [-].
+        refined: True if the worst samples were refined by local optimisation [-].
+        m_min_sampled: sampled-only m_o [kg m²].
+        m_max_sampled: sampled-only m_O [kg m²].
         c_max_sampled: sampled-only c_O (guaranteed per-q bound) [kg m²/rad].
         g_max_sampled: sampled-only g_O [N m].
-        kinetic_max_sampled: sampled-only K_O.
+        kinetic_max_sampled: sampled-only K_O [J].
         c_rel_max: the sup over q of a *guaranteed* bound, per unit ‖v‖, of
             λ_max(−L⁻¹ ½(C(q, v) + C(q, v)ᵀ) L⁻ᵀ) with M = L Lᵀ [1/rad]: a scalar
             Γ2 > c_rel_max·‖x̂2‖ makes Γ2 M + ½(C + Cᵀ)(q, x̂2) positive definite, the
             condition (47) that Theorem 2's proof needs. (35) asks the cruder
             Γ2 > (c_O/m_o)‖x̂2‖, and c_rel_max ≤ c_O/m_o always.
         q_c_rel_max: configuration attaining ``c_rel_max`` [rad].
-        c_rel_max_sampled: sampled-only ``c_rel_max``.
+        c_rel_max_sampled: sampled-only ``c_rel_max`` [1/rad].
     """
+
+    #: Unit of every field, in ASCII, in field order (``"-"``: a count, flag or label).
+    UNITS: ClassVar[Mapping[str, str]] = MappingProxyType(
+        {
+            "m_min": "kg m^2",
+            "m_max": "kg m^2",
+            "c_max": "kg m^2/rad",
+            "c_max_unit_v": "kg m^2/rad",
+            "g_max": "N m",
+            "kinetic_max": "J",
+            "velocity_max": "rad/s",
+            "speed_limit": "rad/s",
+            "q_m_min": "rad",
+            "q_m_max": "rad",
+            "q_c_max": "rad",
+            "q_g_max": "rad",
+            "q_kinetic_max": "rad",
+            "velocity_set": "-",
+            "velocity_limits": "rad/s",
+            "lower": "rad",
+            "upper": "rad",
+            "samples": "-",
+            "seed": "-",
+            "refined": "-",
+            "m_min_sampled": "kg m^2",
+            "m_max_sampled": "kg m^2",
+            "c_max_sampled": "kg m^2/rad",
+            "g_max_sampled": "N m",
+            "kinetic_max_sampled": "J",
+            "c_rel_max": "1/rad",
+            "q_c_rel_max": "rad",
+            "c_rel_max_sampled": "1/rad",
+        }
+    )
 
     m_min: float
     m_max: float
@@ -194,6 +236,19 @@ class DynamicsBounds:
             v = getattr(self, f.name)
             out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
+
+    def summary(self) -> str:
+        """Return one line per field, ``name  value  [unit]``, in field order.
+
+        Floats are printed in full precision (``repr``), so every value parses back to the
+        exact number; configurations and limits print as lists. The units are :attr:`UNITS`.
+        This is the text ``ismo bounds`` prints.
+        """
+        values = self.to_dict()
+        width = max(len(name) for name in values)
+        return "\n".join(
+            f"{name:<{width}}  {value}  [{self.UNITS[name]}]" for name, value in values.items()
+        )
 
 
 def _config(name: str, value: Any) -> Config:

@@ -608,7 +608,11 @@ def _save_design(path: Path, gains: Any, report: Any) -> None:
 
 
 def _describe(obj: Any) -> str:
-    """Text of a bounds/report/gains object: its own summary if it has one."""
+    """Text of a bounds/report/gains object: its own summary if it has one.
+
+    Without one, ``to_dict()`` is printed one ``key  value  [unit]`` line per field, with
+    the units of the object's ``UNITS`` mapping where it has one.
+    """
     for meth in ("summary", "to_text", "format", "describe"):
         fn = getattr(obj, meth, None)
         if callable(fn):
@@ -618,6 +622,13 @@ def _describe(obj: Any) -> str:
     to_dict = getattr(obj, "to_dict", None)
     if callable(to_dict):
         d = to_dict()
+        units = getattr(obj, "UNITS", None) or {}
         width = max((len(str(k)) for k in d), default=0)
-        return "\n".join(f"{k:<{width}}  {v}" for k, v in d.items())
+        return "\n".join(f"{k:<{width}}  {v}{_unit_suffix(units, k)}" for k, v in d.items())
     return str(obj)
+
+
+def _unit_suffix(units: Any, key: Any) -> str:
+    """``"  [unit]"`` for a key of a units mapping, ``""`` if it has none."""
+    unit = units.get(key) if hasattr(units, "get") else None
+    return f"  [{unit}]" if unit else ""

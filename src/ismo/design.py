@@ -18,9 +18,10 @@ The design rule is documented in :func:`design_report` and docs/gain_design.md.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
-from typing import TYPE_CHECKING, Any, Literal
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 import pinocchio as pin
@@ -45,6 +46,8 @@ if TYPE_CHECKING:
     from ismo.robot import Robot
 
 __all__ = [
+    "GAIN_UNITS",
+    "INEQUALITY_UNITS",
     "Box",
     "ContactForce",
     "DesignReport",
@@ -76,6 +79,38 @@ DELTA_E_OVER_S = 2.0
 QUANT_STEPS = 3.0
 #: ε_s/δ_u is at least this share of L2, so Γ2 never takes the whole e2 loop.
 MIN_INJECTION_SHARE = 0.25
+
+#: Unit of every :class:`~ismo.ISMOGains` field, in ASCII, as its docstring gives it.
+GAIN_UNITS: Mapping[str, str] = MappingProxyType(
+    {
+        "alpha_s": "rad/s",
+        "rho_s": "rad/s",
+        "eps_s": "rad/s^2",
+        "gamma1": "1/s",
+        "gamma2": "1/s",
+        "delta_e": "rad",
+        "delta_s": "rad",
+        "delta_u": "rad/s",
+    }
+)
+
+#: Unit of both sides and of the margin of every :class:`Inequality`, by its ``name``
+#: (``"-"``: a dimensionless discrete-time step, dt times a loop gain).
+INEQUALITY_UNITS: Mapping[str, str] = MappingProxyType(
+    {
+        "rho_s": "rad/s",
+        "alpha_s": "rad/s",
+        "eps_s": "rad/s^2",
+        "eps_s_layer": "rad/s^2",
+        "gamma1": "1/s",
+        "gamma2": "1/s",
+        "v1_rate": "rad/s",
+        "gamma1_dt": "-",
+        "s_loop_dt": "-",
+        "e2_loop_dt": "-",
+        "e1_loop_dt": "-",
+    }
+)
 
 
 # ------------------------------------------------------------------ disturbance sets
@@ -227,13 +262,13 @@ def _describe(sets: Sequence[DisturbanceSet]) -> str:
     parts = []
     for s in sets:
         if isinstance(s, NormBall):
-            parts.append(f"ball ‖d_ext‖ ≤ {s.radius!r} N m")
+            parts.append(f"ball ‖d_ext‖ ≤ {s.radius!r} [N m]")
         elif isinstance(s, Box):
-            parts.append(f"box |d_ext,i| ≤ {list(s.half_width)} N m")
+            parts.append(f"box |d_ext,i| ≤ {list(s.half_width)} [N m]")
         elif isinstance(s, Polytope):
-            parts.append(f"polytope of {len(s.vertices)} vertices")
+            parts.append(f"polytope of {len(s.vertices)} vertices of d_ext [N m]")
         else:
-            parts.append(f"contact force ‖f‖ ≤ {s.force!r} N at {s.frame!r}")
+            parts.append(f"contact force ‖f‖ ≤ {s.force!r} [N] at {s.frame!r}")
     return " + ".join(parts) if parts else "none"
 
 
@@ -299,9 +334,9 @@ class DisturbanceBound:
         d_max: d_O, sup over q of the tight sup of ‖M⁻¹(q) d_ext‖ [rad/s²].
         q_d_max: configuration attaining it [rad].
         d_max_sampled: the sampled-only value (optimistic) [rad/s²].
-        description: the disturbance set in words.
-        samples: number of configurations sampled.
-        refined: True if the worst samples were refined by local optimisation.
+        description: the disturbance set in words, with its units.
+        samples: number of configurations sampled [-].
+        refined: True if the worst samples were refined by local optimisation [-].
     """
 
     d_max: float
@@ -375,14 +410,18 @@ def _disturbance_bound(
 class Inequality:
     """One sufficient condition ``lhs > rhs`` (or ``>=``) evaluated for a gain set.
 
+    Both sides and the margin are in the unit :attr:`unit` of the condition
+    (:data:`INEQUALITY_UNITS`), e.g. rad/s for (26).
+
     Attributes:
         name: short identifier, e.g. ``"rho_s"``.
         equation: the paper's equation number, e.g. ``"(26)"``.
         text: the inequality in words, with the values substituted.
-        lhs: left-hand side. rhs: right-hand side.
+        lhs: left-hand side [unit].
+        rhs: right-hand side [unit].
         strict: True for ``>``, False for ``>=``.
         satisfied: whether it holds.
-        margin: lhs − rhs (ϱ_0, ε_0, … of the paper when positive).
+        margin: lhs − rhs (ϱ_0, ε_0, … of the paper when positive) [unit].
     """
 
     name: str
@@ -394,10 +433,16 @@ class Inequality:
     satisfied: bool
     margin: float
 
+    @property
+    def unit(self) -> str:
+        """Unit of both sides and of the margin, in ASCII; ``""`` for an unknown name."""
+        return INEQUALITY_UNITS.get(self.name, "")
+
     def __str__(self) -> str:
-        """The inequality with its margin, e.g. ``(26) ϱ_s ≥ ...: margin 12.3 (ok)``."""
+        """The inequality with its margin, e.g. ``(26) ϱ_s ≥ ...: margin 12.3 [rad/s] (ok)``."""
         state = "ok" if self.satisfied else "VIOLATED"
-        return f"{self.equation} {self.text}: margin {self.margin:.6g} ({state})"
+        unit = f" [{self.unit}]" if self.unit else ""
+        return f"{self.equation} {self.text}: margin {self.margin:.6g}{unit} ({state})"
 
 
 def _ineq(name: str, eq: str, text: str, lhs: float, rhs: float, *, strict: bool) -> Inequality:
@@ -477,8 +522,9 @@ def check_conditions(
         _ineq(
             "gamma2",
             "(47)",
-            f"Γ2 = {g2.min():.6g} > c_rel·‖x̂2‖ = {bounds.c_rel_max:.6g}·{v_hat:.6g}, so "
-            f"Γ2 M + ½(C + Cᵀ) > 0 (the printed (35) asks (c_O/m_o)‖x̂2‖ = {g2_35:.6g})",
+            f"Γ2 = {g2.min():.6g} > c_rel·‖x̂2‖ = {bounds.c_rel_max:.6g}·{v_hat:.6g} = "
+            f"{g2_47:.6g}, so Γ2 M + ½(C + Cᵀ) > 0 (the printed (35) asks "
+            f"(c_O/m_o)‖x̂2‖ = {g2_35:.6g})",
             float(g2.min()),
             g2_47,
             strict=True,
@@ -488,7 +534,7 @@ def check_conditions(
             "gamma2",
             "(35)",
             f"min Γ2 = {g2.min():.6g} > (c_O/m_o)‖x̂2‖ = {bounds.c_max:.6g}/{bounds.m_min:.6g}"
-            f"·{v_hat:.6g} (per-joint Γ2: the printed (35) is checked)",
+            f"·{v_hat:.6g} = {g2_35:.6g} (per-joint Γ2: the printed (35) is checked)",
             float(g2.min()),
             g2_35,
             strict=True,
@@ -580,27 +626,57 @@ def convergence_times(
 class DesignReport:
     """Everything :func:`design_report` used and concluded.
 
+    The class attribute :attr:`UNITS` maps every numeric field to its unit in ASCII (the
+    units of the gains are :data:`GAIN_UNITS`, of the bounds ``DynamicsBounds.UNITS``, of
+    the inequalities :data:`INEQUALITY_UNITS`); :meth:`summary` prints each with its unit.
+
     Attributes:
         gains: the designed gains.
         bounds: the dynamics bounds used.
-        d_max: d_O of (15) [rad/s²]. q_d_max: where it is attained [rad].
+        d_max: d_O of (15) [rad/s²].
+        q_d_max: where d_O is attained [rad].
         d_max_sampled: sampled-only d_O [rad/s²].
-        disturbance: the disturbance set in words.
+        disturbance: the disturbance set in words, with its units.
         uncertainty_bound: h_O of (21) [rad/s²].
-        velocity_hat_bound: bound on ‖x̂2‖ used for Γ2 in (35) [rad/s].
-        dt: sample period [s]. discretization: ``"implicit"`` or ``"euler"``.
-        margin: relative margin of every gain over its condition.
+        velocity_hat_bound: bound v̂ on ‖x̂2‖ used for Γ2 in (35) and (47) [rad/s].
+        dt: sample period [s].
+        discretization: ``"implicit"`` or ``"euler"``.
+        margin: relative margin of every gain over its condition [-].
         quantization: encoder step used for the boundary-layer floor [rad].
-        step_gain: target dt·(Γ2 + ε_s/δ_u).
-        e2_loop_gain: Γ2 + ε_s/δ_u inside the layers [1/s] (the implicit observer
+        step_gain: target dt·(Γ2 + ε_s/δ_u) [-].
+        e2_loop_gain: L2 = Γ2 + ε_s/δ_u inside the layers [1/s] (the implicit observer
             substeps when dt times it exceeds 1.5).
-        s_loop_gain: ϱ_s/δ_s, smallest s-loop gain inside the layer [1/s].
-        e1_loop_gain: Γ1 + α_s/δ_e [1/s].
-        initial_e1: ‖e1(0)‖ for t1 [rad]. initial_e2: ‖e2(t1)‖ for t2 [rad/s].
-        t1: bound (36) on the e1 convergence time [s]. t2: bound (36) for e2 [s].
+        s_loop_gain: k_s = ϱ_s/δ_s, smallest s-loop gain inside the layer [1/s].
+        e1_loop_gain: L1 = Γ1 + α_s/δ_e [1/s].
+        initial_e1: ‖e1(0)‖ for t1 [rad].
+        initial_e2: ‖e2(t1)‖ for t2 [rad/s].
+        t1: bound (36) on the e1 convergence time [s].
+        t2: bound (36) on the e2 convergence time [s].
         inequalities: every condition with its margin.
         notes: remarks of the design (e.g. a rule that could not be met).
     """
+
+    #: Unit of every numeric field, in ASCII (``"-"``: dimensionless).
+    UNITS: ClassVar[Mapping[str, str]] = MappingProxyType(
+        {
+            "d_max": "rad/s^2",
+            "q_d_max": "rad",
+            "d_max_sampled": "rad/s^2",
+            "uncertainty_bound": "rad/s^2",
+            "velocity_hat_bound": "rad/s",
+            "dt": "s",
+            "margin": "-",
+            "quantization": "rad",
+            "step_gain": "-",
+            "e2_loop_gain": "1/s",
+            "s_loop_gain": "1/s",
+            "e1_loop_gain": "1/s",
+            "initial_e1": "rad",
+            "initial_e2": "rad/s",
+            "t1": "s",
+            "t2": "s",
+        }
+    )
 
     gains: ISMOGains
     bounds: DynamicsBounds
@@ -631,19 +707,38 @@ class DesignReport:
         return tuple(i for i in self.inequalities if not i.satisfied)
 
     def summary(self) -> str:
-        """A human-readable multi-line report."""
+        """A human-readable multi-line report; every quantity carries its unit in brackets.
+
+        The lines are: the dynamics bounds used (6 significant digits; ``ismo bounds`` or
+        :meth:`DynamicsBounds.summary` gives them in full), the disturbance with d_O and h_O,
+        the bound v̂ on ‖x̂2‖, the gains (full precision), the loop gains L2, k_s and L1,
+        the convergence times of (36), then one line per inequality (both sides and the
+        margin in the unit printed after the margin) and the notes.
+        """
         b = self.bounds
+        bu = DynamicsBounds.UNITS
+        u = self.UNITS
+        gains = ", ".join(f"{k}={v!r} [{GAIN_UNITS[k]}]" for k, v in self.gains.to_dict().items())
         lines = [
-            f"bounds: m_o={b.m_min:.6g} m_O={b.m_max:.6g} c_O={b.c_max:.6g} g_O={b.g_max:.6g} "
-            f"K_O={b.kinetic_max:.6g} √(K_O/m_o)={b.velocity_max:.6g} ({b.samples} samples, "
+            f"bounds: m_o={b.m_min:.6g} [{bu['m_min']}], m_O={b.m_max:.6g} [{bu['m_max']}], "
+            f"c_O={b.c_max:.6g} [{bu['c_max']}], c_rel={b.c_rel_max:.6g} [{bu['c_rel_max']}], "
+            f"g_O={b.g_max:.6g} [{bu['g_max']}], K_O={b.kinetic_max:.6g} [{bu['kinetic_max']}], "
+            f"√(K_O/m_o)={b.velocity_max:.6g} [{bu['velocity_max']}] "
+            f"(samples={b.samples} [{bu['samples']}], "
             f"{'refined' if b.refined else 'sampled only'})",
-            f"disturbance: {self.disturbance}; d_O={self.d_max:.6g}, h_O="
-            f"{self.uncertainty_bound:.6g}",
-            f"gains: {self.gains.to_dict()}",
-            f"loops: e2 {self.e2_loop_gain:.6g}/s (dt·={self.dt * self.e2_loop_gain:.3g}), "
-            f"s ≥ {self.s_loop_gain:.6g}/s, e1 {self.e1_loop_gain:.6g}/s",
-            f"convergence (36): t1 < {self.t1:.6g} s, t2 < {self.t2:.6g} s "
-            f"(‖e1(0)‖={self.initial_e1:.6g}, ‖e2(t1)‖={self.initial_e2:.6g})",
+            f"disturbance: {self.disturbance}; d_O={self.d_max:.6g} [{u['d_max']}], "
+            f"h_O={self.uncertainty_bound:.6g} [{u['uncertainty_bound']}]",
+            f"velocity: ‖x̂2‖ ≤ v̂={self.velocity_hat_bound:.6g} [{u['velocity_hat_bound']}] "
+            "(used for Γ2 in (35) and (47))",
+            f"gains: {gains}",
+            f"loops ({self.discretization}, dt={self.dt!r} [{u['dt']}]): "
+            f"e2 L2=Γ2+ε_s/δ_u={self.e2_loop_gain:.6g} [{u['e2_loop_gain']}] "
+            f"(dt·L2={self.dt * self.e2_loop_gain:.3g} [-]), "
+            f"s k_s=ϱ_s/δ_s ≥ {self.s_loop_gain:.6g} [{u['s_loop_gain']}], "
+            f"e1 L1=Γ1+α_s/δ_e={self.e1_loop_gain:.6g} [{u['e1_loop_gain']}]",
+            f"convergence (36): t1 ≤ {self.t1:.6g} [{u['t1']}], t2 ≤ {self.t2:.6g} [{u['t2']}] "
+            f"(‖e1(0)‖={self.initial_e1:.6g} [{u['initial_e1']}], "
+            f"‖e2(t1)‖={self.initial_e2:.6g} [{u['initial_e2']}])",
         ]
         lines += [str(i) for i in self.inequalities]
         lines += [f"note: {n}" for n in self.notes]
@@ -766,9 +861,9 @@ def design_report(
     l2 = gamma2 + injection
     if injection > l2_dt - gamma2:
         notes.append(
-            f"Γ2 = {gamma2:.6g}/s from (47) leaves no room at dt = {dt!r} s: the e2 loop is "
-            f"{l2:.6g}/s, dt·L2 = {dt * l2:.3g}; the implicit observer substeps (use a "
-            "smaller dt or a tighter velocity_hat_bound)."
+            f"Γ2 = {gamma2:.6g} [1/s] from (47) leaves no room at dt = {dt!r} [s]: the e2 "
+            f"loop is {l2:.6g} [1/s], dt·L2 = {dt * l2:.3g} [-]; the implicit observer "
+            "substeps (use a smaller dt or a tighter velocity_hat_bound)."
         )
     delta_s = rho_s / (S_TO_E2_RATIO * l2)
     floor = QUANT_STEPS * q_step * math.sqrt(nv)
@@ -779,8 +874,8 @@ def design_report(
         injection = max(rho_s / (S_TO_E2_RATIO * delta_s) - gamma2, MIN_INJECTION_SHARE * l2_dt)
         l2 = gamma2 + injection
         notes.append(
-            f"δ_s raised to its floor {floor:.3g} rad (quantisation/discretisation); the e2 "
-            f"loop is lowered to {l2:.6g}/s so quantisation is not amplified."
+            f"δ_s raised to its floor {floor:.3g} [rad] (quantisation/discretisation); the "
+            f"e2 loop is lowered to {l2:.6g} [1/s] so quantisation is not amplified."
         )
     delta_u = eps_s / injection
     delta_e = DELTA_E_OVER_S * delta_s
