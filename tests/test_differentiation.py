@@ -90,21 +90,6 @@ def test_steady_state_lag_on_a_velocity_ramp(tc: float) -> None:
     assert lag == pytest.approx(tc + DT**2 / (12 * tc), abs=DT**4 / tc**3)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="DOC BUG: the module docstring (Δt/2 lag + 'about τ_v') and MomentumObserver's "
-    "docstring ('lag ≈ Δt/2 + τ_v') overstate the total lag by Δt/2; on a ramp it is "
-    "Δt/2 + Δt/(e^{Δt/τ_v} − 1) = τ_v + Δt²/(12 τ_v) + …",
-)
-def test_documented_total_lag_half_sample_plus_tau() -> None:
-    a, tc = 3.0, 2e-3  # the default τ_v at 1 kHz
-    t = DT * np.arange(400)
-    v = differentiate((0.5 * a * t**2)[:, None], DT, DifferentiatorSettings(tc))[:, 0]
-    lag = t[-1] - v[-1] / a
-    # Half of the Δt/2 discrepancy as tolerance.
-    assert lag == pytest.approx(DT / 2 + tc, abs=DT / 4)
-
-
 @pytest.mark.parametrize("tc", [0.0, 3e-3])
 def test_differentiate_equals_an_independent_iir_filter(
     rng: np.random.Generator, tc: float

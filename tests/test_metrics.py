@@ -126,12 +126,6 @@ def test_metrics_refuse_mismatched_or_non_2d_arrays(
             call()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: only noise_rms checks len(t) == N; the others give IndexError or, for "
-    "settling_time and delay, a silent answer (settling_time returns t[N], a time past the "
-    "data, instead of inf)",
-)
 @pytest.mark.parametrize(
     "name", ["settling_time", "rms_error", "peak_error", "recovery_times", "delay"]
 )
@@ -384,11 +378,32 @@ def test_delay_refusals() -> None:
         delay(t, truth, truth, stop=0.04)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: delay reads t[1] before checking the sample count, so a one-sample log "
-    "raises IndexError instead of the 'fewer than 3 samples' InvalidParameterError",
-)
 def test_delay_refuses_single_sample_log() -> None:
     with pytest.raises(IsmoError, match="fewer than 3 samples"):
         delay(np.array([0.0]), np.ones((1, 1)), np.ones((1, 1)))
+
+
+def test_recovery_after_a_jump_at_the_end_is_not_shown() -> None:
+    # No sample after the jump: no evidence of recovery, so inf (it was 0.0).
+    t = times(100)
+    truth = np.ones((100, 1))
+    assert recovery_times(t, truth, truth, [float(t[-1])])[0] == np.inf
+
+
+def test_empty_rms_window_and_zero_estimate_are_refused() -> None:
+    t = times(100)
+    truth = np.zeros((100, 1))
+    truth[40:60] = 1.0
+    with pytest.raises(IsmoError, match="no sample"):
+        rms_error(t, truth, truth, start=5.0, stop=6.0)
+    with pytest.raises(IsmoError, match="estimate is zero"):
+        delay(t, np.zeros_like(truth), truth, max_lag=0.01)
+
+
+def test_relative_peak_error_is_nan_for_identically_zero_truth() -> None:
+    t = times(50)
+    truth = np.zeros((50, 2))
+    truth[:, 1] = 2.0
+    est = truth + 0.5
+    e = peak_error(t, est, truth, relative=True)
+    assert np.isnan(e[0]) and e[1] == pytest.approx(0.25)

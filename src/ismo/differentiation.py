@@ -10,9 +10,12 @@ from the encoder positions by a backward difference followed by a first-order lo
     \beta = 1 - e^{-\Delta t/\tau_v},
 
 i.e. the filter 1/(τ_v s + 1) discretised exactly for a zero-order-hold input. The
-backward difference is the mean velocity over the last interval, so it lags by Δt/2; the
-low-pass adds a lag of about τ_v. With ``time_constant = 0`` the output is the plain
-backward difference (β = 1). Both steps use samples 0..k only (causal).
+backward difference is the mean velocity over the last interval, so it lags by Δt/2.
+With the low-pass, the steady-state lag on a velocity ramp is
+Δt/2 + Δt/(e^{Δt/τ_v} − 1) ≈ τ_v + Δt²/(12 τ_v). The low-pass takes in w_k in the same
+sample, so it takes back about Δt/2 of the difference's lag (2.04 ms at τ_v = 2 ms, 1 kHz).
+With ``time_constant = 0`` the output is the plain backward difference (β = 1). Both steps
+use samples 0..k only (causal).
 """
 
 from __future__ import annotations

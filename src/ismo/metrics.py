@@ -25,12 +25,28 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-def _check(estimate: FloatArray, truth: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _check(
+    t: FloatArray, estimate: FloatArray, truth: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Return (t, estimate, truth) as float arrays of shapes (N,), (N, nv), (N, nv)."""
     est = np.asarray(estimate, dtype=float)
     tru = np.asarray(truth, dtype=float)
     if est.shape != tru.shape or est.ndim != 2:
         raise ShapeError("estimate", tru.shape, est.shape, hint="Compare (N, nv) arrays.")
-    return est, tru
+    tt = np.asarray(t, dtype=float)
+    if tt.shape != (est.shape[0],):
+        raise ShapeError("t", (est.shape[0],), tt.shape, hint="Give one time per sample row.")
+    return tt, est, tru
+
+
+def _window(t: FloatArray, start: float, stop: float, what: str) -> NDArray[np.bool_]:
+    """Mask of start ≤ t ≤ stop; refuse an empty window."""
+    m = (t >= start) & (t <= stop)
+    if not m.any():
+        raise InvalidParameterError(
+            f"{what}: no sample in [{start}, {stop}] s; pick a window inside the run."
+        )
+    return m
 
 
 def peak(truth: FloatArray) -> FloatArray:
@@ -45,7 +61,7 @@ def settling_time(
 
     Returns ``inf`` if the error band is still violated at the last sample.
     """
-    est, tru = _check(estimate, truth)
+    t, est, tru = _check(t, estimate, truth)
     band = fraction * peak(tru)
     bad = np.flatnonzero((np.abs(est - tru) > band).any(axis=1))
     if bad.size == 0:
@@ -67,9 +83,12 @@ def rms_error(
     """Per-joint RMS error over start ≤ t ≤ stop, relative to each joint's peak if asked.
 
     A joint whose truth is identically zero has no relative error: it is NaN there.
+
+    Raises:
+        InvalidParameterError: no sample lies in [start, stop].
     """
-    est, tru = _check(estimate, truth)
-    m = (t >= start) & (t <= stop)
+    t, est, tru = _check(t, estimate, truth)
+    m = _window(t, start, stop, "rms_error")
     r = np.sqrt(np.mean((est[m] - tru[m]) ** 2, axis=0))
     if not relative:
         return r
@@ -88,16 +107,20 @@ def recovery_times(
 ) -> FloatArray:
     """Time after each jump until the error stays within fraction·peak on every joint [s].
 
-    The error is examined on (jump, jump + horizon]; ``inf`` if it never settles there.
+    The error is examined on (jump, jump + horizon]; ``inf`` if it never settles there,
+    or if no sample lies there (a jump at the end of the log shows no recovery).
     """
-    est, tru = _check(estimate, truth)
+    t, est, tru = _check(t, estimate, truth)
     band = fraction * peak(tru)
     out = []
     for tj in jumps:
         m = np.flatnonzero((t > tj) & (t <= tj + horizon))
+        if m.size == 0:
+            out.append(float("inf"))
+            continue
         bad = np.flatnonzero((np.abs(est[m] - tru[m]) > band).any(axis=1))
         if bad.size == 0:
-            out.append(float(t[m[0]] - tj) if m.size else 0.0)
+            out.append(float(t[m[0]] - tj))
         elif bad[-1] + 1 >= m.size:
             out.append(float("inf"))
         else:
@@ -116,16 +139,16 @@ def peak_error(
 ) -> FloatArray:
     """Per-joint max |estimate − truth| over start ≤ t ≤ stop, shape (nv,).
 
-    With ``relative`` it is divided by each joint's peak |truth| over the whole run.
+    With ``relative`` it is divided by each joint's peak |truth| over the whole run; a
+    joint whose truth is identically zero is NaN there, as in :func:`rms_error`.
     """
-    est, tru = _check(estimate, truth)
-    m = (t >= start) & (t <= stop)
-    if not m.any():
-        raise InvalidParameterError(
-            f"peak_error: no sample in [{start}, {stop}] s; pick a window inside the run."
-        )
+    t, est, tru = _check(t, estimate, truth)
+    m = _window(t, start, stop, "peak_error")
     e = np.abs(est[m] - tru[m]).max(axis=0)
-    return e / peak(tru) if relative else e
+    if not relative:
+        return e
+    p = peak(tru)
+    return np.divide(e, p, out=np.full_like(e, np.nan), where=p > 0.0)
 
 
 def delay(
@@ -147,14 +170,18 @@ def delay(
 
     Returns:
         The delay [s].
+
+    Raises:
+        InvalidParameterError: fewer than 3 samples in the window, or the truth (or the
+            estimate at every lag) is zero there.
     """
-    est, tru = _check(estimate, truth)
-    dt = float(t[1] - t[0])
+    t, est, tru = _check(t, estimate, truth)
     idx = np.flatnonzero((t >= start) & (t <= stop))
     if idx.size < 3:
         raise InvalidParameterError(
             f"delay: fewer than 3 samples in [{start}, {stop}] s; widen the window."
         )
+    dt = float(t[1] - t[0])
     nlag = int(round(max_lag / dt))
     i0, i1 = int(idx[0]), int(idx[-1]) + 1
     x = tru[i0:i1]
@@ -172,6 +199,11 @@ def delay(
         if y.shape[0] < 2 or sy == 0.0:
             continue
         c[lag] = float(np.sum(y * xx)) / np.sqrt(sy * float(np.sum(xx * xx)))
+    if not np.isfinite(c).any():
+        raise InvalidParameterError(
+            "delay: the estimate is zero in the window at every lag; there is nothing to "
+            "correlate (did the observer run?)."
+        )
     best = int(np.argmax(c))
     frac = 0.0
     if 0 < best < nlag and np.isfinite(c[best - 1]) and np.isfinite(c[best + 1]):
@@ -199,6 +231,9 @@ def noise_rms(
             model mismatch) is not counted as noise.
     """
     est = np.asarray(estimate, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1:
+        raise ShapeError("t", "(N,)", t.shape, hint="Give one time per sample row.")
     if est.ndim != 2 or est.shape[0] != len(t):
         raise ShapeError("estimate", f"({len(t)}, nv)", est.shape)
     parts = []

@@ -61,8 +61,9 @@ class MomentumObserver(Observer):
 
     Velocity. ``update(q, tau, v=...)``/``estimate(q, tau, v=...)`` use a measured
     velocity. Without one, q̇ is the causal backward difference with a first-order
-    low-pass of :mod:`ismo.differentiation` (lag ≈ Δt/2 + τ_v). The ``velocity`` output
-    is the velocity the observer used; ``sliding`` is zero.
+    low-pass of :mod:`ismo.differentiation` (lag ≈ τ_v + Δt²/(12 τ_v), or Δt/2 for
+    τ_v = 0). The ``velocity`` output is the velocity the observer used; ``sliding`` is
+    zero.
 
     Args:
         robot: the observer's model (M, C, G and F come from it).
