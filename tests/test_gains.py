@@ -91,12 +91,6 @@ def test_bad_per_joint_gain_is_refused(value):
         ISMOGains.paper().replace(gamma1=value)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="ISMOGains accepts booleans (True becomes 1.0) although the CHANGELOG and "
-    "docs/reliability.md say booleans are no longer accepted as gains; only load_gains "
-    "refuses them",
-)
 @pytest.mark.parametrize(
     ("name", "value"),
     [

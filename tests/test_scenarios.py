@@ -82,11 +82,6 @@ def test_unknown_waveform_is_refused():
         pulse_disturbance("saw", PAPER_K_DST, (0.5,))  # refused when built, not when called
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="waveform() returns 0.0 for an unknown kind outside (0, 2] before it checks the "
-    "kind, so a misspelt kind is refused or accepted depending on the time",
-)
 def test_unknown_waveform_is_refused_at_any_time():
     with pytest.raises(InvalidParameterError):
         waveform("saw", 3.0)

@@ -233,25 +233,16 @@ def test_unstable_controller_raises_diverged(paper_arm):
     assert 0 <= info.value.step < 2000
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="simulate validates substeps with int(substeps) != substeps, so NaN raises a raw "
-    "ValueError and inf a raw OverflowError instead of InvalidParameterError",
-)
 @pytest.mark.parametrize("substeps", [math.nan, math.inf])
 def test_non_finite_substeps_is_an_invalid_parameter(paper_arm, substeps):
     with pytest.raises(InvalidParameterError, match="substeps"):
         simulate(paper_arm, _zero, q0=Q0, v0=V0, duration=0.01, dt=1e-3, substeps=substeps)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="substeps=2.0 passes the integer check but then reaches range(2.0): TypeError",
-)
-def test_integral_float_substeps_is_accepted_or_refused_cleanly(paper_arm):
+def test_integral_float_substeps_is_accepted_and_a_bool_is_not(paper_arm):
     args = {"q0": Q0, "v0": V0, "duration": 0.01, "dt": 1e-3}
-    try:
-        run = simulate(paper_arm, _zero, substeps=2.0, **args)
-    except InvalidParameterError:
-        return
+    run = simulate(paper_arm, _zero, substeps=2.0, **args)
     np.testing.assert_array_equal(run.q, simulate(paper_arm, _zero, substeps=2, **args).q)
+    for bad in (True, 2.5, "2"):
+        with pytest.raises(InvalidParameterError, match="substeps"):
+            simulate(paper_arm, _zero, substeps=bad, **args)

@@ -96,6 +96,27 @@ def as_samples(name: str, x: Any, n: int) -> FloatArray:
     return arr
 
 
+def whole_number(name: str, x: Any, *, minimum: int = 1, maximum: int | None = None) -> int:
+    """Return ``x`` as an int in [minimum, maximum]: an integer, or a float with no fraction.
+
+    Raises:
+        InvalidParameterError: ``x`` is a bool, a string, not finite, not a whole number,
+            or out of range.
+    """
+    bounds = f"[{minimum}, {maximum}]" if maximum is not None else f">= {minimum}"
+    ok = not isinstance(x, (bool, np.bool_, str, bytes))
+    if ok:
+        try:
+            value = float(x)
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+        else:
+            ok = math.isfinite(value) and value == math.floor(value)
+    if not ok or not (minimum <= value and (maximum is None or value <= maximum)):
+        raise InvalidParameterError(f"{name} must be a whole number {bounds}, but got {x!r}.")
+    return int(value)
+
+
 def positive_scalar(name: str, x: Any) -> float:
     """Return ``x`` as a float that is finite and strictly positive.
 

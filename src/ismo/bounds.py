@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 from scipy.stats import qmc
 
-from ismo._validation import as_vector
+from ismo._validation import as_vector, whole_number
 from ismo.errors import InvalidParameterError
 
 if TYPE_CHECKING:
@@ -292,9 +292,7 @@ def sample_configurations(robot: Robot, samples: int, *, seed: int = 0) -> Float
 
 
 def _count(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise InvalidParameterError(f"{name} must be a positive integer, but got {value!r}.")
-    return int(value)
+    return whole_number(name, value)
 
 
 class _Dyn:

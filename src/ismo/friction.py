@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ismo._validation import as_vector
+from ismo._validation import as_vector, whole_number
 from ismo.errors import InvalidParameterError, ShapeError
 
 __all__ = ["Friction"]
@@ -74,9 +74,8 @@ class Friction:
     @classmethod
     def none(cls, nv: int) -> Friction:
         """Return a zero friction model for ``nv`` joints (the paper's simulation)."""
-        if int(nv) != nv or nv < 0:
-            raise InvalidParameterError(f"'nv' must be a non-negative integer, but got {nv!r}.")
-        return cls(np.zeros(int(nv)), np.zeros(int(nv)))
+        n = whole_number("nv", nv, minimum=0)
+        return cls(np.zeros(n), np.zeros(n))
 
     @property
     def nv(self) -> int:

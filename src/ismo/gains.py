@@ -26,8 +26,24 @@ __all__ = ["ISMOGains"]
 Diagonal = float | tuple[float, ...]
 
 
+def _is_bool(value: Any) -> bool:
+    """True for a bool or numpy bool, or a sequence holding one: not a gain value."""
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype == np.bool_
+    if isinstance(value, (list, tuple)):
+        return any(isinstance(v, (bool, np.bool_)) for v in value)
+    return False
+
+
 def _diag_field(name: str, value: Any) -> Diagonal:
     """Normalise a scalar or per-joint diagonal gain to a float or a tuple of floats."""
+    if _is_bool(value):
+        raise InvalidParameterError(
+            f"Gain {name!r} must be a number or per-joint numbers, but got the boolean "
+            f"{value!r}; True/False are not gains."
+        )
     try:
         arr = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bytes)) else None
     except (TypeError, ValueError, OverflowError):  # ragged, non-numeric or > float max
@@ -52,6 +68,11 @@ def _diag_field(name: str, value: Any) -> Diagonal:
 
 def _scalar_field(name: str, value: Any, *, strictly_positive: bool) -> float:
     """Validate a scalar gain: finite and > 0 (or >= 0 for boundary layers)."""
+    if _is_bool(value):
+        raise InvalidParameterError(
+            f"Gain {name!r} must be a real number, but got the boolean {value!r}; "
+            "True/False are not gains."
+        )
     try:
         v = float(value)
     except (TypeError, ValueError, OverflowError) as exc:

@@ -50,6 +50,8 @@ WAVEFORMS = ("sin", "square", "triangle")
 
 def waveform(kind: str, tau: float) -> float:
     """Unit pulse of (54)–(56) at time ``tau`` [s] after its onset; zero outside (0, 2]."""
+    if kind not in WAVEFORMS:
+        raise InvalidParameterError(f"Unknown waveform {kind!r}; choose one of {WAVEFORMS}.")
     if not 0.0 < tau <= 2.0:
         return 0.0
     if kind == "sin":

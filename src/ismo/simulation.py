@@ -17,8 +17,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ismo._validation import as_vector, positive_scalar
-from ismo.errors import InvalidParameterError, NonFiniteError, ObserverDivergedError
+from ismo._validation import as_vector, positive_scalar, whole_number
+from ismo.errors import NonFiniteError, ObserverDivergedError
 
 if TYPE_CHECKING:
     from ismo.robot import Robot
@@ -85,8 +85,7 @@ def simulate(
     nv = robot.nv
     dt = positive_scalar("dt", dt)
     duration = positive_scalar("duration", duration)
-    if int(substeps) != substeps or substeps < 1:
-        raise InvalidParameterError(f"substeps must be a positive integer, got {substeps!r}.")
+    substeps = whole_number("substeps", substeps)
     q = as_vector("q0", q0, nv)
     v = as_vector("v0", v0, nv)
     n = int(round(duration / dt)) + 1

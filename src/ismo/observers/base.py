@@ -31,6 +31,7 @@ from ismo._validation import (
     check_positions_plausible,
     check_samples_plausible,
     positive_scalar,
+    whole_number,
 )
 from ismo.errors import (
     InvalidParameterError,
@@ -113,11 +114,11 @@ class FaultSettings:
             )
         if self.glitch_threshold is not None:
             positive_scalar("glitch_threshold", self.glitch_threshold)
-        if int(self.glitch_max_samples) != self.glitch_max_samples or self.glitch_max_samples < 0:
-            raise InvalidParameterError(
-                "glitch_max_samples must be a whole number >= 0, but got "
-                f"{self.glitch_max_samples!r}."
-            )
+        object.__setattr__(
+            self,
+            "glitch_max_samples",
+            whole_number("glitch_max_samples", self.glitch_max_samples, minimum=0),
+        )
         for name in ("flag_saturation", "check_units"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidParameterError(

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, Final, Literal
 import numpy as np
 import pinocchio as pin
 
-from ismo._validation import positive_scalar
+from ismo._validation import positive_scalar, whole_number
 from ismo.errors import InvalidParameterError, MissingDependencyError, ObserverDivergedError
 from ismo.filters import FirstOrderLowPass, SecondOrderLowPass
 from ismo.gains import ISMOGains
@@ -203,12 +203,7 @@ class IntegralSlidingModeObserver(Observer):
                 )
             m = max(1, math.ceil(need))
         else:
-            if int(substeps) != substeps or not 1 <= substeps <= _MAX_SUBSTEPS:
-                raise InvalidParameterError(
-                    f"substeps must be an integer in [1, {_MAX_SUBSTEPS}] or None, but got "
-                    f"{substeps!r}."
-                )
-            m = int(substeps)
+            m = whole_number("substeps", substeps, maximum=_MAX_SUBSTEPS)
         self.substeps = m
         h = self.dt / m
         self._h = h
