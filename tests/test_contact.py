@@ -32,9 +32,9 @@ def test_wrench_exact_for_true_torque(panda: ismo.Robot) -> None:
     wrench = np.hstack([rng.uniform(-20, 20, (20, 3)), rng.uniform(-2, 2, (20, 3))])
     for reference in ("world", "local"):
         tau = joint_torque_from_wrench(panda, qs, wrench, HAND, reference=reference)
-        est = contact_wrench(panda, qs, tau, HAND, damping=1e-6, reference=reference)
+        est = contact_wrench(panda, qs, tau, HAND, reference=reference)  # default damping
         assert est.observable.all()
-        np.testing.assert_allclose(est.wrench, wrench, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(est.wrench, wrench, rtol=0, atol=1e-9)
         # The torque of the estimate reproduces the input torque.
         back = joint_torque_from_wrench(panda, qs, est.wrench, HAND, reference=reference)
         np.testing.assert_allclose(back, tau, atol=1e-6)
@@ -145,3 +145,33 @@ def test_errors(panda: ismo.Robot) -> None:
         contact_wrench(panda, _configs(3), np.zeros((2, 7)), HAND)
     with pytest.raises(ShapeError):
         contact_wrench(panda, Q_HOME, np.zeros(6), HAND)
+
+
+def test_wrench_exact_at_every_observable_configuration_with_default_damping(panda) -> None:
+    # Issue 7: "exact for a known applied wrench with the true τ_ext" (with the fixed
+    # damping of earlier versions the error reached 0.86 % on observable samples).
+    rng = np.random.default_rng(0)
+    lo, hi = panda.position_limits
+    qs = rng.uniform(lo, hi, size=(500, 7))
+    wrench = np.hstack([rng.uniform(-20, 20, (500, 3)), rng.uniform(-2, 2, (500, 3))])
+    tau = joint_torque_from_wrench(panda, qs, wrench, HAND)
+    est = contact_wrench(panda, qs, tau, HAND)
+    ok = est.observable
+    assert ok.mean() > 0.5
+    err = np.abs(est.wrench[ok] - wrench[ok]).max(axis=1) / np.abs(wrench[ok]).max(axis=1)
+    assert err.max() < 1e-8
+
+
+def test_damping_bounds_the_wrench_near_a_singularity(panda) -> None:
+    # Arm stretched straight up (q = 0, just past joint 4's limit; J does not mind):
+    # σ_min of J is ≈ 0. The variable damping keeps ‖F‖ ≤ ‖τ‖ / (2λ √(1 − λ²/ε²)).
+    rng = np.random.default_rng(0)
+    q = np.zeros(7)
+    lam, eps = 1e-3, 1e-2
+    taus = rng.normal(size=(200, 7))
+    est = contact_wrench(panda, np.tile(q, (200, 1)), taus, HAND, damping=lam, threshold=eps)
+    assert est.sigma_min.max() < eps  # really near-singular
+    bound = np.linalg.norm(taus, axis=1) / (2 * lam * np.sqrt(1 - (lam / eps) ** 2))
+    assert np.all(np.linalg.norm(est.wrench, axis=1) <= bound * (1 + 1e-12))
+    with pytest.raises(ismo.InvalidParameterError, match="below threshold"):
+        contact_wrench(panda, q, taus[0], HAND, damping=0.02, threshold=eps)

@@ -213,12 +213,18 @@ def contact_wrench(
 ) -> WrenchEstimate:
     """Wrench at ``frame`` that explains joint torques τ_ext = Jᵀ(q) F, by damped least squares.
 
-    Solves min ‖Jᵀ F − τ_ext‖² + λ² ‖F‖², i.e. (the inverse of Section V.B's τ_m = Jᵀ T F_m)
+    Solves min ‖Jᵀ F − τ_ext‖² + λ_k² ‖F‖² per sample, i.e. (the inverse of Section V.B's
+    τ_m = Jᵀ T F_m)
 
-        F = (J Jᵀ + λ² I₆)⁻¹ J τ_ext = U diag(σᵢ/(σᵢ² + λ²)) Vᵀ τ_ext,   J = U Σ Vᵀ,
+        F = (J Jᵀ + λ_k² I₆)⁻¹ J τ_ext = U diag(σᵢ/(σᵢ² + λ_k²)) Vᵀ τ_ext,   J = U Σ Vᵀ,
 
-    which stays bounded (‖F‖ ≤ ‖τ_ext‖/(2λ)) at singularities, as in KDL's and libfranka's
-    damped pseudo-inverses. For an exact τ_ext = Jᵀ F the relative error is λ²/σ_min².
+    with the variable damping of singularity-robust inverses (Nakamura and Hanafusa 1986;
+    Maciejewski and Klein 1988): λ_k² = λ² (1 − (σ_k/ε)²) when σ_k < ε (ε = ``threshold``,
+    σ_k the smallest of J's min(6, nv) singular values), else 0. Where the wrench is
+    observable (σ_min ≥ ε) F is therefore the exact least-squares solution, and an exact
+    τ_ext = Jᵀ F gives F back to round-off;
+    towards a singularity the damping rises smoothly to λ, which keeps
+    ‖F‖ ≤ ‖τ_ext‖ / (2λ √(1 − λ²/ε²)), as in KDL's and libfranka's damped pseudo-inverses.
 
     The whole τ_ext is attributed to a single contact at ``frame``: torques from contacts
     elsewhere on the arm, or from model error, appear as a spurious wrench.
@@ -229,10 +235,11 @@ def contact_wrench(
         tau_ext: external joint torque, e.g. an observer's ``tau_ext`` [N m or N], shape
             (nv,) or (N, nv), same number of samples as q.
         frame: frame name, e.g. ``"panda_hand"``.
-        damping: λ > 0 [same unit as J]; larger values trade accuracy for boundedness.
+        damping: λ, the damping at a singularity (σ_min → 0) [same unit as J]; 0 < λ < ε.
+            Larger values trade accuracy near singularities for boundedness.
         reference: ``"world"`` (world axes at the frame origin, default) or ``"local"``.
-        threshold: singular value of J below which a wrench direction counts as
-            unobservable.
+        threshold: ε, singular value of J below which a wrench direction counts as
+            unobservable, and below which the damping starts.
 
     Returns:
         The wrenches (always 2-D, shape (N, 6)), σ_min and the observability flags.
@@ -240,10 +247,16 @@ def contact_wrench(
     Raises:
         ShapeError: q and tau_ext have the wrong shapes or different sample counts.
         UnknownFrameError: ``frame`` is not a frame of the model (lists the valid ones).
-        InvalidParameterError: ``damping`` or ``threshold`` is not > 0, or a bad reference.
+        InvalidParameterError: ``damping`` or ``threshold`` is not > 0, ``damping`` is not
+            below ``threshold``, or a bad reference.
     """
     lam = positive_scalar("damping", damping)
     thr = positive_scalar("threshold", threshold)
+    if not lam < thr:
+        raise InvalidParameterError(
+            f"damping = {lam!r} must be below threshold = {thr!r}: the damping is applied "
+            "only where σ_min < threshold; lower damping or raise threshold."
+        )
     nv = robot.nv
     qs = _samples("q", q, nv)
     taus = _samples("tau_ext", tau_ext, nv)
@@ -253,13 +266,17 @@ def contact_wrench(
         )
     jac = frame_jacobians(robot, qs, frame, reference=reference)
     u, s, vh = np.linalg.svd(jac, full_matrices=False)  # u (N,6,k), s (N,k), vh (N,k,nv)
-    gain = s / (s * s + lam * lam)
-    coeff = gain * np.einsum("nkj,nj->nk", vh, taus)
-    wrench = np.einsum("nik,nk->ni", u, coeff)
     if s.shape[1] < 6:
         sigma_min = np.zeros(qs.shape[0])
     else:
         sigma_min = s[:, -1].copy()
+    # Variable damping: none where observable, rising to λ² at a singularity. It looks at
+    # the smallest singular value J has (with nv < 6 the missing directions carry nothing).
+    lam2 = lam * lam * np.clip(1.0 - (s[:, -1] / thr) ** 2, 0.0, None)
+    den = s * s + lam2[:, None]
+    gain = np.divide(s, den, out=np.zeros_like(s), where=den > 0.0)
+    coeff = gain * np.einsum("nkj,nj->nk", vh, taus)
+    wrench = np.einsum("nik,nk->ni", u, coeff)
     rank = np.count_nonzero(s > thr, axis=1)
     return WrenchEstimate(
         wrench=wrench,
