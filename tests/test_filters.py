@@ -138,12 +138,6 @@ def test_first_order_refuses_bad_time_constant_and_dt(bad: object) -> None:
         FirstOrderLowPass(1e-3, bad, 1)  # type: ignore[arg-type]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: the channel count n is not validated; n = -1 raises a raw ValueError and "
-    "n = 2.5 or '3' a raw TypeError from numpy instead of an ismo InvalidParameterError",
-    raises=(TypeError, ValueError),
-)
 @pytest.mark.parametrize("n", [-1, 2.5, "3"])
 @pytest.mark.parametrize("make", [FirstOrderLowPass, SecondOrderLowPass])
 def test_bad_channel_count_is_an_ismo_error(make: type, n: object) -> None:
@@ -162,13 +156,6 @@ def test_filter_samples_refuses_other_shapes_without_touching_the_state(
     np.testing.assert_array_equal(f.state, [1.0, 2.0, 3.0])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: filter_samples converts u with np.asarray directly, so ragged or "
-    "non-numeric input raises numpy's raw ValueError instead of an ismo ShapeError "
-    "(as_samples and the observers do convert it)",
-    raises=ValueError,
-)
 @pytest.mark.parametrize("u", [[[1.0, 2.0], [3.0]], [["a", "b"]]])
 def test_filter_samples_refuses_non_numeric_input_with_shape_error(u: object) -> None:
     with pytest.raises(ShapeError, match="'u'"):

@@ -177,14 +177,6 @@ def test_options_of_other_observers_are_a_clear_ismo_error(
     assert isinstance(info.value.__cause__, TypeError)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: make_observer turns only 'unexpected keyword' TypeErrors into "
-    "InvalidParameterError; the option self= reaches the constructor as 'got multiple "
-    "values for argument self', and name= collides with make_observer's own parameter, "
-    "both a raw TypeError",
-    raises=TypeError,
-)
 @pytest.mark.parametrize("option", ["self", "name"])
 @pytest.mark.parametrize("name", sorted(CLASSES))
 def test_reserved_argument_names_as_options_are_a_clear_ismo_error(

@@ -84,11 +84,6 @@ def test_boundary_layers_must_be_finite_and_non_negative(field: str, bad: object
     assert getattr(SMOGains(**{field: 0}), field) == 0.0  # 0 is the discontinuous case
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: SMOGains takes True/False as the gains 1.0/0.0, while ISMOGains refuses "
-    "booleans ('True/False are not gains')",
-)
 @pytest.mark.parametrize("field, value", [("rho", True), ("gamma2", True), ("delta_s", False)])
 def test_boolean_gains_are_refused_as_by_ismo_gains(field: str, value: bool) -> None:
     with pytest.raises(InvalidParameterError, match="boolean"):

@@ -74,11 +74,6 @@ def test_gains_must_be_finite_and_positive(field: str, bad: object) -> None:
         SuperTwistingGains(**{field: bad})
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: SuperTwistingGains takes True as the gain 1.0, while ISMOGains refuses "
-    "booleans ('True/False are not gains')",
-)
 @pytest.mark.parametrize("field", ["alpha", "lam"])
 def test_boolean_gains_are_refused_as_by_ismo_gains(field: str) -> None:
     with pytest.raises(InvalidParameterError, match="boolean"):

@@ -117,6 +117,32 @@ def whole_number(name: str, x: Any, *, minimum: int = 1, maximum: int | None = N
     return int(value)
 
 
+def nonnegative_scalar(name: str, x: Any) -> float:
+    """Return ``x`` as a float that is finite and >= 0 (bools and strings are refused).
+
+    Raises:
+        InvalidParameterError: ``x`` is a bool or a string, not a real number, not finite,
+            or negative.
+    """
+    if isinstance(x, (bool, np.bool_)):
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be a real number >= 0, but got the boolean {x!r}."
+        )
+    if isinstance(x, (str, bytes)):
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be a real number >= 0, but got the string {x!r}."
+        )
+    try:
+        v = float(x)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be a real number >= 0, but got {x!r}."
+        ) from exc
+    if not math.isfinite(v) or v < 0.0:
+        raise InvalidParameterError(f"Parameter {name!r} must be finite and >= 0, but got {v!r}.")
+    return v
+
+
 def positive_scalar(name: str, x: Any) -> float:
     """Return ``x`` as a float that is finite and strictly positive.
 
@@ -128,6 +154,10 @@ def positive_scalar(name: str, x: Any) -> float:
         raise InvalidParameterError(
             f"Parameter {name!r} must be a positive real number, but got the string {x!r}; "
             "convert it with float() where it is read."
+        )
+    if isinstance(x, (bool, np.bool_)):
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be a positive real number, but got the boolean {x!r}."
         )
     try:
         arr = np.asarray(x, dtype=np.float64)

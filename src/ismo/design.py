@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ismo._validation import nonnegative_scalar
 from ismo.bounds import (
     DEFAULT_SAMPLES,
     MAX_VERTEX_JOINTS,
@@ -126,7 +127,7 @@ class NormBall:
 
     def __post_init__(self) -> None:
         """Validate the radius (finite, >= 0)."""
-        object.__setattr__(self, "radius", _nonneg("disturbance_bound", self.radius))
+        object.__setattr__(self, "radius", nonnegative_scalar("disturbance_bound", self.radius))
 
 
 @dataclass(frozen=True)
@@ -141,7 +142,9 @@ class Box:
 
     def __post_init__(self) -> None:
         """Validate the half-widths (finite, >= 0)."""
-        hw = tuple(_nonneg(f"disturbance_bound[{i}]", v) for i, v in enumerate(self.half_width))
+        hw = tuple(
+            nonnegative_scalar(f"disturbance_bound[{i}]", v) for i, v in enumerate(self.half_width)
+        )
         object.__setattr__(self, "half_width", hw)
 
 
@@ -180,7 +183,7 @@ class ContactForce:
 
     def __post_init__(self) -> None:
         """Validate the force bound and the frame name type."""
-        object.__setattr__(self, "force", _nonneg("contact_force_bound", self.force))
+        object.__setattr__(self, "force", nonnegative_scalar("contact_force_bound", self.force))
         if not isinstance(self.frame, str) or not self.frame:
             raise InvalidParameterError(
                 f"contact_frame must be a frame name (a non-empty string), got {self.frame!r}."
@@ -188,16 +191,6 @@ class ContactForce:
 
 
 DisturbanceSet = NormBall | Box | Polytope | ContactForce
-
-
-def _nonneg(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"{name} must be a real number, got {value!r}.") from exc
-    if not math.isfinite(v) or v < 0.0:
-        raise InvalidParameterError(f"{name} must be finite and >= 0, got {v!r}.")
-    return v
 
 
 def disturbance_sets(
@@ -645,7 +638,7 @@ class DesignReport:
         quantization: encoder step used for the boundary-layer floor [rad].
         step_gain: target dt·(Γ2 + ε_s/δ_u) [-].
         e2_loop_gain: L2 = Γ2 + ε_s/δ_u inside the layers [1/s] (the implicit observer
-            substeps when dt times it exceeds 1.5).
+            substeps when dt times it exceeds 2).
         s_loop_gain: k_s = ϱ_s/δ_s, smallest s-loop gain inside the layer [1/s].
         e1_loop_gain: L1 = Γ1 + α_s/δ_e [1/s].
         initial_e1: ‖e1(0)‖ for t1 [rad].
@@ -822,8 +815,8 @@ def design_report(
     dt = _positive("dt", dt)
     margin = _positive("margin", margin)
     step_gain = _positive("step_gain", step_gain)
-    h_o = _nonneg("uncertainty_bound", uncertainty_bound)
-    q_step = _nonneg("quantization", quantization)
+    h_o = nonnegative_scalar("uncertainty_bound", uncertainty_bound)
+    q_step = nonnegative_scalar("quantization", quantization)
     sets = disturbance_sets(
         robot.nv,
         disturbance_bound=disturbance_bound,
@@ -902,8 +895,12 @@ def design_report(
         dt=dt,
         discretization=discretization,
     )
-    e1_0 = _nonneg("initial_error[0]", initial_error[0])
-    e2_t1 = v_hat if initial_error[1] is None else _nonneg("initial_error[1]", initial_error[1])
+    e1_0 = nonnegative_scalar("initial_error[0]", initial_error[0])
+    e2_t1 = (
+        v_hat
+        if initial_error[1] is None
+        else nonnegative_scalar("initial_error[1]", initial_error[1])
+    )
     t1, t2 = convergence_times(
         e1_0,
         e2_t1,
@@ -981,7 +978,7 @@ def design_gains(
 
 
 def _positive(name: str, value: Any) -> float:
-    v = _nonneg(name, value)
+    v = nonnegative_scalar(name, value)
     if v == 0.0:
         raise InvalidParameterError(f"{name} must be > 0, got {v!r}.")
     return v
@@ -1026,7 +1023,7 @@ def gains_check(
         gains,
         bounds,
         d_max=d_max,
-        uncertainty_bound=_nonneg("uncertainty_bound", uncertainty_bound),
+        uncertainty_bound=nonnegative_scalar("uncertainty_bound", uncertainty_bound),
         velocity_hat_bound=velocity_hat_bound,
         dt=dt,
         discretization=discretization,

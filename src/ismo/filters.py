@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ismo._validation import positive_scalar
+from ismo._validation import _to_float_array, positive_scalar, whole_number
 from ismo.errors import ShapeError
 
 __all__ = ["FirstOrderLowPass", "SecondOrderLowPass", "filter_samples"]
@@ -35,7 +35,7 @@ class FirstOrderLowPass:
         self.time_constant = positive_scalar("filter_time_constant", time_constant)
         self.dt = positive_scalar("dt", dt)
         self.beta = -math.expm1(-self.dt / self.time_constant)
-        self.state: NDArray[np.float64] = np.zeros(n)
+        self.state: NDArray[np.float64] = np.zeros(whole_number("n", n))
 
     def reset(self, value: float | NDArray[np.float64] = 0.0) -> None:
         """Set the filter output to ``value`` (in place)."""
@@ -106,7 +106,7 @@ class SecondOrderLowPass:
         e = _expm(aug * self.dt)
         self._phi = e[:2, :2].copy()
         self._gamma = e[:2, 2].copy()
-        self._x = np.zeros((2, n))
+        self._x = np.zeros((2, whole_number("n", n)))
         self.state: NDArray[np.float64] = self._x[0]
 
     @classmethod
@@ -150,7 +150,7 @@ def filter_samples(filt: FirstOrderLowPass | SecondOrderLowPass, u: Any) -> NDAr
     Returns:
         The filter outputs, shape (N, n).
     """
-    arr = np.asarray(u, dtype=np.float64)
+    arr = _to_float_array("u", u)
     if arr.ndim != 2 or arr.shape[1] != filt.state.shape[0]:
         raise ShapeError("u", f"(N, {filt.state.shape[0]})", arr.shape)
     out = np.empty_like(arr)

@@ -190,8 +190,11 @@ class ISMOGains:
     ) -> list[Inequality]:
         """Check Theorem 1 (26) and Theorem 2 (35) (and, with ``dt``, the discretisation).
 
-        ϱ_s > √(K_O/m_o) (26); α_s > 0, ε_s > h_O + d_O, Γ1 > 0, Γ2 > (c_O/m_o)‖x̂2‖ (35);
-        2Γ1δ_e ≥ α_s, so (39) holds outside the e1 boundary layer. The disturbance is
+        ϱ_s > √(K_O/m_o) (26); α_s > 0, ε_s > h_O + d_O, Γ1 > 0 (35); for a scalar Γ2 the
+        condition (47) that Theorem 2's proof uses, Γ2 > c_rel·‖x̂2‖ (Γ2 M + ½(C + Cᵀ) > 0;
+        the printed (35), Γ2 > (c_O/m_o)‖x̂2‖, is a conservative sufficient form of it, see
+        docs/gain_design.md), and for a per-joint Γ2 the printed (35); 2Γ1δ_e ≥ α_s, so
+        (39) holds outside the e1 boundary layer. The disturbance is
         described as in :func:`ismo.design_gains`; without one, d_O = 0.
 
         Args:

@@ -10,6 +10,7 @@ Registered names:
 
 from __future__ import annotations
 
+import inspect
 from typing import TYPE_CHECKING, Any
 
 from ismo.errors import InvalidParameterError, UnknownObserverError
@@ -44,7 +45,7 @@ def available_observers() -> tuple[str, ...]:
     return tuple(sorted(_REGISTRY))
 
 
-def make_observer(name: str, robot: Robot, **options: Any) -> Observer:
+def make_observer(name: str, robot: Robot, /, **options: Any) -> Observer:
     """Build the observer registered under ``name`` for ``robot``.
 
     Args:
@@ -67,16 +68,16 @@ def make_observer(name: str, robot: Robot, **options: Any) -> Observer:
     cls = _REGISTRY[name]
     opts = dict(options)
     dt = opts.pop("dt", DEFAULT_DT)
+    args: tuple[Any, ...] = (robot, dt)
+    if cls is IntegralSlidingModeObserver:
+        gains = opts.pop("gains", None)
+        args = (robot, gains if gains is not None else ISMOGains.paper(), dt)
     try:
-        if cls is IntegralSlidingModeObserver:
-            gains = opts.pop("gains", None)
-            return IntegralSlidingModeObserver(
-                robot, gains if gains is not None else ISMOGains.paper(), dt, **opts
-            )
-        return cls(robot, dt, **opts)
+        # Check the options against the constructor before calling it, so that a TypeError
+        # raised inside the constructor is never mistaken for a wrong option.
+        inspect.signature(cls).bind(*args, **opts)
     except TypeError as exc:
-        if "unexpected keyword" not in str(exc):
-            raise
         raise InvalidParameterError(
             f"make_observer({name!r}, ...): {exc}. See help({cls.__name__}) for its options."
         ) from exc
+    return cls(*args, **opts)

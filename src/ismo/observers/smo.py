@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from ismo._validation import positive_diagonal, positive_scalar
+from ismo._validation import nonnegative_scalar, positive_diagonal, positive_scalar
 from ismo.errors import InvalidParameterError, ObserverDivergedError
 from ismo.gains import ISMOGains
 from ismo.observers.base import FaultSettings, FloatArray, Observer
@@ -24,16 +24,6 @@ if TYPE_CHECKING:
     from ismo.robot import Robot
 
 __all__ = ["SMOGains", "SlidingModeObserver"]
-
-
-def _nonneg(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"Gain {name!r} must be a real number, got {value!r}.") from exc
-    if not math.isfinite(v) or v < 0.0:
-        raise InvalidParameterError(f"Gain {name!r} must be finite and >= 0, but got {v!r}.")
-    return v
 
 
 @dataclass(frozen=True)
@@ -61,7 +51,7 @@ class SMOGains:
         for name in ("rho", "eps", "gamma1", "gamma2"):
             object.__setattr__(self, name, positive_scalar(name, getattr(self, name)))
         for name in ("delta_s", "delta_u"):
-            object.__setattr__(self, name, _nonneg(name, getattr(self, name)))
+            object.__setattr__(self, name, nonnegative_scalar(name, getattr(self, name)))
 
     @classmethod
     def from_ismo(cls, gains: ISMOGains) -> SMOGains:
