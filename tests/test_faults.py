@@ -242,3 +242,27 @@ def test_timestamps_must_increase(paper_arm, run):
 def test_fault_settings_are_validated(kwargs):
     with pytest.raises(ismo.InvalidParameterError):
         FaultSettings(**kwargs)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_wrapped_continuous_joint_is_unwrapped(backend):
+    # A continuous joint logged in (−π, π], as Pinocchio itself returns angles, spinning at
+    # ~3 rad/s: each wrap used to be taken for a 2π jump (GLITCH, then RESET, |d̂| ≈ 6 N m).
+    robot = ismo.Robot.from_example_robot_data("double_pendulum_continuous")
+    dt, n = 1e-3, 3000
+    t = np.arange(n) * dt
+    q = np.c_[1.0 + 3.0 * t + 0.2 * np.sin(2 * t), 0.3 * np.sin(3 * t)]
+    v = np.c_[3.0 + 0.4 * np.cos(2 * t), 0.9 * np.cos(3 * t)]
+    a = np.c_[-0.8 * np.sin(2 * t), -2.7 * np.sin(3 * t)]
+    tau = np.array([robot.inverse_dynamics(q[k], v[k], a[k]) for k in range(n)])
+    wrapped = np.arctan2(np.sin(q), np.cos(q))
+    assert np.abs(np.diff(wrapped[:, 0])).max() > 6.0  # it does wrap
+    obs = _obs(robot, backend)
+    plain = obs.estimate(q, tau)
+    res = obs.estimate(wrapped, tau)
+    assert res.valid.all()
+    np.testing.assert_allclose(res.tau_ext, plain.tau_ext, atol=1e-9)
+    # Streaming unwraps against the last sample, with the same numbers.
+    obs.reset(wrapped[0])
+    steps = np.array([obs.update(wrapped[k], tau[k]).tau_ext for k in range(n)])
+    np.testing.assert_allclose(steps, res.tau_ext, atol=1e-9)

@@ -344,3 +344,10 @@ def test_timestamps_without_a_finite_period(paper_arm, sim, tmp_path):
     path = csv_log(tmp_path / "wide.csv", t, sim.q[:3], sim.tau[:3])
     with pytest.raises(LogFormatError, match="no finite sample period"):
         read_log(path, paper_arm, allow_gaps=True)
+
+
+def test_update_names_the_sample_of_a_non_finite_list(observer, sim):
+    observer.reset(sim.q[0])
+    observer.update(list(sim.q[0]), list(sim.tau[0]))
+    with pytest.raises(ismo.NonFiniteError, match=r"sample 1 \(joint column 1\)"):
+        observer.update([0.1, math.inf, 0.3], [0.0, 0.0, 0.0])

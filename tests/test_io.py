@@ -374,3 +374,38 @@ def test_rosbag_without_rosbags_asks_for_the_extra(paper_arm, tmp_path, monkeypa
     monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)
     with pytest.raises(MissingDependencyError, match=r"pip install 'ismo\[ros\]'"):
         read_log(tmp_path / "bag", paper_arm)
+
+
+def test_epoch_timestamps_keep_the_sample_period_exact(tmp_path):
+    # At t ≈ 1.7e9 s a float resolves only ~2.4e-7 s; the median interval then misread dt
+    # (0.000999928 s) and a 4 kHz log was taken as non-uniform and resampled.
+    robot = ismo.Robot.paper_arm()
+    rng = np.random.default_rng(0)
+    n = 1001
+    q = 0.1 * rng.standard_normal((n, 3))
+    tau = rng.standard_normal((n, 3))
+    for dt in (1e-3, 2.5e-4):
+        path = tmp_path / f"epoch_{dt:g}.csv"
+        write_log(path, 1.7e9 + dt * np.arange(n), q, tau, robot.joint_names)
+        log = read_log(path, robot)
+        assert not log.resampled and len(log) == n
+        assert abs(log.dt - dt) < 1e-9 * dt
+
+
+def test_csv_with_a_byte_order_mark_is_read(tmp_path):
+    robot = ismo.Robot.paper_arm()
+    path = tmp_path / "plain.csv"
+    t = 1e-3 * np.arange(5)
+    write_log(path, t, np.zeros((5, 3)), np.ones((5, 3)), robot.joint_names)
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())  # as spreadsheet exports write it
+    np.testing.assert_array_equal(read_log(bom, robot).tau, read_log(path, robot).tau)
+
+
+def test_complex_arrays_in_npz_are_refused(tmp_path):
+    robot = ismo.Robot.paper_arm()
+    path = tmp_path / "complex.npz"
+    t = 1e-3 * np.arange(5)
+    np.savez(path, t=t, q=np.zeros((5, 3)) + 1j, tau=np.zeros((5, 3)))
+    with pytest.raises(ismo.LogFormatError, match="complex"):
+        read_log(path, robot)

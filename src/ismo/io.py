@@ -231,7 +231,8 @@ def _missing(kind: str, source: Path, missing: Sequence[str], expected: Sequence
 def _read_csv(path: Path, robot: Robot) -> _Raw:
     names = robot.joint_names
     try:
-        with path.open(newline="") as fh:
+        # utf-8-sig: spreadsheet exports start with a byte-order mark before the header.
+        with path.open(newline="", encoding="utf-8-sig") as fh:
             reader = csv.reader(fh)
             header = next(reader, None)
             if header is None:
@@ -357,6 +358,11 @@ def _read_npz(path: Path, robot: Robot) -> _Raw:
 
 
 def _float_array(path: Path, key: str, a: NDArray[Any]) -> FloatArray:
+    if np.iscomplexobj(a):
+        raise LogFormatError(
+            f"Log {str(path)!r}: array {key!r} is complex (dtype {a.dtype}); positions, "
+            "torques and times must be real numbers."
+        )
     try:
         return np.asarray(a, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -480,8 +486,9 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
     if nonpos.size:
         k = int(nonpos[0])
         raise LogFormatError(
-            f"Log {source!r}: timestamps must increase, but sample {k + 1} (t = {t[k + 1]!r} s) "
-            f"does not come after sample {k} (t = {t[k]!r} s); sort the log or drop duplicates."
+            f"Log {source!r}: timestamps must increase, but sample {k + 1} "
+            f"(t = {float(t[k + 1]):.9g} s) does not come after sample {k} "
+            f"(t = {float(t[k]):.9g} s); sort the log or drop duplicates."
         )
     dt = float(np.median(d))
     kmax = int(np.argmax(d))
@@ -498,9 +505,14 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
             f"{gap_threshold:g}); pass --allow-gaps (allow_gaps=True) to bridge it by "
             "interpolation, or split the log."
         )
-    uniform = bool(np.all(np.abs(d - dt) <= UNIFORM_RTOL * dt))
+    # Epoch timestamps (≈ 1.7e9 s) carry only ~2.4e-7 s of float resolution: allow for it
+    # in the uniformity test, and take dt of a uniform log from its whole span, where the
+    # rounding of single intervals averages out.
+    resolution = 4.0 * float(np.spacing(max(abs(float(t[0])), abs(float(t[-1])))))
+    uniform = bool(np.all(np.abs(d - dt) <= UNIFORM_RTOL * dt + resolution))
     q, tau, text, v = raw.q, raw.tau, raw.tau_ext, raw.v
     if uniform:
+        dt = float(t[-1] - t[0]) / (t.shape[0] - 1)
         grid = t[0] + dt * np.arange(t.shape[0])
     else:
         m = (t[-1] - t[0]) / dt + 1.0

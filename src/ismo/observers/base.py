@@ -228,6 +228,10 @@ class Observer(abc.ABC):
         self._zero = np.zeros(self.nv)
         self._to_pin = robot.to_pinocchio
         self._identity_config = not bool(np.any(robot.continuous))
+        # Continuous joints may be logged wrapped to (−π, π]: unwrap them against the last
+        # sample, so that a wrap is not taken for a 2π jump of the position.
+        self._continuous = np.flatnonzero(np.asarray(robot.continuous, dtype=bool))
+        self._q_unwrapped = np.zeros(self.nv)
         self._friction = None if robot.friction.is_zero else robot.friction
         lim = np.asarray(robot.effort_limits, dtype=float)
         usable = np.isfinite(lim) & (lim > 0.0)
@@ -282,6 +286,7 @@ class Observer(abc.ABC):
             raise InvalidParameterError(f"t0 must be finite [s], but got {t0!r}.")
         if self.fault_settings.check_units:
             check_positions_plausible(self.robot, q0, name="q0")
+        self._q_unwrapped[:] = q0
         self._t0 = float(t0)
         self._t_last = self._t0 - self.dt
         self._k = 0
@@ -316,10 +321,26 @@ class Observer(abc.ABC):
         if k < 0:
             raise_not_reset(type(self).__name__)
         # Fast path for the 1 kHz loop: float64 vectors of the right shape pass as they are.
-        if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != self._shape:
-            q = as_vector("q", q, self.nv)
-        if type(tau) is not np.ndarray or tau.dtype != np.float64 or tau.shape != self._shape:
-            tau = as_vector("tau", tau, self.nv)
+        try:
+            if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != self._shape:
+                q = as_vector("q", q, self.nv)
+            if type(tau) is not np.ndarray or tau.dtype != np.float64 or tau.shape != self._shape:
+                tau = as_vector("tau", tau, self.nv)
+        except NonFiniteError as exc:
+            # Name the sample as well as the element.
+            raise NonFiniteError(
+                exc.name,
+                (k, exc.index),
+                exc.value,
+                detail=f"sample {k} (joint column {exc.index})",
+            ) from exc
+        if self._continuous.size:
+            c = self._continuous
+            q = q.copy()
+            last = self._q_unwrapped
+            q[c] = last[c] + np.remainder(q[c] - last[c] + math.pi, 2.0 * math.pi) - math.pi
+            if np.all(np.isfinite(q)):
+                last[:] = q
         # A NaN or inf makes the sum of squares non-finite (with no floating-point warning);
         # an observer that screens inside its compiled step checks there instead.
         if not self._screens_inside and not math.isfinite(float(q @ q) + float(tau @ tau)):
@@ -549,6 +570,8 @@ class Observer(abc.ABC):
             raise ShapeError("tau", q.shape, tau.shape, hint="q and tau need one row per sample.")
         if self.fault_settings.check_units:
             check_samples_plausible(self.robot, q)
+        if self._continuous.size:
+            q[:, self._continuous] = np.unwrap(q[:, self._continuous], axis=0)
         vm = None
         if v is not None:
             self._refuse_velocity_if_unused()
