@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import inspect
 import math
-import re
 from dataclasses import fields
 
 import numpy as np
 import pytest
 
+from _helpers import attribute_docs
 from ismo import InvalidParameterError, Robot
 from ismo.bounds import (
     DynamicsBounds,
@@ -177,27 +176,10 @@ def test_bad_arguments(paper_arm: Robot) -> None:
         DynamicsBounds(**{**compute_bounds(paper_arm, samples=8).to_dict(), "m_min": 10.0})
 
 
-def _attribute_docs(cls: type) -> dict[str, str]:
-    """The entries of the Google-style ``Attributes:`` section of a class docstring."""
-    section = inspect.cleandoc(cls.__doc__ or "").split("Attributes:", 1)[1]
-    entries: dict[str, str] = {}
-    name = ""
-    for line in section.splitlines()[1:]:
-        m = re.match(r"^    (\w+): (.*)$", line)
-        if m:
-            name = m[1]
-            entries[name] = m[2]
-        elif name and line.startswith("        "):
-            entries[name] += " " + line.strip()
-        else:
-            break
-    return entries
-
-
 def test_units_cover_every_field_and_match_the_docstring() -> None:
     names = [f.name for f in fields(DynamicsBounds)]
     assert list(DynamicsBounds.UNITS) == names
-    docs = _attribute_docs(DynamicsBounds)
+    docs = attribute_docs(DynamicsBounds)
     assert list(docs) == names
     for name, unit in DynamicsBounds.UNITS.items():
         assert f"[{unit.replace('^2', '²')}]" in docs[name], (name, unit, docs[name])

@@ -101,13 +101,14 @@ def test_lag_floor_puts_the_target_out_of_reach_at_the_default_delay(
     exact = compare.build_case("quick exact", case_scenario(), [], substeps=4)
     res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.v[0]})
     d0 = compare.figures(case, res)["delay"]
-    rows = compare.lag_floor(case, exact, sweeps, [d0])
+    ideal = compare.ideal_filter_sweep(exact)
+    rows = compare.lag_floor(case, exact, sweeps, ideal, [d0])
     assert rows, "the sweeps do not reach the ISMO's default delay"
     row = rows[0]
     assert row["bound"] > 0.8, row
     # The floor is the lag: the noise-free ISMO is within 10 % of the ideal filter and of
     # the jump formula with the κ measured on the ideal filters.
-    kappa = compare.jump_lag_constant(compare.ideal_filter_sweep(exact), exact)
+    kappa = compare.jump_lag_constant(ideal, exact)
     lag = np.sqrt(kappa["n_jumps"] * kappa["butterworth"] * kappa["mean_A2"] * d0 / kappa["window"])
     assert kappa["n_jumps"] == 1  # the 1.2 s run ends inside the pulse
     assert abs(row["ismo_exact"] / row["ideal"] - 1.0) < 0.1, row

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
 import math
 import re
 from dataclasses import fields
@@ -10,6 +9,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+from _helpers import attribute_docs
 from ismo import GainConditionError, InvalidParameterError, ISMOGains, Robot
 from ismo.bounds import DynamicsBounds, compute_bounds, sample_configurations
 from ismo.design import (
@@ -262,30 +262,13 @@ def test_gamma2_makes_47_hold(robot_name: str, request: pytest.FixtureRequest) -
     assert b.c_rel_max <= b.c_max / b.m_min
 
 
-def _attribute_docs(cls: type) -> dict[str, str]:
-    """The entries of the Google-style ``Attributes:`` section of a class docstring."""
-    section = inspect.cleandoc(cls.__doc__ or "").split("Attributes:", 1)[1]
-    entries: dict[str, str] = {}
-    name = ""
-    for line in section.splitlines()[1:]:
-        m = re.match(r"^    (\w+): (.*)$", line)
-        if m:
-            name = m[1]
-            entries[name] = m[2]
-        elif name and line.startswith("        "):
-            entries[name] += " " + line.strip()
-        else:
-            break
-    return entries
-
-
 @pytest.mark.parametrize(
     ("cls", "units"),
     [(ISMOGains, GAIN_UNITS), (DesignReport, DesignReport.UNITS)],
     ids=["gains", "report"],
 )
 def test_unit_tables_match_the_docstrings(cls: type, units) -> None:
-    docs = _attribute_docs(cls)
+    docs = attribute_docs(cls)
     assert list(docs) == [f.name for f in fields(cls)]
     assert set(units) <= set(docs)
     for name, unit in units.items():

@@ -11,12 +11,11 @@ import math
 import numpy as np
 import pytest
 
+from _helpers import check_divergence_at_first_crossing
 from ismo import (
     IntegralSlidingModeObserver,
     InvalidParameterError,
     ISMOGains,
-    ObserverDivergedError,
-    ObserverStateError,
     Robot,
 )
 from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
@@ -239,27 +238,6 @@ def test_constant_disturbance_and_boundary_layer_bias(
 def test_divergence_threshold_raises_at_the_first_sample_beyond_it(
     paper_arm: Robot, const_run: SimulationResult
 ) -> None:
-    run = const_run
-    q, tau = run.q[:100], run.tau[:100]
-    threshold = 0.5  # [rad/s]; the true ‖q̇(0)‖ is 0.88 rad/s, so x̂2 must cross it
-    free = SlidingModeObserver(paper_arm, run.dt).estimate(q, tau).velocity
-    first = int(np.argmax(np.linalg.norm(free, axis=1) >= threshold))
-    assert first > 0
-    obs = SlidingModeObserver(paper_arm, run.dt, divergence_threshold=threshold)
-    with pytest.raises(ObserverDivergedError, match=f"sample {first}") as info:
-        obs.estimate(q, tau)
-    assert info.value.step == first
-    # Streaming: the same sample raises, then the state is unusable until reset().
-    obs.reset(q[0])
-    for k in range(first):
-        obs.update(q[k], tau[k])
-    with pytest.raises(ObserverDivergedError):
-        obs.update(q[first], tau[first])
-    with pytest.raises(ObserverStateError, match="reset"):
-        obs.update(q[first], tau[first])
-    obs.reset(q[0])
-    np.testing.assert_array_equal(obs.update(q[0], tau[0]).velocity, free[0])
-    # An initial velocity estimate beyond the threshold diverges at sample 0.
-    with pytest.raises(ObserverDivergedError) as info:
-        obs.estimate(q, tau, v0_hat=np.array([0.0, 0.6, 0.0]))
-    assert info.value.step == 0
+    check_divergence_at_first_crossing(
+        SlidingModeObserver, paper_arm, const_run, np.array([0.0, 0.6, 0.0])
+    )

@@ -285,14 +285,10 @@ def sample_configurations(robot: Robot, samples: int, *, seed: int = 0) -> Float
 
     Uses a scrambled Halton sequence (``scipy.stats.qmc``), reproducible from ``seed``.
     """
-    n = _count("samples", samples)
+    n = whole_number("samples", samples)
     lower, upper = configuration_box(robot)
     halton = qmc.Halton(d=robot.nv, scramble=True, seed=np.random.default_rng(seed))
     return np.asarray(qmc.scale(halton.random(n), lower, upper), dtype=np.float64)
-
-
-def _count(name: str, value: Any) -> int:
-    return whole_number(name, value)
 
 
 class _Dyn:
@@ -514,7 +510,7 @@ def compute_bounds(
         InvalidParameterError: bad ``samples``, or no velocity limit and no
             ``velocity_bound``.
     """
-    n_samples = _count("samples", samples)
+    n_samples = whole_number("samples", samples)
     kind, vlim = _velocity_set(robot, velocity_bound)
     lower, upper = configuration_box(robot)
     qs = sample_configurations(robot, n_samples, seed=seed)

@@ -281,16 +281,18 @@ def lag_floor(
     target: Case,
     exact: Case,
     sweeps: dict[str, list[dict[str, float]]],
+    ideal: list[dict[str, float]],
     delays: Sequence[float],
 ) -> list[dict[str, float]]:
     """At each delay: the noise-free RMS floor against the momentum observer's RMS.
 
-    ``ideal`` is the true d_ext through the ISMO's best extraction filter at that delay,
+    ``ideal`` (the rows of :func:`ideal_filter_sweep` on ``exact``) is the true d_ext
+    through the ISMO's best extraction filter at that delay,
     ``ismo_exact`` the ISMO on exact q, ``ismo`` and ``momentum`` both on quantised q.
     ``bound`` = min(ideal, ismo_exact) / momentum is the smallest ISMO/momentum ratio any
     filter setting of these families could reach if the ISMO passed no noise at all.
     """
-    f_ideal = lower_envelope(ideal_filter_sweep(exact), "rms")
+    f_ideal = lower_envelope(ideal, "rms")
     f_exact = lower_envelope(sweep(exact, "ismo"), "rms")
     f_mom_exact = lower_envelope(sweep(exact, "momentum"), "rms")
     f_ismo = lower_envelope(sweeps["ismo"], "rms")
@@ -633,8 +635,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ismo_default = target.runs["ismo"]
     at_default = equal_delay_ratio(sweeps["ismo"], sweeps["momentum"], [ismo_default["delay"]])
     exact = all_cases[1]
-    floor_rows = lag_floor(target, exact, sweeps, [ismo_default["delay"], *delays])
-    kappa = jump_lag_constant(ideal_filter_sweep(exact), exact)
+    ideal = ideal_filter_sweep(exact)
+    floor_rows = lag_floor(target, exact, sweeps, ideal, [ismo_default["delay"], *delays])
+    kappa = jump_lag_constant(ideal, exact)
     noise_ratio = equal_delay_ratio(
         sweeps["ismo"], sweeps["momentum"], [ismo_default["delay"], *delays], key="noise"
     )

@@ -227,10 +227,10 @@ class Observer(abc.ABC):
         self._data0 = self._model0.createData()
         self._zero = np.zeros(self.nv)
         self._to_pin = robot.to_pinocchio
-        self._identity_config = not bool(np.any(robot.continuous))
         # Continuous joints may be logged wrapped to (−π, π]: unwrap them against the last
         # sample, so that a wrap is not taken for a 2π jump of the position.
         self._continuous = np.flatnonzero(np.asarray(robot.continuous, dtype=bool))
+        self._identity_config = self._continuous.size == 0
         self._q_unwrapped = np.zeros(self.nv)
         self._friction = None if robot.friction.is_zero else robot.friction
         lim = np.asarray(robot.effort_limits, dtype=float)
@@ -406,10 +406,11 @@ class Observer(abc.ABC):
                 self._early_restarts += 1
                 faults |= self._restart(q, tau, v, out_v, out_tau, out_s)
             else:
-                if kl == 1:
-                    self._early_restarts = 0
-                if kl == 0:
-                    self._q_first[:] = q
+                if kl < 2:
+                    if kl == 0:
+                        self._q_first[:] = q
+                    else:
+                        self._early_restarts = 0
                 if self._screens_inside:
                     faults |= self._step(kl, q, tau, v, out_v, out_tau, out_s)
                 else:
