@@ -2,7 +2,7 @@
 
 The reference q_r obeys (57), q̇_r = q̇_d + K_d⁻¹(K_p(q_d − q_r) + d̂_ext), with
 K_p = K_d = 50 I, and the computed-torque inner loop tracks q_r with the observer's
-velocity estimate (``ismo.control.AdmittanceController``). The robot holds a fixed
+velocity estimate (``ismo.sim.control.AdmittanceController``). The robot holds a fixed
 configuration; a force pushes its end effector for a while. The example shows, on the
 paper's 3-DOF arm and on the Panda:
 
@@ -36,9 +36,9 @@ import pinocchio as pin
 
 import ismo
 from ismo.contact import joint_torque_from_wrench
-from ismo.control import AdmittanceResult, AdmittanceSettings, constant_reference
-from ismo.control import simulate_admittance as _simulate
-from ismo.scenarios import PANDA_Q_HOME
+from ismo.sim.control import AdmittanceResult, AdmittanceSettings, constant_reference
+from ismo.sim.control import simulate_admittance as _simulate
+from ismo.sim.scenarios import PANDA_Q_HOME
 
 DT = 1e-3
 DEFAULT_KD_SWEEP = (50.0, 25.0, 12.0, 6.0, 3.0, 1.5, 0.75, 0.4, 0.2)
@@ -80,13 +80,13 @@ def paper_arm_case() -> Case:
 def panda_case(gains_file: Path | None = None) -> Case:
     """The Panda (fingers locked) with design_gains, pushed down at the hand by 15 N.
 
-    ``gains_file`` loads saved gains (``ismo.config.load_gains``) instead of designing them.
+    ``gains_file`` loads saved gains (``ismo.io.config.load_gains``) instead of designing them.
     """
     robot = ismo.Robot.from_example_robot_data(
         "panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2")
     )
     if gains_file is not None:
-        from ismo.config import load_gains
+        from ismo.io.config import load_gains
 
         return Case(
             "panda",
@@ -97,11 +97,11 @@ def panda_case(gains_file: Path | None = None) -> Case:
             np.array([0, 0, -15.0]),
         )
     try:
-        from ismo.design import design_gains
+        from ismo.design.rule import design_gains
 
         gains = design_gains(robot, contact_force_bound=30.0, contact_frame="panda_hand", dt=DT)
     except ImportError:
-        print("ismo.design is not available: falling back to the Table V gains.")
+        print("ismo.design.rule is not available: falling back to the Table V gains.")
         gains = ismo.ISMOGains.paper()
     return Case("panda", robot, gains, PANDA_Q_HOME.copy(), "panda_hand", np.array([0, 0, -15.0]))
 

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from ismo import ISMOGains, Robot
-from ismo.config import save_gains, save_report
-from ismo.design import design_report
+from ismo.design.rule import design_report
+from ismo.io.config import save_gains, save_report
 
 HERE = Path(__file__).resolve().parent
 

@@ -8,7 +8,7 @@ computed-torque PD (51). Several pushes of 10–20 N, each 0.5–2 s long, act o
 :func:`ismo.contact.contact_wrench`, and :class:`ismo.detection.ContactDetector`, with
 thresholds from the contact-free start of the run, flags the contacts.
 
-Gains come from ``ismo.design.design_gains(robot, contact_force_bound=30.0,
+Gains come from ``ismo.design.rule.design_gains(robot, contact_force_bound=30.0,
 contact_frame="panda_hand", dt=1e-3)``, not from Table V (which is for the 3-DOF arm).
 
 Filter. The paper's encoder quantisation reaches d̂_ext differentiated twice; the
@@ -36,8 +36,8 @@ import ismo
 from ismo.contact import contact_wrench, joint_torque_from_wrench
 from ismo.detection import ContactDetector, detection_metrics
 from ismo.observers.ismo import DEFAULT_EXTRACTION_FILTER, DEFAULT_FILTER_TIME_CONSTANT
-from ismo.scenarios import PANDA_K_POS, PANDA_Q_HOME, computed_torque_pd
-from ismo.sensors import EncoderQuantization, measure
+from ismo.sim.scenarios import PANDA_K_POS, PANDA_Q_HOME, computed_torque_pd
+from ismo.sim.sensors import EncoderQuantization, measure
 
 FRAME = "panda_hand"
 DT = 1e-3
@@ -64,17 +64,17 @@ def panda_gains(
 ) -> tuple[ismo.ISMOGains, str]:
     """Gains from design_gains for a 30 N contact at the hand, or Table V if unavailable.
 
-    ``path`` loads saved gains instead (``ismo.config.load_gains``), e.g. to skip the
+    ``path`` loads saved gains instead (``ismo.io.config.load_gains``), e.g. to skip the
     design's bound computation in quick runs.
     """
     if path is not None:
-        from ismo.config import load_gains
+        from ismo.io.config import load_gains
 
         return load_gains(path), f"loaded from {path}"
     try:
-        from ismo.design import design_gains
+        from ismo.design.rule import design_gains
     except ImportError:
-        print("ismo.design is not available: falling back to the Table V gains (3-DOF arm).")
+        print("ismo.design.rule is not available: falling back to the Table V gains (3-DOF arm).")
         return ismo.ISMOGains.paper(), "Table V (fallback)"
     gains = design_gains(robot, contact_force_bound=30.0, contact_frame=FRAME, dt=dt)
     return gains, "design_gains(contact_force_bound=30 N at panda_hand)"

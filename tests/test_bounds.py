@@ -1,4 +1,4 @@
-"""Tests of ismo.bounds: dynamics bounds (10)-(14) over the joint limits."""
+"""Tests of ismo.design.bounds: dynamics bounds (10)-(14) over the joint limits."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 from _helpers import attribute_docs
 from ismo import InvalidParameterError, Robot
-from ismo.bounds import (
+from ismo.design.bounds import (
     DynamicsBounds,
     compute_bounds,
     configuration_box,

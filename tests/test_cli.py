@@ -17,9 +17,9 @@ import pytest
 import ismo
 from ismo.cli import build_parser, main, run_observer
 from ismo.errors import InvalidParameterError, MissingDependencyError
-from ismo.io import estimates_columns, read_log, write_log
-from ismo.robot import robots_dir
-from ismo.scenarios import paper_scenario
+from ismo.io.logs import estimates_columns, read_log, write_log
+from ismo.model.robot import robots_dir
+from ismo.sim.scenarios import paper_scenario
 
 URDF = robots_dir() / "paper_arm.urdf"
 
@@ -381,8 +381,8 @@ BOUNDS_LINE = re.compile(r"^(\w+)\s+(.*\S)\s+\[([^\[\]]+)\]$")
 
 
 def _known_units() -> set[str]:
-    from ismo.bounds import DynamicsBounds
-    from ismo.design import GAIN_UNITS, INEQUALITY_UNITS, DesignReport
+    from ismo.design.bounds import DynamicsBounds
+    from ismo.design.rule import GAIN_UNITS, INEQUALITY_UNITS, DesignReport
 
     return {
         *DynamicsBounds.UNITS.values(),
@@ -395,7 +395,9 @@ def _known_units() -> set[str]:
 
 
 def test_bounds_command_prints_the_library_bounds(paper_arm, capsys):
-    bounds_mod = pytest.importorskip("ismo.bounds", reason="ismo.bounds (issue 4) missing")
+    bounds_mod = pytest.importorskip(
+        "ismo.design.bounds", reason="ismo.design.bounds (issue 4) missing"
+    )
     assert main(["bounds", "--urdf", str(URDF), "--samples", "64", "--seed", "1"]) == 0
     out = capsys.readouterr().out
     ref = bounds_mod.compute_bounds(paper_arm, samples=64, seed=1)
@@ -421,7 +423,7 @@ def test_bounds_command_prints_the_library_bounds(paper_arm, capsys):
 
 
 def test_every_printed_line_of_bounds_and_design_gains_carries_a_unit(capsys):
-    pytest.importorskip("ismo.design", reason="ismo.design (issue 4) missing")
+    pytest.importorskip("ismo.design.rule", reason="ismo.design.rule (issue 4) missing")
     known = _known_units()
     common = ["--urdf", str(URDF), "--samples", "64"]
     design = ["design-gains", *common, "--disturbance-bound", "30", "--dt", "1e-3"]
@@ -436,7 +438,7 @@ def test_every_printed_line_of_bounds_and_design_gains_carries_a_unit(capsys):
 
 
 def test_design_gains_writes_toml_usable_by_estimate(paper_arm, logs, tmp_path, capsys):
-    design = pytest.importorskip("ismo.design", reason="ismo.design (issue 4) missing")
+    design = pytest.importorskip("ismo.design.rule", reason="ismo.design.rule (issue 4) missing")
     toml = tmp_path / "g.toml"
     argv = ["design-gains", "--urdf", str(URDF), "--disturbance-bound", "30", "--dt", "1e-3"]
     rc = main([*argv, "--samples", "64", "--out", str(toml)])

@@ -16,8 +16,8 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from ismo.scenarios import paper_scenario
-from ismo.sensors import EncoderQuantization
+from ismo.sim.scenarios import paper_scenario
+from ismo.sim.sensors import EncoderQuantization
 
 COMPARE = Path(__file__).resolve().parent / "benchmarks" / "compare.py"
 

@@ -1,4 +1,4 @@
-"""Tests of ismo.config: TOML save/load of gains, bounds and design reports."""
+"""Tests of ismo.io.config: TOML save/load of gains, bounds and design reports."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from ismo import ConfigError, ISMOGains, Robot
-from ismo.bounds import compute_bounds
-from ismo.config import (
+from ismo.design.bounds import compute_bounds
+from ismo.design.rule import design_report
+from ismo.io.config import (
     dumps,
     load_bounds,
     load_gains,
@@ -20,8 +21,7 @@ from ismo.config import (
     save_gains,
     save_report,
 )
-from ismo.design import design_report
-from ismo.scenarios import PAPER_K_DST
+from ismo.sim.scenarios import PAPER_K_DST
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 import ismo
-from ismo.control import (
+from ismo.errors import InvalidParameterError, ObserverDivergedError
+from ismo.sim.control import (
     AdmittanceController,
     AdmittanceSettings,
     constant_reference,
     simulate_admittance,
 )
-from ismo.errors import InvalidParameterError, ObserverDivergedError
-from ismo.scenarios import pulse_disturbance
+from ismo.sim.scenarios import pulse_disturbance
 
 DT = 1e-3
 Q0 = np.array([0.5, 0.8, 0.2])
@@ -26,7 +26,7 @@ def _push(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def run() -> tuple[ismo.Robot, ismo.control.AdmittanceResult]:
+def run() -> tuple[ismo.Robot, ismo.sim.control.AdmittanceResult]:
     arm = ismo.Robot.paper_arm()
     obs = ismo.IntegralSlidingModeObserver(arm, ismo.ISMOGains.paper(), DT)
     res = simulate_admittance(
@@ -42,7 +42,7 @@ def run() -> tuple[ismo.Robot, ismo.control.AdmittanceResult]:
     return arm, res
 
 
-def test_yields_to_a_push(run: tuple[ismo.Robot, ismo.control.AdmittanceResult]) -> None:
+def test_yields_to_a_push(run: tuple[ismo.Robot, ismo.sim.control.AdmittanceResult]) -> None:
     arm, res = run
     k_end = int(round((T_ON + T_LEN) / DT))
     dev = res.q[k_end] - Q0
@@ -61,7 +61,7 @@ def test_yields_to_a_push(run: tuple[ismo.Robot, ismo.control.AdmittanceResult])
     assert np.abs(res.q[: int(T_ON / DT)] - Q0).max() < 1e-3
 
 
-def test_returns_when_push_ends(run: tuple[ismo.Robot, ismo.control.AdmittanceResult]) -> None:
+def test_returns_when_push_ends(run: tuple[ismo.Robot, ismo.sim.control.AdmittanceResult]) -> None:
     _, res = run
     k_end = int(round((T_ON + T_LEN) / DT))
     peak = np.abs(res.q[k_end] - Q0).max()

@@ -1,4 +1,4 @@
-"""Tests of ismo.design: d_O of (15), gains from (26)/(35), and ISMOGains.check."""
+"""Tests of ismo.design.rule: d_O of (15), gains from (26)/(35), and ISMOGains.check."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 
 from _helpers import attribute_docs
 from ismo import GainConditionError, InvalidParameterError, ISMOGains, Robot
-from ismo.bounds import DynamicsBounds, compute_bounds, sample_configurations
-from ismo.design import (
+from ismo.design.bounds import DynamicsBounds, compute_bounds, sample_configurations
+from ismo.design.rule import (
     GAIN_UNITS,
     INEQUALITY_UNITS,
     DesignReport,
@@ -22,7 +22,7 @@ from ismo.design import (
     design_gains,
     design_report,
 )
-from ismo.scenarios import PAPER_K_DST
+from ismo.sim.scenarios import PAPER_K_DST
 
 POLY = np.vstack([PAPER_K_DST, -PAPER_K_DST])
 
@@ -225,7 +225,7 @@ def test_panda_design_with_tight_polytope(panda: Robot) -> None:
 def test_gamma2_makes_47_hold(robot_name: str, request: pytest.FixtureRequest) -> None:
     """Γ2 > c_rel·‖x̂2‖ makes Γ2 M + ½(C + Cᵀ)(q, x̂2) positive definite, and is tight."""
     from ismo import compute_bounds
-    from ismo.bounds import sample_configurations
+    from ismo.design.bounds import sample_configurations
 
     robot = request.getfixturevalue(robot_name)
     b = compute_bounds(robot, samples=512)
@@ -243,7 +243,7 @@ def test_gamma2_makes_47_hold(robot_name: str, request: pytest.FixtureRequest) -
     assert worst > 0.0
     # Close to tight: at the attaining configuration, maximise λ_max(−L⁻¹ sym C(q, v) L⁻ᵀ)
     # over unit v by alternating eigenvector / best-v steps; a Γ2 just below that fails.
-    from ismo.bounds import coriolis_slices, relative_coriolis
+    from ismo.design.bounds import coriolis_slices, relative_coriolis
 
     q = np.array(b.q_c_rel_max)
     m = robot.mass_matrix(q)

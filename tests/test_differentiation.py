@@ -1,4 +1,4 @@
-"""Tests of ismo.differentiation: backward difference + exact-ZOH first-order low-pass."""
+"""Tests of ismo.observers.differentiation: backward difference + exact-ZOH first-order low-pass."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from ismo.differentiation import BackwardDifference, DifferentiatorSettings, differentiate
 from ismo.errors import InvalidParameterError, NonFiniteError, ShapeError
+from ismo.observers.differentiation import BackwardDifference, DifferentiatorSettings, differentiate
 
 DT = 1e-3
 

@@ -97,7 +97,7 @@ def test_free_flyer_model_refused():
 
 def test_unknown_locked_joint(paper_arm):
     with pytest.raises(UnknownJointError) as info:
-        Robot.from_urdf(ismo.robot.robots_dir() / "paper_arm.urdf", locked_joints=("elbow",))
+        Robot.from_urdf(ismo.model.robot.robots_dir() / "paper_arm.urdf", locked_joints=("elbow",))
     msg = str(info.value)
     assert "'elbow'" in msg and "'joint1'" in msg and "'joint3'" in msg
     assert info.value.joint == "elbow"
@@ -163,4 +163,4 @@ def test_validation_helpers():
 
 def test_unknown_friction_keyword():
     with pytest.raises(InvalidParameterError, match="friction"):
-        Robot.from_urdf(ismo.robot.robots_dir() / "paper_arm.urdf", friction="sdf")  # type: ignore[arg-type]
+        Robot.from_urdf(ismo.model.robot.robots_dir() / "paper_arm.urdf", friction="sdf")  # type: ignore[arg-type]

@@ -7,8 +7,8 @@ import pytest
 
 import ismo
 from ismo import Fault, FaultSettings, IntegralSlidingModeObserver, ISMOGains
-from ismo.robot import JointLimits
-from ismo.scenarios import paper_scenario
+from ismo.model.robot import JointLimits
+from ismo.sim.scenarios import paper_scenario
 
 BACKENDS = ["numpy", "auto"]  # "auto" is the compiled kernel when numba is installed
 

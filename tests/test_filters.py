@@ -1,4 +1,4 @@
-"""Low-pass filters of ismo.filters: exact step responses, DC gain, offline filtering."""
+"""Low-pass filters of ismo.observers.filters: exact step responses, DC gain, offline filtering."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ismo import InvalidParameterError, ShapeError
-from ismo.filters import FirstOrderLowPass, SecondOrderLowPass, filter_samples
+from ismo.observers.filters import FirstOrderLowPass, SecondOrderLowPass, filter_samples
 
 
 def _step(filt: SecondOrderLowPass | FirstOrderLowPass, n: int) -> np.ndarray:

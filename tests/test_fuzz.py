@@ -25,9 +25,9 @@ from hypothesis.extra import numpy as hnp
 
 import ismo
 from ismo import IsmoError
-from ismo.config import load_gains, save_gains
-from ismo.io import ResampledLogWarning, read_log
-from ismo.robot import robots_dir
+from ismo.io.config import load_gains, save_gains
+from ismo.io.logs import ResampledLogWarning, read_log
+from ismo.model.robot import robots_dir
 
 N_EXAMPLES = int(os.environ.get("ISMO_FUZZ_EXAMPLES", "25"))
 FUZZ = settings(

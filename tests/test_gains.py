@@ -1,4 +1,4 @@
-"""Tests of ismo.gains: ISMOGains (Table V, validation, per-joint diagonals, copies)."""
+"""Tests of ismo.observers.gains: ISMOGains (Table V, validation, per-joint diagonals, copies)."""
 
 from __future__ import annotations
 

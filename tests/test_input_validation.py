@@ -25,11 +25,11 @@ from ismo import (
 )
 from ismo._validation import check_positions_plausible
 from ismo.cli import main
-from ismo.config import load_gains, save_gains
 from ismo.errors import ImplausibleInputError
-from ismo.io import ResampledLogWarning, read_log, write_log
-from ismo.robot import robots_dir
-from ismo.scenarios import paper_scenario
+from ismo.io.config import load_gains, save_gains
+from ismo.io.logs import ResampledLogWarning, read_log, write_log
+from ismo.model.robot import robots_dir
+from ismo.sim.scenarios import paper_scenario
 
 URDF = robots_dir() / "paper_arm.urdf"
 

@@ -12,7 +12,7 @@ import pytest
 
 import ismo
 from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
-from ismo.io import (
+from ismo.io.logs import (
     ResampledLogWarning,
     estimates_columns,
     read_log,
@@ -20,7 +20,7 @@ from ismo.io import (
     write_estimates,
     write_log,
 )
-from ismo.scenarios import paper_scenario
+from ismo.sim.scenarios import paper_scenario
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,8 @@ import ismo
 from ismo import IntegralSlidingModeObserver, ISMOGains
 from ismo.metrics import recovery_times, rms_error, settling_time
 from ismo.observers.ismo import shrink_factor
-from ismo.scenarios import computed_torque_pd, paper_scenario
-from ismo.simulation import simulate
+from ismo.sim.scenarios import computed_torque_pd, paper_scenario
+from ismo.sim.simulation import simulate
 
 PAPER_X0 = {"q0_hat": np.zeros(3), "v0_hat": np.zeros(3)}
 

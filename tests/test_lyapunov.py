@@ -11,17 +11,17 @@ import numpy as np
 import pytest
 
 from ismo import IntegralSlidingModeObserver, Robot
-from ismo.bounds import DynamicsBounds, compute_bounds
-from ismo.design import DesignReport, design_report
-from ismo.lyapunov import (
+from ismo.design.bounds import DynamicsBounds, compute_bounds
+from ismo.design.lyapunov import (
     LyapunovTrace,
     check_convergence_times,
     check_sliding_from_start,
     check_v1_rate,
     lyapunov_trace,
 )
-from ismo.scenarios import PAPER_K_DST, computed_torque_pd, paper_scenario, pulse_disturbance
-from ismo.simulation import SimulationResult, simulate
+from ismo.design.rule import DesignReport, design_report
+from ismo.sim.scenarios import PAPER_K_DST, computed_torque_pd, paper_scenario, pulse_disturbance
+from ismo.sim.simulation import SimulationResult, simulate
 
 POLY = np.vstack([PAPER_K_DST, -PAPER_K_DST])
 PANDA_K = np.array([6.0, 6.0, 4.0, 4.0, 1.0, 1.0, 0.5])

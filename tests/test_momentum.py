@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from ismo import Robot
-from ismo.differentiation import DifferentiatorSettings
+from ismo.observers.differentiation import DifferentiatorSettings
 from ismo.observers.momentum import MomentumObserver
-from ismo.scenarios import PAPER_K_DST, paper_scenario
-from ismo.simulation import SimulationResult
+from ismo.sim.scenarios import PAPER_K_DST, paper_scenario
+from ismo.sim.simulation import SimulationResult
 
 # Off the RK4 nodes of the simulation (every 0.25 ms): a pulse edge on a node is weighted
 # 1/6 by RK4, which would shift the plant's input, not the observer's.

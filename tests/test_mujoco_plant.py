@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from ismo import InvalidParameterError, MissingDependencyError, Robot, simulate
-from ismo.sensors import EncoderQuantization
+from ismo.sim.sensors import EncoderQuantization
 
 PANDA_LOCKED = ("panda_finger_joint1", "panda_finger_joint2")
 Q_HOME = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
@@ -48,7 +48,7 @@ def _point_jacobian(robot: Robot, q: np.ndarray, frame: str, point_world: np.nda
 def test_import_ismo_works_without_mujoco_and_only_the_plant_complains() -> None:
     code = (
         "import sys; sys.modules['mujoco'] = None\n"
-        "import ismo, ismo.mujoco_plant as mp\n"
+        "import ismo, ismo.sim.mujoco_plant as mp\n"
         "try:\n"
         "    mp.MujocoPlant(ismo.Robot.paper_arm())\n"
         "except ismo.MissingDependencyError as e:\n"
@@ -61,7 +61,7 @@ def test_import_ismo_works_without_mujoco_and_only_the_plant_complains() -> None
 
 
 def test_missing_dependency_error_is_an_import_error(monkeypatch: pytest.MonkeyPatch) -> None:
-    from ismo import mujoco_plant
+    from ismo.sim import mujoco_plant
 
     monkeypatch.setitem(sys.modules, "mujoco", None)
     with pytest.raises(MissingDependencyError, match=r"ismo\[mujoco\]") as info:
@@ -73,7 +73,7 @@ def test_missing_dependency_error_is_an_import_error(monkeypatch: pytest.MonkeyP
 @pytest.mark.parametrize("name", ["paper_arm", "panda"])
 def test_mass_matrix_and_bias_forces_agree_with_pinocchio(name: str, panda: Robot) -> None:
     _mujoco()
-    from ismo.mujoco_plant import MujocoPlant, Obstacle
+    from ismo.sim.mujoco_plant import MujocoPlant, Obstacle
 
     robot = Robot.paper_arm() if name == "paper_arm" else panda
     rng = np.random.default_rng(0)
@@ -100,7 +100,7 @@ def test_mass_matrix_and_bias_forces_agree_with_pinocchio(name: str, panda: Robo
 
 def test_trajectory_matches_the_rk4_plant_without_extras() -> None:
     _mujoco()
-    from ismo.mujoco_plant import MujocoPlant
+    from ismo.sim.mujoco_plant import MujocoPlant
 
     robot = Robot.paper_arm()
     q0 = np.array([0.25, 0.4, 0.1])
@@ -123,7 +123,7 @@ def test_trajectory_matches_the_rk4_plant_without_extras() -> None:
 # ---------------------------------------------------------------------- external torque
 def test_push_appears_as_jacobian_transpose_of_the_force(panda: Robot) -> None:
     _mujoco()
-    from ismo.mujoco_plant import MujocoPlant, Push
+    from ismo.sim.mujoco_plant import MujocoPlant, Push
 
     plant = MujocoPlant(panda)
     point = np.array([0.01, -0.02, 0.05])
@@ -151,7 +151,7 @@ def test_push_appears_as_jacobian_transpose_of_the_force(panda: Robot) -> None:
 
 
 def test_ramped_push_profile() -> None:
-    from ismo.mujoco_plant import Push
+    from ismo.sim.mujoco_plant import Push
 
     p = Push(start=1.0, duration=1.0, force=(0, 0, 10), ramp=0.2)
     assert p.scale(0.99) == 0.0
@@ -165,7 +165,7 @@ def test_ramped_push_profile() -> None:
 
 def test_collision_with_the_obstacle_gives_constraint_torque(panda: Robot) -> None:
     mujoco = _mujoco()
-    from ismo.mujoco_plant import MujocoPlant, Obstacle
+    from ismo.sim.mujoco_plant import MujocoPlant, Obstacle
 
     model, data = panda.model, panda.model.createData()
     pin.framesForwardKinematics(model, data, Q_HOME)
@@ -211,7 +211,7 @@ def test_collision_with_the_obstacle_gives_constraint_torque(panda: Robot) -> No
 
 def test_damping_and_friction_loss_are_not_external(panda: Robot) -> None:
     _mujoco()
-    from ismo.mujoco_plant import MujocoPlant
+    from ismo.sim.mujoco_plant import MujocoPlant
 
     q1 = Q_HOME + 0.2
 
@@ -231,7 +231,7 @@ def test_damping_and_friction_loss_are_not_external(panda: Robot) -> None:
 
 def test_quantization_applies_to_the_sampled_positions_only(panda: Robot) -> None:
     _mujoco()
-    from ismo.mujoco_plant import MujocoPlant
+    from ismo.sim.mujoco_plant import MujocoPlant
 
     enc = EncoderQuantization.paper()
     run = MujocoPlant(panda).simulate(
@@ -248,7 +248,7 @@ def test_quantization_applies_to_the_sampled_positions_only(panda: Robot) -> Non
 
 def test_invalid_arguments_name_the_fix(panda: Robot) -> None:
     _mujoco()
-    from ismo.mujoco_plant import MujocoPlant, Obstacle, Push
+    from ismo.sim.mujoco_plant import MujocoPlant, Obstacle, Push
 
     plant = MujocoPlant(panda, timestep=3e-4)
     with pytest.raises(InvalidParameterError, match="integer multiple"):

@@ -9,8 +9,8 @@ import ismo
 from ismo import InvalidParameterError, NonFiniteError, Robot, ShapeError
 from ismo.errors import UnknownObserverError
 from ismo.observers.registry import available_observers, make_observer
-from ismo.scenarios import paper_scenario
-from ismo.simulation import SimulationResult
+from ismo.sim.scenarios import paper_scenario
+from ismo.sim.simulation import SimulationResult
 
 NAMES = ("ismo", "momentum", "smo", "super_twisting")
 

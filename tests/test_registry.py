@@ -20,14 +20,14 @@ from ismo import (
     ObserverStateError,
     Robot,
 )
-from ismo.differentiation import DifferentiatorSettings
 from ismo.errors import UnknownObserverError
+from ismo.observers.differentiation import DifferentiatorSettings
 from ismo.observers.momentum import MomentumObserver
 from ismo.observers.registry import DEFAULT_DT, available_observers, make_observer
 from ismo.observers.smo import SlidingModeObserver, SMOGains
 from ismo.observers.super_twisting import SuperTwistingGains, SuperTwistingObserver
-from ismo.scenarios import paper_scenario
-from ismo.simulation import SimulationResult
+from ismo.sim.scenarios import paper_scenario
+from ismo.sim.simulation import SimulationResult
 
 CLASSES = {
     "ismo": IntegralSlidingModeObserver,

@@ -8,7 +8,7 @@ import pytest
 import ismo
 from ismo.metrics import rms_error, settling_time
 from ismo.reproduce import SKIP, reproduce_paper
-from ismo.scenarios import paper_scenario
+from ismo.sim.scenarios import paper_scenario
 
 DURATION = 0.8
 

@@ -8,7 +8,7 @@ import yourdfpy
 
 from conftest import ALPHA, BETA, PANDA_FINGERS, random_state
 from ismo import Friction, Robot
-from ismo.robot import robots_dir
+from ismo.model.robot import robots_dir
 
 N_SAMPLES = 50
 

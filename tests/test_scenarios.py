@@ -1,4 +1,4 @@
-"""Tests of ismo.scenarios: waveforms (52)/(54)–(56), the Section IV run, PD (51), mismatch."""
+"""Tests of ismo.sim.scenarios: waveforms (52)/(54)–(56), the Section IV run, PD (51), mismatch."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 
 from ismo import Robot
 from ismo.errors import InvalidParameterError
-from ismo.friction import Friction
-from ismo.scenarios import (
+from ismo.model.friction import Friction
+from ismo.sim.scenarios import (
     PANDA_COULOMB,
     PANDA_K_DST,
     PANDA_K_POS,
@@ -28,7 +28,7 @@ from ismo.scenarios import (
     scaled_inertia,
     waveform,
 )
-from ismo.simulation import simulate
+from ismo.sim.simulation import simulate
 
 
 def _pulse(kind: str, tau: np.ndarray) -> np.ndarray:

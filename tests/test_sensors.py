@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from ismo import InvalidParameterError, ShapeError
-from ismo.differentiation import DifferentiatorSettings, differentiate
-from ismo.sensors import EncoderQuantization, GaussianNoise, SampleDelay, measure
+from ismo.observers.differentiation import DifferentiatorSettings, differentiate
+from ismo.sim.sensors import EncoderQuantization, GaussianNoise, SampleDelay, measure
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""Tests of ismo.simulation: the RK4 plant under a sampled, zero-order-hold controller.
+"""Tests of ismo.sim.simulation: the RK4 plant under a sampled, zero-order-hold controller.
 
 The paper arm moves in the horizontal plane (G = 0) without friction, so with no torque its
 kinetic energy ½ q̇ᵀM(q)q̇ is conserved, and because joint 1 sits at the base, M(q) does not
@@ -21,8 +21,8 @@ from ismo.errors import (
     ObserverDivergedError,
     ShapeError,
 )
-from ismo.friction import Friction
-from ismo.simulation import SimulationResult, simulate
+from ismo.model.friction import Friction
+from ismo.sim.simulation import SimulationResult, simulate
 
 Q0 = np.array([0.3, -0.5, 0.8])
 V0 = np.array([1.0, -1.5, 2.0])

@@ -20,8 +20,8 @@ from ismo import (
 )
 from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
 from ismo.observers.smo import SlidingModeObserver, SMOGains
-from ismo.scenarios import PAPER_K_DST, paper_scenario
-from ismo.simulation import SimulationResult
+from ismo.sim.scenarios import PAPER_K_DST, paper_scenario
+from ismo.sim.simulation import SimulationResult
 
 #: A wrong initial position estimate, x̂1(0) − x1(0) [rad]; ‖OFFSET‖ ≈ 0.47 > δ_s.
 OFFSET = np.array([0.3, -0.3, 0.2])

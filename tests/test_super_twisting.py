@@ -16,8 +16,8 @@ from ismo import InvalidParameterError, Robot
 from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
 from ismo.observers.smo import SMOGains
 from ismo.observers.super_twisting import SuperTwistingGains, SuperTwistingObserver
-from ismo.scenarios import PAPER_K_DST, paper_scenario
-from ismo.simulation import SimulationResult
+from ismo.sim.scenarios import PAPER_K_DST, paper_scenario
+from ismo.sim.simulation import SimulationResult
 
 #: A wrong initial position estimate, x̂1(0) − x1(0) [rad].
 OFFSET = np.array([0.1, -0.1, 0.05])

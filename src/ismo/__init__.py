@@ -5,18 +5,16 @@ of Pinocchio rigid-body dynamics for any fixed-base URDF robot.
 """
 
 from ismo._validation import check_positions_plausible
-from ismo.bounds import DynamicsBounds, compute_bounds
-from ismo.config import (
-    load_bounds,
-    load_gains,
-    load_report,
-    save_bounds,
-    save_gains,
-    save_report,
-)
 from ismo.contact import WrenchEstimate, contact_wrench, joint_torque_from_wrench
-from ismo.control import AdmittanceController, AdmittanceSettings, simulate_admittance
-from ismo.design import (
+from ismo.design.bounds import DynamicsBounds, compute_bounds
+from ismo.design.lyapunov import (
+    LyapunovTrace,
+    check_convergence_times,
+    check_sliding_from_start,
+    check_v1_rate,
+    lyapunov_trace,
+)
+from ismo.design.rule import (
     DesignReport,
     Inequality,
     compute_disturbance_bound,
@@ -45,17 +43,17 @@ from ismo.errors import (
     URDFError,
     URDFNotFoundError,
 )
-from ismo.friction import Friction
-from ismo.gains import ISMOGains
-from ismo.io import Log, read_log, write_estimates
-from ismo.lyapunov import (
-    LyapunovTrace,
-    check_convergence_times,
-    check_sliding_from_start,
-    check_v1_rate,
-    lyapunov_trace,
+from ismo.io.config import (
+    load_bounds,
+    load_gains,
+    load_report,
+    save_bounds,
+    save_gains,
+    save_report,
 )
-from ismo.mujoco_plant import MujocoPlant, MujocoRun, Obstacle, Push
+from ismo.io.logs import Log, read_log, write_estimates
+from ismo.model.friction import Friction
+from ismo.model.robot import JointLimits, Robot
 from ismo.observers import (
     Fault,
     FaultSettings,
@@ -71,8 +69,10 @@ from ismo.observers import (
     available_observers,
     make_observer,
 )
-from ismo.robot import JointLimits, Robot
-from ismo.simulation import SimulationResult, simulate
+from ismo.observers.gains import ISMOGains
+from ismo.sim.control import AdmittanceController, AdmittanceSettings, simulate_admittance
+from ismo.sim.mujoco_plant import MujocoPlant, MujocoRun, Obstacle, Push
+from ismo.sim.simulation import SimulationResult, simulate
 
 __version__ = "0.1.0"
 

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from ismo.errors import ImplausibleInputError, InvalidParameterError, NonFiniteError, ShapeError
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = [
     "as_samples",

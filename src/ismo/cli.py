@@ -31,9 +31,9 @@ from ismo.errors import ConfigError, InvalidParameterError, IsmoError, MissingDe
 from ismo.observers.ismo import DEFAULT_EXTRACTION_FILTER, DEFAULT_FILTER_TIME_CONSTANT
 
 if TYPE_CHECKING:
-    from ismo.io import Log
+    from ismo.io.logs import Log
+    from ismo.model.robot import Robot
     from ismo.observers.base import Observer, ObserverResult
-    from ismo.robot import Robot
 
 __all__ = ["build_parser", "main", "run_observer"]
 
@@ -78,7 +78,7 @@ def _add_locked_joint(p: argparse.ArgumentParser) -> None:
 
 def _add_sampling(p: argparse.ArgumentParser) -> None:
     """The sampling options of the dynamics bounds (design-gains, bounds)."""
-    bounds = _optional_module("ismo.bounds")
+    bounds = _optional_module("ismo.design.bounds")
     default_samples = getattr(bounds, "DEFAULT_SAMPLES", None)
     p.add_argument(
         "--samples",
@@ -192,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="accept logs with gaps longer than --gap-threshold (bridged by interpolation)",
     )
-    from ismo.io import DEFAULT_GAP_THRESHOLD
+    from ismo.io.logs import DEFAULT_GAP_THRESHOLD
 
     p.add_argument(
         "--gap-threshold",
@@ -347,7 +347,7 @@ def _require_module(name: str, what: str) -> Any:
 
 
 def _load_robot(urdf: Path, locked: Sequence[str]) -> Robot:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
     return Robot.from_urdf(urdf, locked_joints=tuple(locked))
 
@@ -375,8 +375,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 # -- estimate ---------------------------------------------------------------------------------
 def _load_gains(path: Path) -> Any:
-    """Load ISMOGains from TOML: ``ismo.config`` if present, else a [gains] table."""
-    config = _optional_module("ismo.config")
+    """Load ISMOGains from TOML: ``ismo.io.config`` if present, else a [gains] table."""
+    config = _optional_module("ismo.io.config")
     loader = getattr(config, "load_gains", None)
     if loader is not None:
         return loader(path)
@@ -385,7 +385,7 @@ def _load_gains(path: Path) -> Any:
         raise MissingDependencyError(
             "Reading TOML on Python 3.10 needs 'tomli'; install it with: pip install tomli."
         )
-    from ismo.gains import ISMOGains
+    from ismo.observers.gains import ISMOGains
 
     try:
         data = tomllib.loads(Path(path).read_text())
@@ -402,8 +402,8 @@ def _load_gains(path: Path) -> Any:
 
 
 def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observer:
-    from ismo.gains import ISMOGains
     from ismo.observers.base import FaultSettings
+    from ismo.observers.gains import ISMOGains
     from ismo.observers.ismo import IntegralSlidingModeObserver
 
     gains = _load_gains(args.gains) if args.gains is not None else None
@@ -488,7 +488,7 @@ def _default_out(log_path: Path) -> Path:
 
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
-    from ismo.io import read_log, write_estimates
+    from ismo.io.logs import read_log, write_estimates
 
     out = args.out if args.out is not None else _default_out(args.log)
     if out.suffix.lower() not in (".csv", ".npz"):
@@ -556,7 +556,7 @@ def _bounds_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_bounds(args: argparse.Namespace) -> int:
-    compute_bounds = _require_module("ismo.bounds", "ismo bounds").compute_bounds
+    compute_bounds = _require_module("ismo.design.bounds", "ismo bounds").compute_bounds
     robot = _load_robot(args.urdf, args.locked_joint)
     bounds = compute_bounds(robot, **_bounds_kwargs(args))
     print(_describe(bounds))
@@ -564,7 +564,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
 
 
 def _cmd_design_gains(args: argparse.Namespace) -> int:
-    design = _require_module("ismo.design", "ismo design-gains")
+    design = _require_module("ismo.design.rule", "ismo design-gains")
     if not args.disturbance_bound > 0:
         raise InvalidParameterError(
             f"--disturbance-bound must be > 0 [N m], but got {args.disturbance_bound}."
@@ -584,8 +584,8 @@ def _cmd_design_gains(args: argparse.Namespace) -> int:
 
 
 def _save_design(path: Path, gains: Any, report: Any) -> None:
-    """Write the gains (and the report) as TOML: ``ismo.config`` if present, else [gains]."""
-    config = _optional_module("ismo.config")
+    """Write the gains (and the report) as TOML: ``ismo.io.config`` if present, else [gains]."""
+    config = _optional_module("ismo.io.config")
     for name, fargs in (
         ("save_design_report", (report, path)),
         ("save_report", (report, path)),

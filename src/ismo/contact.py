@@ -33,7 +33,7 @@ from ismo._validation import as_samples, positive_scalar
 from ismo.errors import InvalidParameterError, ShapeError, UnknownFrameError
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = [
     "DEFAULT_OBSERVABILITY_THRESHOLD",

@@ -3,7 +3,7 @@
 :func:`reproduce_paper` runs, on the shipped 3-DOF paper arm (``Robot.paper_arm()``):
 
 * the Section IV simulation: trajectory q_d(t) = (1 + sin(π/3 t − π/6)) k_pos, PD (51),
-  disturbance (52) with its typos corrected (``ismo.scenarios``), 1 kHz, 6 s, observer
+  disturbance (52) with its typos corrected (``ismo.sim.scenarios``), 1 kHz, 6 s, observer
   (16)/(50) with the Table V gains and x̂1(0) = 0, x̂2(0) = 0, once with each
   discretisation (``"implicit"`` and ``"euler"``), like Fig. 2;
 * the same run with the sinusoidal (54), square (55) and triangular (56) pulses of the
@@ -32,10 +32,10 @@ from typing import Any, Literal
 import numpy as np
 
 from ismo._validation import positive_scalar
-from ismo.gains import ISMOGains
 from ismo.metrics import recovery_times, rms_error, settling_time
+from ismo.observers.gains import ISMOGains
 from ismo.observers.ismo import IntegralSlidingModeObserver
-from ismo.scenarios import paper_scenario
+from ismo.sim.scenarios import paper_scenario
 
 __all__ = ["ReproductionReport", "RunMetrics", "reproduce_paper"]
 

@@ -1,7 +1,7 @@
 """Benchmark of issue 7 part A on the Pinocchio plant: contact force, detection, admittance.
 
 Complements ``bench_contact.py`` (MuJoCo plant, part B) with the model-exact RK4 plant of
-``ismo.simulation``, so the figures isolate the effect of encoder noise and filtering.
+``ismo.sim.simulation``, so the figures isolate the effect of encoder noise and filtering.
 
 A. Panda (fingers locked), computed-torque tracking of q_home + k_pos(1 − cos(π/4 t)),
    1 kHz, gains ``design_gains(robot, contact_force_bound=30.0, contact_frame="panda_hand",
@@ -34,8 +34,8 @@ import ismo
 from ismo.contact import contact_wrench, joint_torque_from_wrench
 from ismo.detection import ContactDetector, detection_metrics
 from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
-from ismo.scenarios import computed_torque_pd
-from ismo.sensors import EncoderQuantization, measure
+from ismo.sim.scenarios import computed_torque_pd
+from ismo.sim.sensors import EncoderQuantization, measure
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 DT = 1e-3

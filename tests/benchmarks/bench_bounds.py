@@ -28,9 +28,9 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 import ismo  # noqa: E402
-from ismo.bounds import compute_bounds, sample_configurations  # noqa: E402
-from ismo.design import compute_disturbance_bound  # noqa: E402
-from ismo.scenarios import PAPER_K_DST  # noqa: E402
+from ismo.design.bounds import compute_bounds, sample_configurations  # noqa: E402
+from ismo.design.rule import compute_disturbance_bound  # noqa: E402
+from ismo.sim.scenarios import PAPER_K_DST  # noqa: E402
 
 
 def row(metric: str, value: str, target: str, ok: bool | None) -> None:

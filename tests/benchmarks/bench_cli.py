@@ -18,9 +18,9 @@ import time
 from pathlib import Path
 
 import ismo
-from ismo.io import read_log, write_log
-from ismo.robot import robots_dir
-from ismo.scenarios import paper_scenario
+from ismo.io.logs import read_log, write_log
+from ismo.model.robot import robots_dir
+from ismo.sim.scenarios import paper_scenario
 
 
 def main() -> None:

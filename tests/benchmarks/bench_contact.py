@@ -2,7 +2,7 @@
 
 Run: ``python tests/benchmarks/bench_contact.py`` (needs mujoco; about 2 minutes).
 
-Plant: :class:`ismo.mujoco_plant.MujocoPlant` of the Panda (fingers locked), 0.1 ms
+Plant: :class:`ismo.sim.mujoco_plant.MujocoPlant` of the Panda (fingers locked), 0.1 ms
 implicitfast steps, joint damping 0.05 N m s/rad and friction loss 0.1 N m that the
 observer's model does not have. A computed-torque PD on the Pinocchio model tracks a
 slow multi-sine. Pushes of 10-20 N (random directions, 0.5-2 s) act on ``panda_hand``
@@ -20,7 +20,7 @@ Figures:
       i.e. the random part; "bias" is the RMS of the moving mean (unmodelled friction).
 
 The filter study re-filters the raw injection offline with candidate filters from
-``ismo.filters``. The raw injection is the per-sample MEAN of Γ2 u1 + u2 over the
+``ismo.observers.filters``. The raw injection is the per-sample MEAN of Γ2 u1 + u2 over the
 observer's substeps, recovered exactly from its velocity output:
 ȳ_k = (x̂2_k − x̂2_{k−1})/dt − M̂⁻¹(q_{k−1})(τ_{k−1} − ĥ(q_{k−1}, x̂2_{k−1})), mapped to
 joint torque by M̂(q_k). (Running the observer with τ_f = 1e-9 s instead returns the LAST
@@ -41,10 +41,10 @@ import ismo
 from ismo import IntegralSlidingModeObserver, MomentumObserver, Robot
 from ismo.contact import contact_wrench
 from ismo.detection import ContactDetector, detection_metrics
-from ismo.filters import FirstOrderLowPass, SecondOrderLowPass, filter_samples
-from ismo.mujoco_plant import MujocoPlant, Push
+from ismo.observers.filters import FirstOrderLowPass, SecondOrderLowPass, filter_samples
 from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
-from ismo.sensors import EncoderQuantization
+from ismo.sim.mujoco_plant import MujocoPlant, Push
+from ismo.sim.sensors import EncoderQuantization
 
 DT = 1e-3
 FRAME = "panda_hand"

@@ -44,7 +44,7 @@ import numpy as np
 
 import ismo
 from ismo.observers import _kernels
-from ismo.scenarios import paper_scenario
+from ismo.sim.scenarios import paper_scenario
 
 DT = 1e-3
 PERIOD = 6.0

@@ -18,7 +18,7 @@ import pinocchio as pin
 
 import ismo
 from ismo.metrics import recovery_times, rms_error, settling_time
-from ismo.scenarios import paper_scenario
+from ismo.sim.scenarios import paper_scenario
 
 X0 = {"q0_hat": np.zeros(3), "v0_hat": np.zeros(3)}
 ROWS: list[tuple[str, str, str, bool | None]] = []

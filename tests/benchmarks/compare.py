@@ -28,14 +28,14 @@ from typing import Any
 import numpy as np
 
 from ismo import ObserverDivergedError, Robot
-from ismo.differentiation import DifferentiatorSettings
-from ismo.filters import filter_samples
 from ismo.metrics import delay, noise_rms, peak_error, rms_error, settling_time
+from ismo.observers.differentiation import DifferentiatorSettings
+from ismo.observers.filters import filter_samples
 from ismo.observers.ismo import _extraction_filter
 from ismo.observers.registry import make_observer
-from ismo.scenarios import Scenario, panda_scenario, paper_scenario, scaled_inertia
-from ismo.sensors import EncoderQuantization, GaussianNoise, SampleDelay, SensorModel, measure
-from ismo.simulation import SimulationResult
+from ismo.sim.scenarios import Scenario, panda_scenario, paper_scenario, scaled_inertia
+from ismo.sim.sensors import EncoderQuantization, GaussianNoise, SampleDelay, SensorModel, measure
+from ismo.sim.simulation import SimulationResult
 
 RESULTS = Path(__file__).resolve().parent / "results"
 OBSERVERS = ("ismo", "momentum", "smo", "super_twisting")

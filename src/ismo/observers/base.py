@@ -42,7 +42,7 @@ from ismo.errors import (
 )
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = ["Fault", "FaultSettings", "Observer", "ObserverResult", "ObserverStep"]
 

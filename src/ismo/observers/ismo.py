@@ -14,13 +14,13 @@ import pinocchio as pin
 
 from ismo._validation import positive_scalar, whole_number
 from ismo.errors import InvalidParameterError, MissingDependencyError, ObserverDivergedError
-from ismo.filters import FirstOrderLowPass, SecondOrderLowPass
-from ismo.gains import ISMOGains
 from ismo.observers import _kernels
 from ismo.observers.base import Fault, FaultSettings, FloatArray, Observer
+from ismo.observers.filters import FirstOrderLowPass, SecondOrderLowPass
+from ismo.observers.gains import ISMOGains
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = ["IntegralSlidingModeObserver", "shrink_factor"]
 

@@ -13,12 +13,12 @@ import numpy as np
 import pinocchio as pin
 
 from ismo._validation import as_vector, positive_diagonal
-from ismo.differentiation import BackwardDifference, DifferentiatorSettings
 from ismo.errors import InvalidParameterError, ObserverDivergedError
 from ismo.observers.base import FaultSettings, FloatArray, Observer
+from ismo.observers.differentiation import BackwardDifference, DifferentiatorSettings
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = ["DEFAULT_MOMENTUM_GAIN", "MomentumObserver"]
 
@@ -61,7 +61,7 @@ class MomentumObserver(Observer):
 
     Velocity. ``update(q, tau, v=...)``/``estimate(q, tau, v=...)`` use a measured
     velocity. Without one, q̇ is the causal backward difference with a first-order
-    low-pass of :mod:`ismo.differentiation` (lag ≈ τ_v + Δt²/(12 τ_v), or Δt/2 for
+    low-pass of :mod:`ismo.observers.differentiation` (lag ≈ τ_v + Δt²/(12 τ_v), or Δt/2 for
     τ_v = 0). The ``velocity`` output is the velocity the observer used; ``sliding`` is
     zero.
 
@@ -93,7 +93,7 @@ class MomentumObserver(Observer):
         self.gain = positive_diagonal("gain", gain, n)
         if differentiator is not None and not isinstance(differentiator, DifferentiatorSettings):
             raise InvalidParameterError(
-                "differentiator must be an ismo.differentiation.DifferentiatorSettings, "
+                "differentiator must be an ismo.observers.differentiation.DifferentiatorSettings, "
                 f"but got {type(differentiator).__name__}."
             )
         self.differentiator = (

@@ -14,15 +14,15 @@ import inspect
 from typing import TYPE_CHECKING, Any
 
 from ismo.errors import InvalidParameterError, UnknownObserverError
-from ismo.gains import ISMOGains
 from ismo.observers.base import Observer
+from ismo.observers.gains import ISMOGains
 from ismo.observers.ismo import IntegralSlidingModeObserver
 from ismo.observers.momentum import MomentumObserver
 from ismo.observers.smo import SlidingModeObserver
 from ismo.observers.super_twisting import SuperTwistingObserver
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = ["DEFAULT_DT", "available_observers", "make_observer"]
 

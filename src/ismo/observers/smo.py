@@ -16,12 +16,12 @@ import pinocchio as pin
 
 from ismo._validation import nonnegative_scalar, positive_diagonal, positive_scalar
 from ismo.errors import InvalidParameterError, ObserverDivergedError
-from ismo.gains import ISMOGains
 from ismo.observers.base import FaultSettings, FloatArray, Observer
+from ismo.observers.gains import ISMOGains
 from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT, shrink_factor
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = ["SMOGains", "SlidingModeObserver"]
 

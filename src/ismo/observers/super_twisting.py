@@ -19,7 +19,7 @@ from ismo.observers.base import FaultSettings, FloatArray, Observer
 from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = ["SuperTwistingGains", "SuperTwistingObserver"]
 

@@ -26,12 +26,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ismo.errors import InvalidParameterError
-from ismo.gains import ISMOGains
+from ismo.observers.gains import ISMOGains
 
 if TYPE_CHECKING:
+    from ismo.model.robot import Robot
     from ismo.observers.ismo import IntegralSlidingModeObserver
-    from ismo.robot import Robot
-    from ismo.simulation import SimulationResult
+    from ismo.sim.simulation import SimulationResult
 
 __all__ = [
     "CheckResult",

@@ -23,10 +23,10 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from ismo.bounds import DynamicsBounds
-from ismo.design import DesignReport, Inequality
+from ismo.design.bounds import DynamicsBounds
+from ismo.design.rule import DesignReport, Inequality
 from ismo.errors import ConfigError, IsmoError, MissingDependencyError
-from ismo.gains import ISMOGains
+from ismo.observers.gains import ISMOGains
 
 if sys.version_info >= (3, 11):
     import tomllib

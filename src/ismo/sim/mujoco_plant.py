@@ -36,8 +36,8 @@ from ismo.errors import (
 )
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
-    from ismo.sensors import SensorModel
+    from ismo.model.robot import Robot
+    from ismo.sim.sensors import SensorModel
 
 __all__ = [
     "DynamicsMismatch",
@@ -363,7 +363,7 @@ class MujocoPlant:
         )
         if obstacle is not None and not isinstance(obstacle, Obstacle):
             raise InvalidParameterError(
-                f"obstacle must be an ismo.mujoco_plant.Obstacle or None, got {obstacle!r}."
+                f"obstacle must be an ismo.sim.mujoco_plant.Obstacle or None, got {obstacle!r}."
             )
         self.obstacle = obstacle
         if integrator not in _INTEGRATORS:
@@ -557,7 +557,9 @@ class MujocoPlant:
         push_list = []
         for p in pushes:
             if not isinstance(p, Push):
-                raise InvalidParameterError(f"pushes must be ismo.mujoco_plant.Push, got {p!r}.")
+                raise InvalidParameterError(
+                    f"pushes must be ismo.sim.mujoco_plant.Push, got {p!r}."
+                )
             push_list.append((p, self._body_id(p.frame)))
         n_samples = int(round(duration / dt)) + 1
         mj.mj_resetData(m, d)
@@ -657,7 +659,7 @@ class MujocoPlant:
 
 
 def _measure(q: FloatArray, quantization: Any) -> FloatArray:
-    from ismo.sensors import measure
+    from ismo.sim.sensors import measure
 
     models = tuple(quantization) if isinstance(quantization, (tuple, list)) else (quantization,)
     return measure(q, *models)

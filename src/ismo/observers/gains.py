@@ -17,9 +17,9 @@ from ismo._validation import positive_diagonal
 from ismo.errors import InvalidParameterError
 
 if TYPE_CHECKING:
-    from ismo.bounds import DynamicsBounds
-    from ismo.design import Inequality
-    from ismo.robot import Robot
+    from ismo.design.bounds import DynamicsBounds
+    from ismo.design.rule import Inequality
+    from ismo.model.robot import Robot
 
 __all__ = ["ISMOGains"]
 
@@ -208,13 +208,13 @@ class ISMOGains:
             dt: sample period [s]; adds the discrete-time stability conditions.
             discretization: ``"implicit"`` or ``"euler"``.
             velocity_hat_bound: bound on ‖x̂2‖ for (35) [rad/s].
-            samples: configurations sampled for d_O (default of ismo.design).
+            samples: configurations sampled for d_O (default of ismo.design.rule).
             seed: sampling seed.
 
         Returns:
             The violated inequalities (empty if all hold), each naming its equation.
         """
-        from ismo.design import DEFAULT_SAMPLES, gains_check
+        from ismo.design.rule import DEFAULT_SAMPLES, gains_check
 
         return gains_check(
             self,

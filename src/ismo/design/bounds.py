@@ -32,7 +32,7 @@ from ismo._validation import as_vector, whole_number
 from ismo.errors import InvalidParameterError
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = [
     "DEFAULT_SAMPLES",

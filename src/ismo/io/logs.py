@@ -54,8 +54,8 @@ from numpy.typing import NDArray
 from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
 
 if TYPE_CHECKING:
+    from ismo.model.robot import Robot
     from ismo.observers.base import ObserverResult
-    from ismo.robot import Robot
 
 __all__ = [
     "DEFAULT_GAP_THRESHOLD",

@@ -21,7 +21,7 @@ from ismo._validation import as_vector, positive_scalar, whole_number
 from ismo.errors import NonFiniteError, ObserverDivergedError
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = ["Controller", "Disturbance", "SimulationResult", "simulate"]
 

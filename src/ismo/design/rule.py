@@ -28,7 +28,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ismo._validation import nonnegative_scalar
-from ismo.bounds import (
+from ismo.design.bounds import (
     DEFAULT_SAMPLES,
     MAX_VERTEX_JOINTS,
     REFINE_STARTS,
@@ -41,10 +41,10 @@ from ismo.bounds import (
     sample_configurations,
 )
 from ismo.errors import GainConditionError, InvalidParameterError
-from ismo.gains import ISMOGains
+from ismo.observers.gains import ISMOGains
 
 if TYPE_CHECKING:
-    from ismo.robot import Robot
+    from ismo.model.robot import Robot
 
 __all__ = [
     "GAIN_UNITS",
@@ -1038,5 +1038,5 @@ def gains_check(
     return bad
 
 
-# Public names of the dataclass fields, used by ismo.config.
+# Public names of the dataclass fields, used by ismo.io.config.
 REPORT_FIELDS = tuple(f.name for f in fields(DesignReport))

@@ -53,7 +53,7 @@ from ismo.errors import (
     URDFError,
     URDFNotFoundError,
 )
-from ismo.friction import Friction
+from ismo.model.friction import Friction
 
 __all__ = ["JointLimits", "Robot", "robots_dir"]
 
@@ -77,7 +77,7 @@ def robots_dir() -> Path:
     install (or a source checkout) they live in the repository's top-level ``robots/``.
     """
     here = Path(__file__).resolve()
-    candidates = (here.parent / "robots", here.parents[2] / "robots")
+    candidates = (here.parents[1] / "robots", here.parents[3] / "robots")
     for candidate in candidates:
         if (candidate / _PAPER_ARM_FILE).is_file():
             return candidate
@@ -289,7 +289,7 @@ class Robot:
                 no meshes, so this is only kept for messages and future geometry use.
             friction: ``None`` (no friction), ``"urdf"`` (read ``<dynamics damping=...
                 friction=...>`` per joint: damping -> viscous, friction -> Coulomb), or a
-                :class:`~ismo.friction.Friction` for the joints left after locking.
+                :class:`~ismo.model.friction.Friction` for the joints left after locking.
             check_inertia: refuse impossible masses/inertias and a singular M(q) (module
                 docstring). Unreadable ``<inertial>`` numbers are refused regardless.
 

@@ -23,8 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ismo.errors import InvalidParameterError
-from ismo.robot import Robot
-from ismo.simulation import Controller, Disturbance, SimulationResult, simulate
+from ismo.model.robot import Robot
+from ismo.sim.simulation import Controller, Disturbance, SimulationResult, simulate
 
 __all__ = [
     "PANDA_K_DST",
@@ -227,7 +227,7 @@ def panda_scenario(
         friction: include the joint friction in the plant.
         onsets: pulse onsets [s].
     """
-    from ismo.friction import Friction
+    from ismo.model.friction import Friction
 
     nominal = Robot.from_example_robot_data(
         "panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2")

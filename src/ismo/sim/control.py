@@ -37,11 +37,11 @@ from numpy.typing import NDArray
 
 from ismo._validation import as_vector, positive_diagonal, positive_scalar
 from ismo.errors import InvalidParameterError, NonFiniteError, ObserverDivergedError
-from ismo.simulation import Disturbance, simulate
+from ismo.sim.simulation import Disturbance, simulate
 
 if TYPE_CHECKING:
+    from ismo.model.robot import Robot
     from ismo.observers.base import Observer
-    from ismo.robot import Robot
 
 __all__ = [
     "AdmittanceController",
@@ -119,7 +119,7 @@ class AdmittanceController:
         """Resolve the gains and reset the reference state."""
         if not isinstance(settings, AdmittanceSettings):
             raise InvalidParameterError(
-                f"settings must be an ismo.control.AdmittanceSettings, but got "
+                f"settings must be an ismo.sim.control.AdmittanceSettings, but got "
                 f"{type(settings).__name__}."
             )
         self.robot = robot
@@ -232,7 +232,7 @@ def simulate_admittance(
 ) -> AdmittanceResult:
     """Simulate plant, observer and admittance controller together, sample by sample.
 
-    The plant is :func:`ismo.simulation.simulate` (RK4, ZOH torque). At each sample t_k
+    The plant is :func:`ismo.sim.simulation.simulate` (RK4, ZOH torque). At each sample t_k
     the controller uses the observer's estimates of sample k−1 (x̂2 = 0 and d̂_ext = 0 at
     k = 0), then the observer processes (q_k, τ_k): the observer API needs τ_k, which
     holds over [t_k, t_{k+1}), in the same call that returns its estimate of sample k, so
