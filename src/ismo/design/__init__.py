@@ -1,5 +1,4 @@
-"""Gain design: dynamics bounds, the theorem's inequalities (26), (35), (47), the design rule
-and the Lyapunov checks.
+"""Gain design: bounds, the inequalities (26), (35), (47), the rule, Lyapunov checks.
 
 Depends on :mod:`ismo.model` and :mod:`ismo.observers`.
 """

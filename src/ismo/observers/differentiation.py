@@ -84,7 +84,8 @@ class BackwardDifference:
         self.settings = settings if settings is not None else DifferentiatorSettings()
         if not isinstance(self.settings, DifferentiatorSettings):
             raise InvalidParameterError(
-                "settings must be an ismo.observers.differentiation.DifferentiatorSettings, but got "
+                "settings must be an ismo.observers.differentiation.DifferentiatorSettings, "
+                "but got "
                 f"{type(self.settings).__name__}."
             )
         self._beta = self.settings.beta(self.dt)
