@@ -53,6 +53,7 @@ from ismo.errors import (
     URDFError,
     URDFNotFoundError,
 )
+from ismo.model.dynamics import Dynamics, symmetric_crba
 from ismo.model.friction import Friction
 
 __all__ = ["JointLimits", "Robot", "robots_dir"]
@@ -267,6 +268,24 @@ class Robot:
                 hint=f"Give one coefficient per joint of {self._joint_names}.",
             )
         self._friction = friction
+        # The Robot's own workspace: its validating methods check and delegate to it.
+        self._dyn = self.dynamics()
+        self._data = self._dyn.data
+
+    def dynamics(self) -> Dynamics:
+        """Return a new dynamics workspace with its own ``pinocchio.Data``.
+
+        The analogue of Pinocchio's ``model.createData()``: the workspace's methods (M, C,
+        G, ABA, RNEA, M·x, frame Jacobians, q → Pinocchio configuration) do not validate
+        their arguments and are meant for loops that checked their input once
+        (:mod:`ismo.model.dynamics`). The model is shared, never mutated.
+        """
+        maps = (
+            (self._plain_v, self._plain_q, self._cont_v, self._cont_cos, self._cont_sin)
+            if self._has_continuous
+            else None
+        )
+        return Dynamics(self._model, self._friction, maps)
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -573,17 +592,10 @@ class Robot:
         return q
 
     def _to_pin(self, q: FloatArray) -> FloatArray:
-        if not self._has_continuous:
-            return q
-        q_pin = np.empty(self._nq)
-        q_pin[self._plain_q] = q[self._plain_v]
-        angles = q[self._cont_v]
-        q_pin[self._cont_cos] = np.cos(angles)
-        q_pin[self._cont_sin] = np.sin(angles)
-        return q_pin
+        return self._dyn.configuration(q)
 
     def _qv(self, q: Any, v: Any) -> tuple[FloatArray, FloatArray]:
-        return self._to_pin(as_vector("q", q, self._nv)), as_vector("v", v, self._nv)
+        return as_vector("q", q, self._nv), as_vector("v", v, self._nv)
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: Any) -> FloatArray:
@@ -595,10 +607,7 @@ class Robot:
         Returns:
             ``M(q)`` [kg m² / kg], shape (nv, nv), exactly symmetric.
         """
-        q_pin = self._to_pin(as_vector("q", q, self._nv))
-        upper = np.triu(pin.crba(self._model, self._data, q_pin))
-        # CRBA fills (at least) the upper triangle; mirror it so M is exactly symmetric.
-        return upper + np.triu(upper, 1).T
+        return self._dyn.mass_matrix(as_vector("q", q, self._nv))
 
     def coriolis_matrix(self, q: Any, v: Any) -> FloatArray:
         """Coriolis/centrifugal matrix ``C(q, q̇)`` built from Christoffel symbols.
@@ -613,8 +622,7 @@ class Robot:
         Returns:
             ``C(q, v)`` [N m s/rad], shape (nv, nv).
         """
-        q_pin, v = self._qv(q, v)
-        return np.array(pin.computeCoriolisMatrix(self._model, self._data, q_pin, v))
+        return self._dyn.coriolis_matrix(*self._qv(q, v))
 
     def gravity(self, q: Any) -> FloatArray:
         """Generalized gravity torque ``G(q)``.
@@ -625,8 +633,7 @@ class Robot:
         Returns:
             ``G(q)`` [N m or N], shape (nv,).
         """
-        q_pin = self._to_pin(as_vector("q", q, self._nv))
-        return np.array(pin.computeGeneralizedGravity(self._model, self._data, q_pin))
+        return self._dyn.gravity(as_vector("q", q, self._nv))
 
     def friction_torque(self, v: Any) -> FloatArray:
         """Friction torque ``F(v)``.
@@ -649,11 +656,7 @@ class Robot:
         Returns:
             Torque [N m or N], shape (nv,).
         """
-        q_pin, v = self._qv(q, v)
-        h = np.array(pin.nonLinearEffects(self._model, self._data, q_pin, v))
-        if not self._friction.is_zero:
-            h += self._friction(v)
-        return h
+        return self._dyn.nonlinear_effects(*self._qv(q, v))
 
     def inverse_dynamics(self, q: Any, v: Any, a: Any) -> FloatArray:
         """Joint torque ``τ = M(q) a + C(q, v) v + G(q) + F(v)`` (RNEA + friction).
@@ -666,12 +669,8 @@ class Robot:
         Returns:
             ``τ`` [N m or N], shape (nv,).
         """
-        q_pin, v = self._qv(q, v)
-        a = as_vector("a", a, self._nv)
-        tau = np.array(pin.rnea(self._model, self._data, q_pin, v, a))
-        if not self._friction.is_zero:
-            tau += self._friction(v)
-        return tau
+        q, v = self._qv(q, v)
+        return self._dyn.inverse_dynamics(q, v, as_vector("a", a, self._nv))
 
     def forward_dynamics(self, q: Any, v: Any, tau: Any) -> FloatArray:
         """Joint acceleration ``q̈ = M(q)⁻¹ (τ - C(q, v) v - G(q) - F(v))`` via ABA, O(n).
@@ -684,11 +683,8 @@ class Robot:
         Returns:
             ``q̈`` [rad/s² or m/s²], shape (nv,).
         """
-        q_pin, v = self._qv(q, v)
-        tau = as_vector("tau", tau, self._nv)
-        if not self._friction.is_zero:
-            tau = tau - self._friction(v)
-        return np.array(pin.aba(self._model, self._data, q_pin, v, tau))
+        q, v = self._qv(q, v)
+        return self._dyn.forward_dynamics(q, v, as_vector("tau", tau, self._nv))
 
     # ------------------------------------------------------------------ helpers
     def _limits_from_model(self) -> JointLimits:
@@ -933,8 +929,7 @@ def _check_model_inertia(model: Any, source: str) -> None:
         q = pin.normalize(model, rng.uniform(lo, hi))  # (cos, sin) pairs of continuous joints
         configs.append((f"seeded sample {i}", np.asarray(q, dtype=float)))
     for label, q in configs:
-        upper_m = np.triu(pin.crba(model, data, q))
-        mass_matrix = upper_m + np.triu(upper_m, 1).T
+        mass_matrix = symmetric_crba(model, data, q)
         eig, vec = np.linalg.eigh(mass_matrix)
         if not (np.all(np.isfinite(eig)) and eig[0] > _MASS_MATRIX_RCOND * max(eig[-1], 0.0)):
             j = int(np.argmax(np.abs(vec[:, 0])))

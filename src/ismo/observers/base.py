@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
 from ismo._validation import (
@@ -218,21 +217,12 @@ class Observer(abc.ABC):
                 f"faults must be an ismo.FaultSettings, but got {type(faults).__name__}."
             )
         self.fault_settings = faults
-        # The observer's own pinocchio objects: the robot's model is only read.
-        self._model = robot.model
-        self._data = robot.model.createData()
-        # M̂(q)·x by RNEA at zero velocity on a gravity-free copy of the model.
-        self._model0 = pin.Model(robot.model)
-        self._model0.gravity = pin.Motion.Zero()
-        self._data0 = self._model0.createData()
-        self._zero = np.zeros(self.nv)
-        self._to_pin = robot.to_pinocchio
+        # The observer's own dynamics workspace (own pinocchio Data; the model is only read).
+        self._dyn = robot.dynamics()
         # Continuous joints may be logged wrapped to (−π, π]: unwrap them against the last
         # sample, so that a wrap is not taken for a 2π jump of the position.
         self._continuous = np.flatnonzero(np.asarray(robot.continuous, dtype=bool))
-        self._identity_config = self._continuous.size == 0
         self._q_unwrapped = np.zeros(self.nv)
-        self._friction = None if robot.friction.is_zero else robot.friction
         lim = np.asarray(robot.effort_limits, dtype=float)
         usable = np.isfinite(lim) & (lim > 0.0)
         # 1/limit, 0 where a joint has no limit: |τ|·inv ≥ 1 means saturated.

@@ -10,7 +10,6 @@ import math
 from typing import TYPE_CHECKING, Any, Final, Literal
 
 import numpy as np
-import pinocchio as pin
 
 from ismo._validation import positive_scalar, whole_number
 from ismo.errors import InvalidParameterError, MissingDependencyError, ObserverDivergedError
@@ -360,11 +359,9 @@ class IntegralSlidingModeObserver(Observer):
         out_velocity[:] = x2
         out_sliding[:] = self._s_prev
         # d̂_ext = M̂(q) d̂ (24): RNEA at zero velocity and gravity.
-        qp = q if self._identity_config else self._to_pin(q)
-        out_tau_ext[:] = pin.rnea(self._model0, self._data0, qp, self._zero, self._dh)
+        out_tau_ext[:] = self._dyn.mass_times(q, self._dh)
         # Model acceleration for the next interval, with τ_k held until t_{k+1}.
-        torque = tau if self._friction is None else tau - self._friction(x2)
-        acc = pin.aba(self._model, self._data, qp, x2, torque)
+        acc = self._dyn.forward_dynamics(q, x2, tau)
         if self.discretization == "implicit":
             np.multiply(acc, self._h, out=self._hacc)
         else:

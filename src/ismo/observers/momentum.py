@@ -10,7 +10,6 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin
 
 from ismo._validation import as_vector, positive_diagonal
 from ismo.errors import InvalidParameterError, ObserverDivergedError
@@ -126,13 +125,12 @@ class MomentumObserver(Observer):
 
     def _momentum_terms(self, q: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Return p = M(q) v and h = Cᵀ(q, v) v − G(q) − F(v)."""
-        qp = q if self._identity_config else self._to_pin(q)
-        p = np.array(pin.rnea(self._model0, self._data0, qp, self._zero, v))
-        c = pin.computeCoriolisMatrix(self._model, self._data, qp, v)
-        h = c.T @ v
-        h -= pin.computeGeneralizedGravity(self._model, self._data, qp)
-        if self._friction is not None:
-            h -= self._friction(v)
+        dyn = self._dyn
+        p = dyn.mass_times(q, v)
+        h = dyn.coriolis_matrix(q, v).T @ v
+        h -= dyn.gravity(q)
+        if dyn.friction is not None:
+            h -= dyn.friction(v)
         return p, h
 
     def _step(

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin
 
 from ismo._validation import positive_scalar
 from ismo.errors import InvalidParameterError, ObserverDivergedError
@@ -169,8 +168,6 @@ class SuperTwistingObserver(Observer):
             )
         out_velocity[:] = x2
         out_sliding[:] = self._e
-        qp = q if self._identity_config else self._to_pin(q)
-        out_tau_ext[:] = pin.rnea(self._model0, self._data0, qp, self._zero, self._dh)
-        torque = tau if self._friction is None else tau - self._friction(x2)
-        self._acc[:] = pin.aba(self._model, self._data, qp, x2, torque)
+        out_tau_ext[:] = self._dyn.mass_times(q, self._dh)
+        self._acc[:] = self._dyn.forward_dynamics(q, x2, tau)
         return 0

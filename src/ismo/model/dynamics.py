@@ -1,0 +1,187 @@
+"""A dynamics workspace: the analogue of Pinocchio's ``model.createData()`` for a Robot.
+
+:meth:`ismo.Robot.dynamics` returns a :class:`Dynamics`: it reads the robot's
+``pinocchio.Model`` (never mutating it) and owns its own ``pinocchio.Data``, so several
+workspaces of one robot (an observer's, a bound computation's, the robot's own) never share
+scratch space. Its methods evaluate the terms of the Euler-Lagrange equation (6) of Zhang,
+Leibold, Wollherr::
+
+    M(q) q̈ + C(q, q̇) q̇ + G(q) + F(q̇) = τ + d_ext
+
+**without validating their arguments**: they expect float64 arrays of shape (nv,) in
+:attr:`ismo.Robot.joint_names` order (joint coordinates, continuous joints as angles) and
+are meant for loops that have already checked their input once. The validating public
+methods of :class:`ismo.Robot` check and delegate here, so every term has one definition.
+Every method returns a new array, never a view into ``pinocchio.Data``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from ismo.model.friction import Friction
+
+__all__ = ["Dynamics", "symmetric_crba"]
+
+FloatArray = NDArray[np.float64]
+
+_REFERENCES = {
+    "world": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+    "local": pin.ReferenceFrame.LOCAL,
+}
+
+
+def symmetric_crba(model: Any, data: Any, q_pin: FloatArray) -> FloatArray:
+    """Joint-space inertia matrix ``M(q)`` by CRBA, made exactly symmetric (Property 1).
+
+    CRBA fills (at least) the upper triangle of ``data.M``; it is mirrored onto the lower
+    one. This is the one definition of the symmetrised mass matrix in ismo.
+
+    Args:
+        model: a ``pinocchio.Model`` (only read).
+        data: a ``pinocchio.Data`` of that model (scratch space).
+        q_pin: Pinocchio configuration, shape (nq,).
+
+    Returns:
+        ``M(q)`` [kg m² / kg], shape (nv, nv), a new, exactly symmetric array.
+    """
+    upper = np.triu(pin.crba(model, data, q_pin))
+    return upper + np.triu(upper, 1).T
+
+
+class Dynamics:
+    """Fast, unvalidated dynamics of one robot with its own ``pinocchio.Data``.
+
+    Build it with :meth:`ismo.Robot.dynamics`; see the module docstring for the contract
+    (no argument checks, new arrays out, the model is never mutated).
+
+    Args:
+        model: the robot's ``pinocchio.Model`` (only read).
+        friction: the robot's friction model, or ``None`` for none.
+        config_maps: ``(plain_v, plain_q, cont_v, cont_cos, cont_sin)`` index arrays that
+            map joint coordinates onto Pinocchio's configuration vector (continuous
+            joints are stored as ``(cos, sin)`` pairs); ``None`` when q is the
+            configuration vector itself.
+
+    Attributes:
+        model: the ``pinocchio.Model`` (do not mutate it).
+        data: this workspace's own ``pinocchio.Data``.
+        nv: number of joints.
+        nq: size of Pinocchio's configuration vector.
+        friction: the friction model ``F(q̇)``, ``None`` when it is zero.
+    """
+
+    __slots__ = ("_maps", "_model0", "_data0", "_zero", "data", "friction", "model", "nq", "nv")
+
+    def __init__(
+        self,
+        model: Any,
+        friction: Friction | None = None,
+        config_maps: tuple[NDArray[np.intp], ...] | None = None,
+    ) -> None:
+        """Create the workspace's own Data; see the class docstring for the arguments."""
+        self.model = model
+        self.data = model.createData()
+        self.nv = int(model.nv)
+        self.nq = int(model.nq)
+        self.friction = None if friction is None or friction.is_zero else friction
+        self._maps = config_maps
+        self._model0: Any = None
+        self._data0: Any = None
+        self._zero = np.zeros(self.nv)
+
+    # -- configuration -----------------------------------------------------------------
+    def configuration(self, q: FloatArray) -> FloatArray:
+        """Pinocchio configuration of joint coordinates ``q`` [rad or m], shape (nq,).
+
+        Continuous joints become ``(cos, sin)`` pairs. Without continuous joints ``q``
+        itself is returned (not a copy).
+        """
+        maps = self._maps
+        if maps is None:
+            return q
+        plain_v, plain_q, cont_v, cont_cos, cont_sin = maps
+        q_pin = np.empty(self.nq)
+        q_pin[plain_q] = q[plain_v]
+        angles = q[cont_v]
+        q_pin[cont_cos] = np.cos(angles)
+        q_pin[cont_sin] = np.sin(angles)
+        return q_pin
+
+    # -- terms of (6) --------------------------------------------------------------------
+    def mass_matrix(self, q: FloatArray) -> FloatArray:
+        """``M(q)`` [kg m² / kg], shape (nv, nv), exactly symmetric (:func:`symmetric_crba`)."""
+        return symmetric_crba(self.model, self.data, self.configuration(q))
+
+    def gravity(self, q: FloatArray) -> FloatArray:
+        """Generalized gravity torque ``G(q)`` [N m or N], shape (nv,)."""
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, self.configuration(q)))
+
+    def coriolis_matrix(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        """Coriolis matrix ``C(q, v)`` [N m s/rad], shape (nv, nv), from Christoffel symbols."""
+        return np.array(pin.computeCoriolisMatrix(self.model, self.data, self.configuration(q), v))
+
+    def friction_torque(self, v: FloatArray) -> FloatArray:
+        """Friction torque ``F(v)`` [N m or N], shape (nv,) (zeros without friction)."""
+        return np.zeros(self.nv) if self.friction is None else self.friction(v)
+
+    def nonlinear_effects(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        """``C(q, v) v + G(q) + F(v)`` [N m or N], shape (nv,)."""
+        h = np.array(pin.nonLinearEffects(self.model, self.data, self.configuration(q), v))
+        if self.friction is not None:
+            h += self.friction(v)
+        return h
+
+    def inverse_dynamics(self, q: FloatArray, v: FloatArray, a: FloatArray) -> FloatArray:
+        """``τ = M(q) a + C(q, v) v + G(q) + F(v)`` [N m or N] by RNEA, shape (nv,)."""
+        tau = np.array(pin.rnea(self.model, self.data, self.configuration(q), v, a))
+        if self.friction is not None:
+            tau += self.friction(v)
+        return tau
+
+    def forward_dynamics(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
+        """``q̈ = M(q)⁻¹ (τ − C(q, v) v − G(q) − F(v))`` [rad/s² or m/s²] by ABA, O(n)."""
+        if self.friction is not None:
+            tau = tau - self.friction(v)
+        return np.array(pin.aba(self.model, self.data, self.configuration(q), v, tau))
+
+    def mass_times(self, q: FloatArray, x: FloatArray) -> FloatArray:
+        """``M(q) x`` by RNEA at zero velocity on a gravity-free copy of the model, O(n).
+
+        Args:
+            q: joint positions [rad or m], shape (nv,).
+            x: an acceleration-like vector [rad/s² or m/s²], shape (nv,).
+
+        Returns:
+            ``M(q) x`` [N m or N], shape (nv,).
+        """
+        if self._model0 is None:
+            # A copy: the robot's model is never mutated.
+            model0 = pin.Model(self.model)
+            model0.gravity = pin.Motion.Zero()
+            self._model0 = model0
+            self._data0 = model0.createData()
+        return np.array(pin.rnea(self._model0, self._data0, self.configuration(q), self._zero, x))
+
+    def frame_jacobian(self, q: FloatArray, frame_id: int, reference: str = "world") -> FloatArray:
+        """Jacobian of a frame, shape (6, nv): linear rows [m/rad] first, angular [1] last.
+
+        Args:
+            q: joint positions [rad or m], shape (nv,).
+            frame_id: Pinocchio frame index (``model.getFrameId(name)``).
+            reference: ``"world"`` (the frame's origin, world-aligned axes) or ``"local"``
+                (the frame's own axes).
+
+        Returns:
+            The Jacobian, a new array.
+        """
+        return np.array(
+            pin.computeFrameJacobian(
+                self.model, self.data, self.configuration(q), frame_id, _REFERENCES[reference]
+            )
+        )
