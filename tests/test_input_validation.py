@@ -23,11 +23,11 @@ from ismo import (
     NonFiniteError,
     ShapeError,
 )
-from ismo._validation import check_positions_plausible
 from ismo.cli import main
 from ismo.errors import ImplausibleInputError
 from ismo.io.config import load_gains, save_gains
 from ismo.io.logs import ResampledLogWarning, read_log, write_log
+from ismo.model.plausibility import check_positions_plausible
 from ismo.model.robot import robots_dir
 from ismo.sim.scenarios import paper_scenario
 

@@ -4,7 +4,6 @@ Implements the integral sliding mode observer (ISMO) of Zhang, Leibold and Wollh
 of Pinocchio rigid-body dynamics for any fixed-base URDF robot.
 """
 
-from ismo._validation import check_positions_plausible
 from ismo.contact import WrenchEstimate, contact_wrench, joint_torque_from_wrench
 from ismo.design.bounds import DynamicsBounds, compute_bounds
 from ismo.design.lyapunov import (
@@ -53,6 +52,7 @@ from ismo.io.config import (
 )
 from ismo.io.logs import Log, read_log, write_estimates
 from ismo.model.friction import Friction
+from ismo.model.plausibility import check_positions_plausible
 from ismo.model.robot import JointLimits, Robot
 from ismo.observers import (
     Fault,

@@ -7,20 +7,16 @@ asserting, so validation survives ``python -O``.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ismo.errors import ImplausibleInputError, InvalidParameterError, NonFiniteError, ShapeError
-
-if TYPE_CHECKING:
-    from ismo.model.robot import Robot
+from ismo.errors import InvalidParameterError, NonFiniteError, ShapeError
 
 __all__ = [
     "as_samples",
     "as_vector",
-    "check_positions_plausible",
     "positive_diagonal",
     "positive_scalar",
 ]
@@ -200,98 +196,3 @@ def positive_diagonal(name: str, x: Any, n: int) -> FloatArray:
             f"but entry {i} is {float(arr[i])!r}."
         )
     return arr
-
-
-#: A position may exceed a joint limit by this fraction of the joint's range (encoder
-#: offsets, soft limits, small overshoot) before it counts as implausible.
-LIMIT_MARGIN = 0.25
-#: Smallest margin beyond a limit [rad] for revolute, [m] for prismatic joints.
-MIN_MARGIN_REVOLUTE = 0.2
-MIN_MARGIN_PRISMATIC = 0.02
-#: |q| beyond this [rad] is implausible for a revolute joint without limits (two turns).
-UNBOUNDED_REVOLUTE_MAX = 4.0 * math.pi
-_DEG = 180.0 / math.pi
-
-
-def check_positions_plausible(robot: Robot, q: Any, *, name: str = "q") -> None:
-    """Refuse joint positions far outside the joint limits, naming the likely unit mix-up.
-
-    A position log in degrees (or millimetres) instead of radians (metres) is the most
-    common unit mistake, and the observer cannot see it: it would estimate large, wrong
-    torques without complaint. This check sees it whenever a value lies well outside the
-    joint's limits: beyond ``LIMIT_MARGIN`` of the joint's range (at least 0.2 rad or 2 cm)
-    past a limit, or, for a revolute joint without limits, beyond two turns (4π rad).
-    Continuous joints are not checked (they may wind up). Values inside the limits pass,
-    so small motions recorded in degrees are not detectable by any check of this kind.
-
-    The observers run it on ``reset(q0)`` and on every sample of ``estimate`` (switch it
-    off with ``FaultSettings(check_units=False)``), but not on each streaming ``update``:
-    a stream must not stop on one sample, and a lone far-off sample is a spike that the
-    spike rule rejects. The command line runs it on every log.
-
-    Args:
-        robot: the model whose joint limits apply.
-        q: joint positions, shape (N, nv) or (nv,) [rad or m].
-        name: argument or log name for the message.
-
-    Raises:
-        ImplausibleInputError: a value is far outside its joint's limits; the message names
-            the joint, the sample and the value, and says whether the values would fit in
-            the limits after a conversion from degrees (or millimetres).
-        ShapeError: ``q`` is not of shape (N, nv) or (nv,).
-        NonFiniteError: ``q`` contains NaN or infinity.
-    """
-    nv = robot.nv
-    arr = _to_float_array(name, q)
-    if arr.ndim == 1 and arr.shape == (nv,):
-        arr = arr.reshape(1, nv)
-    check_samples_plausible(robot, as_samples(name, arr, nv), name=name)
-
-
-def check_samples_plausible(robot: Robot, arr: FloatArray, *, name: str = "q") -> None:
-    """:func:`check_positions_plausible` on an already validated (N, nv) array, no copy."""
-    lower, upper = robot.position_limits
-    model = robot.model
-    kinds = {str(model.names[j]): model.joints[j].shortname() for j in range(1, model.njoints)}
-    for j, joint in enumerate(robot.joint_names):
-        if robot.continuous[j]:
-            continue
-        col = arr[:, j]
-        prismatic = kinds.get(joint, "").startswith("JointModelP")  # PX, PY, PZ, Unaligned
-        lo, hi = float(lower[j]), float(upper[j])
-        if math.isfinite(lo) and math.isfinite(hi):
-            min_margin = MIN_MARGIN_PRISMATIC if prismatic else MIN_MARGIN_REVOLUTE
-            margin = max(LIMIT_MARGIN * (hi - lo), min_margin)
-            bad = (col < lo - margin) | (col > hi + margin)
-            allowed = f"its limits [{lo:.4g}, {hi:.4g}] {'m' if prismatic else 'rad'}"
-        else:
-            if prismatic:
-                continue  # an unbounded prismatic joint has no plausible range
-            bad = np.abs(col) > UNBOUNDED_REVOLUTE_MAX
-            lo, hi, margin = -UNBOUNDED_REVOLUTE_MAX, UNBOUNDED_REVOLUTE_MAX, 0.0
-            allowed = "two turns (4π rad) of a joint without limits"
-        if not bad.any():
-            continue
-        k = int(np.flatnonzero(bad)[0])
-        value = float(col[k])
-        factor, unit, fix = (
-            (1e3, "millimetres", "divide by 1000")
-            if prismatic
-            else (_DEG, "degrees", "convert with numpy.deg2rad")
-        )
-        scaled = col / factor
-        fits = bool(np.all((scaled >= lo - margin) & (scaled <= hi + margin)))
-        hint = (
-            f"The values fit the limits after dividing by {factor:.4g}: they look like "
-            f"{unit}; {fix}."
-            if fits
-            else "Check the units, the joint order and the zero offset of the recording."
-        )
-        raise ImplausibleInputError(
-            f"{name}: joint {joint!r} (column {j}) is {value!r} at sample {k}, far outside "
-            f"{allowed}. {hint}",
-            name=name,
-            joint=joint,
-            sample=k,
-            value=value,
-        )

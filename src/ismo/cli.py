@@ -510,7 +510,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         gap_threshold=args.gap_threshold,
     )
     if not args.no_unit_check:
-        from ismo._validation import check_positions_plausible
+        from ismo.model.plausibility import check_positions_plausible
 
         # Degrees in the log would give confident, wrong estimates: refuse them up front.
         check_positions_plausible(robot, log.q, name=f"log {log.source!r} q")

@@ -23,38 +23,37 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
-from scipy.optimize import minimize
-from scipy.stats import qmc
 
 from ismo._validation import as_vector, whole_number
+from ismo.design.sampling import DEFAULT_SAMPLES as DEFAULT_SAMPLES
+from ismo.design.sampling import (
+    MAX_VERTEX_JOINTS,
+    REFINE_STARTS,
+    SampledDynamics,
+    half_box_vertices,
+    worst_indices,
+)
+from ismo.design.sampling import configuration_box as configuration_box
+from ismo.design.sampling import refine_extreme as refine_extreme
+from ismo.design.sampling import sample_configurations as sample_configurations
 from ismo.errors import InvalidParameterError
 
 if TYPE_CHECKING:
+    from ismo.design.conditions import Inequality
     from ismo.model.robot import Robot
+    from ismo.observers.gains import ISMOGains
 
 __all__ = [
-    "DEFAULT_SAMPLES",
     "DynamicsBounds",
     "compute_bounds",
-    "configuration_box",
-    "coriolis_slices",
     "coriolis_norms",
-    "refine_extreme",
+    "coriolis_slices",
     "relative_coriolis",
-    "sample_configurations",
 ]
 
 FloatArray = NDArray[np.float64]
 Config = tuple[float, ...]
-
-#: Default number of quasi-random configurations.
-DEFAULT_SAMPLES = 4096
-#: How many of the worst samples each refinement starts from.
-REFINE_STARTS = 4
-#: Largest joint count for which K_O is maximised exactly over the 2^(n-1) box vertices.
-MAX_VERTEX_JOINTS = 14
 
 
 @dataclass(frozen=True)
@@ -250,6 +249,23 @@ class DynamicsBounds:
             f"{name:<{width}}  {value}  [{self.UNITS[name]}]" for name, value in values.items()
         )
 
+    def check_gains(self, gains: ISMOGains, **options: Any) -> list[Inequality]:
+        """Check ISMO gains against these bounds; see :func:`ismo.design.conditions.gains_check`.
+
+        :meth:`ISMOGains.check <ismo.observers.gains.ISMOGains.check>` calls this, so the
+        observers never import the design family.
+
+        Args:
+            gains: the gains to check.
+            **options: the keywords of :func:`~ismo.design.conditions.gains_check`.
+
+        Returns:
+            The violated inequalities (empty if all hold).
+        """
+        from ismo.design.conditions import gains_check
+
+        return gains_check(gains, self, **options)
+
 
 def _config(name: str, value: Any) -> Config:
     arr = np.asarray(value, dtype=np.float64).reshape(-1)
@@ -260,72 +276,9 @@ def _config(name: str, value: Any) -> Config:
     return tuple(float(x) for x in arr)
 
 
-# ------------------------------------------------------------------------ sampling
-def configuration_box(robot: Robot) -> tuple[FloatArray, FloatArray]:
-    """Return the box sampled for bounds: the joint limits, one full turn where unlimited.
-
-    A continuous joint, or a joint without limits, spans [−π, π]; a joint limited on one
-    side only spans one turn from that side [rad].
-    """
-    lower, upper = (np.array(x, dtype=np.float64) for x in robot.position_limits)
-    cont = np.asarray(robot.continuous, dtype=bool)
-    lo_inf = ~np.isfinite(lower) | cont
-    hi_inf = ~np.isfinite(upper) | cont
-    both = lo_inf & hi_inf
-    lower[both], upper[both] = -math.pi, math.pi
-    only_hi = hi_inf & ~lo_inf
-    upper[only_hi] = lower[only_hi] + 2.0 * math.pi
-    only_lo = lo_inf & ~hi_inf
-    lower[only_lo] = upper[only_lo] - 2.0 * math.pi
-    return lower, upper
-
-
-def sample_configurations(robot: Robot, samples: int, *, seed: int = 0) -> FloatArray:
-    """Quasi-random configurations in :func:`configuration_box`, shape (samples, nv) [rad].
-
-    Uses a scrambled Halton sequence (``scipy.stats.qmc``), reproducible from ``seed``.
-    """
-    n = whole_number("samples", samples)
-    lower, upper = configuration_box(robot)
-    halton = qmc.Halton(d=robot.nv, scramble=True, seed=np.random.default_rng(seed))
-    return np.asarray(qmc.scale(halton.random(n), lower, upper), dtype=np.float64)
-
-
-class _Dyn:
-    """Own pinocchio data plus a fast q → pinocchio-configuration map (no validation)."""
-
-    def __init__(self, robot: Robot) -> None:
-        self.robot = robot
-        self.model = robot.model
-        self.data = robot.model.createData()
-        self.nv = robot.nv
-        self.identity = not bool(np.any(robot.continuous))
-        self.basis = np.eye(self.nv)
-
-    def qp(self, q: FloatArray) -> FloatArray:
-        return q if self.identity else self.robot.to_pinocchio(q)
-
-    def mass(self, q: FloatArray) -> FloatArray:
-        m = np.array(pin.crba(self.model, self.data, self.qp(q)))
-        # CRBA fills the upper triangle; mirror it so M is exactly symmetric.
-        il = np.tril_indices(self.nv, -1)
-        m[il] = m.T[il]
-        return m
-
-    def gravity(self, q: FloatArray) -> FloatArray:
-        return np.array(pin.computeGeneralizedGravity(self.model, self.data, self.qp(q)))
-
-    def coriolis(self, q: FloatArray) -> FloatArray:
-        """C(q, e_i) for every i, shape (nv, nv, nv), slice i first."""
-        qp = self.qp(q)
-        return np.stack(
-            [pin.computeCoriolisMatrix(self.model, self.data, qp, e) for e in self.basis]
-        )
-
-
 def coriolis_slices(robot: Robot, q: Any) -> FloatArray:
     """Return C(q, e_i) for i = 1..nv stacked, shape (nv, nv, nv); C(q, v) = Σ v_i C(q, e_i)."""
-    return _Dyn(robot).coriolis(as_vector("q", q, robot.nv))
+    return SampledDynamics(robot).coriolis(as_vector("q", q, robot.nv))
 
 
 def relative_coriolis(mass: FloatArray, slices: FloatArray) -> FloatArray:
@@ -382,56 +335,6 @@ def coriolis_norms(slices: FloatArray, *, iterations: int = 6) -> tuple[FloatArr
     return guaranteed, best
 
 
-# ------------------------------------------------------------------------ refinement
-def refine_extreme(
-    objective: Callable[[FloatArray], float],
-    starts: FloatArray,
-    lower: FloatArray,
-    upper: FloatArray,
-    *,
-    maxiter: int = 30,
-) -> tuple[float, FloatArray]:
-    """Minimise ``objective`` by L-BFGS-B in the box from each start; return the best.
-
-    Args:
-        objective: scalar function of q [rad] to minimise (negate to maximise).
-        starts: start configurations, shape (k, nv) [rad].
-        lower: lower corner of the box [rad].
-        upper: upper corner of the box [rad].
-        maxiter: iteration limit per start.
-
-    Returns:
-        ``(value, q)`` of the smallest value found (never worse than the best start).
-    """
-    box = list(zip(lower.tolist(), upper.tolist(), strict=True))
-    best_q = np.array(starts[0], dtype=np.float64)
-    best = objective(best_q)
-    for q0 in starts:
-        f0 = objective(q0)
-        if f0 < best:
-            best, best_q = f0, np.array(q0, dtype=np.float64)
-        res = minimize(
-            objective,
-            q0,
-            method="L-BFGS-B",
-            bounds=box,
-            options={"maxiter": maxiter, "eps": 1e-7},
-        )
-        # Clip: finite-difference steps may leave the box by eps.
-        q = np.clip(np.asarray(res.x, dtype=np.float64), lower, upper)
-        f = objective(q)
-        if f < best:
-            best, best_q = f, q
-    return float(best), best_q
-
-
-def _worst(values: FloatArray, k: int) -> NDArray[np.intp]:
-    """Indices of the k largest values, largest first."""
-    k = min(k, values.shape[0])
-    idx = np.argpartition(-values, k - 1)[:k]
-    return np.asarray(idx[np.argsort(-values[idx])], dtype=np.intp)
-
-
 def _velocity_set(robot: Robot, velocity_bound: Any) -> tuple[str, FloatArray]:
     if velocity_bound is None:
         lim = np.asarray(robot.velocity_limits, dtype=np.float64)
@@ -470,8 +373,7 @@ def _kinetic(mass: FloatArray, kind: str, lim: FloatArray) -> FloatArray:
         # Too many vertices: fall back to the guaranteed λ_max ‖v_lim‖².
         return np.asarray(np.linalg.eigvalsh(mass)[:, -1] * float(lim @ lim), dtype=np.float64)
     # vᵀMv is convex, so its max over the box is at a vertex; ±v give the same value.
-    signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * (n - 1)), indexing="ij")).reshape(n - 1, -1)
-    verts = np.vstack([np.ones(signs.shape[1]), signs]).T * lim  # (2^(n-1), n)
+    verts = half_box_vertices(lim)  # (2^(n-1), n)
     mv = mass @ verts.T
     return np.asarray(np.max(np.sum(verts.T[None] * mv, axis=1), axis=1), dtype=np.float64)
 
@@ -514,7 +416,7 @@ def compute_bounds(
     kind, vlim = _velocity_set(robot, velocity_bound)
     lower, upper = configuration_box(robot)
     qs = sample_configurations(robot, n_samples, seed=seed)
-    dyn = _Dyn(robot)
+    dyn = SampledDynamics(robot)
     n = robot.nv
     mass = np.empty((n_samples, n, n))
     grav = np.empty(n_samples)
@@ -550,7 +452,7 @@ def compute_bounds(
     values: dict[str, float] = {}
     configs: dict[str, FloatArray] = {}
     for name, (score, fun) in objectives.items():
-        order = _worst(score, REFINE_STARTS)
+        order = worst_indices(score, REFINE_STARTS)
         sign = 1.0 if name == "m_min" else -1.0  # score is −value for m_min
         sampled[name] = float(-score[order[0]]) if name == "m_min" else float(score[order[0]])
         configs[name] = qs[order[0]].copy()

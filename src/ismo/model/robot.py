@@ -14,102 +14,43 @@ Conventions:
       stores ``(cos, sin)`` internally, see :meth:`Robot.to_pinocchio`.
     * All methods return new arrays, never views into ``pinocchio.Data``.
 
-Model checks (see docs/reliability.md). Pinocchio's URDF parser drops an ``<inertial>``
-it cannot parse (a missing ``ixy``, ``mass value="nan"``) without raising, so
-:meth:`Robot.from_urdf` parses every ``<inertial>`` itself first and refuses what it cannot
-read. With ``check_inertia=True`` (default) a model is also refused with
-:class:`~ismo.errors.InertiaError` when a link has negative mass, zero mass but rotational
-inertia, an inertia tensor that is not positive semi-definite or that breaks the triangle
-inequality I_a + I_b ≥ I_c of its principal moments, when a moving joint moves no mass, or
-when M(q) (Property 1) is not positive definite at the neutral and a few seeded
-configurations. Point masses and thin rods (zero principal moments) are accepted: they
-are idealisations URDFs use, and the M(q) check catches them where they make M singular.
+URDF files are read by :mod:`ismo.model.urdf`; the model checks run with
+``check_inertia=True`` (default) are those of :mod:`ismo.model.plausibility`.
 """
 
 from __future__ import annotations
 
-import math
-import os
-import sys
-import tempfile
-import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
 from ismo._validation import as_vector
 from ismo.errors import (
-    InertiaError,
     InvalidParameterError,
     ShapeError,
-    UnknownJointError,
     UnknownRobotError,
     UnsupportedModelError,
     URDFError,
-    URDFNotFoundError,
 )
-from ismo.model.dynamics import Dynamics, symmetric_crba
+from ismo.model.dynamics import Dynamics
 from ismo.model.friction import Friction
+from ismo.model.plausibility import check_model_inertia
+from ismo.model.urdf import (
+    PAPER_ARM_FILE,
+    friction_from_urdf,
+    limits_from_urdf,
+    lock_joints,
+    read_urdf,
+)
+from ismo.model.urdf import robots_dir as robots_dir
 
-__all__ = ["JointLimits", "Robot", "robots_dir"]
+__all__ = ["JointLimits", "Robot"]
 
 FloatArray = NDArray[np.float64]
-
-_PAPER_ARM_FILE = "paper_arm.urdf"
-_UNSUPPORTED_URDF_TYPES = ("floating", "planar")
-_MOVING_URDF_TYPES = ("revolute", "continuous", "prismatic")
-#: Relative tolerance of the inertia checks (URDF values are printed rounded).
-_INERTIA_RTOL = 1e-6
-#: M(q) counts as singular when λ_min(M) ≤ this times λ_max(M).
-_MASS_MATRIX_RCOND = 1e-10
-#: Seeded configurations (besides the neutral one) at which M(q) is checked.
-_MASS_MATRIX_SAMPLES = 4
-
-
-def robots_dir() -> Path:
-    """Return the directory holding the URDF files shipped with ismo.
-
-    In a wheel the files live in ``ismo/robots`` next to this module; in an editable
-    install (or a source checkout) they live in the repository's top-level ``robots/``.
-    """
-    here = Path(__file__).resolve()
-    candidates = (here.parents[1] / "robots", here.parents[3] / "robots")
-    for candidate in candidates:
-        if (candidate / _PAPER_ARM_FILE).is_file():
-            return candidate
-    raise URDFNotFoundError(
-        "Cannot find the shipped robots directory; looked in "
-        + " and ".join(str(c) for c in candidates)
-        + ". Reinstall ismo (pip install -e .) so the 'robots' folder is available."
-    )
-
-
-def _not_a_urdf_file(path: Path) -> str:
-    """Message for a URDF path that is not a regular file: missing, a directory, or other."""
-    resolved = f" (resolved to {str(path.resolve())!r})" if not path.is_absolute() else ""
-    if path.is_dir():
-        found = sorted(p.name for p in path.glob("*.urdf") if p.is_file())
-        if not found:
-            return (
-                f"URDF path {str(path)!r}{resolved} is a directory, not a URDF file, and holds "
-                "no .urdf file; pass the path of the robot's .urdf file."
-            )
-        listing = ", ".join(repr(n) for n in found[:5]) + (" ..." if len(found) > 5 else "")
-        return (
-            f"URDF path {str(path)!r}{resolved} is a directory, not a URDF file; pass the path "
-            f"of a .urdf file, e.g. {str(path / found[0])!r} (the directory holds {listing})."
-        )
-    if path.exists():
-        return (
-            f"URDF path {str(path)!r}{resolved} is not a regular file; pass the path of a "
-            ".urdf file."
-        )
-    return f"URDF file {str(path)!r} does not exist; check the path{resolved}."
 
 
 def _readonly(x: Any) -> FloatArray:
@@ -241,7 +182,7 @@ class Robot:
             )
         continuous.setflags(write=False)
         if check_inertia:
-            _check_model_inertia(model, self._source or "the model")
+            check_model_inertia(model, self._source or "the model")
         self._continuous = continuous
         idx_q = np.array([j[1] for j in joints], dtype=np.intp)
         v_idx = np.arange(self._nv, dtype=np.intp)
@@ -327,83 +268,20 @@ class Robot:
                 moving joint.
             UnknownJointError: a locked joint is not in the model.
         """
-        path = Path(path)
-        if not path.is_file():
-            raise URDFNotFoundError(_not_a_urdf_file(path))
-        try:
-            root = ET.parse(path).getroot()
-        except ET.ParseError as exc:
-            raise URDFError(f"URDF file {str(path)!r} is not well-formed XML: {exc}.") from exc
-        if root.tag != "robot":
-            raise URDFError(
-                f"URDF file {str(path)!r} has root element <{root.tag}>, expected <robot>."
-            )
-        for joint_el in root.iter("joint"):
-            jtype = joint_el.get("type", "")
-            if jtype in _UNSUPPORTED_URDF_TYPES:
-                raise UnsupportedModelError(
-                    f"Joint {joint_el.get('name')!r} in {str(path)!r} has type {jtype!r}; ismo "
-                    "supports fixed-base robots with revolute, prismatic or continuous joints "
-                    "only. Remove the floating joint so the root link is the fixed base."
-                )
-        _check_urdf_numbers(root, path, check_inertia=check_inertia)
-        with _CapturedStderr() as urdfdom_log:
-            try:
-                full_model = pin.buildModelFromUrdf(str(path))
-                failure: Exception | None = None
-            except (ValueError, RuntimeError) as exc:
-                failure = exc
-        if failure is not None:
-            reasons = [
-                line.split("Error:", 1)[1].strip()
-                for line in urdfdom_log.text.splitlines()
-                if "Error:" in line
-            ]
-            why = "; ".join(r.rstrip(".") for r in reasons) if reasons else str(failure)
-            raise URDFError(
-                f"Pinocchio could not parse URDF file {str(path)!r}: {why}. Fix that element "
-                "of the file."
-            ) from failure
-
-        urdf_joints = _read_urdf_joints(path)
-
-        locked = tuple(locked_joints)
-        if isinstance(locked_joints, str):
-            locked = (locked_joints,)
-        valid = tuple(full_model.names[1:])
-        fixed = {j.get("name") for j in root.iter("joint") if j.get("type") == "fixed"}
-        for name in locked:
-            if not isinstance(name, str):
-                raise InvalidParameterError(
-                    f"locked_joints must be joint names (str), but got {name!r}."
-                )
-            if name in fixed:
-                raise UnknownJointError(
-                    name, valid, source=f"{str(path)} (it is a fixed joint: nothing to lock)"
-                )
-            if name not in valid:
-                raise UnknownJointError(name, valid, source=str(path))
-        if len(set(locked)) != len(locked):
-            dup = sorted({n for n in locked if locked.count(n) > 1})
-            raise InvalidParameterError(
-                f"locked_joints names {dup} more than once; give each joint once."
-            )
-        if locked:
-            ids = [full_model.getJointId(name) for name in locked]
-            model = pin.buildReducedModel(full_model, ids, pin.neutral(full_model))
-        else:
-            model = full_model
+        urdf = read_urdf(path, check_inertia=check_inertia)
+        model = lock_joints(urdf, locked_joints)
+        path, urdf_joints = urdf.path, urdf.joints
 
         # Check the joints before mapping limits (gives the UnsupportedModelError first).
         probe = cls(model, source=str(path), check_inertia=False)
         names = probe.joint_names
-        limits = _limits_from_urdf(names, probe.continuous, urdf_joints, path)
+        limits = JointLimits(*limits_from_urdf(names, probe.continuous, urdf_joints, path))
         if isinstance(friction, str):
             if friction != "urdf":
                 raise InvalidParameterError(
                     f"friction={friction!r} is not understood; use None, 'urdf' or a Friction."
                 )
-            fric: Friction | None = _friction_from_urdf(names, urdf_joints)
+            fric: Friction | None = friction_from_urdf(names, urdf_joints)
         else:
             fric = friction
         robot = cls(
@@ -479,7 +357,7 @@ class Robot:
         Its ``M(q)`` and ``C(q, q̇) q̇`` reproduce Tables I-IV (with the corrected ``m22``,
         see ``docs/paper_arm.md``); gravity acts along the joint axes, so ``G(q) = 0``.
         """
-        return cls.from_urdf(robots_dir() / _PAPER_ARM_FILE, friction=friction)
+        return cls.from_urdf(robots_dir() / PAPER_ARM_FILE, friction=friction)
 
     def with_friction(self, friction: Friction | None) -> Robot:
         """Return a new Robot sharing the same (unmutated) model, with other friction."""
@@ -698,247 +576,3 @@ class Robot:
         return JointLimits(
             lower, upper, np.abs(np.asarray(m.velocityLimit)), np.abs(np.asarray(m.effortLimit))
         )
-
-
-# ---------------------------------------------------------------------- URDF helpers
-def _read_urdf_joints(path: Path) -> Mapping[str, Any]:
-    """Read the URDF's joints with yourdfpy, keyed by joint name."""
-    import yourdfpy
-
-    try:
-        urdf = yourdfpy.URDF.load(
-            str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
-        )
-    except Exception as exc:  # yourdfpy raises a variety of errors
-        raise URDFError(f"yourdfpy could not read URDF file {str(path)!r}: {exc}") from exc
-    return {joint.name: joint for joint in urdf.robot.joints}
-
-
-def _limit_value(value: Any, default: float) -> float:
-    if value is None:
-        return default
-    value = float(value)
-    return default if math.isnan(value) else value
-
-
-def _limits_from_urdf(
-    names: Sequence[str], continuous: NDArray[np.bool_], joints: Mapping[str, Any], path: Path
-) -> JointLimits:
-    n = len(names)
-    lower = np.full(n, -np.inf)
-    upper = np.full(n, np.inf)
-    velocity = np.full(n, np.inf)
-    effort = np.full(n, np.inf)
-    for i, name in enumerate(names):
-        joint = joints.get(name)
-        if joint is None:
-            raise URDFError(
-                f"Joint {name!r} built by Pinocchio is missing from the yourdfpy parse of "
-                f"{str(path)!r}; the two URDF readers disagree."
-            )
-        limit = joint.limit
-        if limit is None:
-            continue
-        if not continuous[i] and joint.type != "continuous":
-            lower[i] = _limit_value(limit.lower, -np.inf)
-            upper[i] = _limit_value(limit.upper, np.inf)
-        velocity[i] = abs(_limit_value(limit.velocity, np.inf))
-        effort[i] = abs(_limit_value(limit.effort, np.inf))
-    return JointLimits(lower, upper, velocity, effort)
-
-
-def _friction_from_urdf(names: Sequence[str], joints: Mapping[str, Any]) -> Friction:
-    viscous = np.zeros(len(names))
-    coulomb = np.zeros(len(names))
-    for i, name in enumerate(names):
-        dyn = joints[name].dynamics
-        if dyn is None:
-            continue
-        viscous[i] = _limit_value(dyn.damping, 0.0)
-        coulomb[i] = _limit_value(dyn.friction, 0.0)
-    return Friction(viscous, coulomb)
-
-
-# ---------------------------------------------------------------------- model checks
-class _CapturedStderr:
-    """Capture what C++ code writes to file descriptor 2 (urdfdom prints its reasons there)."""
-
-    text = ""
-
-    def __enter__(self) -> _CapturedStderr:
-        self._tmp = tempfile.TemporaryFile(mode="w+b")
-        try:
-            sys.stderr.flush()
-            self._saved: int | None = os.dup(2)
-            os.dup2(self._tmp.fileno(), 2)
-        except OSError:  # no usable fd 2 (embedded interpreters): just do not capture
-            self._saved = None
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._saved is not None:
-            os.dup2(self._saved, 2)
-            os.close(self._saved)
-        self._tmp.seek(0)
-        self.text = self._tmp.read().decode("utf-8", errors="replace")
-        self._tmp.close()
-
-
-_INERTIA_ATTRS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-
-
-def _numbers(text: str | None, count: int, what: str, path: Path) -> list[float]:
-    """Parse ``count`` finite floats from an attribute (``None`` = all zeros)."""
-    if text is None:
-        return [0.0] * count
-    parts = text.split()
-    try:
-        values = [float(x) for x in parts]
-    except ValueError:
-        values = []
-    if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise URDFError(
-            f"URDF file {str(path)!r}: {what} = {text!r} is not {count} finite number(s); "
-            "fix the value (Pinocchio would silently drop it)."
-        )
-    return values
-
-
-def _check_urdf_numbers(root: ET.Element, path: Path, *, check_inertia: bool) -> None:
-    """Parse every ``<inertial>`` and moving-joint ``<axis>``; refuse what is unreadable.
-
-    urdfdom (inside Pinocchio) skips an ``<inertial>`` it cannot parse and leaves the link
-    massless, so the numbers are checked here first. With ``check_inertia`` the values
-    are also checked for physical consistency.
-    """
-    for link in root.iter("link"):
-        name = link.get("name")
-        inertials = link.findall("inertial")
-        if len(inertials) > 1:
-            raise URDFError(
-                f"URDF file {str(path)!r}: link {name!r} has {len(inertials)} <inertial> "
-                "elements; Pinocchio keeps only the first. Merge them into one."
-            )
-        if not inertials:
-            continue
-        inertial = inertials[0]
-        where = f"link {name!r} <inertial>"
-        origin = inertial.find("origin")
-        if origin is not None:
-            _numbers(origin.get("xyz"), 3, f"{where} <origin xyz>", path)
-            _numbers(origin.get("rpy"), 3, f"{where} <origin rpy>", path)
-        mass_el = inertial.find("mass")
-        inertia_el = inertial.find("inertia")
-        if mass_el is None or inertia_el is None:
-            missing = "<mass>" if mass_el is None else "<inertia>"
-            raise URDFError(
-                f"URDF file {str(path)!r}: {where} has no {missing} element; give both "
-                '<mass value="..."/> [kg] and <inertia ixx=... izz=.../> [kg m²].'
-            )
-        mass = _numbers(mass_el.get("value", ""), 1, f"{where} <mass value>", path)[0]
-        moments = []
-        for attr in _INERTIA_ATTRS:
-            if attr not in inertia_el.attrib:
-                raise URDFError(
-                    f"URDF file {str(path)!r}: {where} <inertia> lacks the attribute {attr!r}; "
-                    "give all six of ixx, ixy, ixz, iyy, iyz, izz [kg m²]."
-                )
-            moments.append(_numbers(inertia_el.get(attr), 1, f"{where} <inertia {attr}>", path)[0])
-        if check_inertia:
-            ixx, ixy, ixz, iyy, iyz, izz = moments
-            tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-            _check_body(mass, tensor, f"URDF file {str(path)!r}: link {name!r}")
-    for joint in root.iter("joint"):
-        if joint.get("type") not in _MOVING_URDF_TYPES:
-            continue
-        axis_el = joint.find("axis")
-        if axis_el is None:
-            continue  # URDF default axis (1, 0, 0)
-        axis = _numbers(axis_el.get("xyz"), 3, f"joint {joint.get('name')!r} <axis xyz>", path)
-        if not any(axis):
-            raise URDFError(
-                f"URDF file {str(path)!r}: joint {joint.get('name')!r} has the zero axis "
-                f"{axis_el.get('xyz')!r}; give a unit axis such as '0 0 1'."
-            )
-
-
-def _check_body(mass: float, tensor: FloatArray, where: str) -> None:
-    """Refuse a mass [kg] and rotational inertia about the COM [kg m²] no body can have."""
-    fix = "Fix the URDF (or pass check_inertia=False to load it anyway)."
-    if mass < 0.0:
-        raise InertiaError(f"{where} has negative mass {mass!r} kg; masses must be >= 0. {fix}")
-    scale = float(np.abs(tensor).max())
-    if mass == 0.0:
-        if scale > 0.0:
-            raise InertiaError(
-                f"{where} has zero mass but a non-zero inertia tensor; a massless link has "
-                f"no rotational inertia. Give its mass [kg] or zero the inertia. {fix}"
-            )
-        return
-    eig = np.linalg.eigvalsh(tensor)
-    tol = _INERTIA_RTOL * scale
-    if eig[0] < -tol:
-        raise InertiaError(
-            f"{where} (mass {mass!r} kg) has an inertia tensor that is not positive "
-            f"semi-definite: principal moments {eig.tolist()} kg m². {fix}"
-        )
-    if eig[0] + eig[1] < eig[2] - tol:
-        raise InertiaError(
-            f"{where} (mass {mass!r} kg) has principal moments {eig.tolist()} kg m² that break "
-            f"the triangle inequality I1 + I2 >= I3 ({float(eig[0] + eig[1])!r} < "
-            f"{float(eig[2])!r}); no "
-            f"rigid body has them. {fix}"
-        )
-
-
-def _child_link(model: Any, jid: int) -> str:
-    """Name of the body frame (URDF link) attached to joint ``jid``, else the joint name."""
-    for frame in model.frames:
-        if frame.parentJoint == jid and str(frame.type).endswith("BODY"):
-            return str(frame.name)
-    return str(model.names[jid])
-
-
-def _check_model_inertia(model: Any, source: str) -> None:
-    """Refuse impossible body inertias, joints that move no mass, and a singular M(q)."""
-    for jid in range(1, model.njoints):
-        inertia = model.inertias[jid]
-        where = (
-            f"{source}: the body of joint {model.names[jid]!r} (link {_child_link(model, jid)!r} "
-            "and the links fixed to it)"
-        )
-        _check_body(float(inertia.mass), np.asarray(inertia.inertia, dtype=float), where)
-    for jid in range(1, model.njoints):
-        subtree = list(model.subtrees[jid])
-        if sum(float(model.inertias[i].mass) for i in subtree) <= 0.0:
-            link = _child_link(model, jid)
-            raise InertiaError(
-                f"{source}: joint {model.names[jid]!r} moves link {link!r} and its children, "
-                "which have no mass (no <inertial>, or zero mass); M(q) would be singular. "
-                f"Add an <inertial> with a positive mass to {link!r}, or make the joint fixed."
-            )
-    data = model.createData()
-    lower = np.asarray(model.lowerPositionLimit, dtype=float)
-    upper = np.asarray(model.upperPositionLimit, dtype=float)
-    ok = np.isfinite(lower) & np.isfinite(upper) & (upper - lower < 1e3)
-    lo = np.where(ok, lower, -math.pi)
-    hi = np.where(ok, upper, math.pi)
-    rng = np.random.default_rng(0)
-    configs = [("neutral", np.asarray(pin.neutral(model), dtype=float))]
-    for i in range(_MASS_MATRIX_SAMPLES):
-        q = pin.normalize(model, rng.uniform(lo, hi))  # (cos, sin) pairs of continuous joints
-        configs.append((f"seeded sample {i}", np.asarray(q, dtype=float)))
-    for label, q in configs:
-        mass_matrix = symmetric_crba(model, data, q)
-        eig, vec = np.linalg.eigh(mass_matrix)
-        if not (np.all(np.isfinite(eig)) and eig[0] > _MASS_MATRIX_RCOND * max(eig[-1], 0.0)):
-            j = int(np.argmax(np.abs(vec[:, 0])))
-            name = next(
-                model.names[k] for k in range(1, model.njoints) if model.joints[k].idx_v == j
-            )
-            raise InertiaError(
-                f"{source}: M(q) is not positive definite at the {label} configuration "
-                f"(eigenvalues {eig[0]!r} .. {eig[-1]!r}); the motion of joint {name!r} meets no "
-                "inertia. Check that joint's <axis> and the <inertial> of the links it moves "
-                "(a point mass on the joint axis has no inertia about it)."
-            )

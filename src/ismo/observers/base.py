@@ -24,14 +24,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from ismo._validation import (
-    as_samples,
-    as_vector,
-    check_positions_plausible,
-    check_samples_plausible,
-    positive_scalar,
-    whole_number,
-)
+from ismo._validation import as_samples, as_vector, positive_scalar, whole_number
 from ismo.errors import (
     InvalidParameterError,
     NonFiniteError,
@@ -39,6 +32,7 @@ from ismo.errors import (
     ObserverStateError,
     ShapeError,
 )
+from ismo.model.plausibility import check_positions_plausible, check_samples_plausible
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot

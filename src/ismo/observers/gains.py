@@ -18,8 +18,7 @@ from ismo.errors import InvalidParameterError
 
 if TYPE_CHECKING:
     from ismo.design.bounds import DynamicsBounds
-    from ismo.design.rule import Inequality
-    from ismo.model.robot import Robot
+    from ismo.design.conditions import Inequality
 
 __all__ = ["ISMOGains"]
 
@@ -172,62 +171,32 @@ class ISMOGains:
             out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
 
-    def check(
-        self,
-        bounds: DynamicsBounds,
-        *,
-        disturbance_bound: Any = None,
-        contact_force_bound: float | None = None,
-        contact_frame: str | None = None,
-        uncertainty_bound: float = 0.0,
-        robot: Robot | None = None,
-        strict: bool = False,
-        dt: float | None = None,
-        discretization: str = "implicit",
-        velocity_hat_bound: float | None = None,
-        samples: int | None = None,
-        seed: int = 0,
-    ) -> list[Inequality]:
-        """Check Theorem 1 (26) and Theorem 2 (35) (and, with ``dt``, the discretisation).
+    def check(self, bounds: DynamicsBounds, **options: Any) -> list[Inequality]:
+        """Check Theorem 1 (26) and Theorem 2 (35)/(47) (and, with ``dt``, the discretisation).
 
-        ϱ_s > √(K_O/m_o) (26); α_s > 0, ε_s > h_O + d_O, Γ1 > 0 (35); for a scalar Γ2 the
-        condition (47) that Theorem 2's proof uses, Γ2 > c_rel·‖x̂2‖ (Γ2 M + ½(C + Cᵀ) > 0;
-        the printed (35), Γ2 > (c_O/m_o)‖x̂2‖, is a conservative sufficient form of it, see
-        docs/gain_design.md), and for a per-joint Γ2 the printed (35); 2Γ1δ_e ≥ α_s, so
-        (39) holds outside the e1 boundary layer. The disturbance is
-        described as in :func:`ismo.design_gains`; without one, d_O = 0.
+        The conditions and every keyword are those of
+        :func:`ismo.design.conditions.gains_check` (disturbance_bound, contact_force_bound,
+        contact_frame, uncertainty_bound, robot, strict, dt, discretization,
+        velocity_hat_bound, samples, seed); the bounds object evaluates them
+        (:meth:`DynamicsBounds.check_gains <ismo.design.bounds.DynamicsBounds.check_gains>`),
+        so the observers never import the design family.
 
         Args:
             bounds: dynamics bounds from :func:`ismo.compute_bounds`.
-            disturbance_bound: scalar ball [N m], (nv,) box or (k, nv) polytope vertices.
-            contact_force_bound: ball of contact forces [N] at ``contact_frame``.
-            contact_frame: frame name for ``contact_force_bound``.
-            uncertainty_bound: h_O of (21) [rad/s²].
-            robot: needed for a box, polytope or contact-force disturbance.
-            strict: raise :class:`~ismo.GainConditionError` if any condition fails.
-            dt: sample period [s]; adds the discrete-time stability conditions.
-            discretization: ``"implicit"`` or ``"euler"``.
-            velocity_hat_bound: bound on ‖x̂2‖ for (35) [rad/s].
-            samples: configurations sampled for d_O (default of ismo.design.rule).
-            seed: sampling seed.
+            **options: keywords of :func:`ismo.design.conditions.gains_check`.
 
         Returns:
             The violated inequalities (empty if all hold), each naming its equation.
-        """
-        from ismo.design.rule import DEFAULT_SAMPLES, gains_check
 
-        return gains_check(
-            self,
-            bounds,
-            disturbance_bound=disturbance_bound,
-            contact_force_bound=contact_force_bound,
-            contact_frame=contact_frame,
-            uncertainty_bound=uncertainty_bound,
-            robot=robot,
-            strict=strict,
-            dt=dt,
-            discretization=discretization,
-            velocity_hat_bound=velocity_hat_bound,
-            samples=DEFAULT_SAMPLES if samples is None else samples,
-            seed=seed,
-        )
+        Raises:
+            InvalidParameterError: ``bounds`` is not a ``DynamicsBounds``.
+            GainConditionError: ``strict=True`` and a condition fails.
+        """
+        check_gains = getattr(bounds, "check_gains", None)
+        if check_gains is None:
+            raise InvalidParameterError(
+                f"ISMOGains.check needs DynamicsBounds (from ismo.compute_bounds or "
+                f"ismo.load_bounds), but got {type(bounds).__name__}."
+            )
+        result: list[Inequality] = check_gains(self, **options)
+        return result
