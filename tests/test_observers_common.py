@@ -12,7 +12,7 @@ from ismo.observers.registry import available_observers, make_observer
 from ismo.sim.scenarios import paper_scenario
 from ismo.sim.simulation import SimulationResult
 
-NAMES = ("ismo", "momentum", "smo", "super_twisting")
+NAMES = ("ismo", "momentum", "smo", "super_twisting", "kalman")
 
 
 @pytest.fixture(scope="module")
@@ -26,13 +26,13 @@ def quiet_run(arm: Robot) -> SimulationResult:
     return paper_scenario("sin", duration=1.0, plant=arm, onsets=()).run(substeps=4)
 
 
-def test_registry_lists_all_four() -> None:
+def test_registry_lists_every_observer() -> None:
     assert set(NAMES) == set(available_observers())
 
 
 def test_unknown_name_lists_valid_ones(arm: Robot) -> None:
     with pytest.raises(UnknownObserverError) as info:
-        make_observer("kalman", arm)
+        make_observer("luenberger", arm)
     assert isinstance(info.value, ismo.IsmoError) and isinstance(info.value, ValueError)
     for name in NAMES:
         assert repr(name) in str(info.value)
@@ -122,7 +122,7 @@ def test_bad_dt_is_clear(arm: Robot, name: str, dt: float) -> None:
         make_observer(name, arm, dt=dt)
 
 
-@pytest.mark.parametrize("name", ["ismo", "smo", "super_twisting"])
+@pytest.mark.parametrize("name", ["ismo", "smo", "super_twisting", "kalman"])
 def test_position_only_observers_refuse_v(
     arm: Robot, quiet_run: SimulationResult, name: str
 ) -> None:

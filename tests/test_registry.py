@@ -1,6 +1,6 @@
 """make_observer and available_observers: names, classes, options and their errors.
 
-The registry checks shared with the observers (all four names listed, the message of an
+The registry checks shared with the observers (every registered name listed, the message of an
 unknown name, an unknown option such as ``bogus``, a bad dt, the ISMO's paper gains)
 live in test_observers_common.py.
 """
@@ -22,6 +22,7 @@ from ismo import (
 )
 from ismo.errors import UnknownObserverError
 from ismo.observers.differentiation import DifferentiatorSettings
+from ismo.observers.kalman import KalmanObserver, KalmanSettings
 from ismo.observers.momentum import MomentumObserver
 from ismo.observers.registry import DEFAULT_DT, available_observers, make_observer
 from ismo.observers.smo import SlidingModeObserver, SMOGains
@@ -34,6 +35,7 @@ CLASSES = {
     "momentum": MomentumObserver,
     "smo": SlidingModeObserver,
     "super_twisting": SuperTwistingObserver,
+    "kalman": KalmanObserver,
 }
 
 
@@ -112,6 +114,12 @@ OPTIONS: dict[str, tuple[dict[str, Any], Any]] = {
             faults=FAULTS,
         ),
     ),
+    "kalman": (
+        {"settings": KalmanSettings(disturbance_noise=50.0)},
+        lambda robot, dt: KalmanObserver(
+            robot, dt, settings=KalmanSettings(disturbance_noise=50.0), faults=FAULTS
+        ),
+    ),
 }
 
 
@@ -143,7 +151,7 @@ def test_ismo_gains_none_means_the_paper_gains(paper_arm: Robot) -> None:
     assert make_observer("ismo", paper_arm, gains=None).gains == ISMOGains.paper()
 
 
-@pytest.mark.parametrize("name", ["ISMO", "smo ", "", "kalman", None, 3, ["ismo"]])
+@pytest.mark.parametrize("name", ["ISMO", "smo ", "", "luenberger", None, 3, ["ismo"]])
 def test_unknown_names_raise_unknown_observer_error(paper_arm: Robot, name: object) -> None:
     with pytest.raises(UnknownObserverError) as info:
         make_observer(name, paper_arm)  # type: ignore[arg-type]

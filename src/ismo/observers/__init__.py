@@ -2,6 +2,7 @@
 
 from ismo.observers.base import Fault, FaultSettings, Observer, ObserverResult, ObserverStep
 from ismo.observers.ismo import IntegralSlidingModeObserver
+from ismo.observers.kalman import KalmanObserver, KalmanSettings
 from ismo.observers.momentum import MomentumObserver
 from ismo.observers.registry import available_observers, make_observer
 from ismo.observers.smo import SlidingModeObserver, SMOGains
@@ -11,6 +12,8 @@ __all__ = [
     "Fault",
     "FaultSettings",
     "IntegralSlidingModeObserver",
+    "KalmanObserver",
+    "KalmanSettings",
     "MomentumObserver",
     "Observer",
     "ObserverResult",

@@ -68,10 +68,15 @@ class MomentumObserver(Observer):
         robot: the observer's model (M, C, G and F come from it).
         dt: sample period [s].
         gain: K_O, observer gain, scalar or per-joint diagonal [1/s]; the estimate
-            follows d_ext with time constant 1/K_O [s]. This is its bandwidth parameter.
+            follows d_ext with time constant 1/K_O [s]. This is its bandwidth parameter;
+            default ``DEFAULT_MOMENTUM_GAIN`` (100 1/s), or the one ``delay`` sets.
         differentiator: settings of the velocity differentiator used when no ``v`` is
             given; default ``DifferentiatorSettings()`` (τ_v = 2 ms).
         faults: fault handling (gaps, spikes, saturation, units); default ``FaultSettings()``.
+        delay: the delay [s] the estimate may have to reach ½ of a step of d_ext: sets a
+            scalar K_O (:mod:`ismo.observers.bandwidth`), with the velocity differentiated
+            by ``differentiator`` (a measured ``v`` makes the estimate faster than this).
+            Give ``gain`` or ``delay``, not both.
     """
 
     name = "momentum"
@@ -82,14 +87,14 @@ class MomentumObserver(Observer):
         robot: Robot,
         dt: float,
         *,
-        gain: Any = DEFAULT_MOMENTUM_GAIN,
+        gain: Any = None,
         differentiator: DifferentiatorSettings | None = None,
         faults: FaultSettings | None = None,
+        delay: float | None = None,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
         super().__init__(robot, dt, faults=faults)
         n = self.nv
-        self.gain = positive_diagonal("gain", gain, n)
         if differentiator is not None and not isinstance(differentiator, DifferentiatorSettings):
             raise InvalidParameterError(
                 "differentiator must be an ismo.observers.differentiation.DifferentiatorSettings, "
@@ -98,6 +103,13 @@ class MomentumObserver(Observer):
         self.differentiator = (
             differentiator if differentiator is not None else DifferentiatorSettings()
         )
+        if delay is not None:
+            if gain is not None:
+                raise InvalidParameterError(
+                    "Give the momentum observer either gain= [1/s] or delay= [s], not both."
+                )
+            gain = self._gain_for_delay(delay)
+        self.gain = positive_diagonal("gain", DEFAULT_MOMENTUM_GAIN if gain is None else gain, n)
         self._diff = BackwardDifference(self.dt, n, self.differentiator)
         self._a = np.exp(-self.gain * self.dt)
         self._b = -np.expm1(-self.gain * self.dt)
@@ -109,6 +121,20 @@ class MomentumObserver(Observer):
         self._tau_prev = np.zeros(n)
         self._w = np.zeros(n)
         self._time_constant = 1.0 / self.gain
+
+    def _gain_for_delay(self, delay: float) -> float:
+        """K_O [1/s] whose estimate reaches ½ of a step after ``delay`` [s]."""
+        from ismo.observers.bandwidth import calibration_joint, solve_for_delay
+
+        joint = calibration_joint()
+        return solve_for_delay(
+            delay,
+            lambda k: MomentumObserver(joint, self.dt, gain=k, differentiator=self.differentiator),
+            lower=0.1,
+            upper=20.0 / self.dt,
+            increasing=False,
+            what="K_O [1/s]",
+        )
 
     @property
     def time_constant(self) -> FloatArray:

@@ -5,7 +5,11 @@ Registered names:
 * ``"ismo"``: :class:`~ismo.observers.ismo.IntegralSlidingModeObserver`;
 * ``"momentum"``: :class:`~ismo.observers.momentum.MomentumObserver`;
 * ``"smo"``: :class:`~ismo.observers.smo.SlidingModeObserver`;
-* ``"super_twisting"``: :class:`~ismo.observers.super_twisting.SuperTwistingObserver`.
+* ``"super_twisting"``: :class:`~ismo.observers.super_twisting.SuperTwistingObserver`;
+* ``"kalman"``: :class:`~ismo.observers.kalman.KalmanObserver`.
+
+Every observer takes ``delay=`` [s], the delay of its estimate to ½ of a step of d_ext,
+in place of its own bandwidth parameter (:mod:`ismo.observers.bandwidth`).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from ismo.errors import InvalidParameterError, UnknownObserverError
 from ismo.observers.base import Observer
 from ismo.observers.gains import ISMOGains
 from ismo.observers.ismo import IntegralSlidingModeObserver
+from ismo.observers.kalman import KalmanObserver
 from ismo.observers.momentum import MomentumObserver
 from ismo.observers.smo import SlidingModeObserver
 from ismo.observers.super_twisting import SuperTwistingObserver
@@ -36,6 +41,7 @@ _REGISTRY: dict[str, type[Observer]] = {
         MomentumObserver,
         SlidingModeObserver,
         SuperTwistingObserver,
+        KalmanObserver,
     )
 }
 

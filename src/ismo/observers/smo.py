@@ -103,9 +103,13 @@ class SlidingModeObserver(Observer):
         dt: sample period [s].
         gains: the observer gains; default ``SMOGains()`` (Table V of the paper without
             α_s, δ_e).
-        filter_time_constant: τ_f of the injection low-pass [s]; the bandwidth parameter.
+        filter_time_constant: τ_f of the injection low-pass [s]; the bandwidth parameter;
+            default 2.5 ms, or the one ``delay`` sets.
         divergence_threshold: ‖x̂2‖ above this [rad/s] raises ObserverDivergedError.
         faults: fault handling (gaps, spikes, saturation, units); default ``FaultSettings()``.
+        delay: the delay [s] the estimate may have to reach ½ of a step of d_ext: sets
+            τ_f (:mod:`ismo.observers.bandwidth`). Give ``filter_time_constant`` or
+            ``delay``, not both.
     """
 
     name = "smo"
@@ -116,9 +120,10 @@ class SlidingModeObserver(Observer):
         dt: float,
         *,
         gains: SMOGains | None = None,
-        filter_time_constant: float = DEFAULT_FILTER_TIME_CONSTANT,
+        filter_time_constant: float | None = None,
         divergence_threshold: float = 1e4,
         faults: FaultSettings | None = None,
+        delay: float | None = None,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
         super().__init__(robot, dt, faults=faults)
@@ -130,6 +135,14 @@ class SlidingModeObserver(Observer):
                 " use SMOGains() or SMOGains.from_ismo(ISMOGains.paper())."
             )
         self.gains = gains
+        if delay is not None:
+            if filter_time_constant is not None:
+                raise InvalidParameterError(
+                    "Give either filter_time_constant= [s] or delay= [s], not both."
+                )
+            filter_time_constant = self._time_constant_for_delay(gains, delay)
+        if filter_time_constant is None:
+            filter_time_constant = DEFAULT_FILTER_TIME_CONSTANT
         self.filter_time_constant = positive_scalar("filter_time_constant", filter_time_constant)
         self.divergence_threshold = positive_scalar("divergence_threshold", divergence_threshold)
         n = self.nv
@@ -146,6 +159,20 @@ class SlidingModeObserver(Observer):
         self._acc = np.zeros(n)
         self._dh = np.zeros(n)
         self._q_prev = np.zeros(n)
+
+    def _time_constant_for_delay(self, gains: SMOGains, delay: float) -> float:
+        """τ_f [s] whose estimate reaches ½ of a step after ``delay`` [s]."""
+        from ismo.observers.bandwidth import calibration_joint, solve_for_delay
+
+        joint = calibration_joint()
+        return solve_for_delay(
+            delay,
+            lambda tf: SlidingModeObserver(joint, self.dt, gains=gains, filter_time_constant=tf),
+            lower=1e-2 * self.dt,
+            upper=1.0,
+            increasing=True,
+            what="filter_time_constant [s]",
+        )
 
     def _reset(
         self, q0: FloatArray, *, q0_hat: Any = None, v0_hat: Any = None, **extra: Any
