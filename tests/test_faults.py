@@ -206,7 +206,7 @@ def test_divergence_is_raised_and_reset_recovers(paper_arm, run):
     good = _obs(paper_arm)
     good.reset(run.q[0])
     good.update(run.q[0], run.tau[0])
-    good._x2[:] = np.nan  # simulate a corrupted state
+    good._set_row(ismo.observers.step.ROWS.index("x2"), np.nan)  # corrupt the state
     with pytest.raises(ismo.ObserverDivergedError):
         good.update(run.q[1], run.tau[1])
     good.reset(run.q[0])

@@ -174,9 +174,9 @@ def test_compiled_and_numpy_backends_agree(paper_arm, run_1khz, substeps):
         )
         assert obs.backend == backend
         out[backend] = obs.estimate(run_1khz.q[:2000], run_1khz.tau[:2000], **PAPER_X0)
-    for field in ("velocity", "tau_ext", "sliding"):
-        a, b = getattr(out["numpy"], field), getattr(out["numba"], field)
-        np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-9 * np.abs(a).max())
+    # One source for both backends (ismo.observers.step): bit-identical, not just close.
+    for field in ("velocity", "tau_ext", "sliding", "faults"):
+        np.testing.assert_array_equal(getattr(out["numba"], field), getattr(out["numpy"], field))
 
 
 def test_unknown_backend_is_refused(paper_arm):
@@ -188,7 +188,16 @@ def test_default_initial_state_is_first_measurement(paper_arm, run_1khz):
     obs = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), dt=1e-3)
     res = obs.estimate(run_1khz.q[:50], run_1khz.tau[:50])
     np.testing.assert_array_equal(res.velocity[0], np.zeros(3))
-    np.testing.assert_array_equal(obs.position_error * 0, np.zeros(3))
+    # x̂1(0) = q0, so e1 = 0 and x̂1 = q0 exactly after the first sample.
+    obs.reset(run_1khz.q[0])
+    obs.update(run_1khz.q[0], run_1khz.tau[0])
+    np.testing.assert_array_equal(obs.position_error, np.zeros(3))
+    np.testing.assert_array_equal(obs.position_estimate, run_1khz.q[0])
+    # With a given x̂1(0), e1(0) = x̂1(0) − q0.
+    q0_hat = run_1khz.q[0] + np.array([0.1, -0.2, 0.3])
+    obs.reset(run_1khz.q[0], q0_hat=q0_hat)
+    obs.update(run_1khz.q[0], run_1khz.tau[0])
+    np.testing.assert_array_equal(obs.position_error, q0_hat - run_1khz.q[0])
     # s(0) = 0 by construction of (18).
     np.testing.assert_array_equal(res.sliding[0], np.zeros(3))
 
@@ -354,17 +363,7 @@ def test_second_order_extraction_filters(paper_arm, run_1khz, kind):
     # Unit DC gain: the slowly varying pulses are extracted without bias.
     rms = rms_error(res.t, res.tau_ext, run_1khz.tau_ext, start=0.1)
     assert np.all(rms < 0.01), rms
-    if pytest.importorskip("numba", reason="compare with the compiled backend") is not None:
-        obs_np = IntegralSlidingModeObserver(
-            paper_arm,
-            ISMOGains.paper(),
-            dt=1e-3,
-            extraction_filter=kind,
-            filter_time_constant=1e-3,
-            backend="numpy",
-        )
-        ref = obs_np.estimate(run_1khz.q, run_1khz.tau, **PAPER_X0)
-        np.testing.assert_allclose(res.tau_ext, ref.tau_ext, atol=1e-8)
+    # The backends' agreement on these filters: tests/test_step.py.
 
 
 def test_unknown_extraction_filter_is_refused(paper_arm):

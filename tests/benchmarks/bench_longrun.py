@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 import ismo
-from ismo.observers import _kernels
+from ismo.observers import step
 from ismo.sim.scenarios import paper_scenario
 
 DT = 1e-3
@@ -280,12 +280,12 @@ def main() -> int:
     if args.minutes < 2:
         ap.error("--minutes must be >= 2 (a reference minute and a last minute)")
     backends = ["numba", "numpy"] if args.backend == "both" else [args.backend]
-    if not _kernels.HAVE_NUMBA:
+    if not step.have_numba():
         backends = [b for b in backends if b != "numba"] or ["numpy"]
     print(
         f"machine: {platform.machine()}, {platform.python_implementation()} "
         f"{platform.python_version()}, numpy {np.__version__}, numba "
-        f"{'yes' if _kernels.HAVE_NUMBA else 'no'}; 2 shared cores",
+        f"{'yes' if step.have_numba() else 'no'}; 2 shared cores",
         flush=True,
     )
     t0 = time.perf_counter()

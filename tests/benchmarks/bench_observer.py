@@ -105,7 +105,7 @@ def cost(n: int = 20000, repeats: int = 5) -> None:
     qs = q0 + 1e-3 * np.cumsum(rng.normal(size=(n, 7)), axis=0) * 0.01
     tau = robot.gravity(q0)
     v = rng.normal(size=7) * 0.1
-    backends = ["numpy"] + (["numba"] if ismo.observers._kernels.HAVE_NUMBA else [])
+    backends = ["numpy"] + (["numba"] if ismo.observers.step.have_numba() else [])
     observers = {
         b: ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 1e-3, backend=b)
         for b in backends

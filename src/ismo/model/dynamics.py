@@ -144,18 +144,28 @@ class Dynamics:
             tau += self.friction(v)
         return tau
 
-    def forward_dynamics(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
-        """``q̈ = M(q)⁻¹ (τ − C(q, v) v − G(q) − F(v))`` [rad/s² or m/s²] by ABA, O(n)."""
+    def forward_dynamics(
+        self, q: FloatArray, v: FloatArray, tau: FloatArray, out: FloatArray | None = None
+    ) -> FloatArray:
+        """``q̈ = M(q)⁻¹ (τ − C(q, v) v − G(q) − F(v))`` [rad/s² or m/s²] by ABA, O(n).
+
+        ``out``, when given, receives the result (and is returned) instead of a new array.
+        """
         if self.friction is not None:
             tau = tau - self.friction(v)
-        return np.array(pin.aba(self.model, self.data, self.configuration(q), v, tau))
+        acc = pin.aba(self.model, self.data, self.configuration(q), v, tau)
+        if out is None:
+            return np.array(acc)
+        out[:] = acc
+        return out
 
-    def mass_times(self, q: FloatArray, x: FloatArray) -> FloatArray:
+    def mass_times(self, q: FloatArray, x: FloatArray, out: FloatArray | None = None) -> FloatArray:
         """``M(q) x`` by RNEA at zero velocity on a gravity-free copy of the model, O(n).
 
         Args:
             q: joint positions [rad or m], shape (nv,).
             x: an acceleration-like vector [rad/s² or m/s²], shape (nv,).
+            out: receives the result (and is returned) instead of a new array.
 
         Returns:
             ``M(q) x`` [N m or N], shape (nv,).
@@ -166,7 +176,11 @@ class Dynamics:
             model0.gravity = pin.Motion.Zero()
             self._model0 = model0
             self._data0 = model0.createData()
-        return np.array(pin.rnea(self._model0, self._data0, self.configuration(q), self._zero, x))
+        mx = pin.rnea(self._model0, self._data0, self.configuration(q), self._zero, x)
+        if out is None:
+            return np.array(mx)
+        out[:] = mx
+        return out
 
     def frame_jacobian(self, q: FloatArray, frame_id: int, reference: str = "world") -> FloatArray:
         """Jacobian of a frame, shape (6, nv): linear rows [m/rad] first, angular [1] last.

@@ -1,7 +1,7 @@
 """Observers of joint velocity and external joint torque, one module per observer."""
 
 from ismo.observers.base import Fault, FaultSettings, Observer, ObserverResult, ObserverStep
-from ismo.observers.ismo import IntegralSlidingModeObserver
+from ismo.observers.ismo import IntegralSlidingModeObserver, ISMOSettings
 from ismo.observers.kalman import KalmanObserver, KalmanSettings
 from ismo.observers.momentum import MomentumObserver
 from ismo.observers.registry import available_observers, make_observer
@@ -11,6 +11,7 @@ from ismo.observers.super_twisting import SuperTwistingGains, SuperTwistingObser
 __all__ = [
     "Fault",
     "FaultSettings",
+    "ISMOSettings",
     "IntegralSlidingModeObserver",
     "KalmanObserver",
     "KalmanSettings",

@@ -33,6 +33,7 @@ from ismo.errors import (
     ShapeError,
 )
 from ismo.model.plausibility import check_positions_plausible, check_samples_plausible
+from ismo.observers import step as _step_module
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -198,6 +199,11 @@ class Observer(abc.ABC):
     #: True when :meth:`_step` screens q and τ itself: for non-finite values (raising
     #: NonFiniteError through :meth:`_check_finite`), spikes and saturation.
     _screens_inside: bool = False
+    #: Name of the observer in a divergence message, and what to check then.
+    _label: ClassVar[str] = "The observer"
+    _divergence_hint: ClassVar[str] = "Check that the gains suit dt and that q is in radians."
+    #: ‖x̂2‖ beyond which :meth:`_finish` raises ObserverDivergedError [rad/s].
+    divergence_threshold: float = math.inf
 
     def __init__(self, robot: Robot, dt: float, *, faults: FaultSettings | None = None) -> None:
         """Store the robot, the sample period and the fault settings."""
@@ -232,6 +238,11 @@ class Observer(abc.ABC):
         self._first_max = self._glitch + 2.0 * self.dt * speed
         self._check_first = faults.glitch_threshold is not None
         self._q_first = np.zeros(self.nv)
+        self._q_screened = np.zeros(self.nv)
+        # The screen, compiled when numba is installed (the same source either way).
+        self._screen_fn = (
+            _step_module.compiled()["screen"] if _step_module.have_numba() else _step_module.screen
+        )
         self._early_restarts = 0
         self._k = -1
         self._kl = 0
@@ -396,10 +407,12 @@ class Observer(abc.ABC):
                     else:
                         self._early_restarts = 0
                 if self._screens_inside:
-                    faults |= self._step(kl, q, tau, v, out_v, out_tau, out_s)
+                    faults |= self._step(k, kl == 0, q, tau, v, out_v, out_tau, out_s)
                 else:
                     q_use, faults_in = self._screen(q, tau)
-                    faults |= faults_in | self._step(kl, q_use, tau, v, out_v, out_tau, out_s)
+                    faults |= faults_in | self._step(
+                        k, kl == 0, q_use, tau, v, out_v, out_tau, out_s
+                    )
                 self._kl = kl + 1
                 if faults & _GLITCH:
                     self._glitch_run += 1
@@ -433,8 +446,8 @@ class Observer(abc.ABC):
         for j in range(1, gap):
             qj = q0 + (j / gap) * (q - q0)
             if not self._screens_inside:
-                self._screen(qj, self._tau_last)
-            self._step(self._kl, qj, self._tau_last, None, buf[0], buf[1], buf[2])
+                qj = self._screen(qj, self._tau_last)[0]
+            self._step(self._index, self._kl == 0, qj, self._tau_last, None, buf[0], buf[1], buf[2])
             self._kl += 1
         return int(Fault.GAP)
 
@@ -455,7 +468,7 @@ class Observer(abc.ABC):
         if not self._screens_inside:
             self._screen(q, tau)
         self._q_first[:] = q
-        faults = self._step(0, q, tau, v, out_v, out_tau, out_s)
+        faults = self._step(self._index, True, q, tau, v, out_v, out_tau, out_s)
         self._kl = 1
         return int(faults & ~Fault.GLITCH) | int(Fault.RESET)
 
@@ -474,19 +487,61 @@ class Observer(abc.ABC):
         return {}
 
     def _screen(self, q: FloatArray, tau: FloatArray) -> tuple[FloatArray, int]:
-        """Flag saturation, reject a position spike; return (q to use, fault bits)."""
-        faults = 0
-        if self._check_saturation and float(np.max(np.abs(tau) * self._inv_effort)) >= 1.0:
-            faults |= _SATURATION
-        if self._n_hist >= 2:
-            extrap = 2.0 * self._q1 - self._q2
-            if float(np.max(np.abs(q - extrap))) > self._glitch:
-                q = extrap
-                faults |= _GLITCH
+        """Flag saturation, reject a position spike; return (q to use, fault bits).
+
+        The rules are :func:`ismo.observers.step.screen`, the ISMO's own screen.
+        """
+        q_use = self._q_screened
+        faults = self._screen_fn(
+            q,
+            tau,
+            self._q1,
+            self._q2,
+            self._inv_effort,
+            float(self._n_hist),
+            self._glitch,
+            self._check_saturation,
+            q_use,
+        )
         self._q2[:] = self._q1
-        self._q1[:] = q
+        self._q1[:] = q_use
         self._n_hist += 1
-        return q, int(faults)
+        return q_use, int(faults)
+
+    def _finish(
+        self,
+        index: int,
+        q: FloatArray,
+        x2: Any,
+        d_hat: Any,
+        tau: FloatArray,
+        out_velocity: FloatArray,
+        out_tau_ext: FloatArray,
+        out_acc: FloatArray,
+        norm_x2: float | None = None,
+    ) -> None:
+        """The shared tail of a sliding-mode observer's step at sample ``index``.
+
+        Checks ‖x̂2‖ [rad/s] against ``divergence_threshold``, writes x̂2 to
+        ``out_velocity``, d̂_ext = M̂(q) d̂ (24) to ``out_tau_ext`` (one RNEA at zero
+        velocity and gravity), and the model acceleration ABA(q, x̂2, τ − F̂(x̂2)) [rad/s²]
+        for the next interval (τ_k held) to ``out_acc``.
+
+        Raises:
+            ObserverDivergedError: ‖x̂2‖ is not below the threshold; ``step`` is ``index``.
+        """
+        nx2 = math.sqrt(float(np.dot(x2, x2))) if norm_x2 is None else norm_x2
+        if not nx2 < self.divergence_threshold:
+            raise ObserverDivergedError(
+                f"{self._label} diverged at sample {index}: ‖x̂2‖ = {nx2!r} rad/s exceeds "
+                f"divergence_threshold = {self.divergence_threshold} rad/s. "
+                f"{self._divergence_hint}",
+                step=index,
+            )
+        out_velocity[:] = x2
+        dyn = self._dyn
+        dyn.mass_times(q, d_hat, out_tau_ext)
+        dyn.forward_dynamics(q, out_velocity, tau, out_acc)
 
     def _refuse_velocity_if_unused(self) -> None:
         """Raise for a measured velocity given to an observer that works without one."""
@@ -634,7 +689,8 @@ class Observer(abc.ABC):
     @abc.abstractmethod
     def _step(
         self,
-        k: int,
+        index: int,
+        first: bool,
         q: FloatArray,
         tau: FloatArray,
         v: FloatArray | None,
@@ -642,7 +698,11 @@ class Observer(abc.ABC):
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
     ) -> int:
-        """Process sample k (0 = first after a reset) into the ``out_*`` rows.
+        """Process the sample at stream index ``index`` into the ``out_*`` rows.
+
+        ``first`` marks the first sample after a (re)set. ``index`` counts the samples
+        since :meth:`reset` (or the start of :meth:`estimate`), also across the
+        re-initialisations the fault rules make; use it in messages and errors.
 
         Returns:
             :class:`Fault` bits the observer found itself (0 when clean).

@@ -280,7 +280,8 @@ class KalmanObserver(Observer):
 
     def _step(
         self,
-        k: int,
+        index: int,
+        first: bool,
         q: FloatArray,
         tau: FloatArray,
         v: FloatArray | None,
@@ -290,7 +291,7 @@ class KalmanObserver(Observer):
     ) -> int:
         n = self.nv
         x = self._x
-        if k > 0:
+        if not first:
             h = self.dt
             a = self._acc
             x[:n] += h * x[n : 2 * n] + 0.5 * h * h * a
@@ -310,10 +311,10 @@ class KalmanObserver(Observer):
         nx2 = math.sqrt(float(vel @ vel))
         if not nx2 < self.divergence_threshold:
             raise ObserverDivergedError(
-                f"Kalman observer diverged at sample {k}: ‖q̇̂‖ = {nx2!r} rad/s exceeds "
+                f"Kalman observer diverged at sample {index}: ‖q̇̂‖ = {nx2!r} rad/s exceeds "
                 f"divergence_threshold = {self.divergence_threshold} rad/s; check the noise "
                 "settings and that q is in radians.",
-                step=k,
+                step=index,
             )
         out_velocity[:] = vel
         out_sliding[:] = 0.0

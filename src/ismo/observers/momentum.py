@@ -161,7 +161,8 @@ class MomentumObserver(Observer):
 
     def _step(
         self,
-        k: int,
+        index: int,
+        first: bool,
         q: FloatArray,
         tau: FloatArray,
         v: FloatArray | None,
@@ -169,13 +170,13 @@ class MomentumObserver(Observer):
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
     ) -> int:
-        if k == 0:
+        if first:
             vel = self._diff._v if v is None else v
         else:
             vd = self._diff.update(q)
             vel = vd if v is None else v
         p, h = self._momentum_terms(q, vel)
-        if k > 0:
+        if not first:
             w = self._w
             np.subtract(p, self._p_prev, out=w)
             w *= self._inv_dt
@@ -192,8 +193,8 @@ class MomentumObserver(Observer):
         out_sliding[:] = 0.0
         if not math.isfinite(float(self._r.sum())):
             raise ObserverDivergedError(
-                f"Momentum observer diverged at sample {self._index}: the residual is "
+                f"Momentum observer diverged at sample {index}: the residual is "
                 "non-finite. Check that q is in radians and the gain K_O suits dt.",
-                step=self._index,
+                step=index,
             )
         return 0

@@ -14,10 +14,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ismo._validation import nonnegative_scalar, positive_diagonal, positive_scalar
-from ismo.errors import InvalidParameterError, ObserverDivergedError
+from ismo.errors import InvalidParameterError
 from ismo.observers.base import FaultSettings, FloatArray, Observer
 from ismo.observers.gains import ISMOGains
-from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT, shrink_factor
+from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT, shrink_factor
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -94,7 +94,7 @@ class SlidingModeObserver(Observer):
     x̂1(0) ≠ x1(0) the SMO first has to reach e1 = 0 with the full switching gain.
 
     Discretisation, as the ISMO's ``"implicit"`` scheme: the unit-vector term of u1 is
-    integrated by backward Euler in closed form (:func:`~ismo.observers.ismo.shrink_factor`),
+    integrated by backward Euler in closed form (:func:`~ismo.observers.step.shrink_factor`),
     because its explicit loop gain dt·(ϱ + ‖x̂2‖)/δ_s exceeds 2 at 1 kHz; the dynamics
     and u2 terms are explicit, split into substeps when dt·(Γ2 + ε/δ_u) > 1.5.
 
@@ -113,6 +113,8 @@ class SlidingModeObserver(Observer):
     """
 
     name = "smo"
+    _label = "SMO"
+    _divergence_hint = "Check the gains for this dt and that q is in radians."
 
     def __init__(
         self,
@@ -184,7 +186,8 @@ class SlidingModeObserver(Observer):
 
     def _step(
         self,
-        k: int,
+        index: int,
+        first: bool,
         q: FloatArray,
         tau: FloatArray,
         v: FloatArray | None,
@@ -192,7 +195,7 @@ class SlidingModeObserver(Observer):
         out_tau_ext: FloatArray,
         out_sliding: FloatArray,
     ) -> int:
-        if k == 0:
+        if first:
             np.subtract(self._x1_0, q, out=self._e1)
         else:
             dq = q - self._q_prev
@@ -201,19 +204,8 @@ class SlidingModeObserver(Observer):
             for _ in range(self.substeps):
                 self._substep(dq)
         self._q_prev[:] = q
-        x2 = self._x2
-        nx2 = math.sqrt(float(x2 @ x2))
-        if not nx2 < self.divergence_threshold:
-            raise ObserverDivergedError(
-                f"SMO diverged at sample {k}: ‖x̂2‖ = {nx2!r} rad/s exceeds "
-                f"divergence_threshold = {self.divergence_threshold} rad/s; check the gains "
-                "for this dt and that q is in radians.",
-                step=k,
-            )
-        out_velocity[:] = x2
         out_sliding[:] = self._e1
-        out_tau_ext[:] = self._dyn.mass_times(q, self._dh)
-        self._acc[:] = self._dyn.forward_dynamics(q, x2, tau)
+        self._finish(index, q, self._x2, self._dh, tau, out_velocity, out_tau_ext, self._acc)
         return 0
 
     def _substep(self, dq: FloatArray) -> None:

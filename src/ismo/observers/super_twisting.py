@@ -13,9 +13,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ismo._validation import positive_scalar
-from ismo.errors import InvalidParameterError, ObserverDivergedError
+from ismo.errors import InvalidParameterError
 from ismo.observers.base import FaultSettings, FloatArray, Observer
-from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
+from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -87,6 +87,8 @@ class SuperTwistingObserver(Observer):
     """
 
     name = "super_twisting"
+    _label = "Super-twisting observer"
+    _divergence_hint = "Check α, λ and that q is in radians."
 
     def __init__(
         self,
@@ -156,7 +158,8 @@ class SuperTwistingObserver(Observer):
 
     def _step(
         self,
-        k: int,
+        index: int,
+        first: bool,
         q: FloatArray,
         tau: FloatArray,
         v: FloatArray | None,
@@ -166,7 +169,7 @@ class SuperTwistingObserver(Observer):
     ) -> int:
         x1, x2 = self._x1, self._x2
         h = self.dt
-        if k == 0:
+        if first:
             np.subtract(q, x1, out=self._e)
         else:
             # Explicit prediction of e, then the implicit sign terms in closed form.
@@ -185,16 +188,6 @@ class SuperTwistingObserver(Observer):
             self._xi[:] = xi
             dh = self._dh
             dh += self._beta * (self.gains.alpha * xi - dh)
-        nx2 = math.sqrt(float(x2 @ x2))
-        if not nx2 < self.divergence_threshold:
-            raise ObserverDivergedError(
-                f"Super-twisting observer diverged at sample {k}: ‖x̂2‖ = {nx2!r} rad/s "
-                f"exceeds divergence_threshold = {self.divergence_threshold} rad/s; check α, "
-                "λ and that q is in radians.",
-                step=k,
-            )
-        out_velocity[:] = x2
         out_sliding[:] = self._e
-        out_tau_ext[:] = self._dyn.mass_times(q, self._dh)
-        self._acc[:] = self._dyn.forward_dynamics(q, x2, tau)
+        self._finish(index, q, x2, self._dh, tau, out_velocity, out_tau_ext, self._acc)
         return 0

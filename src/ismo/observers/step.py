@@ -1,0 +1,437 @@
+"""The ISMO's sample update and the input screen, each written once.
+
+Plain functions over arrays: numba compiles them when it is installed (the extra
+``ismo[fast]``), and Python runs the very same source otherwise (``backend="numpy"``, on
+lists, which pure Python indexes several times faster than NumPy arrays). Both backends
+therefore give bit-identical numbers. Comments name the step of ``docs/theory.md``
+("Discretisation") each line implements; equation numbers are the paper's.
+
+State layout. ``S`` holds one row per vector of :data:`ROWS` (shape (len(ROWS), nv)); ``P``
+holds the scalars of :data:`PARAMS`. :class:`~ismo.observers.ismo.IntegralSlidingModeObserver`
+owns both; :func:`compiled` returns the compiled functions.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "DEFAULT_FILTER_TIME_CONSTANT",
+    "GLITCH",
+    "PARAMS",
+    "ROWS",
+    "SATURATION",
+    "compiled",
+    "extraction_filter",
+    "have_numba",
+    "ismo_sample",
+    "screen",
+    "shrink_factor",
+]
+
+#: Rows of the state array ``S``; ``c1``, ``g1``, ``g2`` and ``inv_effort`` are constant.
+ROWS = (
+    "x2",  # x̂2, velocity estimate [rad/s]
+    "s",  # s, integral switching function (18) [rad]
+    "e1",  # e1 = x̂1 − x1 [rad]
+    "hacc",  # h·a, model acceleration a = M̂⁻¹(τ − Ĉx̂2 − Ĝ − F̂) times the (sub)step [rad/s]
+    "dh",  # d̂, first state of the extraction filter [rad/s²]
+    "dh2",  # second state of the extraction filter
+    "q_prev",  # q_{k−1} as used [rad]
+    "q_prev2",  # q_{k−2} as used [rad]
+    "q_used",  # q_k after the screen [rad]
+    "x1_0",  # x̂1(0) of the last (re)set [rad]
+    "c1",  # 1 − hΓ1 per joint
+    "g1",  # Γ1 per joint [1/s]
+    "g2",  # Γ2 per joint [1/s]
+    "inv_effort",  # 1/effort limit per joint, 0 without a limit [1/(N m)]
+    "sm",  # scratch: s⁻, then (s − s⁻)/h
+    "w",  # scratch: e1 prediction w
+    "u1",  # u1 of (50) [rad/s]
+    "b",  # s term of u1 (Euler scheme) [rad/s]
+    "y",  # whole injection Γ2 u1 + u2 (Euler scheme) [rad/s²]
+    "ext",  # input of the extraction filter [rad/s²]
+)
+#: Entries of the parameter vector ``P``.
+PARAMS = (
+    "h",  # (sub)step [s]: dt/substeps (implicit) or dt (Euler)
+    "rho_s",
+    "alpha_s",
+    "eps_s",
+    "delta_e",
+    "delta_s",
+    "delta_u",
+    "substeps",
+    "glitch_threshold",  # [rad]; inf disables the spike test
+    "check_saturation",  # 1.0 or 0.0
+    "faults_out",  # output: fault bits, −1 for a non-finite input
+    "history",  # samples screened since the last (re)set
+    "phi00",
+    "phi01",
+    "phi10",
+    "phi11",
+    "gam0",
+    "gam1",
+    "u2_only",  # 1.0: the filter extracts u2 alone (23)
+    "euler",  # 1.0: the paper's forward-Euler scheme
+)
+_R = {name: i for i, name in enumerate(ROWS)}
+_X2, _S, _E1, _HACC, _DH, _DH2 = _R["x2"], _R["s"], _R["e1"], _R["hacc"], _R["dh"], _R["dh2"]
+_QP, _QP2, _QU, _X10 = _R["q_prev"], _R["q_prev2"], _R["q_used"], _R["x1_0"]
+_C1, _G1, _G2, _INV = _R["c1"], _R["g1"], _R["g2"], _R["inv_effort"]
+_SM, _W, _U1, _B, _EXT, _Y = _R["sm"], _R["w"], _R["u1"], _R["b"], _R["ext"], _R["y"]
+_P = {name: i for i, name in enumerate(PARAMS)}
+_H, _RHO, _ALPHA, _EPS = _P["h"], _P["rho_s"], _P["alpha_s"], _P["eps_s"]
+_DE, _DS, _DU, _M = _P["delta_e"], _P["delta_s"], _P["delta_u"], _P["substeps"]
+_GLITCH_THR, _CHECK_SAT = _P["glitch_threshold"], _P["check_saturation"]
+_FAULTS, _HISTORY = _P["faults_out"], _P["history"]
+_PHI00, _PHI01, _PHI10, _PHI11 = _P["phi00"], _P["phi01"], _P["phi10"], _P["phi11"]
+_GAM0, _GAM1, _U2_ONLY, _EULER = _P["gam0"], _P["gam1"], _P["u2_only"], _P["euler"]
+#: Default τ of the sliding-mode observers' extraction filter [s] (docs/theory.md,
+#: "Extraction filter").
+DEFAULT_FILTER_TIME_CONSTANT = 2.5e-3
+#: Fault bits set by :func:`screen`, as in :class:`ismo.observers.faults.Fault`.
+GLITCH = 4
+SATURATION = 8
+
+
+def shrink_factor(p: float, g: float, delta: float) -> float:
+    """Solve the backward-Euler step of a boundary-layer unit-vector term in closed form.
+
+    The implicit update x = w − g·x/(‖x‖ + δ) has a solution parallel to w, x = f·w,
+    whose norm r = f·‖w‖ is the positive root of r² + (δ + g − p) r − p δ = 0 with
+    p = ‖w‖ (docs/theory.md, step 3). For δ = 0 it is r = max(p − g, 0), the exact
+    sign-function step.
+
+    Args:
+        p: ‖w‖, norm of the explicit prediction.
+        g: step times gain, dt·k [same unit as p].
+        delta: boundary layer δ [same unit as p].
+
+    Returns:
+        The factor f = r/p in [0, 1] (1 when p = 0).
+    """
+    if p <= 0.0:
+        return 1.0
+    bq = delta + g - p
+    if bq > 0.0:
+        # Stable form of the positive root when b > 0 (no cancellation).
+        r = 2.0 * p * delta / (bq + math.sqrt(bq * bq + 4.0 * p * delta))
+    else:
+        r = 0.5 * (-bq + math.sqrt(bq * bq + 4.0 * p * delta))
+    return r / p
+
+
+def screen(
+    q_in: Any,
+    tau: Any,
+    q_prev: Any,
+    q_prev2: Any,
+    inv_effort: Any,
+    history: float,
+    glitch_threshold: float,
+    check_saturation: bool,
+    q_out: Any,
+) -> int:
+    """Screen one sample (docs/theory.md, "Input screening and faults"; docs/reliability.md).
+
+    Flags saturation (|τ_i|·inv_effort_i ≥ 1) and rejects a position spike: with two
+    samples of history, a q_k whose second difference |q_k − 2q_{k−1} + q_{k−2}| exceeds
+    ``glitch_threshold`` [rad] on any joint is replaced by the linear extrapolation.
+
+    Args:
+        q_in: measured q_k [rad], shape (nv,).
+        tau: τ_k [N m], shape (nv,).
+        q_prev: q_{k−1} as used [rad].
+        q_prev2: q_{k−2} as used [rad].
+        inv_effort: 1/effort limit per joint [1/(N m)], 0 where a joint has none.
+        history: samples screened since the last (re)set.
+        glitch_threshold: spike threshold [rad]; ``inf`` disables the test.
+        check_saturation: whether to flag saturation.
+        q_out: receives the q_k to use [rad].
+
+    Returns:
+        The fault bits (:data:`GLITCH`, :data:`SATURATION`), or −1 for a non-finite q or τ,
+        in which case ``q_out`` is untouched.
+    """
+    n = len(q_in)
+    for i in range(n):
+        if not (math.isfinite(q_in[i]) and math.isfinite(tau[i])):
+            return -1
+    faults = 0
+    if check_saturation:
+        for i in range(n):
+            if abs(tau[i]) * inv_effort[i] >= 1.0:
+                faults |= SATURATION
+                break
+    glitch = False
+    if history >= 2.0:
+        for i in range(n):
+            if abs(q_in[i] - (2.0 * q_prev[i] - q_prev2[i])) > glitch_threshold:
+                glitch = True
+                break
+    for i in range(n):
+        q_out[i] = 2.0 * q_prev[i] - q_prev2[i] if glitch else q_in[i]
+    if glitch:
+        faults |= GLITCH
+    return faults
+
+
+def extraction_filter(dh: Any, dh2: Any, ext: Any, P: Any) -> None:
+    """Step 6: the extraction filter x ← Φx + Γ·ext on (d̂, its second state), in place.
+
+    Exact for an input held over the (sub)step (first order (25): Φ01 = Φ10 = Φ11 = 0 and
+    Γ1 = 0; docs/theory.md, "Extraction filter").
+    """
+    phi00 = P[_PHI00]
+    phi01 = P[_PHI01]
+    phi10 = P[_PHI10]
+    phi11 = P[_PHI11]
+    gam0 = P[_GAM0]
+    gam1 = P[_GAM1]
+    for i in range(len(dh)):
+        z1 = dh[i]
+        z2 = dh2[i]
+        dh[i] = phi00 * z1 + phi01 * z2 + gam0 * ext[i]
+        dh2[i] = phi10 * z1 + phi11 * z2 + gam1 * ext[i]
+
+
+def implicit_interval(S: Any, P: Any) -> None:
+    """Advance the implicit scheme from t_{k−1} to t_k (docs/theory.md, steps 1–6).
+
+    Runs ``substeps`` (sub)steps of length h with the positions interpolated linearly
+    between ``q_prev`` and ``q_used``.
+    """
+    x2 = S[_X2]
+    s = S[_S]
+    e1 = S[_E1]
+    hacc = S[_HACC]
+    q = S[_QU]
+    q_prev = S[_QP]
+    c1 = S[_C1]
+    g2 = S[_G2]
+    sm = S[_SM]
+    w = S[_W]
+    u1 = S[_U1]
+    ext = S[_EXT]
+    n = len(x2)
+    h = P[_H]
+    u2_only = P[_U2_ONLY] > 0.0
+    m = int(P[_M])
+    for _ in range(m):
+        nsm2 = 0.0
+        nx2 = 0.0
+        for i in range(n):
+            dq = q[i] - q_prev[i]
+            if m > 1:
+                dq = dq / m
+            # Step 1: s⁻ = s_{k−1} + h·x̂2 − Δq (the Γ1 terms of ṡ cancel).
+            v = h * x2[i] + s[i] - dq
+            sm[i] = v
+            nsm2 += v * v
+            # Step 2: x̂2⁻ = x̂2 + h·a.
+            x2[i] += hacc[i]
+            nx2 += x2[i] * x2[i]
+        # Step 3: s = f·s⁻, backward Euler on the s unit vector, k_s = ϱ_s + ‖x̂2‖.
+        ks = P[_RHO] + math.sqrt(nx2)
+        f = shrink_factor(math.sqrt(nsm2), h * ks, P[_DS])
+        nw2 = 0.0
+        for i in range(n):
+            si = sm[i] * f
+            # Step 4: w = (1 − hΓ1) e1_{k−1} + (s − s_{k−1}).
+            wi = c1[i] * e1[i] - s[i] + si
+            s[i] = si
+            w[i] = wi
+            nw2 += wi * wi
+        # Step 4: e1 = fe·w, backward Euler on the α_s unit vector.
+        fe = shrink_factor(math.sqrt(nw2), h * P[_ALPHA], P[_DE])
+        ca = (fe - 1.0) / h
+        cb = (f - 1.0) / h
+        nu2 = 0.0
+        for i in range(n):
+            # Step 5: u1 = a + b, a = (e1 − w)/h, b = (s − s⁻)/h.
+            ui = w[i] * ca + sm[i] * cb
+            u1[i] = ui
+            e1[i] = w[i] * fe
+            nu2 += ui * ui
+        # Step 5: u2 = ε_s u1/(‖u1‖ + δ_u) (50).
+        den = math.sqrt(nu2) + P[_DU]
+        u2g = P[_EPS] / den if den > 0.0 else 0.0
+        for i in range(n):
+            # Step 5: y = Γ2 u1 + u2; x̂2 = x̂2⁻ + h·y.
+            y = u1[i] * (g2[i] + u2g)
+            x2[i] += y * h
+            # Step 6 input: the whole injection (24), or u2 alone (23).
+            ext[i] = u1[i] * u2g if u2_only else y
+        extraction_filter(S[_DH], S[_DH2], ext, P)
+
+
+def euler_inputs(S: Any, P: Any) -> None:
+    """The paper's scheme: evaluate u1, u2 (50) and y at the current state, then filter."""
+    x2 = S[_X2]
+    s = S[_S]
+    e1 = S[_E1]
+    g2 = S[_G2]
+    u1 = S[_U1]
+    b = S[_B]
+    ext = S[_EXT]
+    n = len(x2)
+    ne1 = 0.0
+    ns = 0.0
+    nx2 = 0.0
+    for i in range(n):
+        ne1 += e1[i] * e1[i]
+        ns += s[i] * s[i]
+        nx2 += x2[i] * x2[i]
+    ne1 = math.sqrt(ne1)
+    ns = math.sqrt(ns)
+    ca = -P[_ALPHA] / (ne1 + P[_DE]) if ne1 > 0.0 else 0.0
+    ks = P[_RHO] + math.sqrt(nx2)
+    cb = -ks / (ns + P[_DS]) if ns > 0.0 else 0.0
+    nu2 = 0.0
+    for i in range(n):
+        b[i] = cb * s[i]
+        ui = ca * e1[i] + b[i]
+        u1[i] = ui
+        nu2 += ui * ui
+    nu1 = math.sqrt(nu2)
+    u2g = P[_EPS] / (nu1 + P[_DU]) if nu1 > 0.0 else 0.0
+    u2_only = P[_U2_ONLY] > 0.0
+    y = S[_Y]
+    for i in range(n):
+        y[i] = (g2[i] + u2g) * u1[i]
+        ext[i] = u2g * u1[i] if u2_only else y[i]
+    extraction_filter(S[_DH], S[_DH2], ext, P)
+
+
+def euler_interval(S: Any, P: Any) -> None:
+    """The paper's scheme: forward Euler on (16)–(18) over one sample, inputs at t_{k−1}."""
+    x2 = S[_X2]
+    s = S[_S]
+    e1 = S[_E1]
+    hacc = S[_HACC]
+    q = S[_QU]
+    q_prev = S[_QP]
+    g1 = S[_G1]
+    u1 = S[_U1]
+    b = S[_B]
+    y = S[_Y]
+    h = P[_H]
+    for i in range(len(x2)):
+        dq = q[i] - q_prev[i]
+        # ṡ = e2 − k_s s/(‖s‖+δ_s) and ė1 = x̂2 − ẋ1 − Γ1 e1 + u1, both at t_{k−1}.
+        s[i] += h * x2[i] + h * b[i] - dq
+        e1[i] += h * (x2[i] - g1[i] * e1[i] + u1[i]) - dq
+        x2[i] += hacc[i] + h * y[i]
+    euler_inputs(S, P)
+
+
+def ismo_sample(S: Any, P: Any, q_in: Any, tau: Any, first: bool) -> float:
+    """The ISMO's sample update: screen q_k and τ_k, then advance the state to t_k.
+
+    ``first`` marks the first sample after a (re)set: there s(0) = 0 by construction of
+    (18) (no reaching phase) and e1(0) = x̂1(0) − q_0. Steps 7 (d̂_ext = M̂ d̂ and the model
+    acceleration for the next interval) need Pinocchio and are done by the caller, which
+    writes h·a to row ``hacc``.
+
+    Returns:
+        ‖x̂2‖ at t_k [rad/s]. ``P[faults_out]`` receives the screen's fault bits, −1 for a
+        non-finite q or τ (then nothing else was changed); row ``q_used`` the q_k used.
+    """
+    history = P[_HISTORY]
+    faults = screen(
+        q_in,
+        tau,
+        S[_QP],
+        S[_QP2],
+        S[_INV],
+        history,
+        P[_GLITCH_THR],
+        P[_CHECK_SAT] > 0.0,
+        S[_QU],
+    )
+    if faults < 0:
+        P[_FAULTS] = -1.0
+        return 0.0
+    x2 = S[_X2]
+    q = S[_QU]
+    q_prev = S[_QP]
+    q_prev2 = S[_QP2]
+    euler = P[_EULER] > 0.0
+    if first:
+        e1 = S[_E1]
+        s = S[_S]
+        x1_0 = S[_X10]
+        for i in range(len(x2)):
+            e1[i] = x1_0[i] - q[i]
+            s[i] = 0.0
+        if euler:
+            euler_inputs(S, P)
+    elif euler:
+        euler_interval(S, P)
+    else:
+        implicit_interval(S, P)
+    nx2 = 0.0
+    for i in range(len(x2)):
+        q_prev2[i] = q_prev[i]
+        q_prev[i] = q[i]
+        nx2 += x2[i] * x2[i]
+    P[_FAULTS] = faults
+    P[_HISTORY] = history + 1.0
+    return math.sqrt(nx2)
+
+
+# -- compilation -----------------------------------------------------------------------------
+#: The functions above, in call order; :func:`compiled` builds numba versions of exactly these.
+_FUNCTIONS = (
+    "shrink_factor",
+    "screen",
+    "extraction_filter",
+    "implicit_interval",
+    "euler_inputs",
+    "euler_interval",
+    "ismo_sample",
+)
+_COMPILED: dict[str, Any] | None = None
+
+
+def have_numba() -> bool:
+    """Whether numba is installed, so that :func:`compiled` can compile the step."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:  # pragma: no cover - depends on the environment
+        return False
+    return True
+
+
+def compiled() -> dict[str, Any]:
+    """The numba-compiled versions of this module's functions, by name (built once).
+
+    Each is compiled from the same code object as its Python function, with the other
+    functions resolved to their compiled versions: one source, two backends.
+
+    Raises:
+        ImportError: numba is not installed.
+    """
+    global _COMPILED
+    if _COMPILED is None:
+        import numba
+
+        namespace = dict(globals())
+        for name in _FUNCTIONS:
+            py = globals()[name]
+            clone = types.FunctionType(py.__code__, namespace, name, py.__defaults__)
+            clone.__module__ = __name__
+            clone.__qualname__ = py.__qualname__
+            namespace[name] = numba.njit(cache=True, nogil=True)(clone)
+        _COMPILED = {name: namespace[name] for name in _FUNCTIONS}
+    return _COMPILED
+
+
+def as_state(rows: np.ndarray, backend: str) -> Any:
+    """The state/parameter container of a backend: the array itself, or nested lists."""
+    return rows if backend == "numba" else rows.tolist()
