@@ -20,6 +20,7 @@ from ismo.io.logs import (
     write_estimates,
     write_log,
 )
+from ismo.io.timestamps import tick
 from ismo.sim.scenarios import paper_scenario
 
 
@@ -247,7 +248,7 @@ def test_non_uniform_log_is_resampled_linear_q_zoh_tau(paper_arm, rng, tmp_path)
     with pytest.warns(ResampledLogWarning) as rec:
         log = read_log(path, paper_arm)
     d = np.diff(t)
-    dt = float(np.median(d))
+    dt = tick(t)
     msg = str(rec[0].message)
     assert f"largest interval {d.max():.6g} s" in msg and f"after t = {t[np.argmax(d)]:.6g}" in msg
     assert log.resampled and log.dt == pytest.approx(dt)
@@ -309,12 +310,15 @@ def test_write_estimates_csv_and_npz(paper_arm, sim, tmp_path):
     with (tmp_path / "e.csv").open() as fh:
         header = next(csv.reader(fh))
     assert header == estimates_columns(names)
-    assert header[:2] == ["t", "v_joint1"] and header[-1] == "s_joint3"
+    assert header[:2] == ["t", "v_joint1"] and header[-3:] == ["s_joint3", "valid", "faults"]
     data = np.loadtxt(tmp_path / "e.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(data[:, 0], res.t)
     np.testing.assert_array_equal(data[:, 1:4], res.velocity)
     np.testing.assert_array_equal(data[:, 4:7], res.tau_ext)
     np.testing.assert_array_equal(data[:, 7:10], res.sliding)
+    np.testing.assert_array_equal(data[:, 10], res.valid)
+    np.testing.assert_array_equal(data[:, 11], res.faults)
+    assert b"\r" not in (tmp_path / "e.csv").read_bytes()
     write_estimates(tmp_path / "e.npz", res)
     with np.load(tmp_path / "e.npz") as z:
         for key in header:
@@ -322,6 +326,8 @@ def test_write_estimates_csv_and_npz(paper_arm, sim, tmp_path):
         np.testing.assert_array_equal(z["tau_ext"], res.tau_ext)
         np.testing.assert_array_equal(z["tau_ext_joint2"], res.tau_ext[:, 1])
         np.testing.assert_array_equal(z["s"], res.sliding)
+        np.testing.assert_array_equal(z["valid"], res.valid)
+        np.testing.assert_array_equal(z["faults"], res.faults)
         assert list(z["joint_names"]) == list(names)
     with pytest.raises(LogFormatError, match="use .csv or .npz"):
         write_estimates(tmp_path / "e.json", res)

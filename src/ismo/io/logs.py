@@ -17,30 +17,41 @@ Input logs (:func:`read_log`):
       publisher) are skipped. The time is the header stamp, or the bag time when the stamp
       is zero. A full ``velocity`` field is kept as ``v``.
 
-Timestamps. The observer needs a uniform sample period. Let dt be the median of the
-intervals t_{k+1} − t_k. A log whose intervals all lie within 0.1 % of dt is uniform and is
-used as is (with t_k = t_0 + k·dt). Otherwise it is resampled on the grid
-t_0 + k·dt, k = 0 … ⌊(t_end − t_0)/dt⌋, and a :class:`ResampledLogWarning` names the largest
-interval and where it is:
+Other layouts (Franka's ``q[0]``, a time column in ms, a reference of opposite sign,
+one text file per signal) are described by a :class:`~ismo.io.formats.LogFormat` or a
+preset (``format="franka"``); see :mod:`ismo.io.formats`.
+
+Timestamps (:mod:`ismo.io.timestamps`). The sample period dt is the robust tick of the
+timestamps (each interval counted as a whole number of ticks of the median interval), and
+a period no robot log has (≥ 0.1 s or < 10 µs: a time column in ms, µs or ns read as
+seconds) is refused with a hint naming the unit. Exactly repeated samples are refused,
+or dropped and counted with ``repair_timestamps=True``, which also snaps jittered
+timestamps to the tick. A log whose intervals all lie within 0.1 % of dt is uniform and is
+used with t_k = t_0 + k·dt. Otherwise, with ``resample=True`` (the default), it is
+resampled on the grid t_0 + k·dt, k = 0 … ⌊(t_end − t_0)/dt⌋, and a
+:class:`ResampledLogWarning` names the largest interval and where it is:
 
     * q (and the ``v``/``tau_ext`` truth) by linear interpolation between the neighbouring
       samples; continuous joints are unwrapped first, so a ±π wrap is not smeared;
     * τ by zero-order hold: the grid point takes the last command at or before it, because
       a commanded torque is held until the next command.
 
+With ``resample=False`` the log keeps its own timestamps, and the observer's gap rules
+decide (``Observer.estimate(..., t=log.t)``); the command line does this.
+
 An interval longer than ``gap_threshold``·dt is refused with :class:`LogFormatError` unless
-``allow_gaps=True``: interpolating across a dropout would invent motion.
+``allow_gaps=True``.
 
 Output (:func:`write_estimates`): CSV with the columns ``t``, ``v_<joint>``,
-``tau_ext_<joint>`` and ``s_<joint>``; NPZ with the same keys (one 1-D array per column),
-plus the stacked arrays ``v``, ``tau_ext``, ``s`` (N, nv), ``valid`` (N,) and
-``joint_names``.
+``tau_ext_<joint>``, ``s_<joint>``, ``valid`` and ``faults``; NPZ with the same keys (one
+1-D array per column), plus the stacked arrays ``v``, ``tau_ext``, ``s`` (N, nv) and
+``joint_names``. Both are written to a temporary file and renamed.
 """
 
 from __future__ import annotations
 
-import csv
 import math
+import os
 import warnings
 import zipfile
 from collections.abc import Sequence
@@ -52,6 +63,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
+from ismo.io.formats import DEFAULT_FORMAT, LogFormat, preset
+from ismo.io.readers import RawLog, read_table
+from ismo.io.readers import read_files as read_files
+from ismo.io.timestamps import (
+    TimestampRepairs,
+    check_sample_period,
+    repeated_samples,
+    snap_to_tick,
+    tick,
+)
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -61,6 +82,7 @@ __all__ = [
     "DEFAULT_GAP_THRESHOLD",
     "DEFAULT_TOPIC",
     "Log",
+    "RepeatedSamplesWarning",
     "ResampledLogWarning",
     "estimates_columns",
     "log_format",
@@ -84,7 +106,11 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 
 
 class ResampledLogWarning(UserWarning):
-    """A log with non-uniform timestamps was resampled to its median sample period."""
+    """A log with non-uniform timestamps was resampled to its sample period."""
+
+
+class RepeatedSamplesWarning(UserWarning):
+    """A log repeats samples exactly; ``repair_timestamps=True`` drops them."""
 
 
 @dataclass(frozen=True)
@@ -92,18 +118,25 @@ class Log:
     """A recorded log on a uniform time grid, columns in the model's joint order.
 
     Attributes:
-        t: sample times t_k = t_0 + k·dt, shape (N,) [s].
+        t: sample times, shape (N,) [s]: t_k = t_0 + k·dt when the log is uniform or was
+            resampled; the log's own timestamps (repaired if asked) with
+            ``resample=False``.
         q: measured joint positions, shape (N, nv) [rad].
-        tau: commanded joint torques, shape (N, nv) [N m], each held until the next sample.
+        tau: joint torques, shape (N, nv) [N m] (measured joint torque, or the command
+            where the robot has no torque sensors), each held until the next sample.
         joint_names: the model's joint names, the order of every column.
         source: the file or folder the log was read from.
-        dt: sample period [s] (the median interval of the recording).
-        tau_ext: true (or separately measured) external torque, shape (N, nv) [N m], if
-            the log has it.
+        dt: sample period [s], the robust tick of the recording
+            (:func:`ismo.io.timestamps.tick`).
+        tau_ext: reference (true, or separately estimated) external torque, shape
+            (N, nv) [N m], if the log has it; NaN where the log had none.
         v: true (or measured) joint velocity, shape (N, nv) [rad/s], if the log has it.
         ignored_columns: CSV columns / NPZ keys / bag joints that were not used.
         resampled: True if the timestamps were not uniform and the log was resampled.
-        max_interval: the largest interval between original samples [s].
+        max_interval: the largest interval between samples after repairs [s].
+        repairs: what was done to the timestamps (repeated samples dropped, jitter
+            snapped), or None when nothing was asked.
+        format: the name of the log format it was read with.
     """
 
     t: FloatArray
@@ -117,6 +150,8 @@ class Log:
     ignored_columns: tuple[str, ...] = field(default=())
     resampled: bool = False
     max_interval: float = 0.0
+    repairs: TimestampRepairs | None = None
+    format: str = "ismo"
 
     def __len__(self) -> int:
         """Return the number of samples N."""
@@ -129,17 +164,20 @@ class Log:
 
 
 # -- format detection -----------------------------------------------------------------------
-def log_format(path: str | Path) -> str:
-    """Return ``"csv"``, ``"npz"`` or ``"rosbag"`` for a log path.
+def log_format(path: str | Path, layout: str = "table") -> str:
+    """Return ``"csv"``, ``"npz"``, ``"rosbag"`` or ``"files"`` for a log path.
 
-    A folder, or a ``.db3``/``.mcap`` file, is a ROS 2 bag.
+    A ``.csv`` file is a table. A folder is a ROS 2 bag, unless
+    ``layout`` is ``"files"`` (one text file per signal); a ``.db3``/``.mcap`` file is a bag.
 
     Raises:
         LogFormatError: the suffix is none of the supported ones.
     """
     p = Path(path)
     suffix = p.suffix.lower()
-    if p.is_dir() or suffix in (".db3", ".mcap"):
+    if p.is_dir():
+        return "files" if layout == "files" else "rosbag"
+    if suffix in (".db3", ".mcap"):
         return "rosbag"
     if suffix == ".csv":
         return "csv"
@@ -147,7 +185,8 @@ def log_format(path: str | Path) -> str:
         return "npz"
     raise LogFormatError(
         f"Log {str(p)!r} has an unsupported format {suffix or '(no suffix)'!r}; use a .csv "
-        "file, a .npz file, or a ROS 2 bag folder (sqlite3 or MCAP)."
+        "file, a .npz file, a folder of text files (--preset gaz), or a ROS 2 bag folder "
+        "(sqlite3 or MCAP)."
     )
 
 
@@ -156,29 +195,43 @@ def read_log(
     path: str | Path,
     robot: Robot,
     *,
+    format: LogFormat | str | None = None,
     topic: str | None = None,
     allow_gaps: bool = False,
     gap_threshold: float = DEFAULT_GAP_THRESHOLD,
+    resample: bool = True,
+    repair_timestamps: bool = False,
 ) -> Log:
-    """Read a recorded log and map its columns to ``robot``'s joints by name.
+    """Read a recorded log and map its columns to ``robot``'s joints.
 
     Args:
-        path: a ``.csv`` or ``.npz`` file, or a ROS 2 bag (folder, ``.db3`` or ``.mcap``).
+        path: a ``.csv``/``.txt`` table or ``.npz`` file, a folder of text files (a
+            ``"files"`` format), or a ROS 2 bag (folder, ``.db3`` or ``.mcap``).
         robot: the model whose joints the log must contain.
+        format: the layout of a table or folder: a :class:`~ismo.io.formats.LogFormat`,
+            a preset name (``"franka"``, ``"gaz"``), or None for the layout of the module
+            docstring. NPZ files and bags have a fixed layout and take no format.
         topic: ROS 2 bag topic of the ``sensor_msgs/msg/JointState`` messages; default
             ``/joint_states``. Only for bags.
-        allow_gaps: accept intervals longer than ``gap_threshold``·dt (they are bridged by
-            the resampling described in the module docstring).
-        gap_threshold: largest accepted interval, in units of the median interval dt [-].
+        allow_gaps: accept intervals longer than ``gap_threshold``·dt.
+        gap_threshold: largest accepted interval, in units of the tick dt [-].
+        resample: put a non-uniform log on the uniform grid (module docstring); with False
+            the log keeps its own timestamps, for an observer that handles gaps itself
+            (``Observer.estimate(..., t=log.t)``).
+        repair_timestamps: drop exactly repeated samples and snap jittered timestamps to
+            the tick (:mod:`ismo.io.timestamps`); the repairs are in :attr:`Log.repairs`.
+            Without it a log with repeated samples is refused.
 
     Returns:
-        The log on a uniform grid, columns in ``robot.joint_names`` order.
+        The log, columns in ``robot.joint_names`` order.
 
     Raises:
         FileNotFoundError: the path does not exist (a :class:`LogFormatError`).
-        LogFormatError: unknown format, a missing joint (the message lists the expected
-            columns), unreadable numbers, non-finite values, timestamps that do not
-            increase, or a gap longer than the threshold.
+        LogFormatError: unknown format, a missing column (the message lists the log's
+            columns and a fitting preset), unreadable numbers, non-finite values,
+            repeated samples, timestamps that do not increase, a sample period no robot
+            log has (a time column in ms, µs or ns read as seconds), or a gap longer than
+            the threshold.
         MissingDependencyError: a ROS 2 bag was given but ``rosbags`` is not installed.
     """
     if not (isinstance(gap_threshold, (int, float)) and gap_threshold > 1.0):
@@ -186,38 +239,61 @@ def read_log(
             f"gap_threshold must be a number > 1 (a multiple of the median interval), "
             f"but got {gap_threshold!r}."
         )
+    fmt_given = format is not None
+    if isinstance(format, str):
+        fmt = preset(format)
+    elif format is None:
+        fmt = DEFAULT_FORMAT
+    elif isinstance(format, LogFormat):
+        fmt = format
+    else:
+        raise InvalidParameterError(
+            f"format must be a LogFormat, a preset name or None, but got {format!r}."
+        )
     p = Path(path)
     if not p.exists():
         raise _LogNotFoundError(f"Log {str(p)!r} does not exist; check the path.")
-    fmt = log_format(p)
-    if topic is not None and fmt != "rosbag":
+    kind = log_format(p, fmt.layout)
+    if topic is not None and kind != "rosbag":
         raise InvalidParameterError(
-            f"topic={topic!r} only applies to ROS 2 bags, but {str(p)!r} is a {fmt} file; "
+            f"topic={topic!r} only applies to ROS 2 bags, but {str(p)!r} is a {kind} file; "
             "drop the topic."
         )
-    if fmt == "csv":
-        raw = _read_csv(p, robot)
-    elif fmt == "npz":
+    if fmt_given and kind in ("npz", "rosbag"):
+        raise InvalidParameterError(
+            f"Log {str(p)!r} is a {kind} log, which has a fixed layout; a log format "
+            f"({fmt.name!r}) applies only to CSV/text tables and folders of text files."
+        )
+    if fmt.layout == "files" and kind != "files":
+        raise LogFormatError(
+            f"The log format {fmt.name!r} describes a folder of text files, but {str(p)!r} "
+            "is a file; pass the folder."
+        )
+    if kind == "csv":
+        raw = read_table(p, robot.joint_names, fmt)
+    elif kind == "files":
+        raw = read_files(p, robot.joint_names, fmt)
+    elif kind == "npz":
         raw = _read_npz(p, robot)
     else:
         raw = _read_rosbag(p, robot, topic or DEFAULT_TOPIC)
-    return _finish(raw, robot, str(p), allow_gaps=allow_gaps, gap_threshold=gap_threshold)
+    return _finish(
+        raw,
+        robot,
+        str(p),
+        allow_gaps=allow_gaps,
+        gap_threshold=gap_threshold,
+        fmt=fmt,
+        resample=resample,
+        repair=repair_timestamps,
+    )
 
 
 class _LogNotFoundError(LogFormatError, FileNotFoundError):
     """The log path does not exist."""
 
 
-@dataclass
-class _Raw:
-    """Columns as read, before the time-grid check."""
-
-    t: FloatArray
-    q: FloatArray
-    tau: FloatArray
-    tau_ext: FloatArray | None
-    v: FloatArray | None
-    ignored: tuple[str, ...]
+_Raw = RawLog
 
 
 def _missing(kind: str, source: Path, missing: Sequence[str], expected: Sequence[str]) -> None:
@@ -226,80 +302,6 @@ def _missing(kind: str, source: Path, missing: Sequence[str], expected: Sequence
         f"expects: {', '.join(expected)}. Check the joint names or pass --locked-joint for "
         "joints the log does not record."
     )
-
-
-def _read_csv(path: Path, robot: Robot) -> _Raw:
-    names = robot.joint_names
-    try:
-        # utf-8-sig: spreadsheet exports start with a byte-order mark before the header.
-        with path.open(newline="", encoding="utf-8-sig") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, None)
-            if header is None:
-                raise LogFormatError(f"Log {str(path)!r} is empty; it needs a header row.")
-            header = [h.strip() for h in header]
-            rows = [r for r in reader if r and any(c.strip() for c in r)]
-    except UnicodeDecodeError as exc:
-        raise LogFormatError(f"Log {str(path)!r} is not a text CSV file ({exc}).") from exc
-    except csv.Error as exc:  # NUL bytes, oversized fields
-        raise LogFormatError(
-            f"Log {str(path)!r} is not a readable CSV file ({exc}); write it as plain text "
-            "with one header row."
-        ) from exc
-    col = {h: i for i, h in enumerate(header)}
-    dup = sorted({h for h in header if header.count(h) > 1})
-    if dup:
-        raise LogFormatError(
-            f"Log {str(path)!r} repeats the column(s) {dup}; column names must be unique."
-        )
-    needed = ["t"] + [f"q_{n}" for n in names] + [f"tau_{n}" for n in names]
-    missing = [c for c in needed if c not in col]
-    if missing:
-        _missing("the column(s)", path, missing, needed)
-    if not rows:
-        raise LogFormatError(f"Log {str(path)!r} has a header but no data rows.")
-    width = len(header)
-    data = np.empty((len(rows), width))
-    for i, r in enumerate(rows):
-        if len(r) != width:
-            raise LogFormatError(
-                f"Log {str(path)!r}, data row {i + 1} (line {i + 2}) has {len(r)} fields but "
-                f"the header has {width}."
-            )
-        try:
-            data[i] = [float(c) for c in r]
-        except ValueError:
-            bad = next(c for c in r if not _is_float(c))
-            j = r.index(bad)
-            raise LogFormatError(
-                f"Log {str(path)!r}, data row {i + 1} (line {i + 2}), column {header[j]!r}: "
-                f"{bad!r} is not a number."
-            ) from None
-    used = set(needed)
-    truth_ext = [f"tau_ext_{n}" for n in names]
-    truth_v = [f"v_{n}" for n in names]
-    tau_ext = data[:, [col[c] for c in truth_ext]] if all(c in col for c in truth_ext) else None
-    v = data[:, [col[c] for c in truth_v]] if all(c in col for c in truth_v) else None
-    if tau_ext is not None:
-        used.update(truth_ext)
-    if v is not None:
-        used.update(truth_v)
-    return _Raw(
-        t=data[:, col["t"]].copy(),
-        q=data[:, [col[f"q_{n}"] for n in names]],
-        tau=data[:, [col[f"tau_{n}"] for n in names]],
-        tau_ext=tau_ext,
-        v=v,
-        ignored=tuple(h for h in header if h not in used),
-    )
-
-
-def _is_float(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return False
-    return True
 
 
 def _read_npz(path: Path, robot: Robot) -> _Raw:
@@ -457,13 +459,25 @@ def _read_rosbag(path: Path, robot: Robot, topic: str) -> _Raw:
     )
 
 
-def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_threshold: float) -> Log:
+def _finish(
+    raw: _Raw,
+    robot: Robot,
+    source: str,
+    *,
+    allow_gaps: bool,
+    gap_threshold: float,
+    fmt: LogFormat = DEFAULT_FORMAT,
+    resample: bool = True,
+    repair: bool = False,
+) -> Log:
     names = robot.joint_names
     arrays = {"t": raw.t.reshape(-1, 1), "q": raw.q, "tau": raw.tau}
-    if raw.tau_ext is not None:
-        arrays["tau_ext"] = raw.tau_ext
     if raw.v is not None:
         arrays["v"] = raw.v
+    if raw.tau_ext is not None:
+        # A NaN reference voids the reference at that sample (nothing to compare with);
+        # an infinite one is a broken log.
+        arrays["tau_ext"] = np.where(np.isnan(raw.tau_ext), 0.0, raw.tau_ext)
     for key, a in arrays.items():
         bad = ~np.isfinite(a)
         if bad.any():
@@ -473,7 +487,37 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
                 f"Log {source!r}: sample {row} of {what!r} is {float(a[row, c])!r}; remove "
                 "or interpolate non-finite values first."
             )
-    t = raw.t
+    t, q, tau, text, v = raw.t, raw.q, raw.tau, raw.tau_ext, raw.v
+    repairs: TimestampRepairs | None = None
+    n_same = 0
+    same = repeated_samples(q, tau, v, text)
+    dup_rows = same & np.concatenate(([False], t[1:] == t[:-1]))
+    n_same = int(np.count_nonzero(same))
+    if n_same and not repair:
+        if dup_rows.any():
+            k = int(np.flatnonzero(dup_rows)[0])
+            raise LogFormatError(
+                f"Log {source!r}: timestamps must increase, but sample {k} repeats sample "
+                f"{k - 1} (same time and values; {int(np.count_nonzero(dup_rows))} duplicated "
+                "row(s) in all); pass --repair-timestamps (repair_timestamps=True) to drop "
+                "repeated samples, or sort the log or drop duplicates."
+            )
+        k = int(np.flatnonzero(same)[0])
+        warnings.warn(
+            f"Log {source!r} has {n_same} exactly repeated sample(s) (every signal equal to "
+            f"the previous sample's, first at sample {k}): a logger that wrote the same state "
+            "twice makes the observer see a standstill and then a jump. Pass "
+            "--repair-timestamps (repair_timestamps=True) to drop them.",
+            RepeatedSamplesWarning,
+            stacklevel=3,
+        )
+    elif n_same:
+        keep = ~same
+        t, q, tau = t[keep], q[keep], tau[keep]
+        text = None if text is None else text[keep]
+        v = None if v is None else v[keep]
+    if repair:
+        repairs = TimestampRepairs(repeated=n_same)
     if t.shape[0] < 2:
         raise LogFormatError(
             f"Log {source!r} has {t.shape[0]} sample(s); a log needs at least 2, because the "
@@ -490,37 +534,52 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
             f"(t = {float(t[k + 1]):.9g} s) does not come after sample {k} "
             f"(t = {float(t[k]):.9g} s); sort the log or drop duplicates."
         )
-    dt = float(np.median(d))
-    kmax = int(np.argmax(d))
-    max_interval = float(d[kmax])
-    if not (math.isfinite(dt) and math.isfinite(max_interval) and dt > 0.0):
+    dt = tick(t)
+    if not (math.isfinite(dt) and math.isfinite(float(d.max())) and dt > 0.0):
         raise LogFormatError(
             f"Log {source!r}: the timestamps (t_0 = {t[0]!r} s, t_end = {t[-1]!r} s) give no "
-            f"finite sample period (median interval {dt!r} s); check the time column's unit."
+            f"finite sample period (median interval {float(np.median(d))!r} s); check the "
+            "time column's unit."
         )
+    check_sample_period(dt, source, fmt.time, fmt.time_unit)
+    if repair:
+        t, snap = snap_to_tick(t)
+        repairs = TimestampRepairs(
+            repeated=n_same,
+            snapped=snap.snapped,
+            max_shift=snap.max_shift,
+            missing_ticks=snap.missing_ticks,
+            tick=snap.tick,
+        )
+        dt = snap.tick
+        d = np.diff(t)
+    kmax = int(np.argmax(d))
+    max_interval = float(d[kmax])
     if max_interval > gap_threshold * dt and not allow_gaps:
         raise LogFormatError(
             f"Log {source!r} has a gap of {max_interval:.6g} s after t = {t[kmax]:.6g} s, "
-            f"{max_interval / dt:.3g} times its median interval {dt:.6g} s (threshold "
-            f"{gap_threshold:g}); pass --allow-gaps (allow_gaps=True) to bridge it by "
-            "interpolation, or split the log."
+            f"{max_interval / dt:.3g} times its sample period {dt:.6g} s (threshold "
+            f"{gap_threshold:g}); pass --allow-gaps (allow_gaps=True) to accept it, or split "
+            "the log."
         )
     # Epoch timestamps (≈ 1.7e9 s) carry only ~2.4e-7 s of float resolution: allow for it
     # in the uniformity test, and take dt of a uniform log from its whole span, where the
     # rounding of single intervals averages out.
     resolution = 4.0 * float(np.spacing(max(abs(float(t[0])), abs(float(t[-1])))))
     uniform = bool(np.all(np.abs(d - dt) <= UNIFORM_RTOL * dt + resolution))
-    q, tau, text, v = raw.q, raw.tau, raw.tau_ext, raw.v
+    if raw.tau_ext is not None and text is not None:
+        text = np.asarray(text, dtype=float)
     if uniform:
-        dt = float(t[-1] - t[0]) / (t.shape[0] - 1)
         grid = t[0] + dt * np.arange(t.shape[0])
+    elif not resample:
+        grid = np.array(t, dtype=float)
     else:
         m = (t[-1] - t[0]) / dt + 1.0
         if m > MAX_RESAMPLED_GROWTH * t.shape[0] + 1000:
             # a huge gap bridged with allow_gaps: refuse instead of allocating for hours
             raise LogFormatError(
                 f"Log {source!r}: resampling {t.shape[0]} samples spread over "
-                f"{t[-1] - t[0]:.6g} s at the median interval {dt:.6g} s would create "
+                f"{t[-1] - t[0]:.6g} s at the sample period {dt:.6g} s would create "
                 f"{m:.3g} samples (more than {MAX_RESAMPLED_GROWTH:g}× the log); the gap "
                 f"after t = {t[kmax]:.6g} s is too long to bridge. Split the log there."
             )
@@ -529,7 +588,7 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
         )
         warnings.warn(
             f"Log {source!r} has non-uniform timestamps (largest interval {max_interval:.6g} s "
-            f"after t = {t[kmax]:.6g} s, median {dt:.6g} s); resampled to the median interval: "
+            f"after t = {t[kmax]:.6g} s, tick {dt:.6g} s); resampled to the tick: "
             "q linearly, tau by zero-order hold.",
             ResampledLogWarning,
             stacklevel=3,
@@ -544,8 +603,10 @@ def _finish(raw: _Raw, robot: Robot, source: str, *, allow_gaps: bool, gap_thres
         tau_ext=text,
         v=v,
         ignored_columns=raw.ignored,
-        resampled=not uniform,
+        resampled=resample and not uniform,
         max_interval=max_interval,
+        repairs=repairs,
+        format=fmt.name,
     )
 
 
@@ -594,12 +655,16 @@ def resample_uniform(
 
 # -- writing --------------------------------------------------------------------------------
 def estimates_columns(joint_names: Sequence[str]) -> list[str]:
-    """Return the output CSV header: ``t``, ``v_<joint>``, ``tau_ext_<joint>``, ``s_<joint>``."""
+    """Return the output CSV header.
+
+    ``t``, ``v_<joint>``, ``tau_ext_<joint>``, ``s_<joint>``, ``valid``, ``faults``.
+    """
     return (
         ["t"]
         + [f"v_{j}" for j in joint_names]
         + [f"tau_ext_{j}" for j in joint_names]
         + [f"s_{j}" for j in joint_names]
+        + ["valid", "faults"]
     )
 
 
@@ -607,8 +672,12 @@ def write_estimates(path: str | Path, result: ObserverResult) -> Path:
     """Write an observer result to ``.csv`` or ``.npz`` (format by suffix).
 
     CSV columns: ``t`` [s], ``v_<joint>`` [rad/s], ``tau_ext_<joint>`` [N m], ``s_<joint>``
-    [rad]. NPZ: the same keys as 1-D arrays, plus ``t``, ``v``, ``tau_ext``, ``s``
-    (N, nv), ``valid`` (N,) and ``joint_names``.
+    [rad], ``valid`` (1 for a clean estimate, 0 where a fault affects it) and ``faults``
+    (the :class:`ismo.Fault` bits as an integer). NPZ: the same keys as 1-D arrays, plus
+    ``v``, ``tau_ext``, ``s`` (N, nv) and ``joint_names``.
+
+    The file is written under a temporary name beside ``path`` and renamed at the end, so
+    an interrupted write leaves no truncated file under ``path``. Lines end in ``\n``.
 
     Args:
         path: output file; its folder is created if needed.
@@ -628,25 +697,43 @@ def write_estimates(path: str | Path, result: ObserverResult) -> Path:
             "use .csv or .npz."
         )
     names = list(result.joint_names)
+    valid = np.asarray(result.valid, dtype=bool)
+    faults = np.asarray(result.faults, dtype=np.uint8)
     out.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".csv":
-        table = np.column_stack([result.t, result.velocity, result.tau_ext, result.sliding])
-        _write_csv(out, estimates_columns(names), table)
+        blocks = [result.t.reshape(-1, 1), result.velocity, result.tau_ext, result.sliding]
+        ints = np.column_stack([valid.astype(np.int64), faults.astype(np.int64)])
+        _write_csv(out, estimates_columns(names), blocks, ints)
     else:
         arrays: dict[str, Any] = {
             "t": result.t,
             "v": result.velocity,
             "tau_ext": result.tau_ext,
             "s": result.sliding,
-            "valid": result.valid,
+            "valid": valid,
+            "faults": faults,
             "joint_names": np.array(names, dtype=str),
         }
         for j, n in enumerate(names):
             arrays[f"v_{n}"] = result.velocity[:, j]
             arrays[f"tau_ext_{n}"] = result.tau_ext[:, j]
             arrays[f"s_{n}"] = result.sliding[:, j]
-        np.savez(out, **arrays)
+        _atomic_savez(out, arrays)
     return out
+
+
+def _temporary(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.partial")
+
+
+def _atomic_savez(path: Path, arrays: dict[str, Any]) -> None:
+    tmp = _temporary(path)
+    try:
+        with tmp.open("wb") as fh:
+            np.savez(fh, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def write_log(
@@ -696,12 +783,12 @@ def write_log(
         for k, a in (extra or {}).items():
             header.append(k)
             cols.append(np.asarray(a, dtype=float))
-        _write_csv(out, header, np.column_stack(cols))
+        _write_csv(out, header, [np.column_stack(cols)])
     elif suffix == ".npz":
         arrays: dict[str, Any] = {"t": tt, "joint_names": np.array(names, dtype=str)}
         arrays.update({k: a for k, a in blocks})
         arrays.update(extra or {})
-        np.savez(out, **arrays)
+        _atomic_savez(out, arrays)
     else:
         raise LogFormatError(
             f"Log {str(out)!r} has an unsupported suffix {suffix or '(none)'!r}; use .csv or .npz."
@@ -709,9 +796,37 @@ def write_log(
     return out
 
 
-def _write_csv(path: Path, header: Sequence[str], table: FloatArray) -> None:
-    # repr precision (17 significant digits), so a CSV round trip is exact.
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        w.writerows([repr(float(x)) for x in row] for row in table)
+#: Rows formatted per block when writing a CSV (bounds the memory of the text).
+_WRITE_CHUNK = 20000
+
+
+def _write_csv(
+    path: Path,
+    header: Sequence[str],
+    blocks: Sequence[FloatArray],
+    ints: NDArray[np.int64] | None = None,
+) -> None:
+    """Write float blocks (repr precision, exact round trip) and integer columns.
+
+    Written to a temporary file and renamed, with ``\n`` line endings.
+    """
+    table = np.column_stack([np.asarray(b, dtype=float).reshape(b.shape[0], -1) for b in blocks])
+    tmp = _temporary(path)
+    try:
+        with tmp.open("w", newline="\n", encoding="utf-8") as fh:
+            fh.write(",".join(header) + "\n")
+            for start in range(0, table.shape[0], _WRITE_CHUNK):
+                rows = table[start : start + _WRITE_CHUNK].tolist()
+                if ints is None:
+                    fh.write("".join(",".join(map(repr, r)) + "\n" for r in rows))
+                else:
+                    extra = ints[start : start + _WRITE_CHUNK].tolist()
+                    fh.write(
+                        "".join(
+                            ",".join(map(repr, r)) + "," + ",".join(map(str, e)) + "\n"
+                            for r, e in zip(rows, extra, strict=True)
+                        )
+                    )
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -1,0 +1,301 @@
+"""Log layouts: which column holds what, in which unit and with which sign.
+
+A :class:`LogFormat` tells :func:`ismo.read_log` where to find each signal of a log:
+
+    * ``time`` [the unit of ``time_unit``]: the time column (or file);
+    * ``q`` [rad], ``tau`` [N m]: required, one column per joint;
+    * ``v`` [rad/s] (measured velocity) and ``reference`` [N m] (an external-torque
+      estimate or truth to compare against): optional unless listed in ``required``.
+
+Joint column patterns use ``{i}`` for the 0-based joint index in the model's joint order
+(``q[{i}]`` → ``q[0]`` … ``q[6]``) or ``{joint}`` for the joint name
+(``q_{joint}`` → ``q_panda_joint1``). Every signal is multiplied by its scale after
+reading, so a reference logged with the opposite sign has ``reference_scale = -1`` and
+positions logged in degrees have ``q_scale = π/180``.
+
+Two layouts exist: ``"table"`` (one CSV or text table with a header row; patterns are
+column names) and ``"files"`` (a folder with one whitespace-separated text file per
+signal, N values for time and N·n values, one sample after the other, per joint signal;
+patterns are file-name globs).
+
+Presets (:data:`PRESETS`, ``--preset NAME`` on the command line):
+
+``franka``
+    libfranka's ``franka::RobotState`` as logged by the usual tools (one CSV row per 1 kHz
+    control tick, column names ``field[i]`` for joint i = 0 … 6):
+
+    ===========================  ===========================================================
+    ``duration``                 time since the start of the motion [ms] (``RobotState::time``
+                                 is also logged in ms by most tools)
+    ``q[i]``                     measured joint position [rad]
+    ``dq[i]``                    measured joint velocity [rad/s] (→ ``v``)
+    ``tau_J[i]``                 measured link-side joint torque [N m] (→ ``tau``); this is
+                                 the torque to feed the observer, not ``tau_J_d`` (the
+                                 commanded torque, which excludes gravity)
+    ``tau_ext_hat_filtered[i]``  Franka's own external-torque estimate [N m], the torque
+                                 the robot exerts on its environment, i.e. the opposite of
+                                 the external torque acting on the robot (→ ``reference``
+                                 with scale −1)
+    ===========================  ===========================================================
+
+``gaz``
+    The free-motion identification logs of Gaz et al. (``FrankaEmikaPandaDynModel``,
+    ``rbt_log/``): a folder with ``*_time.txt`` [s], ``*_positions.txt`` [rad],
+    ``*_velocity.txt`` [rad/s] and ``*_torques.txt`` [N m] (measured joint torque), one
+    value per line, 7 values per sample. No reference (the motion is free, so the external
+    torque is zero).
+
+A format is also read from TOML (:func:`load_log_format`): the keys are the field names
+below, optionally ``preset = "NAME"`` to start from a preset, e.g.::
+
+    preset = "franka"
+    time = "time"
+    time_unit = "ms"
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from ismo.errors import ConfigError, InvalidParameterError
+
+__all__ = [
+    "DEFAULT_FORMAT",
+    "PRESETS",
+    "SIGNALS",
+    "TIME_UNITS",
+    "LogFormat",
+    "load_log_format",
+    "preset",
+]
+
+#: Seconds per unit of a time column [s].
+TIME_UNITS: Mapping[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+#: The signals a format maps, in reading order.
+SIGNALS = ("q", "tau", "v", "reference")
+_OPTIONAL = ("v", "reference")
+
+
+@dataclass(frozen=True)
+class LogFormat:
+    """Where each signal of a log is and how to convert it (settings; validated).
+
+    Attributes:
+        name: a label used in messages (the preset's name, ``"custom"``, ...).
+        time: the time column (``"table"``) or file glob (``"files"``).
+        time_unit: unit of the time column: ``"s"``, ``"ms"``, ``"us"`` or ``"ns"``.
+        q: pattern of the joint position columns [rad after ``q_scale``].
+        tau: pattern of the joint torque columns [N m after ``tau_scale``]: the measured
+            joint torque where the robot has torque sensors.
+        v: pattern of measured joint velocity columns [rad/s after ``v_scale``], or None.
+        reference: pattern of a reference external torque [N m after
+            ``reference_scale``] (an estimate to compare against), or None.
+        q_scale: factor applied to q [-] (π/180 for degrees).
+        tau_scale: factor applied to τ [-].
+        v_scale: factor applied to v [-].
+        reference_scale: factor applied to the reference [-] (−1 for a reference logged
+            as the torque the robot exerts instead of the torque acting on it).
+        required: optional signals (``"v"``, ``"reference"``) that must be in the log;
+            a required pattern that matches no column is an error, any other optional
+            signal is read only when all its columns exist.
+        layout: ``"table"`` (one CSV/text table with a header) or ``"files"`` (a folder
+            with one text file per signal).
+        delimiter: column separator of a table: ``","``, ``";"``, ``"\\t"`` or ``" "``
+            (any run of whitespace).
+    """
+
+    name: str = "ismo"
+    time: str = "t"
+    time_unit: str = "s"
+    q: str = "q_{joint}"
+    tau: str = "tau_{joint}"
+    v: str | None = "v_{joint}"
+    reference: str | None = "tau_ext_{joint}"
+    q_scale: float = 1.0
+    tau_scale: float = 1.0
+    v_scale: float = 1.0
+    reference_scale: float = 1.0
+    required: tuple[str, ...] = ()
+    layout: Literal["table", "files"] = "table"
+    delimiter: str = ","
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        for key in ("name", "time", "q", "tau"):
+            value = getattr(self, key)
+            if not isinstance(value, str) or not value.strip():
+                raise InvalidParameterError(
+                    f"LogFormat.{key} must be a non-empty string, but got {value!r}."
+                )
+        for key in _OPTIONAL:
+            value = getattr(self, key)
+            if value is not None and (not isinstance(value, str) or not value.strip()):
+                raise InvalidParameterError(
+                    f"LogFormat.{key} must be a column pattern or None, but got {value!r}."
+                )
+        if self.time_unit not in TIME_UNITS:
+            raise InvalidParameterError(
+                f"LogFormat.time_unit {self.time_unit!r} is not a time unit; use one of "
+                f"{', '.join(TIME_UNITS)}."
+            )
+        for key in ("q_scale", "tau_scale", "v_scale", "reference_scale"):
+            value = getattr(self, key)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+                or value == 0
+            ):
+                raise InvalidParameterError(
+                    f"LogFormat.{key} must be a finite non-zero number, but got {value!r}."
+                )
+            object.__setattr__(self, key, float(value))
+        req = (self.required,) if isinstance(self.required, str) else tuple(self.required)
+        for r in req:
+            if r not in _OPTIONAL:
+                raise InvalidParameterError(
+                    f"LogFormat.required lists {r!r}; only {', '.join(_OPTIONAL)} can be "
+                    "required (q, tau and the time always are)."
+                )
+            if getattr(self, r) is None:
+                raise InvalidParameterError(
+                    f"LogFormat.required lists {r!r} but its pattern is None; give a pattern "
+                    f"or drop it from required."
+                )
+        object.__setattr__(self, "required", req)
+        if self.layout not in ("table", "files"):
+            raise InvalidParameterError(
+                f"LogFormat.layout {self.layout!r} is unknown; use 'table' or 'files'."
+            )
+        if self.delimiter not in (",", ";", "\t", " "):
+            raise InvalidParameterError(
+                f"LogFormat.delimiter {self.delimiter!r} is not supported; use ',', ';', "
+                "'\\t' or ' '."
+            )
+        for key in SIGNALS:
+            pattern = getattr(self, key)
+            if pattern is not None and self.layout == "table":
+                try:
+                    pattern.format(i=0, joint="j")
+                except (KeyError, IndexError, ValueError) as exc:
+                    raise InvalidParameterError(
+                        f"LogFormat.{key} pattern {pattern!r} is not valid: {exc!r}; use "
+                        "{i} for the 0-based joint index or {joint} for the joint name."
+                    ) from None
+
+    @property
+    def seconds_per_unit(self) -> float:
+        """Seconds per unit of the time column [s]."""
+        return TIME_UNITS[self.time_unit]
+
+    def scale(self, signal: str) -> float:
+        """Return the scale of ``signal`` (``"q"``, ``"tau"``, ``"v"`` or ``"reference"``)."""
+        return float(getattr(self, f"{signal}_scale"))
+
+    def columns(self, signal: str, joint_names: tuple[str, ...] | list[str]) -> list[str]:
+        """Return the column names of ``signal`` for the given joints (``"table"`` layout)."""
+        pattern = getattr(self, signal)
+        if pattern is None:
+            return []
+        return [pattern.format(i=i, joint=j) for i, j in enumerate(joint_names)]
+
+    def replace(self, **changes: Any) -> LogFormat:
+        """Return a copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the fields as a dict (TOML-ready, None patterns left out)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if value is None:
+                continue
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+
+#: The layout :func:`ismo.read_log` expects when none is given (see ``ismo.io.logs``).
+DEFAULT_FORMAT = LogFormat()
+
+PRESETS: Mapping[str, LogFormat] = {
+    "franka": LogFormat(
+        name="franka",
+        time="duration",
+        time_unit="ms",
+        q="q[{i}]",
+        tau="tau_J[{i}]",
+        v="dq[{i}]",
+        reference="tau_ext_hat_filtered[{i}]",
+        reference_scale=-1.0,
+        required=("v", "reference"),
+    ),
+    "gaz": LogFormat(
+        name="gaz",
+        layout="files",
+        time="*_time.txt",
+        time_unit="s",
+        q="*_positions.txt",
+        tau="*_torques.txt",
+        v="*_velocity.txt",
+        reference=None,
+        required=("v",),
+    ),
+}
+
+
+def preset(name: str) -> LogFormat:
+    """Return the preset ``name`` (see the module docstring).
+
+    Raises:
+        InvalidParameterError: no preset has that name (the message lists them).
+    """
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise InvalidParameterError(
+            f"Unknown log preset {name!r}; the presets are: {', '.join(PRESETS)}."
+        ) from None
+
+
+def load_log_format(path: str | Path) -> LogFormat:
+    """Read a :class:`LogFormat` from a TOML file (keys: the field names, or ``preset``).
+
+    A ``[format]`` table is used if the file has one, else the top level. Pattern keys
+    set to ``""`` mean None (no such signal).
+
+    Raises:
+        ConfigError: unreadable TOML, an unknown key or an invalid value.
+    """
+    from ismo.io.config import tomllib
+
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"Log format file {str(p)!r} is not valid TOML: {exc}.") from exc
+    table = data.get("format", data)
+    if not isinstance(table, dict):
+        raise ConfigError(f"Log format file {str(p)!r}: [format] must be a table.")
+    table = dict(table)
+    base = preset(str(table.pop("preset"))) if "preset" in table else DEFAULT_FORMAT
+    known = {f.name for f in dataclasses.fields(LogFormat)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ConfigError(
+            f"Log format file {str(p)!r} has unknown key(s) {unknown}; the keys are: "
+            f"preset, {', '.join(sorted(known))}."
+        )
+    for key in _OPTIONAL:
+        if table.get(key) == "":
+            table[key] = None
+    if "required" in table and isinstance(table["required"], list):
+        table["required"] = tuple(table["required"])
+    try:
+        return base.replace(**table)
+    except InvalidParameterError as exc:
+        raise ConfigError(f"Log format file {str(p)!r}: {exc}") from exc

@@ -1,0 +1,176 @@
+"""Timestamps of real logs: the sample period, its plausibility, repeats and jitter.
+
+Real loggers rarely write a clean ``t_k = t_0 + k·dt``:
+
+    * **Repeated samples.** A logger that polls faster than the robot publishes writes the
+      same state twice (every signal equal to the previous row's, with a new timestamp).
+      :func:`repeated_samples` finds them; they carry no information and make the observer
+      see a standstill followed by a jump.
+    * **Jitter.** A timestamp taken by the logging computer scatters around the robot's
+      regular tick. :func:`tick` estimates the tick robustly: each interval counts as
+      m_k = max(1, round(Δt_k / Δt_med)) ticks (Δt_med the median interval), and the tick
+      is the span over the number of ticks, (t_{N−1} − t_0) / Σ m_k. The jitter of single
+      intervals cancels (only the two end stamps enter), and a dropped sample counts as the
+      two ticks it spans instead of pulling a median or mean up.
+    * **Snapping.** :func:`snap_to_tick` moves every timestamp to the nearest tick
+      t_0 + n_k·tick, keeping the order (n_k ≥ n_{k−1} + 1), so jitter disappears and real
+      gaps (n_k − n_{k−1} > 1) stay gaps.
+    * **Units.** A time column in ms, µs or ns read as seconds gives a sample period no
+      robot log has: :func:`check_sample_period` refuses it and names the unit that fits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ismo.errors import LogFormatError
+from ismo.io.formats import TIME_UNITS
+
+__all__ = [
+    "MAX_SAMPLE_PERIOD",
+    "MIN_SAMPLE_PERIOD",
+    "TimestampRepairs",
+    "check_sample_period",
+    "repeated_samples",
+    "snap_to_tick",
+    "tick",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Longest sample period accepted for a robot log [s]; 10 Hz is slower than any joint
+#: torque loop, while a ms column read as seconds gives 1 s.
+MAX_SAMPLE_PERIOD = 0.1
+#: Shortest sample period accepted [s] (100 kHz); an s column read as ns would be 1e-12.
+MIN_SAMPLE_PERIOD = 1e-5
+_UNIT_HINTS = (("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9))
+
+
+@dataclass(frozen=True)
+class TimestampRepairs:
+    """What was done to a log's timestamps (reported by the CLI).
+
+    Attributes:
+        repeated: samples dropped because every signal equalled the previous sample's.
+        snapped: timestamps moved onto the tick (by more than 1e-9 of the tick).
+        max_shift: largest move of a timestamp [s].
+        missing_ticks: ticks without a sample after snapping (the gaps that remain).
+        tick: the tick the timestamps were snapped to [s] (0 when not snapped).
+    """
+
+    repeated: int = 0
+    snapped: int = 0
+    max_shift: float = 0.0
+    missing_ticks: int = 0
+    tick: float = 0.0
+
+    def summary(self) -> str:
+        """One line describing the repairs."""
+        parts = [f"dropped {self.repeated} repeated sample(s)"]
+        if self.tick > 0:
+            parts.append(
+                f"snapped {self.snapped} timestamp(s) to the {self.tick * 1e3:.6g} ms tick "
+                f"(largest shift {self.max_shift * 1e3:.3g} ms, {self.missing_ticks} missing "
+                "tick(s) left as gaps)"
+            )
+        return "; ".join(parts)
+
+
+def tick(t: FloatArray) -> float:
+    """Return the robust sample period of increasing timestamps ``t`` [s] (module docstring).
+
+    Args:
+        t: strictly increasing sample times, shape (N,) with N ≥ 2 [s].
+
+    Returns:
+        The tick [s].
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        d = np.diff(t)
+        med = float(np.median(d))
+        if not (math.isfinite(med) and med > 0.0):
+            return med
+        ticks = np.maximum(1.0, np.rint(d / med))
+        return float(t[-1] - t[0]) / float(np.sum(ticks))
+
+
+def check_sample_period(dt: float, source: str, time_column: str, unit: str) -> None:
+    """Refuse a sample period no robot log has, naming the unit that would fit.
+
+    Args:
+        dt: the sample period in seconds after applying ``unit`` [s].
+        source: the log, for the message.
+        time_column: the time column's name, for the message.
+        unit: the unit the column was read in.
+
+    Raises:
+        LogFormatError: ``dt`` is outside [MIN_SAMPLE_PERIOD, MAX_SAMPLE_PERIOD).
+    """
+    if MIN_SAMPLE_PERIOD <= dt < MAX_SAMPLE_PERIOD:
+        return
+    hint = ""
+    if dt >= MAX_SAMPLE_PERIOD:
+        for name, factor in _UNIT_HINTS:
+            if MIN_SAMPLE_PERIOD <= dt * factor / _per(unit) * 1.0 < MAX_SAMPLE_PERIOD:
+                # dt·factor/(seconds per current unit): the period if the column were `name`
+                hint = (
+                    f" It looks like {name}: pass --time-unit {name} "
+                    f"(LogFormat(time_unit={name!r})), or --preset franka for a libfranka log."
+                )
+                break
+    raise LogFormatError(
+        f"Log {source!r}: the time column {time_column!r} read in {unit} gives a sample "
+        f"period of {dt:.6g} s, implausible for a robot log (accepted: "
+        f"{MIN_SAMPLE_PERIOD:g} s to {MAX_SAMPLE_PERIOD:g} s).{hint or ' Check its unit.'}"
+    )
+
+
+def _per(unit: str) -> float:
+    return TIME_UNITS[unit]
+
+
+def repeated_samples(*signals: FloatArray | None) -> NDArray[np.bool_]:
+    """Mask of samples whose every signal equals the previous sample's exactly.
+
+    Args:
+        *signals: arrays of shape (N, n) (or None, skipped), e.g. q, τ, v, reference.
+
+    Returns:
+        Boolean mask, shape (N,); sample 0 is never a repeat.
+    """
+    arrays = [s for s in signals if s is not None]
+    n = arrays[0].shape[0]
+    same = np.ones(max(n - 1, 0), dtype=bool)
+    for a in arrays:
+        # NaN != NaN: a NaN-voided reference never makes two samples equal by itself.
+        same &= np.all(a[1:] == a[:-1], axis=1)
+    return np.concatenate(([False], same))
+
+
+def snap_to_tick(t: FloatArray) -> tuple[FloatArray, TimestampRepairs]:
+    """Snap jittered timestamps to the regular tick t_0 + n_k·tick (module docstring).
+
+    Args:
+        t: strictly increasing sample times, shape (N,) [s].
+
+    Returns:
+        The snapped times, shape (N,) [s], and what was changed.
+    """
+    h = tick(t)
+    n = np.rint((t - t[0]) / h).astype(np.int64)
+    k = np.arange(n.shape[0], dtype=np.int64)
+    # keep the order: n_k ≥ n_{k−1} + 1
+    n = np.maximum.accumulate(n - k) + k
+    snapped = t[0] + h * n.astype(np.float64)
+    shift = np.abs(snapped - t)
+    repairs = TimestampRepairs(
+        snapped=int(np.count_nonzero(shift > 1e-9 * h)),
+        max_shift=float(shift.max()) if shift.size else 0.0,
+        missing_ticks=int(n[-1] - (n.shape[0] - 1)) if n.size else 0,
+        tick=h,
+    )
+    return snapped, repairs
