@@ -115,8 +115,8 @@ def check_figure_path(path: str | Path, *, what: str = "Figure path") -> Path:
 
 
 def _clip_to(ax: Any, truth: NDArray[np.float64]) -> None:
-    """Scale the y axis to the truth, so an initial transient does not flatten the plot."""
-    lo, hi = float(np.min(truth)), float(np.max(truth))
+    """Scale the y axis to the given values (truth and estimate), padded; NaN ignored."""
+    lo, hi = float(np.nanmin(truth)), float(np.nanmax(truth))
     # A flat truth (e.g. a joint the contact force does not load) still gets a usable range.
     span = max(hi - lo, 0.05 * max(abs(lo), abs(hi)), 1e-3)
     pad = 0.3 * span
@@ -164,14 +164,15 @@ def plot_estimates(
         ax.plot(t, result.tau_ext[:, j], "r--", lw=1.0, label=r"$\hat d_{ext}$ (estimate)")
         ax.set_ylabel(f"{name}\nexternal torque [N m]")
         if tau_ext_true is not None:
-            _clip_to(ax, tau_ext_true[:, j])
+            # the axis holds the truth and the estimate (a zero truth must not hide it)
+            _clip_to(ax, np.concatenate([tau_ext_true[:, j], result.tau_ext[:, j]]))
         ax = axes[row, 1]
         if velocity_true is not None:
             ax.plot(t, velocity_true[:, j], "k-", lw=1.2, label=r"$\dot q$ (truth)")
         ax.plot(t, result.velocity[:, j], "b--", lw=1.0, label=r"$\hat x_2$ (estimate)")
         ax.set_ylabel("velocity [rad/s]")
         if velocity_true is not None:
-            _clip_to(ax, velocity_true[:, j])
+            _clip_to(ax, np.concatenate([velocity_true[:, j], result.velocity[:, j]]))
         ax = axes[row, 2]
         ax.plot(t, result.sliding[:, j], "g-", lw=1.0, label="$s$")
         ax.set_ylabel("switching function s [rad]")

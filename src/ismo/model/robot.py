@@ -37,6 +37,7 @@ from ismo.errors import (
     URDFError,
 )
 from ismo.model.dynamics import Dynamics
+from ismo.model.editing import UrdfInfo
 from ismo.model.friction import Friction
 from ismo.model.plausibility import check_model_inertia
 from ismo.model.urdf import (
@@ -292,6 +293,10 @@ class Robot:
             check_inertia=check_inertia,
         )
         robot._package_dirs = tuple(str(p) for p in package_dirs or ())
+        locked = (locked_joints,) if isinstance(locked_joints, str) else tuple(locked_joints)
+        robot._urdf_info = UrdfInfo(
+            ET.tostring(urdf.root, encoding="utf-8"), locked, check_inertia
+        )
         return robot
 
     @classmethod
@@ -302,6 +307,7 @@ class Robot:
         locked_joints: Iterable[str] = (),
         friction: Friction | Literal["urdf"] | None = None,
         check_inertia: bool = True,
+        fixed_base: bool = True,
     ) -> Robot:
         """Load a fixed-base robot shipped with the ``example-robot-data`` package.
 
@@ -314,10 +320,14 @@ class Robot:
             friction: see :meth:`from_urdf`.
             check_inertia: see :meth:`from_urdf`. A few shipped models (e.g. the Allegro
                 hand, Tiago's antennas) break the triangle inequality and need ``False``.
+            fixed_base: fix a model that example-robot-data loads with a floating base
+                (so100, so101, talos, ...) at its root link, as its URDF describes it
+                without the free-flyer joint. With False such a model is refused.
 
         Raises:
             UnknownRobotError: ``name`` is not an example-robot-data robot.
-            UnsupportedModelError: example-robot-data models the robot with a floating base.
+            UnsupportedModelError: example-robot-data models the robot with a floating base
+                and ``fixed_base`` is False.
         """
         import example_robot_data
 
@@ -333,10 +343,11 @@ class Robot:
         except ValueError as exc:
             raise UnknownRobotError(f"example-robot-data cannot load {name!r}: {exc}") from exc
         first = wrapper.model.joints[1] if wrapper.model.njoints > 1 else None
-        if first is not None and first.shortname() == "JointModelFreeFlyer":
+        if first is not None and first.shortname() == "JointModelFreeFlyer" and not fixed_base:
             raise UnsupportedModelError(
                 f"example-robot-data models {name!r} with a floating base; ismo supports "
-                "fixed-base robots only."
+                "fixed-base robots only: pass fixed_base=True (the default; --robot does) "
+                "to fix it at its root link."
             )
         urdf = Path(wrapper.urdf).resolve()
         package_dirs = [p.parent for p in urdf.parents if p.name == "robots"][:1]
@@ -369,10 +380,75 @@ class Robot:
             check_inertia=False,  # this model was already accepted
         )
         robot._package_dirs = self._package_dirs
+        robot._urdf_info = self._urdf_info
         return robot
+
+    def without_subtree(self, link: str) -> Robot:
+        """Return a new Robot without ``link`` and everything below it (a tool, a hand).
+
+        The edit is made on the URDF this robot was loaded from (``ismo.model.editing``),
+        so the result equals the robot of the URDF edited by hand; this robot is not
+        modified. Locked joints inside the subtree are dropped from the locked set.
+
+        Args:
+            link: the first link of the subtree, e.g. ``"panda_hand"``.
+
+        Raises:
+            UnknownFrameError: ``link`` is not a link of the URDF (the message lists them).
+            UnsupportedModelError: ``link`` is the root link, the robot was not loaded from
+                a URDF, or no moving joint is left.
+        """
+        from ismo.model import editing
+
+        root, removed = editing.remove_subtree(self.urdf_info.root(), link, self._source)
+        return editing.rebuild(self, root, sorted(removed), f"without subtree {link!r}")
+
+    def with_payload(
+        self, frame: str, mass: float, *, com: Any = None, inertia: Any = None
+    ) -> Robot:
+        """Return a new Robot carrying a rigid payload fixed to ``frame``.
+
+        Like Franka's end-effector load setting: the payload is a new link fixed to the
+        link ``frame`` (``ismo.model.editing``); this robot is not modified.
+
+        Args:
+            frame: the URDF link the payload is attached to, e.g. ``"panda_link8"``.
+            mass: payload mass [kg], > 0.
+            com: centre of mass in ``frame`` [m], shape (3,); default the frame's origin.
+            inertia: inertia about the centre of mass in ``frame``'s axes [kg m²], a
+                symmetric positive-definite 3×3 matrix (or ixx, ixy, ixz, iyy, iyz, izz as
+                in a URDF ``<inertia>``); default None, a point mass.
+
+        Raises:
+            InvalidParameterError: a mass ≤ 0, a com that is not 3 numbers, or an inertia
+                that is not symmetric positive definite.
+            UnknownFrameError: ``frame`` is not a link of the URDF (the message lists them).
+            UnsupportedModelError: the robot was not loaded from a URDF.
+        """
+        from ismo.model import editing
+
+        m, c, inertia_c = editing.check_payload(mass, com, inertia)
+        root = editing.add_payload(self.urdf_info.root(), frame, m, c, inertia_c, self._source)
+        return editing.rebuild(self, root, (), f"with a {m:g} kg payload at {frame!r}")
+
+    @property
+    def urdf_info(self) -> UrdfInfo:
+        """The URDF this robot was loaded from, with its locked joints (for edits).
+
+        Raises:
+            UnsupportedModelError: the robot was built from a Pinocchio model directly.
+        """
+        if self._urdf_info is None:
+            raise UnsupportedModelError(
+                f"{self._source or 'This robot'} was built from a Pinocchio model, not a URDF, "
+                "so it cannot be edited; load it with Robot.from_urdf to remove a subtree or "
+                "add a payload."
+            )
+        return self._urdf_info
 
     # ------------------------------------------------------------------ facts
     _package_dirs: tuple[str, ...] = ()
+    _urdf_info: UrdfInfo | None = None
 
     @property
     def model(self) -> Any:
