@@ -92,14 +92,16 @@ def test_estimate_matches_library(fmt, logs, paper_arm, tmp_path):
     header, data = read_csv(out)
     assert header == estimates_columns(paper_arm.joint_names)
     ref = library_estimate(paper_arm, logs[fmt])
-    assert data.shape == (len(ref), 1 + 3 * paper_arm.nv)
+    assert data.shape == (len(ref), 1 + 3 * paper_arm.nv + 2)
+    np.testing.assert_array_equal(data[:, 10], ref.valid)
+    np.testing.assert_array_equal(data[:, 11], ref.faults)
     np.testing.assert_allclose(data[:, 0], ref.t, rtol=0, atol=1e-12)
     np.testing.assert_allclose(data[:, 1:4], ref.velocity, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(data[:, 4:7], ref.tau_ext, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(data[:, 7:10], ref.sliding, rtol=1e-12, atol=1e-12)
     if fmt == "csv":
         assert "ignored: motor_temp" in r.stdout
-        assert "RMS error of tau_ext" in r.stdout
+        assert "against the log's reference" in r.stdout and "bias [N m]" in r.stdout
 
 
 def test_estimate_npz_output_plot_and_gains(logs, paper_arm, tmp_path):
@@ -324,7 +326,7 @@ def test_in_process_error_messages(logs, tmp_path, capsys):
     assert rc == 1 and "'zz'" in err and "Traceback" not in err
 
 
-def test_gap_allowed_resamples_with_warning(paper_arm, sim, tmp_path, capsys):
+def test_gap_allowed_is_left_to_the_observer_gap_rules(paper_arm, sim, tmp_path, capsys):
     gap = tmp_path / "gap.csv"
     t = sim.t.copy()
     t[200:] += 0.1
@@ -334,10 +336,17 @@ def test_gap_allowed_resamples_with_warning(paper_arm, sim, tmp_path, capsys):
         ["estimate", "--urdf", str(URDF), "--log", str(gap), "--allow-gaps", "--out", str(out)]
     )
     cap = capsys.readouterr()
-    assert rc == 0
-    assert "ismo: warning: " in cap.err and "largest interval 0.101 s" in cap.err
-    _, data = read_csv(out)
-    assert data.shape[0] == int(round((t[-1] - t[0]) / 1e-3)) + 1
+    assert rc == 0, cap.err
+    assert "resampled" not in cap.err
+    header, data = read_csv(out)
+    # the log's own timestamps: one output row per input row, the gap in t kept
+    np.testing.assert_allclose(data[:, 0], t, rtol=0, atol=1e-12)
+    faults = data[:, header.index("faults")].astype(int)
+    valid = data[:, header.index("valid")]
+    assert faults[200] & int(ismo.Fault.RESET)
+    np.testing.assert_array_equal(valid, faults == 0)
+    assert valid[:200].all() and not valid[200]
+    assert "RESET 1" in cap.out
 
 
 def test_progress_path_gives_the_same_numbers(paper_arm, logs):
@@ -349,6 +358,8 @@ def test_progress_path_gives_the_same_numbers(paper_arm, logs):
     np.testing.assert_array_equal(streamed.velocity, batch.velocity)
     np.testing.assert_array_equal(streamed.sliding, batch.sliding)
     np.testing.assert_array_equal(streamed.t, batch.t)
+    np.testing.assert_array_equal(streamed.faults, batch.faults)
+    np.testing.assert_array_equal(streamed.valid, batch.valid)
 
 
 def test_no_progress_bar_when_not_a_terminal(logs, tmp_path):

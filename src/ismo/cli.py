@@ -31,11 +31,23 @@ from ismo.errors import ConfigError, InvalidParameterError, IsmoError, MissingDe
 from ismo.observers.ismo import DEFAULT_EXTRACTION_FILTER, DEFAULT_FILTER_TIME_CONSTANT
 
 if TYPE_CHECKING:
+    from ismo.io.formats import LogFormat
     from ismo.io.logs import Log
     from ismo.model.robot import Robot
     from ismo.observers.base import Observer, ObserverResult
 
-__all__ = ["build_parser", "main", "run_observer"]
+__all__ = [
+    "add_log_options",
+    "add_robot_options",
+    "build_parser",
+    "check_robot_args",
+    "comparison",
+    "log_format_from_args",
+    "main",
+    "read_log_from_args",
+    "robot_from_args",
+    "run_observer",
+]
 
 PROG = "ismo"
 #: Logs longer than this get a progress bar on a terminal [s of recorded time].
@@ -64,15 +76,306 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
         return super()._get_help_string(action)
 
 
-def _add_locked_joint(p: argparse.ArgumentParser) -> None:
-    """The --locked-joint option shared by every command that loads a URDF."""
-    p.add_argument(
+# -- reusable option groups (robot selection, log layout) ------------------------------------
+def add_robot_options(p: argparse.ArgumentParser) -> None:
+    """Add the robot selection options: ``--urdf``/``--robot``, locks, tools and payloads.
+
+    ``--urdf FILE`` or ``--robot NAME`` (an example-robot-data model, fixed at its root),
+    ``--locked-joint NAME ...``, ``--remove-subtree LINK`` (repeatable), ``--payload MASS``
+    with ``--payload-frame FRAME``, ``--payload-com X Y Z`` and ``--payload-inertia``.
+    Read them back with :func:`robot_from_args` (check them first, without loading
+    anything, with :func:`check_robot_args`).
+    """
+    g = p.add_argument_group("robot")
+    which = g.add_mutually_exclusive_group(required=True)
+    which.add_argument("--urdf", type=Path, default=None, metavar="FILE", help="robot URDF file")
+    which.add_argument(
+        "--robot",
+        default=None,
+        metavar="NAME",
+        help="an example-robot-data robot by name (panda, ur5, so101, ...), fixed at its root",
+    )
+    g.add_argument(
         "--locked-joint",
         action="extend",
         nargs="+",
         default=[],
         metavar="NAME",
         help="joint of the URDF to lock at its neutral position (repeatable)",
+    )
+    g.add_argument(
+        "--remove-subtree",
+        action="extend",
+        nargs="+",
+        default=[],
+        metavar="LINK",
+        help="remove this link and everything below it from the model, e.g. a tool the "
+        "robot does not carry (panda_hand); repeatable",
+    )
+    g.add_argument(
+        "--payload",
+        type=float,
+        default=None,
+        metavar="MASS",
+        help="add a rigid payload of this mass [kg] at --payload-frame",
+    )
+    g.add_argument(
+        "--payload-frame",
+        default=None,
+        metavar="FRAME",
+        help="URDF link the payload is fixed to (e.g. panda_link8, the flange)",
+    )
+    g.add_argument(
+        "--payload-com",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "Z"),
+        help="payload centre of mass in the frame [m] (default: the frame's origin)",
+    )
+    g.add_argument(
+        "--payload-inertia",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="I",
+        help="payload inertia about its centre of mass in the frame's axes [kg m^2]: "
+        "ixx ixy ixz iyy iyz izz, or the 9 entries of the 3x3 matrix (default: point mass)",
+    )
+
+
+def check_robot_args(args: argparse.Namespace) -> None:
+    """Check the robot options of :func:`add_robot_options` without loading anything.
+
+    Raises:
+        InvalidParameterError: payload options without ``--payload``, a payload without
+            a frame, a mass ≤ 0, or an inertia with neither 6 nor 9 values.
+    """
+    if args.payload is None:
+        given = [
+            flag
+            for flag, value in (
+                ("--payload-frame", args.payload_frame),
+                ("--payload-com", args.payload_com),
+                ("--payload-inertia", args.payload_inertia),
+            )
+            if value is not None
+        ]
+        if given:
+            raise InvalidParameterError(
+                f"{', '.join(given)} describe a payload, but --payload MASS is missing; give "
+                "the payload's mass [kg] too."
+            )
+        return
+    if args.payload_frame is None:
+        raise InvalidParameterError(
+            "--payload needs --payload-frame FRAME, the URDF link the payload is fixed to "
+            "(e.g. panda_link8)."
+        )
+    if args.payload_inertia is not None and len(args.payload_inertia) not in (6, 9):
+        raise InvalidParameterError(
+            f"--payload-inertia takes 6 values (ixx ixy ixz iyy iyz izz) or 9 (the 3x3 "
+            f"matrix) [kg m^2], but got {len(args.payload_inertia)}."
+        )
+    from ismo.model.editing import check_payload
+
+    check_payload(args.payload, args.payload_com, _payload_inertia(args))
+
+
+def _payload_inertia(args: argparse.Namespace) -> Any:
+    values = args.payload_inertia
+    if values is None:
+        return None
+    return np.asarray(values, dtype=float).reshape(3, 3) if len(values) == 9 else values
+
+
+def robot_from_args(args: argparse.Namespace) -> Robot:
+    """Build the robot of the options of :func:`add_robot_options`.
+
+    The URDF (or example-robot-data model) is loaded with its locked joints, then each
+    ``--remove-subtree`` is removed and the payload is added, each giving a new robot.
+    """
+    from ismo.model.robot import Robot
+
+    check_robot_args(args)
+    locked = tuple(args.locked_joint)
+    if args.robot is not None:
+        robot = Robot.from_example_robot_data(args.robot, locked_joints=locked)
+    else:
+        robot = Robot.from_urdf(args.urdf, locked_joints=locked)
+    for link in args.remove_subtree:
+        robot = robot.without_subtree(link)
+    if args.payload is not None:
+        robot = robot.with_payload(
+            args.payload_frame, args.payload, com=args.payload_com, inertia=_payload_inertia(args)
+        )
+    return robot
+
+
+def add_log_options(p: argparse.ArgumentParser) -> None:
+    """Add the log options: ``--log``, its layout (preset, columns, units) and timestamps.
+
+    Read them back with :func:`log_format_from_args` and :func:`read_log_from_args`.
+    """
+    from ismo.io.formats import PRESETS, TIME_UNITS
+    from ismo.io.logs import DEFAULT_GAP_THRESHOLD
+
+    p.add_argument(
+        "--log", required=True, type=Path, metavar="FILE", help="recorded log (.csv, .npz, bag)"
+    )
+    g = p.add_argument_group(
+        "log layout",
+        "Which column holds what (default: t [s], q_<joint>, tau_<joint>, optional "
+        "tau_ext_<joint> and v_<joint>). Column patterns take {i} (0-based joint index) or "
+        "{joint} (joint name); '' drops an optional signal.",
+    )
+    g.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default=None,
+        help="a known layout: franka (libfranka RobotState names, time in ms, "
+        "tau_ext_hat_filtered as the reference with its sign flipped) or gaz (a folder "
+        "of *_time/_positions/_velocity/_torques.txt)",
+    )
+    g.add_argument(
+        "--log-format",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="a log layout in TOML (keys of ismo.io.formats.LogFormat)",
+    )
+    g.add_argument("--time-column", default=None, metavar="NAME", help="the time column")
+    g.add_argument(
+        "--time-unit",
+        choices=list(TIME_UNITS),
+        default=None,
+        help="unit of the time column (default: s, or the preset's)",
+    )
+    for sig, unit, what in (
+        ("q", "rad", "joint position"),
+        ("tau", "N m", "joint torque (measured joint torque where the robot has sensors)"),
+        ("v", "rad/s", "measured joint velocity"),
+        ("reference", "N m", "reference external torque to compare with"),
+    ):
+        g.add_argument(
+            f"--{sig}-column",
+            default=None,
+            metavar="PATTERN",
+            help=f"pattern of the {what} columns [{unit}], e.g. '{sig}[{{i}}]'",
+        )
+        g.add_argument(
+            f"--{sig}-scale",
+            type=float,
+            default=None,
+            metavar="X",
+            help=f"factor applied to the {sig} columns [-] (default: 1, or the preset's)",
+        )
+    g.add_argument(
+        "--delimiter",
+        choices=[",", ";", "tab", "space"],
+        default=None,
+        help="column separator of a CSV (default: ',')",
+    )
+    t = p.add_argument_group("timestamps")
+    t.add_argument(
+        "--repair-timestamps",
+        action="store_true",
+        help="drop exactly repeated samples and snap jittered timestamps to the log's tick "
+        "(the repairs are reported)",
+    )
+    t.add_argument(
+        "--allow-gaps",
+        action="store_true",
+        help="accept logs with gaps longer than --gap-threshold (the observer resets there)",
+    )
+    t.add_argument(
+        "--gap-threshold",
+        type=float,
+        default=DEFAULT_GAP_THRESHOLD,
+        metavar="X",
+        help="largest accepted interval between samples, in multiples of the tick [-]",
+    )
+    t.add_argument(
+        "--topic",
+        default=None,
+        metavar="TOPIC",
+        help="ROS 2 bag topic with sensor_msgs/msg/JointState (default: /joint_states)",
+    )
+
+
+_DELIMITERS = {",": ",", ";": ";", "tab": "\t", "space": " "}
+
+
+def log_format_from_args(args: argparse.Namespace) -> LogFormat | None:
+    """The log layout of the options of :func:`add_log_options` (None: the default).
+
+    A column given on the command line is required in the log; ``''`` drops an optional
+    signal.
+
+    Raises:
+        InvalidParameterError: ``--preset`` with ``--log-format``, or an invalid value.
+        ConfigError: an unreadable ``--log-format`` file.
+    """
+    from ismo.io.formats import DEFAULT_FORMAT, load_log_format, preset
+
+    if args.preset is not None and args.log_format is not None:
+        raise InvalidParameterError(
+            "--preset and --log-format both describe the log layout; give one of them."
+        )
+    changes: dict[str, Any] = {}
+    required: list[str] = []
+    if args.time_column is not None:
+        changes["time"] = args.time_column
+    if args.time_unit is not None:
+        changes["time_unit"] = args.time_unit
+    for sig in ("q", "tau", "v", "reference"):
+        pattern = getattr(args, f"{sig}_column")
+        if pattern is not None:
+            if pattern == "" and sig in ("v", "reference"):
+                changes[sig] = None
+            else:
+                changes[sig] = pattern
+                if sig in ("v", "reference"):
+                    required.append(sig)
+        scale = getattr(args, f"{sig}_scale")
+        if scale is not None:
+            changes[f"{sig}_scale"] = scale
+    if args.delimiter is not None:
+        changes["delimiter"] = _DELIMITERS[args.delimiter]
+    if args.preset is not None:
+        base = preset(args.preset)
+    elif args.log_format is not None:
+        base = load_log_format(args.log_format)
+    elif changes:
+        base = DEFAULT_FORMAT.replace(name="custom")
+    else:
+        return None
+    if not changes:
+        return base
+    keep = [r for r in base.required if changes.get(r, "") is not None]
+    changes["required"] = tuple(dict.fromkeys([*keep, *required]))
+    return base.replace(**changes)
+
+
+def read_log_from_args(
+    args: argparse.Namespace, robot: Robot, fmt: LogFormat | None, *, resample: bool = False
+) -> Log:
+    """Read ``--log`` for ``robot`` with the options of :func:`add_log_options`.
+
+    By default the log keeps its own timestamps (``resample=False``), so the observer's
+    gap rules decide; repairs are made with ``--repair-timestamps``.
+    """
+    from ismo.io.logs import read_log
+
+    return read_log(
+        args.log,
+        robot,
+        format=fmt,
+        topic=args.topic,
+        allow_gaps=args.allow_gaps,
+        gap_threshold=args.gap_threshold,
+        resample=resample,
+        repair_timestamps=args.repair_timestamps,
     )
 
 
@@ -137,23 +440,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="estimate velocity and external torque from a recorded log",
         description=(
             "Estimate joint velocity [rad/s], external joint torque [N m] and the switching "
-            "function s [rad] from a recorded log of joint positions q [rad] and commanded "
-            "torques tau [N m].\n\n"
+            "function s [rad] from a recorded log of joint positions q [rad] and joint "
+            "torques tau [N m]: the measured joint torque where the robot has torque "
+            "sensors (a Franka's tau_J, not tau_J_d), otherwise motor current times torque "
+            "constant (docs/logs.md).\n\n"
             "Log formats: CSV with header t [s], q_<joint> [rad], tau_<joint> [N m] (optional "
-            "truth tau_ext_<joint> [N m], v_<joint> [rad/s]; other columns are ignored and "
-            "reported); NPZ with arrays t (N,), q (N, n), tau (N, n) and optional "
-            "joint_names; a ROS 2 bag folder (sqlite3 or MCAP, needs ismo[ros]) with "
-            "sensor_msgs/msg/JointState on /joint_states. Non-uniform timestamps are "
-            "resampled to the median interval (q linearly, tau by zero-order hold).\n\n"
+            "reference tau_ext_<joint> [N m], v_<joint> [rad/s]; other columns are ignored "
+            "and reported), or any other layout with --preset / --q-column ...; NPZ with "
+            "arrays t (N,), q (N, n), tau (N, n) and optional joint_names; a ROS 2 bag folder "
+            "(sqlite3 or MCAP, needs ismo[ros]) with sensor_msgs/msg/JointState on "
+            "/joint_states. The observer runs on the log's own timestamps: its gap rules "
+            "mark the samples after a gap invalid.\n\n"
             "Output: CSV/NPZ with t [s], v_<joint> [rad/s], tau_ext_<joint> [N m], "
-            "s_<joint> [rad]."
+            "s_<joint> [rad], valid (0/1) and faults (ismo.Fault bits)."
         ),
         formatter_class=_Formatter,
     )
-    p.add_argument("--urdf", required=True, type=Path, metavar="FILE", help="robot URDF file")
-    p.add_argument(
-        "--log", required=True, type=Path, metavar="FILE", help="recorded log (.csv, .npz, bag)"
-    )
+    add_robot_options(p)
+    add_log_options(p)
     p.add_argument(
         "--out",
         type=Path,
@@ -171,60 +475,57 @@ def build_parser() -> argparse.ArgumentParser:
         "needs ismo[plot])",
     )
     p.add_argument(
-        "--gains",
-        type=Path,
-        default=None,
-        metavar="FILE.toml",
-        help="observer gains in TOML (default: Table V of the paper)",
-    )
-    p.add_argument(
         "--observer", default="ismo", metavar="NAME", help="observer to run (see ismo.observers)"
-    )
-    _add_locked_joint(p)
-    p.add_argument(
-        "--topic",
-        default=None,
-        metavar="TOPIC",
-        help="ROS 2 bag topic with sensor_msgs/msg/JointState (default: /joint_states)",
-    )
-    p.add_argument(
-        "--allow-gaps",
-        action="store_true",
-        help="accept logs with gaps longer than --gap-threshold (bridged by interpolation)",
-    )
-    from ismo.io.logs import DEFAULT_GAP_THRESHOLD
-
-    p.add_argument(
-        "--gap-threshold",
-        type=float,
-        default=DEFAULT_GAP_THRESHOLD,
-        metavar="X",
-        help="largest accepted interval between samples, in multiples of the median dt [-]",
     )
     p.add_argument(
         "--no-unit-check",
         action="store_true",
         help="skip the check that positions lie near the joint limits (it catches degrees)",
     )
-    p.add_argument(
+    g = p.add_argument_group("ISMO options (only for --observer ismo)")
+    g.add_argument(
+        "--gains",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="observer gains in TOML, e.g. from ismo design-gains (default: Table V of the "
+        "paper, which the output names)",
+    )
+    g.add_argument(
         "--discretization",
         choices=["implicit", "euler"],
-        default="implicit",
-        help="ISMO discretisation (only for --observer ismo)",
+        default=None,
+        help="ISMO discretisation (default: implicit)",
     )
-    p.add_argument(
+    g.add_argument(
         "--filter-time-constant",
         type=float,
-        default=DEFAULT_FILTER_TIME_CONSTANT,
+        default=None,
         metavar="S",
-        help="time constant τ of the disturbance extraction filter [s] (only for --observer ismo)",
+        help="time constant τ of the disturbance extraction filter [s] "
+        f"(default: {DEFAULT_FILTER_TIME_CONSTANT:g})",
     )
-    p.add_argument(
+    g.add_argument(
         "--extraction-filter",
         choices=["first_order", "butterworth", "critically_damped"],
-        default=DEFAULT_EXTRACTION_FILTER,
+        default=None,
         help="extraction filter of the disturbance; first_order is the paper's (25) "
-        "(only for --observer ismo)",
+        f"(default: {DEFAULT_EXTRACTION_FILTER})",
+    )
+    g = p.add_argument_group("momentum observer options (only for --observer momentum)")
+    g.add_argument(
+        "--momentum-gain",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="K_O",
+        help="observer gain K_O [1/s], one value or one per joint (default: 100)",
+    )
+    g.add_argument(
+        "--use-log-velocity",
+        action="store_true",
+        help="use the log's measured velocity (v_<joint>, --v-column, dq with --preset "
+        "franka) instead of differentiating q",
     )
     p.set_defaults(func=_cmd_estimate)
 
@@ -242,20 +543,51 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         formatter_class=_Formatter,
     )
-    p.add_argument("--urdf", required=True, type=Path, metavar="FILE", help="robot URDF file")
-    p.add_argument(
+    add_robot_options(p)
+    g = p.add_argument_group(
+        "disturbance set (at least one; several are combined as the library does)"
+    )
+    g.add_argument(
         "--disturbance-bound",
-        required=True,
         type=float,
+        default=None,
         metavar="NM",
-        help="bound on the external joint torque ||d_ext|| [N m]",
+        help="ball bound on the external joint torque ||d_ext|| [N m]",
+    )
+    g.add_argument(
+        "--box",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="NM",
+        help="per-joint bound |d_ext,i| <= NM_i [N m], one value per joint",
+    )
+    g.add_argument(
+        "--polytope",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="vertices of a polytope of external joint torques [N m]: a text/CSV file with "
+        "one vertex of nv values per line",
+    )
+    g.add_argument(
+        "--contact-force-bound",
+        type=float,
+        default=None,
+        metavar="N",
+        help="ball bound on a contact force [N] at --contact-frame",
+    )
+    g.add_argument(
+        "--contact-frame",
+        default=None,
+        metavar="FRAME",
+        help="frame of the contact force (a link or frame of the model)",
     )
     p.add_argument("--dt", required=True, type=float, metavar="S", help="sample period [s]")
     p.add_argument(
         "--out", type=Path, default=None, metavar="FILE.toml", help="save gains and report (TOML)"
     )
     _add_sampling(p)
-    _add_locked_joint(p)
     p.set_defaults(func=_cmd_design_gains)
 
     # -- bounds ---------------------------------------------------------------------------
@@ -279,9 +611,8 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         formatter_class=_Formatter,
     )
-    p.add_argument("--urdf", required=True, type=Path, metavar="FILE", help="robot URDF file")
+    add_robot_options(p)
     _add_sampling(p)
-    _add_locked_joint(p)
     p.set_defaults(func=_cmd_bounds)
     return parser
 
@@ -346,12 +677,6 @@ def _require_module(name: str, what: str) -> Any:
     return mod
 
 
-def _load_robot(urdf: Path, locked: Sequence[str]) -> Robot:
-    from ismo.model.robot import Robot
-
-    return Robot.from_urdf(urdf, locked_joints=tuple(locked))
-
-
 # -- reproduce --------------------------------------------------------------------------------
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from ismo.reproduce import reproduce_paper
@@ -401,52 +726,137 @@ def _load_gains(path: Path) -> Any:
         ) from exc
 
 
+#: Options of ``ismo estimate`` that only one observer uses: (dest, flag, observer).
+_OBSERVER_OPTIONS = (
+    ("gains", "--gains", "ismo"),
+    ("discretization", "--discretization", "ismo"),
+    ("filter_time_constant", "--filter-time-constant", "ismo"),
+    ("extraction_filter", "--extraction-filter", "ismo"),
+    ("momentum_gain", "--momentum-gain", "momentum"),
+    ("use_log_velocity", "--use-log-velocity", "momentum"),
+)
+
+
+def _check_observer_options(args: argparse.Namespace) -> None:
+    """Refuse an unknown observer and options that do not apply to the chosen one."""
+    from ismo.observers.registry import available_observers
+
+    names = available_observers()
+    if args.observer not in names:
+        raise InvalidParameterError(
+            f"Unknown observer {args.observer!r}; --observer takes one of {', '.join(names)}."
+        )
+    for dest, flag, owner in _OBSERVER_OPTIONS:
+        value = getattr(args, dest)
+        if value is not None and value is not False and args.observer != owner:
+            raise InvalidParameterError(
+                f"{flag} applies only to --observer {owner}, not {args.observer!r}; drop it "
+                f"or choose --observer {owner}."
+            )
+
+
+def _check_output_paths(args: argparse.Namespace, out: Path) -> None:
+    """Refuse an output that would overwrite the log, a folder, or an unknown format."""
+    if out.suffix.lower() not in (".csv", ".npz"):
+        raise InvalidParameterError(
+            f"--out {str(out)!r} must end in .csv or .npz; pick one of the two formats."
+        )
+    if out.is_dir():
+        raise InvalidParameterError(f"--out {str(out)!r} is a folder; give a file name.")
+    log = args.log
+    same = out.resolve() == log.resolve() or (out.exists() and log.exists() and out.samefile(log))
+    if same:
+        raise InvalidParameterError(
+            f"--out {str(out)!r} is the log itself; writing there would overwrite the "
+            "recording. Choose another output file."
+        )
+    if args.plot is not None:
+        if args.plot.resolve() in (log.resolve(), out.resolve()):
+            raise InvalidParameterError(
+                f"--plot {str(args.plot)!r} is the log or the output file; choose another "
+                "figure file."
+            )
+        # Before any work: a figure format matplotlib cannot write (or no matplotlib) must
+        # not surface only after the estimates were written. Imports matplotlib only here.
+        from ismo.plotting import check_figure_path
+
+        check_figure_path(args.plot, what="--plot")
+
+
+def _is_paper_arm(robot: Robot) -> bool:
+    from ismo.model.robot import Robot as _R
+
+    try:
+        ref = _R.paper_arm()
+    except IsmoError:  # pragma: no cover - the shipped file is always there
+        return False
+    return Path(robot.source).name == Path(ref.source).name and robot.nv == ref.nv
+
+
 def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observer:
     from ismo.observers.base import FaultSettings
     from ismo.observers.gains import ISMOGains
     from ismo.observers.ismo import IntegralSlidingModeObserver
+    from ismo.observers.registry import make_observer
 
-    gains = _load_gains(args.gains) if args.gains is not None else None
     name = args.observer
     # The log was checked above (or the user turned the check off): the observer need not.
     faults = FaultSettings(check_units=False)
     if name == "ismo":
+        if args.gains is not None:
+            gains = _load_gains(args.gains)
+            print(f"gains: {args.gains}")
+        else:
+            gains = ISMOGains.paper()
+            if _is_paper_arm(robot):
+                print("gains: Table V of the paper (designed for this arm)")
+            else:
+                print(
+                    "gains: Table V of the paper, designed for the 3-DOF paper arm, not for "
+                    f"{robot.source}; design gains for this robot with `ismo design-gains "
+                    f"... --dt {dt:.6g} --out gains.toml` and pass --gains gains.toml"
+                )
         return IntegralSlidingModeObserver(
             robot,
-            gains if gains is not None else ISMOGains.paper(),
+            gains,
             dt,
-            discretization=args.discretization,
-            filter_time_constant=args.filter_time_constant,
-            extraction_filter=args.extraction_filter,
+            discretization=args.discretization or "implicit",
+            filter_time_constant=(
+                DEFAULT_FILTER_TIME_CONSTANT
+                if args.filter_time_constant is None
+                else args.filter_time_constant
+            ),
+            extraction_filter=args.extraction_filter or DEFAULT_EXTRACTION_FILTER,
             faults=faults,
         )
-    registry = _optional_module("ismo.observers.registry")
-    if registry is None:
-        raise InvalidParameterError(
-            f"Unknown observer {name!r}; this installation provides only 'ismo'."
-        )
-    make_observer = registry.make_observer
-    if gains is not None:
-        raise InvalidParameterError(
-            f"--gains holds ISMO gains and applies only to --observer ismo, not {name!r}."
-        )
-    obs: Observer = make_observer(name, robot, dt=dt, faults=faults)
+    options: dict[str, Any] = {}
+    if name == "momentum" and args.momentum_gain is not None:
+        k = args.momentum_gain
+        options["gain"] = k[0] if len(k) == 1 else np.asarray(k, dtype=float)
+    obs: Observer = make_observer(name, robot, dt=dt, faults=faults, **options)
     return obs
 
 
 def run_observer(
-    observer: Observer, log: Log, *, progress: bool = False, **initial: Any
+    observer: Observer,
+    log: Log,
+    *,
+    progress: bool = False,
+    use_velocity: bool = False,
+    **initial: Any,
 ) -> ObserverResult:
-    """Run ``observer`` over ``log``, optionally with a tqdm progress bar on stderr.
+    """Run ``observer`` over ``log`` on the log's timestamps, optionally with a progress bar.
 
-    Without a progress bar this is :meth:`Observer.estimate`; with it, the samples are fed
-    one at a time through :meth:`Observer.reset` and :meth:`Observer.update`, which run
-    the same per-sample code, so the numbers are the same.
+    Without a progress bar this is :meth:`Observer.estimate` with ``t=log.t``; with it,
+    the samples are fed one at a time through :meth:`Observer.reset` and
+    :meth:`Observer.update` with the same times, which run the same per-sample code, so
+    the numbers, validity flags and fault bits are the same.
 
     Args:
         observer: the observer, built for ``log.dt``.
         log: the recorded log.
         progress: show a progress bar (needs ``tqdm``).
+        use_velocity: feed the log's measured velocity ``log.v`` to the observer.
         **initial: the observer's initial state, as for :meth:`Observer.reset`.
 
     Returns:
@@ -454,9 +864,15 @@ def run_observer(
     """
     from ismo.observers.base import ObserverResult
 
+    v = log.v if use_velocity else None
+    if use_velocity and v is None:
+        raise InvalidParameterError(
+            f"--use-log-velocity: log {log.source!r} has no velocity columns; name them with "
+            "--v-column (e.g. 'dq[{i}]') or drop the option."
+        )
     t0 = float(log.t[0])
     if not progress:
-        return observer.estimate(log.q, log.tau, t0=t0, **initial)
+        return observer.estimate(log.q, log.tau, t=log.t, v=v, **initial)
     tqdm_mod = _optional_module("tqdm")
     if tqdm_mod is None:
         raise MissingDependencyError("The progress bar needs tqdm; pip install tqdm.")
@@ -466,19 +882,23 @@ def run_observer(
     vel = np.empty((n, nv))
     text = np.empty((n, nv))
     sl = np.empty((n, nv))
-    valid = np.ones(n, dtype=bool)
+    faults = np.zeros(n, dtype=np.uint8)
     observer.reset(log.q[0], t0=t0, **initial)
+    extra: dict[str, Any] = {}
     for k in tqdm(range(n), desc="estimating", unit="sample", file=sys.stderr, leave=False):
-        st = observer.update(log.q[k], log.tau[k])
-        vel[k], text[k], sl[k], valid[k] = st.velocity, st.tau_ext, st.sliding, st.valid
+        if v is not None:
+            extra["v"] = v[k]
+        st = observer.update(log.q[k], log.tau[k], t=float(log.t[k]), **extra)
+        vel[k], text[k], sl[k], faults[k] = st.velocity, st.tau_ext, st.sliding, st.faults
     return ObserverResult(
-        t=t0 + observer.dt * np.arange(n, dtype=np.float64),
+        t=np.array(log.t, dtype=np.float64),
         velocity=vel,
         tau_ext=text,
         sliding=sl,
-        valid=valid,
+        valid=faults == 0,
         joint_names=tuple(observer.robot.joint_names),
         observer=observer.name or type(observer).__name__,
+        faults=faults,
     )
 
 
@@ -488,27 +908,21 @@ def _default_out(log_path: Path) -> Path:
 
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
-    from ismo.io.logs import read_log, write_estimates
+    from ismo.io.logs import write_estimates
 
+    # Cheap checks first: a typo must not cost reading a large log.
     out = args.out if args.out is not None else _default_out(args.log)
-    if out.suffix.lower() not in (".csv", ".npz"):
-        raise InvalidParameterError(
-            f"--out {str(out)!r} must end in .csv or .npz; pick one of the two formats."
-        )
-    if args.plot is not None:
-        # Before any work: a figure format matplotlib cannot write (or no matplotlib) must
-        # not surface only after the estimates were written. Imports matplotlib only here.
-        from ismo.plotting import check_figure_path
+    _check_output_paths(args, out)
+    _check_observer_options(args)
+    if args.gains is not None:
+        _load_gains(args.gains)
+    check_robot_args(args)
+    fmt = log_format_from_args(args)
+    if not args.log.exists():
+        raise InvalidParameterError(f"--log {str(args.log)!r} does not exist; check the path.")
 
-        check_figure_path(args.plot, what="--plot")
-    robot = _load_robot(args.urdf, args.locked_joint)
-    log = read_log(
-        args.log,
-        robot,
-        topic=args.topic,
-        allow_gaps=args.allow_gaps,
-        gap_threshold=args.gap_threshold,
-    )
+    robot = robot_from_args(args)
+    log = read_log_from_args(args, robot, fmt)
     if not args.no_unit_check:
         from ismo.model.plausibility import check_positions_plausible
 
@@ -517,20 +931,20 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     print(
         f"log: {log.source}: {len(log)} samples, dt = {log.dt:.6g} s, "
         f"{log.duration:.3f} s, joints {', '.join(log.joint_names)}"
+        + (f" (format {log.format})" if log.format != "ismo" else "")
     )
+    if log.repairs is not None:
+        print(f"timestamps: {log.repairs.summary()}")
     if log.ignored_columns:
         print(f"ignored: {', '.join(log.ignored_columns)}")
     observer = _make_observer(args, robot, log.dt)
     show = sys.stderr.isatty() and log.duration > PROGRESS_MIN_DURATION
-    result = run_observer(observer, log, progress=show)
+    result = run_observer(observer, log, progress=show, use_velocity=bool(args.use_log_velocity))
     path = write_estimates(out, result)
     print(f"estimates: {path}")
+    _print_validity(result)
     if log.tau_ext is not None:
-        err = np.sqrt(np.mean((result.tau_ext - log.tau_ext) ** 2, axis=0))
-        print(
-            "RMS error of tau_ext vs the log's tau_ext [N m]: "
-            + ", ".join(f"{j} {e:.4g}" for j, e in zip(log.joint_names, err, strict=True))
-        )
+        _print_comparison(result, log)
     if args.plot is not None:
         from ismo.plotting import plot_estimates
 
@@ -545,6 +959,83 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_validity(result: ObserverResult) -> None:
+    from ismo.observers.base import Fault
+
+    n = len(result)
+    bad = int(np.count_nonzero(~np.asarray(result.valid)))
+    counts = []
+    for bit in Fault:
+        if bit:
+            c = int(np.count_nonzero(np.asarray(result.faults) & int(bit)))
+            if c:
+                counts.append(f"{bit.name} {c}")
+    print(
+        f"valid: {n - bad} of {n} samples ({100.0 * (n - bad) / n:.2f} %)"
+        + (f"; faults: {', '.join(counts)}" if counts else "")
+    )
+
+
+def comparison(result: ObserverResult, reference: Any, *, max_lag: float = 0.1) -> dict[str, Any]:
+    """Per-joint agreement of the estimate with a reference torque, over valid samples.
+
+    Samples that are invalid, or where the reference is NaN, are left out.
+
+    Args:
+        result: the estimates.
+        reference: reference external torque, shape (N, nv) [N m].
+        max_lag: largest delay searched [s].
+
+    Returns:
+        ``bias`` mean of estimate − reference [N m], ``rms`` RMS of the difference after
+        removing the bias [N m], ``corr`` correlation coefficient [-], ``delay`` lag of
+        best correlation [s] (NaN where the reference does not vary), each (nv,), and
+        ``samples`` the number of samples compared.
+    """
+    from ismo.metrics import delay
+
+    ref = np.asarray(reference, dtype=float)
+    est = np.asarray(result.tau_ext, dtype=float)
+    use = np.asarray(result.valid, dtype=bool) & np.all(np.isfinite(ref), axis=1)
+    e, r = est[use], ref[use]
+    diff = e - r
+    bias = diff.mean(axis=0) if use.any() else np.full(est.shape[1], np.nan)
+    rms = np.sqrt(np.mean((diff - bias) ** 2, axis=0)) if use.any() else bias
+    corr = np.full(est.shape[1], np.nan)
+    lag = np.full(est.shape[1], np.nan)
+    dt = float(np.median(np.diff(result.t))) if len(result) > 1 else 1.0
+    grid = np.arange(len(result)) * dt
+    for j in range(est.shape[1]):
+        if e.shape[0] > 2 and np.std(e[:, j]) > 0 and np.std(r[:, j]) > 0:
+            corr[j] = float(np.corrcoef(e[:, j], r[:, j])[0, 1])
+            ej = np.where(use, est[:, j] - e[:, j].mean(), 0.0)
+            rj = np.where(use, np.nan_to_num(ref[:, j]) - r[:, j].mean(), 0.0)
+            try:
+                lag[j] = delay(grid, ej[:, None], rj[:, None], max_lag=max_lag)
+            except InvalidParameterError:
+                pass
+    return {"bias": bias, "rms": rms, "corr": corr, "delay": lag, "samples": int(use.sum())}
+
+
+def _print_comparison(result: ObserverResult, log: Log) -> None:
+    c = comparison(result, log.tau_ext)
+    print(
+        f"against the log's reference ({c['samples']} valid samples; bias = mean of "
+        "estimate - reference, RMS without the bias):"
+    )
+    width = max(len(j) for j in log.joint_names)
+    print(
+        f"  {'joint':<{width}}  {'bias [N m]':>10}  {'RMS [N m]':>9}  {'corr [-]':>8}  "
+        f"{'delay [ms]':>10}"
+    )
+    for k, j in enumerate(log.joint_names):
+        d = c["delay"][k]
+        print(
+            f"  {j:<{width}}  {c['bias'][k]:>10.4g}  {c['rms'][k]:>9.4g}  "
+            f"{c['corr'][k]:>8.3f}  {(f'{1e3 * d:.3g}' if np.isfinite(d) else 'n/a'):>10}"
+        )
+
+
 # -- design-gains and bounds ------------------------------------------------------------------
 def _bounds_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     kw: dict[str, Any] = {"seed": args.seed}
@@ -557,24 +1048,82 @@ def _bounds_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 
 def _cmd_bounds(args: argparse.Namespace) -> int:
     compute_bounds = _require_module("ismo.design.bounds", "ismo bounds").compute_bounds
-    robot = _load_robot(args.urdf, args.locked_joint)
+    robot = robot_from_args(args)
     bounds = compute_bounds(robot, **_bounds_kwargs(args))
     print(_describe(bounds))
     return 0
 
 
+def _disturbance_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The disturbance set of design-gains, checked before the robot is loaded."""
+    given = [
+        args.disturbance_bound is not None,
+        args.box is not None,
+        args.polytope is not None,
+    ]
+    if sum(given) > 1:
+        raise InvalidParameterError(
+            "--disturbance-bound, --box and --polytope each describe the joint-torque set; "
+            "give one of them (a contact force may be added)."
+        )
+    if (args.contact_force_bound is None) != (args.contact_frame is None):
+        raise InvalidParameterError(
+            "--contact-force-bound N and --contact-frame FRAME go together; give both."
+        )
+    if not any(given) and args.contact_force_bound is None:
+        raise InvalidParameterError(
+            "design-gains needs a disturbance set: --disturbance-bound NM, --box NM ..., "
+            "--polytope FILE, or --contact-force-bound N with --contact-frame FRAME."
+        )
+    kw: dict[str, Any] = {}
+    if args.disturbance_bound is not None:
+        if not args.disturbance_bound > 0:
+            raise InvalidParameterError(
+                f"--disturbance-bound must be > 0 [N m], but got {args.disturbance_bound}."
+            )
+        kw["disturbance_bound"] = args.disturbance_bound
+    if args.box is not None:
+        kw["disturbance_bound"] = np.asarray(args.box, dtype=float)
+    if args.polytope is not None:
+        try:
+            vertices = np.loadtxt(args.polytope, delimiter=None, ndmin=2, comments="#")
+        except ValueError:
+            try:
+                vertices = np.loadtxt(args.polytope, delimiter=",", ndmin=2, comments="#")
+            except ValueError as exc:
+                raise InvalidParameterError(
+                    f"--polytope {str(args.polytope)!r} is not a table of numbers ({exc}); "
+                    "write one vertex [N m] per line, nv values separated by spaces or commas."
+                ) from None
+        kw["disturbance_bound"] = vertices
+    if args.contact_force_bound is not None:
+        if not args.contact_force_bound > 0:
+            raise InvalidParameterError(
+                f"--contact-force-bound must be > 0 [N], but got {args.contact_force_bound}."
+            )
+        kw["contact_force_bound"] = args.contact_force_bound
+        kw["contact_frame"] = args.contact_frame
+    return kw
+
+
 def _cmd_design_gains(args: argparse.Namespace) -> int:
     design = _require_module("ismo.design.rule", "ismo design-gains")
-    if not args.disturbance_bound > 0:
-        raise InvalidParameterError(
-            f"--disturbance-bound must be > 0 [N m], but got {args.disturbance_bound}."
-        )
     if not args.dt > 0:
         raise InvalidParameterError(f"--dt must be > 0 [s], but got {args.dt}.")
-    robot = _load_robot(args.urdf, args.locked_joint)
-    report = design.design_report(
-        robot, dt=args.dt, disturbance_bound=args.disturbance_bound, **_bounds_kwargs(args)
-    )
+    kw = _disturbance_args(args)
+    check_robot_args(args)
+    robot = robot_from_args(args)
+    if args.box is not None and len(args.box) != robot.nv:
+        raise InvalidParameterError(
+            f"--box needs one bound per joint ({robot.nv}: {', '.join(robot.joint_names)}), "
+            f"but got {len(args.box)}."
+        )
+    if args.polytope is not None and kw["disturbance_bound"].shape[1] != robot.nv:
+        raise InvalidParameterError(
+            f"--polytope {str(args.polytope)!r} has {kw['disturbance_bound'].shape[1]} values "
+            f"per vertex; the robot has {robot.nv} joints ({', '.join(robot.joint_names)})."
+        )
+    report = design.design_report(robot, dt=args.dt, **kw, **_bounds_kwargs(args))
     gains = report.gains
     print(_describe(report))
     if args.out is not None:

@@ -105,7 +105,7 @@ class LogFormat:
             signal is read only when all its columns exist.
         layout: ``"table"`` (one CSV/text table with a header) or ``"files"`` (a folder
             with one text file per signal).
-        delimiter: column separator of a table: ``","``, ``";"``, ``"\\t"`` or ``" "``
+        delimiter: column separator of a table: ``","``, ``";"``, a tab or ``" "``
             (any run of whitespace).
     """
 

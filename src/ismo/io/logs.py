@@ -677,7 +677,7 @@ def write_estimates(path: str | Path, result: ObserverResult) -> Path:
     ``v``, ``tau_ext``, ``s`` (N, nv) and ``joint_names``.
 
     The file is written under a temporary name beside ``path`` and renamed at the end, so
-    an interrupted write leaves no truncated file under ``path``. Lines end in ``\n``.
+    an interrupted write leaves no truncated file under ``path``. Lines end in a line feed.
 
     Args:
         path: output file; its folder is created if needed.
@@ -808,7 +808,7 @@ def _write_csv(
 ) -> None:
     """Write float blocks (repr precision, exact round trip) and integer columns.
 
-    Written to a temporary file and renamed, with ``\n`` line endings.
+    Written to a temporary file and renamed, with line-feed line endings.
     """
     table = np.column_stack([np.asarray(b, dtype=float).reshape(b.shape[0], -1) for b in blocks])
     tmp = _temporary(path)

@@ -220,9 +220,13 @@ def _loadtxt_message(src: str, text: str, header: Sequence[str], order: Sequence
         )
     m = _RAGGED.search(text) or _CHANGED.search(text)
     if m:
-        fields, row = (int(m.group(2)), int(m.group(1))) if m.re is _RAGGED else (
-            int(m.group(2)),
-            int(m.group(3)),
+        fields, row = (
+            (int(m.group(2)), int(m.group(1)))
+            if m.re is _RAGGED
+            else (
+                int(m.group(2)),
+                int(m.group(3)),
+            )
         )
         return (
             f"Log {src!r}, data row {row} (line {row + 1}) has {fields} fields but the header "

@@ -1,5 +1,6 @@
-"""Model edits on the URDF: remove a tool, add a payload (:meth:`Robot.without_subtree`,
-:meth:`Robot.with_payload`).
+"""Model edits on the URDF: remove a tool, add a payload.
+
+These implement :meth:`Robot.without_subtree` and :meth:`Robot.with_payload`.
 
 A robot loaded from a URDF keeps the URDF text it was built from. An edit changes a copy
 of that XML and builds a new :class:`~ismo.model.robot.Robot` from it with the same

@@ -20,6 +20,7 @@ URDF files are read by :mod:`ismo.model.urdf`; the model checks run with
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -294,9 +295,7 @@ class Robot:
         )
         robot._package_dirs = tuple(str(p) for p in package_dirs or ())
         locked = (locked_joints,) if isinstance(locked_joints, str) else tuple(locked_joints)
-        robot._urdf_info = UrdfInfo(
-            ET.tostring(urdf.root, encoding="utf-8"), locked, check_inertia
-        )
+        robot._urdf_info = UrdfInfo(ET.tostring(urdf.root, encoding="utf-8"), locked, check_inertia)
         return robot
 
     @classmethod
