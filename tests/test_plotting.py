@@ -54,7 +54,7 @@ def figures(monkeypatch) -> list:
 
 
 def _clip(truth: np.ndarray) -> tuple[float, float]:
-    """The y range documented in _clip_to: the truth's span with 30 % padding."""
+    """The y range documented in _clip_to: the values' span with 30 % padding."""
     lo, hi = float(truth.min()), float(truth.max())
     span = max(hi - lo, 0.05 * max(abs(lo), abs(hi)), 1e-3)
     return lo - 0.3 * span, hi + 0.3 * span
@@ -126,11 +126,14 @@ def test_figure_draws_each_selected_joint_against_truth(result, run, tmp_path, f
         np.testing.assert_array_equal(truth.get_xdata(), result.t)
         np.testing.assert_array_equal(truth.get_ydata(), run.tau_ext[:, j])
         np.testing.assert_array_equal(estimate.get_ydata(), result.tau_ext[:, j])
-        np.testing.assert_allclose(torque.get_ylim(), _clip(run.tau_ext[:, j]))
+        # the axis holds the truth and the whole estimate
+        both = np.concatenate([run.tau_ext[:, j], result.tau_ext[:, j]])
+        np.testing.assert_allclose(torque.get_ylim(), _clip(both))
         truth, estimate = velocity.get_lines()
         np.testing.assert_array_equal(truth.get_ydata(), run.v[:, j])
         np.testing.assert_array_equal(estimate.get_ydata(), result.velocity[:, j])
-        np.testing.assert_allclose(velocity.get_ylim(), _clip(run.v[:, j]))
+        both = np.concatenate([run.v[:, j], result.velocity[:, j]])
+        np.testing.assert_allclose(velocity.get_ylim(), _clip(both))
         (s,) = sliding.get_lines()
         np.testing.assert_array_equal(s.get_ydata(), result.sliding[:, j])
 
@@ -146,11 +149,33 @@ def test_without_truth_only_estimates_are_drawn(result, tmp_path, figures):
     assert fig.get_suptitle() == ""  # no title given
 
 
-def test_flat_truth_still_gets_a_usable_y_range(result, tmp_path, figures):
+def test_flat_truth_axis_contains_the_estimate(result, tmp_path, figures):
+    # A zero reference (a free-motion check) must not put the estimate off-scale.
+    levels = np.array([0.0, 10.0, -4.0])
+    flat = np.tile(levels, (len(result), 1))
+    plot_estimates(result, tmp_path / "f.png", tau_ext_true=flat)
+    axes = np.array(figures[0].axes).reshape(3, 3)
+    for row, level in enumerate(levels):
+        lo, hi = axes[row, 0].get_ylim()
+        est = result.tau_ext[:, row]
+        assert lo < min(level, est.min()) and hi > max(level, est.max())
+        assert (lo, hi) == pytest.approx(_clip(np.concatenate([flat[:, row], est])))
+
+
+def test_constant_values_still_get_a_usable_y_range(result, tmp_path, figures):
     # span = max(0, 0.05 |level|, 1e-3), padded by 30 % on each side.
     levels, spans = np.array([0.0, 10.0, -4.0]), [1e-3, 0.5, 0.2]
     flat = np.tile(levels, (len(result), 1))
-    plot_estimates(result, tmp_path / "f.png", tau_ext_true=flat)
+    const = ismo.ObserverResult(
+        t=result.t,
+        velocity=result.velocity,
+        tau_ext=flat.copy(),
+        sliding=result.sliding,
+        valid=result.valid,
+        joint_names=result.joint_names,
+        observer="x",
+    )
+    plot_estimates(const, tmp_path / "f.png", tau_ext_true=flat)
     axes = np.array(figures[0].axes).reshape(3, 3)
     for row, (level, span) in enumerate(zip(levels, spans, strict=True)):
         lo, hi = axes[row, 0].get_ylim()

@@ -1004,12 +1004,12 @@ def comparison(result: ObserverResult, reference: Any, *, max_lag: float = 0.1) 
     corr = np.full(est.shape[1], np.nan)
     lag = np.full(est.shape[1], np.nan)
     dt = float(np.median(np.diff(result.t))) if len(result) > 1 else 1.0
-    grid = np.arange(len(result)) * dt
+    grid = np.arange(len(result), dtype=np.float64) * dt
     for j in range(est.shape[1]):
         if e.shape[0] > 2 and np.std(e[:, j]) > 0 and np.std(r[:, j]) > 0:
             corr[j] = float(np.corrcoef(e[:, j], r[:, j])[0, 1])
-            ej = np.where(use, est[:, j] - e[:, j].mean(), 0.0)
-            rj = np.where(use, np.nan_to_num(ref[:, j]) - r[:, j].mean(), 0.0)
+            ej = np.where(use, est[:, j] - e[:, j].mean(), 0.0).astype(np.float64)
+            rj = np.where(use, np.nan_to_num(ref[:, j]) - r[:, j].mean(), 0.0).astype(np.float64)
             try:
                 lag[j] = delay(grid, ej[:, None], rj[:, None], max_lag=max_lag)
             except InvalidParameterError:

@@ -107,14 +107,14 @@ def remove_subtree(root: ET.Element, link: str, source: str) -> tuple[ET.Element
     removed_joints: set[str] = set()
     stack = [link]
     while stack:
-        for j, child in below.get(stack.pop(), []):
-            removed_joints.add(str(j.get("name")))
-            if child not in removed_links:
-                removed_links.add(child)
-                stack.append(child)
+        for joint_el, child_link in below.get(stack.pop(), []):
+            removed_joints.add(str(joint_el.get("name")))
+            if child_link not in removed_links:
+                removed_links.add(child_link)
+                stack.append(child_link)
     for j in joints:
-        child = j.find("child")
-        if child is not None and child.get("link") == link:
+        child_el = j.find("child")
+        if child_el is not None and child_el.get("link") == link:
             removed_joints.add(str(j.get("name")))
     for el in list(out):
         if (el.tag == "link" and el.get("name") in removed_links) or (
