@@ -8,6 +8,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+import ismo.design.bounds as bounds_module
 from _helpers import attribute_docs
 from ismo import InvalidParameterError, Robot
 from ismo.design.bounds import (
@@ -204,3 +205,18 @@ def test_summary_prints_every_field_with_its_unit(arm_bounds: DynamicsBounds) ->
     assert first[2:] == ["[kg", "m^2]"]
     # The units are a class attribute, not a field: the dict and equality are unchanged.
     assert DynamicsBounds(**d) == arm_bounds
+
+
+def test_progress_bar_only_when_asked_or_on_a_terminal(paper_arm: Robot, capsys) -> None:
+    compute_bounds(paper_arm, samples=32, refine=False, progress=True)
+    assert "compute_bounds" in capsys.readouterr().err
+    compute_bounds(paper_arm, samples=32, refine=False)  # stderr captured: not a terminal
+    assert capsys.readouterr().err == ""
+    compute_bounds(paper_arm, samples=32, refine=False, progress=False)
+    assert capsys.readouterr().err == ""
+
+
+def test_chunked_sampling_pass_gives_the_same_bounds(paper_arm: Robot, monkeypatch) -> None:
+    whole = compute_bounds(paper_arm, samples=64, refine=False)
+    monkeypatch.setattr(bounds_module, "CHUNK_NUMBERS", 5 * paper_arm.nv**3)  # 13 chunks
+    assert compute_bounds(paper_arm, samples=64, refine=False) == whole

@@ -30,7 +30,6 @@ from ismo.design.sampling import DEFAULT_SAMPLES as DEFAULT_SAMPLES
 from ismo.design.sampling import (
     MAX_VERTEX_JOINTS,
     REFINE_STARTS,
-    SampledDynamics,
     half_box_vertices,
     worst_indices,
 )
@@ -41,6 +40,7 @@ from ismo.errors import InvalidParameterError
 
 if TYPE_CHECKING:
     from ismo.design.conditions import Inequality
+    from ismo.model.dynamics import Dynamics
     from ismo.model.robot import Robot
     from ismo.observers.gains import ISMOGains
 
@@ -54,6 +54,12 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 Config = tuple[float, ...]
+
+#: Numbers of the Coriolis slices C(q, e_i) held at once (nv³ per sample): 4·10⁶ float64,
+#: 32 MB, i.e. 122 samples of a 32-joint robot, all 4096 of a 7-joint one.
+CHUNK_NUMBERS = 4_000_000
+#: The quantities refined after the sampling pass, in order.
+_OBJECTIVES = ("m_min", "m_max", "c_max", "g_max", "kinetic_max", "c_rel_max")
 
 
 @dataclass(frozen=True)
@@ -278,7 +284,12 @@ def _config(name: str, value: Any) -> Config:
 
 def coriolis_slices(robot: Robot, q: Any) -> FloatArray:
     """Return C(q, e_i) for i = 1..nv stacked, shape (nv, nv, nv); C(q, v) = Σ v_i C(q, e_i)."""
-    return SampledDynamics(robot).coriolis(as_vector("q", q, robot.nv))
+    return _slices(robot.dynamics(), as_vector("q", q, robot.nv))
+
+
+def _slices(dyn: Dynamics, q: FloatArray) -> FloatArray:
+    """C(q, e_i) for every i [kg m²/rad], shape (nv, nv, nv), slice i first (no checks)."""
+    return np.stack([dyn.coriolis_matrix(q, e) for e in np.eye(dyn.nv)])
 
 
 def relative_coriolis(mass: FloatArray, slices: FloatArray) -> FloatArray:
@@ -295,9 +306,10 @@ def relative_coriolis(mass: FloatArray, slices: FloatArray) -> FloatArray:
     Returns:
         The A_i, shape (N, nv, nv, nv).
     """
-    li = np.linalg.inv(np.linalg.cholesky(mass))
+    li = np.linalg.inv(np.linalg.cholesky(mass))[:, None]  # (N, 1, nv, nv)
     sym = 0.5 * (slices + np.swapaxes(slices, -1, -2))
-    return np.einsum("kab,kibc,kdc->kiad", li, sym, li)
+    # Two batched matrix products, O(N nv⁴) (a single five-index einsum is O(N nv⁶)).
+    return np.asarray(li @ sym @ np.swapaxes(li, -1, -2), dtype=np.float64)
 
 
 def coriolis_norms(slices: FloatArray, *, iterations: int = 6) -> tuple[FloatArray, FloatArray]:
@@ -315,19 +327,34 @@ def coriolis_norms(slices: FloatArray, *, iterations: int = 6) -> tuple[FloatArr
     single = cs.ndim == 3
     if single:
         cs = cs[None]
-    gram = np.einsum("kijl,kmjl->kim", cs, cs)
+    n_conf, n = cs.shape[0], cs.shape[1]
+    flat = cs.reshape(n_conf, n, n * n)  # row i: vec C_i
+    gram = flat @ np.swapaxes(flat, -1, -2)
     w, vecs = np.linalg.eigh(gram)
-    flat = np.sqrt(np.maximum(w[:, -1], 0.0))
-    spec = np.linalg.norm(cs, ord=2, axis=(-2, -1))
-    guaranteed = np.minimum(flat, np.sqrt(np.sum(spec**2, axis=1)))
+    sigma_flat = np.sqrt(np.maximum(w[:, -1], 0.0))
+    # √(Σ‖C_i‖₂²) is needed only where it may be below σ_flat: a lower bound of it from the
+    # largest row and column norms of each C_i (‖C_i‖₂ ≥ both) settles most configurations.
+    sq = cs * cs
+    col2 = np.max(np.sum(sq, axis=-2), axis=-1)
+    row2 = np.max(np.sum(sq, axis=-1), axis=-1)
+    lower = np.sqrt(np.sum(np.maximum(col2, row2), axis=1))
+    guaranteed = sigma_flat.copy()
+    open_ = sigma_flat > lower * (1.0 - 1e-12)
+    if open_.any():
+        sub = cs[open_]
+        # ‖C_i‖₂² = λ_max(C_iᵀ C_i): a symmetric eigenproblem instead of an SVD per slice.
+        spec2 = np.maximum(np.linalg.eigvalsh(np.swapaxes(sub, -1, -2) @ sub)[..., -1], 0.0)
+        guaranteed[open_] = np.minimum(sigma_flat[open_], np.sqrt(np.sum(spec2, axis=1)))
     # Higher-order power method: maximise yᵀ C(v) x over unit v, x, y.
     v = vecs[:, :, -1]
-    best = np.zeros(cs.shape[0])
+    best = np.zeros(n_conf)
     for _ in range(iterations):
-        cv = np.einsum("kijl,ki->kjl", cs, v)
+        cv = (v[:, None, :] @ flat).reshape(n_conf, n, n)  # C(q, v) = Σ v_i C_i
         u, s, vt = np.linalg.svd(cv)
         best = np.maximum(best, s[:, 0])
-        v = np.einsum("kj,kijl,kl->ki", u[:, :, 0], cs, vt[:, 0, :])
+        # v_i = yᵀ C_i x with y, x the leading singular pair of C(q, v).
+        outer = (u[:, :, 0, None] * vt[:, 0, None, :]).reshape(n_conf, n * n, 1)
+        v = (flat @ outer)[:, :, 0]
         nrm = np.linalg.norm(v, axis=1, keepdims=True)
         v = np.where(nrm > 0, v / np.where(nrm > 0, nrm, 1.0), v)
     if single:
@@ -364,6 +391,19 @@ def _velocity_set(robot: Robot, velocity_bound: Any) -> tuple[str, FloatArray]:
     return "box", lim
 
 
+def _progress_bar(progress: bool | None, total: int) -> Any:
+    """A tqdm bar on stderr: shown on a terminal (``None``), always (True) or never (False)."""
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        desc="compute_bounds",
+        unit="step",
+        disable=None if progress is None else not progress,
+        leave=False,
+    )
+
+
 def _kinetic(mass: FloatArray, kind: str, lim: FloatArray) -> FloatArray:
     """Sup of vᵀ M v over the velocity set, for M of shape (N, n, n) -> (N,)."""
     n = mass.shape[-1]
@@ -385,14 +425,16 @@ def compute_bounds(
     seed: int = 0,
     velocity_bound: float | Sequence[float] | FloatArray | None = None,
     refine: bool = True,
+    progress: bool | None = None,
 ) -> DynamicsBounds:
     """Compute m_o, m_O, c_O, g_O, K_O of (10)–(12) and √(K_O/m_o) of Corollary 1.
 
     The joint-limit box (:func:`configuration_box`) is sampled with a scrambled Halton
     sequence; at each sample M(q) (CRBA), G(q) and the slices C(q, e_i) are evaluated on
-    the robot's model with a private ``pinocchio.Data``. Then the ``REFINE_STARTS``
-    worst samples of each quantity start a bounded L-BFGS-B search, which makes the
-    extremes trustworthy (the sampled ones are optimistic: ``*_sampled`` fields).
+    a workspace of its own (:meth:`ismo.Robot.dynamics`), a chunk of samples at a time
+    (:data:`CHUNK_NUMBERS`), so memory does not grow with ``samples`` · nv³. Then the
+    ``REFINE_STARTS`` worst samples of each quantity start a bounded L-BFGS-B search, which
+    makes the extremes trustworthy (the sampled ones are optimistic: ``*_sampled`` fields).
 
     ``c_max`` is the guaranteed per-configuration bound of :func:`coriolis_norms`,
     maximised over q; ``c_max_unit_v`` is the sampled (power-iteration) value.
@@ -404,6 +446,9 @@ def compute_bounds(
         velocity_bound: velocity set for K_O [rad/s]: None for the URDF velocity limits
             (a box), a scalar for a ball ‖v‖ ≤ r, or one value per joint for a box.
         refine: run the local refinement (recommended).
+        progress: show a tqdm progress bar on stderr (one step per sample, one per
+            refined quantity): ``None`` shows it only when stderr is a terminal, ``False``
+            never, ``True`` always.
 
     Returns:
         The bounds, each with the configuration attaining it.
@@ -416,55 +461,71 @@ def compute_bounds(
     kind, vlim = _velocity_set(robot, velocity_bound)
     lower, upper = configuration_box(robot)
     qs = sample_configurations(robot, n_samples, seed=seed)
-    dyn = SampledDynamics(robot)
+    dyn = robot.dynamics()
     n = robot.nv
-    mass = np.empty((n_samples, n, n))
+    # Per-sample scores only: the slices C(q, e_i) (nv³ numbers per sample, 1 GB for 4096
+    # samples of a 32-joint robot) are evaluated and reduced one chunk at a time.
+    chunk = max(1, CHUNK_NUMBERS // (n**3))
+    eig = np.empty((n_samples, n))
     grav = np.empty(n_samples)
-    cs = np.empty((n_samples, n, n, n))
-    for k, q in enumerate(qs):
-        mass[k] = dyn.mass(q)
-        grav[k] = math.sqrt(float(np.sum(dyn.gravity(q) ** 2)))
-        cs[k] = dyn.coriolis(q)
-    eig = np.asarray(np.linalg.eigvalsh(mass), dtype=np.float64)
-    c_guar, c_samp = coriolis_norms(cs)
-    rel_guar, _ = coriolis_norms(relative_coriolis(mass, cs))
-    kin = _kinetic(mass, kind, vlim)
-    speed = float(vlim[0]) if kind == "ball" else float(np.linalg.norm(vlim))
+    c_guar = np.empty(n_samples)
+    c_samp = np.empty(n_samples)
+    rel_guar = np.empty(n_samples)
+    kin = np.empty(n_samples)
+    with _progress_bar(progress, n_samples + len(_OBJECTIVES) * int(refine)) as bar:
+        for start in range(0, n_samples, chunk):
+            part = qs[start : start + chunk]
+            mass = np.stack([dyn.mass_matrix(q) for q in part])
+            cs = np.stack([_slices(dyn, q) for q in part])
+            stop = start + part.shape[0]
+            grav[start:stop] = [math.sqrt(float(np.sum(dyn.gravity(q) ** 2))) for q in part]
+            eig[start:stop] = np.linalg.eigvalsh(mass)
+            c_guar[start:stop], c_samp[start:stop] = coriolis_norms(cs)
+            rel_guar[start:stop] = coriolis_norms(relative_coriolis(mass, cs), iterations=0)[0]
+            kin[start:stop] = _kinetic(mass, kind, vlim)
+            bar.update(part.shape[0])
+        speed = float(vlim[0]) if kind == "ball" else float(np.linalg.norm(vlim))
 
-    objectives: dict[str, tuple[FloatArray, Callable[[FloatArray], float]]] = {
-        "m_min": (-eig[:, 0], lambda q: float(np.linalg.eigvalsh(dyn.mass(q))[0])),
-        "m_max": (eig[:, -1], lambda q: -float(np.linalg.eigvalsh(dyn.mass(q))[-1])),
-        "c_max": (c_guar, lambda q: -float(coriolis_norms(dyn.coriolis(q), iterations=0)[0])),
-        "g_max": (grav, lambda q: -float(np.linalg.norm(dyn.gravity(q)))),
-        "kinetic_max": (kin, lambda q: -float(_kinetic(dyn.mass(q)[None], kind, vlim)[0])),
-        "c_rel_max": (
-            rel_guar,
-            lambda q: (
-                -float(
-                    coriolis_norms(
-                        relative_coriolis(dyn.mass(q)[None], dyn.coriolis(q)[None]), iterations=0
-                    )[0][0]
-                )
+        objectives: dict[str, tuple[FloatArray, Callable[[FloatArray], float]]] = {
+            "m_min": (-eig[:, 0], lambda q: float(np.linalg.eigvalsh(dyn.mass_matrix(q))[0])),
+            "m_max": (eig[:, -1], lambda q: -float(np.linalg.eigvalsh(dyn.mass_matrix(q))[-1])),
+            "c_max": (c_guar, lambda q: -float(coriolis_norms(_slices(dyn, q), iterations=0)[0])),
+            "g_max": (grav, lambda q: -float(np.linalg.norm(dyn.gravity(q)))),
+            "kinetic_max": (
+                kin,
+                lambda q: -float(_kinetic(dyn.mass_matrix(q)[None], kind, vlim)[0]),
             ),
-        ),
-    }
-    sampled: dict[str, float] = {}
-    values: dict[str, float] = {}
-    configs: dict[str, FloatArray] = {}
-    for name, (score, fun) in objectives.items():
-        order = worst_indices(score, REFINE_STARTS)
-        sign = 1.0 if name == "m_min" else -1.0  # score is −value for m_min
-        sampled[name] = float(-score[order[0]]) if name == "m_min" else float(score[order[0]])
-        configs[name] = qs[order[0]].copy()
-        values[name] = sampled[name]
-        if refine:
-            best, q_best = refine_extreme(fun, qs[order], lower, upper)
-            values[name] = sign * best
-            configs[name] = q_best
+            "c_rel_max": (
+                rel_guar,
+                lambda q: (
+                    -float(
+                        coriolis_norms(
+                            relative_coriolis(dyn.mass_matrix(q)[None], _slices(dyn, q)[None]),
+                            iterations=0,
+                        )[0][0]
+                    )
+                ),
+            ),
+        }
+        sampled: dict[str, float] = {}
+        values: dict[str, float] = {}
+        configs: dict[str, FloatArray] = {}
+        for name, (score, fun) in objectives.items():
+            order = worst_indices(score, REFINE_STARTS)
+            sign = 1.0 if name == "m_min" else -1.0  # score is −value for m_min
+            sampled[name] = float(-score[order[0]]) if name == "m_min" else float(score[order[0]])
+            configs[name] = qs[order[0]].copy()
+            values[name] = sampled[name]
+            if refine:
+                bar.set_postfix_str(f"refining {name}")
+                best, q_best = refine_extreme(fun, qs[order], lower, upper)
+                values[name] = sign * best
+                configs[name] = q_best
+                bar.update(1)
     # The sampled unit-v value at the refined c configuration can only raise c_max_unit_v.
     c_unit = float(np.max(c_samp))
     if refine:
-        c_unit = max(c_unit, float(coriolis_norms(dyn.coriolis(configs["c_max"]))[1]))
+        c_unit = max(c_unit, float(coriolis_norms(_slices(dyn, configs["c_max"]))[1]))
     c_unit = min(c_unit, values["c_max"])
     return DynamicsBounds(
         m_min=values["m_min"],

@@ -15,7 +15,6 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
 from ismo._validation import whole_number
@@ -27,7 +26,6 @@ __all__ = [
     "DEFAULT_SAMPLES",
     "MAX_VERTEX_JOINTS",
     "REFINE_STARTS",
-    "SampledDynamics",
     "configuration_box",
     "half_box_vertices",
     "refine_extreme",
@@ -145,46 +143,3 @@ def refine_extreme(
         if f < best:
             best, best_q = f, q
     return float(best), best_q
-
-
-class SampledDynamics:
-    """Own ``pinocchio.Data`` plus unvalidated M(q), G(q), C(q, e_i) for sampled q [rad].
-
-    The model is only read. The configurations come from :func:`sample_configurations`,
-    so they are not validated again on every evaluation.
-
-    Args:
-        robot: the robot whose model is evaluated.
-    """
-
-    def __init__(self, robot: Robot) -> None:
-        """Create the private data and the map q → Pinocchio configuration."""
-        self.robot = robot
-        self.model = robot.model
-        self.data = robot.model.createData()
-        self.nv = robot.nv
-        self.identity = not bool(np.any(robot.continuous))
-        self.basis = np.eye(self.nv)
-
-    def qp(self, q: FloatArray) -> FloatArray:
-        """Pinocchio configuration of the joint positions q [rad], shape (nq,)."""
-        return q if self.identity else self.robot.to_pinocchio(q)
-
-    def mass(self, q: FloatArray) -> FloatArray:
-        """M(q) [kg m²], shape (nv, nv), exactly symmetric."""
-        m = np.array(pin.crba(self.model, self.data, self.qp(q)))
-        # CRBA fills the upper triangle; mirror it so M is exactly symmetric.
-        il = np.tril_indices(self.nv, -1)
-        m[il] = m.T[il]
-        return m
-
-    def gravity(self, q: FloatArray) -> FloatArray:
-        """G(q) [N m], shape (nv,)."""
-        return np.array(pin.computeGeneralizedGravity(self.model, self.data, self.qp(q)))
-
-    def coriolis(self, q: FloatArray) -> FloatArray:
-        """C(q, e_i) for every i [kg m²/rad], shape (nv, nv, nv), slice i first."""
-        qp = self.qp(q)
-        return np.stack(
-            [pin.computeCoriolisMatrix(self.model, self.data, qp, e) for e in self.basis]
-        )

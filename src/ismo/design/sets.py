@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
 from ismo._validation import nonnegative_scalar
@@ -27,7 +26,6 @@ from ismo.design.sampling import (
     DEFAULT_SAMPLES,
     MAX_VERTEX_JOINTS,
     REFINE_STARTS,
-    SampledDynamics,
     configuration_box,
     half_box_vertices,
     refine_extreme,
@@ -210,7 +208,7 @@ class _DisturbanceEval:
     """Per-configuration tight sup of ‖M⁻¹(q) d_ext‖ over the given sets."""
 
     def __init__(self, robot: Robot, sets: Sequence[DisturbanceSet]) -> None:
-        self.dyn = SampledDynamics(robot)
+        self.dyn = robot.dynamics()
         n = robot.nv
         self.radius = sum(s.radius for s in sets if isinstance(s, NormBall))
         verts: list[FloatArray] = []
@@ -240,21 +238,15 @@ class _DisturbanceEval:
 
     def __call__(self, q: FloatArray) -> float:
         dyn = self.dyn
-        m = dyn.mass(q)
+        m = dyn.mass_matrix(q)
         total = 0.0
         if self.radius > 0.0:
             total += self.radius / float(np.linalg.eigvalsh(m)[0])
         for verts in self.vertex_sets:
             total += float(np.max(np.linalg.norm(np.linalg.solve(m, verts.T), axis=0)))
-        if self.contacts:
-            qp = dyn.qp(q)
-            pin.computeJointJacobians(dyn.model, dyn.data, qp)
-            pin.updateFramePlacements(dyn.model, dyn.data)
-            for fid, force in self.contacts:
-                jac = pin.getFrameJacobian(
-                    dyn.model, dyn.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-                )[:3]
-                total += force * float(np.linalg.norm(np.linalg.solve(m, jac.T), ord=2))
+        for fid, force in self.contacts:
+            jac = dyn.frame_jacobian(q, fid, "world")[:3]
+            total += force * float(np.linalg.norm(np.linalg.solve(m, jac.T), ord=2))
         return total
 
 

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from ismo._validation import _to_float_array, as_samples
 from ismo.errors import ImplausibleInputError, InertiaError
-from ismo.model.dynamics import symmetric_crba
+from ismo.model.dynamics import Dynamics
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -121,7 +121,8 @@ def check_model_inertia(model: Any, source: str) -> None:
                 "which have no mass (no <inertial>, or zero mass); M(q) would be singular. "
                 f"Add an <inertial> with a positive mass to {link!r}, or make the joint fixed."
             )
-    data = model.createData()
+    # A workspace without configuration maps: it is fed Pinocchio configurations.
+    dyn = Dynamics(model)
     lower = np.asarray(model.lowerPositionLimit, dtype=float)
     upper = np.asarray(model.upperPositionLimit, dtype=float)
     ok = np.isfinite(lower) & np.isfinite(upper) & (upper - lower < 1e3)
@@ -133,7 +134,7 @@ def check_model_inertia(model: Any, source: str) -> None:
         q = pin.normalize(model, rng.uniform(lo, hi))  # (cos, sin) pairs of continuous joints
         configs.append((f"seeded sample {i}", np.asarray(q, dtype=float)))
     for label, q in configs:
-        mass_matrix = symmetric_crba(model, data, q)
+        mass_matrix = dyn.mass_matrix(q)
         eig, vec = np.linalg.eigh(mass_matrix)
         if not (np.all(np.isfinite(eig)) and eig[0] > MASS_MATRIX_RCOND * max(eig[-1], 0.0)):
             j = int(np.argmax(np.abs(vec[:, 0])))
