@@ -177,8 +177,9 @@ def test_check_reports_violations_and_strict_raises(
     eqs = sorted(i.equation for i in violated)
     assert eqs == ["(26)", "(35)", "(35)+(50)", "(47)"]
     assert all(not i.satisfied and i.margin <= 0 for i in violated)
-    with pytest.raises(GainConditionError, match=r"\(26\)"):
+    with pytest.raises(GainConditionError, match=r"\(26\)") as info:
         bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=256, strict=True)
+    assert info.value.violated == tuple(violated)  # the error carries the inequalities
     # A scalar ball needs no robot: d_O = r/m_o.
     v = ISMOGains.paper().check(arm_bounds, disturbance_bound=1e4)
     assert [i.name for i in v] == ["eps_s", "eps_s_layer"]

@@ -164,3 +164,30 @@ def test_validation_helpers():
 def test_unknown_friction_keyword():
     with pytest.raises(InvalidParameterError, match="friction"):
         Robot.from_urdf(ismo.model.robot.robots_dir() / "paper_arm.urdf", friction="sdf")  # type: ignore[arg-type]
+
+
+def test_invalid_parameter_carries_name_and_value():
+    with pytest.raises(InvalidParameterError, match="'dt' must be finite and > 0") as info:
+        positive_scalar("dt", -1e-3)
+    assert (info.value.name, info.value.value) == ("dt", -1e-3)
+    with pytest.raises(InvalidParameterError) as info:
+        ismo.ISMOGains.paper().replace(gamma1=True)
+    assert (info.value.name, info.value.value) == ("gamma1", True)
+    with pytest.raises(InvalidParameterError) as info:
+        ismo.compute_bounds(Robot.paper_arm(), samples=0)
+    assert (info.value.name, info.value.value) == ("samples", 0)
+    assert InvalidParameterError("plain message").name is None  # the fields are optional
+
+
+def test_unknown_joint_and_frame_share_one_base(paper_arm):
+    with pytest.raises(ismo.UnknownNameError) as info:
+        Robot.from_urdf(ismo.model.robot.robots_dir() / "paper_arm.urdf", locked_joints=("x",))
+    err = info.value
+    assert isinstance(err, UnknownJointError)
+    assert (err.kind, err.name, err.joint, err.valid) == ("joint", "x", "x", paper_arm.joint_names)
+    frame = ismo.UnknownFrameError("tcp", ("a", "b"), source="arm")
+    assert isinstance(frame, ismo.UnknownNameError) and not isinstance(frame, UnknownJointError)
+    assert (frame.kind, frame.name, frame.frame, frame.source) == ("frame", "tcp", "tcp", "arm")
+    # The messages are the ones the two classes gave before they shared a base.
+    assert str(frame) == "Unknown frame 'tcp' of arm; valid frame names are: 'a', 'b'."
+    assert str(UnknownJointError("j", ())) == "Unknown joint 'j'; valid joint names are: (none)."

@@ -109,7 +109,9 @@ def whole_number(name: str, x: Any, *, minimum: int = 1, maximum: int | None = N
         else:
             ok = math.isfinite(value) and value == math.floor(value)
     if not ok or not (minimum <= value and (maximum is None or value <= maximum)):
-        raise InvalidParameterError(f"{name} must be a whole number {bounds}, but got {x!r}.")
+        raise InvalidParameterError(
+            f"{name} must be a whole number {bounds}, but got {x!r}.", name=name, value=x
+        )
     return int(value)
 
 
@@ -122,20 +124,28 @@ def nonnegative_scalar(name: str, x: Any) -> float:
     """
     if isinstance(x, (bool, np.bool_)):
         raise InvalidParameterError(
-            f"Parameter {name!r} must be a real number >= 0, but got the boolean {x!r}."
+            f"Parameter {name!r} must be a real number >= 0, but got the boolean {x!r}.",
+            name=name,
+            value=x,
         )
     if isinstance(x, (str, bytes)):
         raise InvalidParameterError(
-            f"Parameter {name!r} must be a real number >= 0, but got the string {x!r}."
+            f"Parameter {name!r} must be a real number >= 0, but got the string {x!r}.",
+            name=name,
+            value=x,
         )
     try:
         v = float(x)
     except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidParameterError(
-            f"Parameter {name!r} must be a real number >= 0, but got {x!r}."
+            f"Parameter {name!r} must be a real number >= 0, but got {x!r}.",
+            name=name,
+            value=x,
         ) from exc
     if not math.isfinite(v) or v < 0.0:
-        raise InvalidParameterError(f"Parameter {name!r} must be finite and >= 0, but got {v!r}.")
+        raise InvalidParameterError(
+            f"Parameter {name!r} must be finite and >= 0, but got {v!r}.", name=name, value=x
+        )
     return v
 
 
@@ -149,26 +159,36 @@ def positive_scalar(name: str, x: Any) -> float:
     if isinstance(x, (str, bytes)):
         raise InvalidParameterError(
             f"Parameter {name!r} must be a positive real number, but got the string {x!r}; "
-            "convert it with float() where it is read."
+            "convert it with float() where it is read.",
+            name=name,
+            value=x,
         )
     if isinstance(x, (bool, np.bool_)):
         raise InvalidParameterError(
-            f"Parameter {name!r} must be a positive real number, but got the boolean {x!r}."
+            f"Parameter {name!r} must be a positive real number, but got the boolean {x!r}.",
+            name=name,
+            value=x,
         )
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise InvalidParameterError(
-            f"Parameter {name!r} must be a positive real number, but got {x!r}."
+            f"Parameter {name!r} must be a positive real number, but got {x!r}.",
+            name=name,
+            value=x,
         ) from exc
     if arr.shape != ():
         raise InvalidParameterError(
-            f"Parameter {name!r} must be a scalar, but got an array of shape {arr.shape}."
+            f"Parameter {name!r} must be a scalar, but got an array of shape {arr.shape}.",
+            name=name,
+            value=x,
         )
     value = float(arr)
     if not np.isfinite(value) or value <= 0.0:
         raise InvalidParameterError(
-            f"Parameter {name!r} must be finite and > 0, but got {value!r}."
+            f"Parameter {name!r} must be finite and > 0, but got {value!r}.",
+            name=name,
+            value=x,
         )
     return value
 
@@ -193,6 +213,8 @@ def positive_diagonal(name: str, x: Any, n: int) -> FloatArray:
         i = int(np.flatnonzero(bad)[0])
         raise InvalidParameterError(
             f"Parameter {name!r} must be finite and > 0 in every entry, "
-            f"but entry {i} is {float(arr[i])!r}."
+            f"but entry {i} is {float(arr[i])!r}.",
+            name=name,
+            value=x,
         )
     return arr

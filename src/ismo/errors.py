@@ -11,6 +11,10 @@ Messages are full sentences that name the offending value and say how to fix it.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ismo.design.conditions import Inequality
 
 __all__ = [
     "ConfigError",
@@ -29,6 +33,7 @@ __all__ = [
     "URDFNotFoundError",
     "UnknownFrameError",
     "UnknownJointError",
+    "UnknownNameError",
     "UnknownObserverError",
     "UnknownRobotError",
     "UnsupportedModelError",
@@ -62,23 +67,47 @@ class UnknownRobotError(IsmoError, ValueError):
     """A robot name is not known to example-robot-data; the message lists valid names."""
 
 
-class UnknownJointError(IsmoError, ValueError):
+class UnknownNameError(IsmoError, ValueError):
+    """A name (of a joint, a frame, ...) is not in the model; the message lists the valid ones.
+
+    :class:`UnknownJointError` and :class:`UnknownFrameError` are its two kinds; catch this
+    class for either.
+
+    Attributes:
+        kind: what was looked up, e.g. ``"joint"`` or ``"frame"``.
+        name: the name that was not found.
+        valid: the names that do exist.
+        source: the model or file looked in (``None`` if not given).
+    """
+
+    kind = "name"
+
+    def __init__(self, name: str, valid: Sequence[str], *, source: object = None) -> None:
+        """Build the message from the unknown name and the valid names."""
+        self.name = name
+        self.valid = tuple(valid)
+        self.source = source
+        where = f" of {source}" if source is not None else ""
+        super().__init__(
+            f"Unknown {self.kind} {name!r}{where}; valid {self.kind} names are: "
+            f"{', '.join(repr(v) for v in self.valid) or '(none)'}."
+        )
+
+
+class UnknownJointError(UnknownNameError):
     """A joint name is not in the model; the message lists the valid joint names.
 
     Attributes:
-        joint: the joint name that was not found.
+        joint: the joint name that was not found (also :attr:`name`).
         valid: the joint names that do exist.
     """
 
-    def __init__(self, joint: str, valid: Sequence[str], *, source: object = None) -> None:
-        """Build the message from the unknown name and the valid names."""
-        self.joint = joint
-        self.valid = tuple(valid)
-        where = f" of {source}" if source is not None else ""
-        super().__init__(
-            f"Unknown joint {joint!r}{where}; valid joint names are: "
-            f"{', '.join(repr(v) for v in self.valid) or '(none)'}."
-        )
+    kind = "joint"
+
+    @property
+    def joint(self) -> str:
+        """The joint name that was not found."""
+        return self.name
 
 
 class ShapeError(IsmoError, ValueError):
@@ -127,11 +156,32 @@ class NonFiniteError(IsmoError, ValueError):
 
 
 class InvalidParameterError(IsmoError, ValueError):
-    """A scalar or vector parameter is out of range (e.g. ``dt <= 0``, a non-positive gain)."""
+    """A scalar or vector parameter is out of range (e.g. ``dt <= 0``, a non-positive gain).
+
+    Attributes:
+        name: the parameter's name (``None`` where the raising code does not give it).
+        value: the value that was refused, as passed (``None`` where not given).
+    """
+
+    def __init__(self, message: str, *, name: str | None = None, value: object = None) -> None:
+        """Store the parameter's name and the refused value beside the message."""
+        self.name = name
+        self.value = value
+        super().__init__(message)
 
 
 class GainConditionError(IsmoError, ValueError):
-    """Observer gains violate a sufficient condition of the paper (e.g. Theorem 1)."""
+    """Observer gains violate a sufficient condition of the paper (e.g. Theorem 1).
+
+    Attributes:
+        violated: the violated inequalities (:class:`~ismo.design.conditions.Inequality`),
+            each with its equation, both sides and its margin.
+    """
+
+    def __init__(self, message: str, violated: Sequence[Inequality] = ()) -> None:
+        """Store the violated inequalities beside the message."""
+        self.violated = tuple(violated)
+        super().__init__(message)
 
 
 class ObserverDivergedError(IsmoError, RuntimeError):
@@ -181,23 +231,20 @@ class UnknownObserverError(IsmoError, ValueError):
         )
 
 
-class UnknownFrameError(IsmoError, ValueError):
+class UnknownFrameError(UnknownNameError):
     """A frame name is not in the model; the message lists the valid frame names.
 
     Attributes:
-        frame: the frame name that was not found.
+        frame: the frame name that was not found (also :attr:`name`).
         valid: the frame names that do exist.
     """
 
-    def __init__(self, frame: str, valid: Sequence[str], *, source: object = None) -> None:
-        """Build the message from the unknown name and the valid names."""
-        self.frame = frame
-        self.valid = tuple(valid)
-        where = f" of {source}" if source is not None else ""
-        super().__init__(
-            f"Unknown frame {frame!r}{where}; valid frame names are: "
-            f"{', '.join(repr(v) for v in self.valid) or '(none)'}."
-        )
+    kind = "frame"
+
+    @property
+    def frame(self) -> str:
+        """The frame name that was not found."""
+        return self.name
 
 
 class InertiaError(URDFError):

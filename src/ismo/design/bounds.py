@@ -190,7 +190,9 @@ class DynamicsBounds:
             elif f.name in ("samples", "seed"):
                 if isinstance(v, bool) or int(v) != v or v < 0:
                     raise InvalidParameterError(
-                        f"DynamicsBounds.{f.name} must be a non-negative integer, got {v!r}."
+                        f"DynamicsBounds.{f.name} must be a non-negative integer, got {v!r}.",
+                        name=f"DynamicsBounds.{f.name}",
+                        value=v,
                     )
                 object.__setattr__(self, f.name, int(v))
             elif f.name == "refined":
@@ -198,7 +200,9 @@ class DynamicsBounds:
             elif f.name == "velocity_set":
                 if v not in ("box", "ball"):
                     raise InvalidParameterError(
-                        f"DynamicsBounds.velocity_set must be 'box' or 'ball', got {v!r}."
+                        f"DynamicsBounds.velocity_set must be 'box' or 'ball', got {v!r}.",
+                        name="DynamicsBounds.velocity_set",
+                        value=v,
                     )
             else:
                 x = float(v)
@@ -206,12 +210,16 @@ class DynamicsBounds:
                 if not math.isfinite(x) or x < 0.0 or (positive and x == 0.0):
                     need = "> 0" if positive else ">= 0"
                     raise InvalidParameterError(
-                        f"DynamicsBounds.{f.name} must be finite and {need}, got {x!r}."
+                        f"DynamicsBounds.{f.name} must be finite and {need}, got {x!r}.",
+                        name=f"DynamicsBounds.{f.name}",
+                        value=v,
                     )
                 object.__setattr__(self, f.name, x)
         if self.m_min > self.m_max:
             raise InvalidParameterError(
-                f"DynamicsBounds.m_min = {self.m_min!r} exceeds m_max = {self.m_max!r}."
+                f"DynamicsBounds.m_min = {self.m_min!r} exceeds m_max = {self.m_max!r}.",
+                name="DynamicsBounds.m_min",
+                value=self.m_min,
             )
         n = len(self.q_m_min)
         for name in (
@@ -226,7 +234,9 @@ class DynamicsBounds:
             if len(getattr(self, name)) != n:
                 raise InvalidParameterError(
                     f"DynamicsBounds.{name} has {len(getattr(self, name))} entries but "
-                    f"q_m_min has {n}; every configuration must have nv entries."
+                    f"q_m_min has {n}; every configuration must have nv entries.",
+                    name=f"DynamicsBounds.{name}",
+                    value=getattr(self, name),
                 )
 
     @property
@@ -277,7 +287,9 @@ def _config(name: str, value: Any) -> Config:
     arr = np.asarray(value, dtype=np.float64).reshape(-1)
     if arr.size == 0 or not np.all(np.isfinite(arr)):
         raise InvalidParameterError(
-            f"DynamicsBounds.{name} must be a non-empty sequence of finite numbers, got {value!r}."
+            f"DynamicsBounds.{name} must be a non-empty sequence of finite numbers, got {value!r}.",
+            name=f"DynamicsBounds.{name}",
+            value=value,
         )
     return tuple(float(x) for x in arr)
 
@@ -371,7 +383,9 @@ def _velocity_set(robot: Robot, velocity_bound: Any) -> tuple[str, FloatArray]:
             raise InvalidParameterError(
                 f"Joint {robot.joint_names[i]!r} has no usable velocity limit in the URDF "
                 f"({float(lim[i])!r}); pass velocity_bound=<rad/s> (a bound on ‖v‖, or one "
-                "value per joint) to compute_bounds."
+                "value per joint) to compute_bounds.",
+                name="velocity_bound",
+                value=velocity_bound,
             )
         return "box", lim
     arr = np.asarray(velocity_bound, dtype=np.float64)
@@ -379,14 +393,18 @@ def _velocity_set(robot: Robot, velocity_bound: Any) -> tuple[str, FloatArray]:
         r = float(arr)
         if not math.isfinite(r) or r <= 0.0:
             raise InvalidParameterError(
-                f"velocity_bound must be finite and > 0 [rad/s], but got {r!r}."
+                f"velocity_bound must be finite and > 0 [rad/s], but got {r!r}.",
+                name="velocity_bound",
+                value=velocity_bound,
             )
         return "ball", np.array([r])
     lim = as_vector("velocity_bound", arr, robot.nv)
     if (lim <= 0.0).any():
         i = int(np.flatnonzero(lim <= 0.0)[0])
         raise InvalidParameterError(
-            f"velocity_bound must be > 0 on every joint, but entry {i} is {float(lim[i])!r}."
+            f"velocity_bound must be > 0 on every joint, but entry {i} is {float(lim[i])!r}.",
+            name="velocity_bound",
+            value=velocity_bound,
         )
     return "box", lim
 

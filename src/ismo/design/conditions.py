@@ -350,6 +350,7 @@ def gains_check(
         raise GainConditionError(
             "The gains violate "
             + "; ".join(str(i) for i in bad)
-            + ". Raise the named gains or use ismo.design_gains(...)."
+            + ". Raise the named gains or use ismo.design_gains(...).",
+            bad,
         )
     return bad

@@ -130,7 +130,9 @@ def design_report(
     """
     if discretization not in ("implicit", "euler"):
         raise InvalidParameterError(
-            f"discretization must be 'implicit' or 'euler', got {discretization!r}."
+            f"discretization must be 'implicit' or 'euler', got {discretization!r}.",
+            name="discretization",
+            value=discretization,
         )
     dt = _positive("dt", dt)
     margin = _positive("margin", margin)
@@ -153,7 +155,9 @@ def design_report(
         bounds = compute_bounds(robot, samples=samples, seed=seed)
     elif bounds.nv != robot.nv:
         raise InvalidParameterError(
-            f"bounds were computed for {bounds.nv} joints but the robot has {robot.nv}."
+            f"bounds were computed for {bounds.nv} joints but the robot has {robot.nv}.",
+            name="bounds",
+            value=bounds,
         )
     dist = disturbance_bound_of_sets(robot, sets, samples=samples, seed=seed, refine=True)
     notes: list[str] = []
@@ -300,5 +304,5 @@ def design_gains(
 def _positive(name: str, value: Any) -> float:
     v = nonnegative_scalar(name, value)
     if v == 0.0:
-        raise InvalidParameterError(f"{name} must be > 0, got {v!r}.")
+        raise InvalidParameterError(f"{name} must be > 0, got {v!r}.", name=name, value=value)
     return v

@@ -102,7 +102,9 @@ class Polytope:
         if arr.ndim != 2 or arr.shape[0] < 1 or not np.all(np.isfinite(arr)):
             raise InvalidParameterError(
                 "disturbance_bound as a polytope must be a finite (k, nv) array of vertices "
-                f"with k >= 1, but got shape {arr.shape}."
+                f"with k >= 1, but got shape {arr.shape}.",
+                name="disturbance_bound",
+                value=self.vertices,
             )
         object.__setattr__(self, "vertices", tuple(tuple(float(x) for x in r) for r in arr))
 
@@ -124,7 +126,9 @@ class ContactForce:
         object.__setattr__(self, "force", nonnegative_scalar("contact_force_bound", self.force))
         if not isinstance(self.frame, str) or not self.frame:
             raise InvalidParameterError(
-                f"contact_frame must be a frame name (a non-empty string), got {self.frame!r}."
+                f"contact_frame must be a frame name (a non-empty string), got {self.frame!r}.",
+                name="contact_frame",
+                value=self.frame,
             )
 
 
@@ -164,27 +168,38 @@ def disturbance_sets(
         else:
             raise InvalidParameterError(
                 f"disturbance_bound must be a scalar [N m], a ({nv},) box or a (k, {nv}) "
-                f"array of polytope vertices, but got shape {arr.shape}."
+                f"array of polytope vertices, but got shape {arr.shape}.",
+                name="disturbance_bound",
+                value=disturbance_bound,
             )
     if contact_force_bound is not None:
         if contact_frame is None:
             raise InvalidParameterError(
                 "contact_force_bound needs contact_frame, the name of the frame where the "
-                "force acts (e.g. 'panda_hand_tcp')."
+                "force acts (e.g. 'panda_hand_tcp').",
+                name="contact_frame",
+                value=contact_frame,
             )
         out.append(ContactForce(float(contact_force_bound), contact_frame))
     elif contact_frame is not None:
         raise InvalidParameterError(
-            f"contact_frame={contact_frame!r} was given without contact_force_bound [N]."
+            f"contact_frame={contact_frame!r} was given without contact_force_bound [N].",
+            name="contact_frame",
+            value=contact_frame,
         )
     for s in out:
         if isinstance(s, Box) and len(s.half_width) != nv:
             raise InvalidParameterError(
-                f"disturbance_bound box has {len(s.half_width)} entries, the robot has {nv}."
+                f"disturbance_bound box has {len(s.half_width)} entries, the robot has {nv}.",
+                name="disturbance_bound",
+                value=s.half_width,
             )
         if isinstance(s, Polytope) and len(s.vertices[0]) != nv:
             raise InvalidParameterError(
-                f"disturbance_bound vertices have {len(s.vertices[0])} entries, the robot has {nv}."
+                f"disturbance_bound vertices have {len(s.vertices[0])} entries, the robot has "
+                f"{nv}.",
+                name="disturbance_bound",
+                value=s.vertices,
             )
     return tuple(out)
 
@@ -232,7 +247,9 @@ class _DisturbanceEval:
                     names = [f.name for f in model.frames]
                     raise InvalidParameterError(
                         f"contact_frame {s.frame!r} is not a frame of the model; valid frames "
-                        f"include {names[-6:]} (of {len(names)})."
+                        f"include {names[-6:]} (of {len(names)}).",
+                        name="contact_frame",
+                        value=s.frame,
                     )
                 self.contacts.append((int(model.getFrameId(s.frame)), s.force))
 

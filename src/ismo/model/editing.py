@@ -243,14 +243,14 @@ def rebuild(robot: Robot, root: ET.Element, removed_joints: Sequence[str], what:
         what: a description of the edit, appended to the source in messages.
     """
     from ismo.model.friction import Friction
-    from ismo.model.robot import Robot
 
     urdf = robot.urdf_info
     locked = tuple(j for j in urdf.locked_joints if j not in set(removed_joints))
     with tempfile.TemporaryDirectory(prefix="ismo-urdf-") as tmp:
         path = Path(tmp) / "edited.urdf"
         path.write_bytes(ET.tostring(root, encoding="utf-8", xml_declaration=True))
-        new = Robot.from_urdf(path, locked_joints=locked, check_inertia=urdf.check_inertia)
+        # type(robot), not an import of Robot: robot.py imports this module.
+        new = type(robot).from_urdf(path, locked_joints=locked, check_inertia=urdf.check_inertia)
     fr = robot.friction
     if not fr.is_zero:
         idx = [robot.joint_names.index(j) for j in new.joint_names]

@@ -36,7 +36,9 @@ def _read_only_nonnegative(name: str, x: Any) -> NDArray[np.float64]:
         i = int(np.flatnonzero(neg)[0])
         raise InvalidParameterError(
             f"Friction coefficient {name!r} must be >= 0 for every joint, "
-            f"but entry {i} is {float(arr[i])!r}."
+            f"but entry {i} is {float(arr[i])!r}.",
+            name=name,
+            value=x,
         )
     arr.setflags(write=False)
     return arr

@@ -281,7 +281,9 @@ class Robot:
         if isinstance(friction, str):
             if friction != "urdf":
                 raise InvalidParameterError(
-                    f"friction={friction!r} is not understood; use None, 'urdf' or a Friction."
+                    f"friction={friction!r} is not understood; use None, 'urdf' or a Friction.",
+                    name="friction",
+                    value=friction,
                 )
             fric: Friction | None = friction_from_urdf(names, urdf_joints)
         else:

@@ -193,7 +193,9 @@ def lock_joints(urdf: UrdfModel, locked_joints: Iterable[str]) -> Any:
     for name in locked:
         if not isinstance(name, str):
             raise InvalidParameterError(
-                f"locked_joints must be joint names (str), but got {name!r}."
+                f"locked_joints must be joint names (str), but got {name!r}.",
+                name="locked_joints",
+                value=name,
             )
         if name in fixed:
             raise UnknownJointError(
@@ -204,7 +206,9 @@ def lock_joints(urdf: UrdfModel, locked_joints: Iterable[str]) -> Any:
     if len(set(locked)) != len(locked):
         dup = sorted({n for n in locked if locked.count(n) > 1})
         raise InvalidParameterError(
-            f"locked_joints names {dup} more than once; give each joint once."
+            f"locked_joints names {dup} more than once; give each joint once.",
+            name="locked_joints",
+            value=locked_joints,
         )
     if not locked:
         return full_model

@@ -41,7 +41,9 @@ def _diag_field(name: str, value: Any) -> Diagonal:
     if _is_bool(value):
         raise InvalidParameterError(
             f"Gain {name!r} must be a number or per-joint numbers, but got the boolean "
-            f"{value!r}; True/False are not gains."
+            f"{value!r}; True/False are not gains.",
+            name=name,
+            value=value,
         )
     try:
         arr = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bytes)) else None
@@ -50,17 +52,23 @@ def _diag_field(name: str, value: Any) -> Diagonal:
     if arr is None or arr.ndim > 1:
         raise InvalidParameterError(
             f"Gain {name!r} must be a positive scalar or a 1-D sequence of per-joint "
-            f"values, but got {value!r}."
+            f"values, but got {value!r}.",
+            name=name,
+            value=value,
         )
     if arr.ndim == 0:
         return _scalar_field(name, float(arr), strictly_positive=True)
     if arr.size == 0:
-        raise InvalidParameterError(f"Gain {name!r} must not be an empty sequence.")
+        raise InvalidParameterError(
+            f"Gain {name!r} must not be an empty sequence.", name=name, value=value
+        )
     for i, v in enumerate(arr):
         if not math.isfinite(v) or v <= 0.0:
             raise InvalidParameterError(
                 f"Gain {name!r} must be finite and > 0 on every joint, but entry {i} is "
-                f"{float(v)!r}."
+                f"{float(v)!r}.",
+                name=name,
+                value=value,
             )
     return tuple(float(v) for v in arr)
 
@@ -70,18 +78,24 @@ def _scalar_field(name: str, value: Any, *, strictly_positive: bool) -> float:
     if _is_bool(value):
         raise InvalidParameterError(
             f"Gain {name!r} must be a real number, but got the boolean {value!r}; "
-            "True/False are not gains."
+            "True/False are not gains.",
+            name=name,
+            value=value,
         )
     try:
         v = float(value)
     except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidParameterError(
-            f"Gain {name!r} must be a real number, but got {value!r}."
+            f"Gain {name!r} must be a real number, but got {value!r}.",
+            name=name,
+            value=value,
         ) from exc
     bad = v <= 0.0 if strictly_positive else v < 0.0
     if not math.isfinite(v) or bad:
         bound = "> 0" if strictly_positive else ">= 0"
-        raise InvalidParameterError(f"Gain {name!r} must be finite and {bound}, but got {v!r}.")
+        raise InvalidParameterError(
+            f"Gain {name!r} must be finite and {bound}, but got {v!r}.", name=name, value=value
+        )
     return v
 
 
@@ -196,7 +210,9 @@ class ISMOGains:
         if check_gains is None:
             raise InvalidParameterError(
                 f"ISMOGains.check needs DynamicsBounds (from ismo.compute_bounds or "
-                f"ismo.load_bounds), but got {type(bounds).__name__}."
+                f"ismo.load_bounds), but got {type(bounds).__name__}.",
+                name="bounds",
+                value=bounds,
             )
         result: list[Inequality] = check_gains(self, **options)
         return result
