@@ -31,14 +31,14 @@ def test_short_gap_is_integrated_across(paper_arm, run, backend):
     np.testing.assert_array_equal(res.t, t)
     k = int(np.flatnonzero(t > 1.5)[0])
     assert res.faults[k] & Fault.GAP and not res.valid[k]
-    rec = (t > t[k]) & (t < t[k] + 0.05)
-    assert np.all(res.faults[rec] == Fault.RECOVERING)
-    assert res.valid[t > t[k] + 0.05].all() and res.valid[:k].all()
+    # The recovery scales with the gap: as many RECOVERING samples as were missing.
+    np.testing.assert_array_equal(res.faults[k + 1 : k + 7], Fault.RECOVERING)
+    assert res.valid[k + 7 :].all() and res.valid[:k].all()
     # Across the gap the estimate stays near the truth (τ was held and q interpolated, so
     # it is off by a few percent, flagged), and is back within 5% once recovered.
     err = np.abs(res.tau_ext - run.tau_ext[keep])
     assert err[k:].max() < 0.1 * 18.0
-    assert err[t > t[k] + 0.05].max() < 0.05 * 18.0
+    assert err[k + 7 :].max() < 0.05 * 18.0
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -55,7 +55,8 @@ class Fault(enum.IntFlag):
     GLITCH = 4
     #: A commanded torque was at or beyond the joint's effort limit.
     SATURATION = 8
-    #: Within ``recovery_time`` after a GAP or RESET: the estimate is still settling.
+    #: Within ``recovery_time`` after a RESET, or as many samples as were missing after
+    #: a GAP: the estimate is still settling.
     RECOVERING = 16
 
 
@@ -63,6 +64,10 @@ _GLITCH = int(Fault.GLITCH)
 _SATURATION = int(Fault.SATURATION)
 _RECOVERING = int(Fault.RECOVERING)
 _RESTARTED = int(Fault.GAP | Fault.RESET)
+_RESET = int(Fault.RESET)
+#: Largest relative difference between the median interval of explicit times ``t`` and
+#: dt accepted by :meth:`Observer.estimate` [-].
+T_DT_RTOL = 0.25
 #: Speed assumed for the first-difference test of a joint without a velocity limit
 #: [rad/s or m/s] (:class:`FaultSettings`).
 UNLIMITED_SPEED = 20.0
@@ -75,7 +80,8 @@ class FaultSettings:
     Attributes:
         max_gap: longest gap in the timestamps that is integrated across [s]; a longer
             one re-initialises the observer at the next sample.
-        recovery_time: how long estimates stay flagged after a gap or a reset [s].
+        recovery_time: how long estimates stay flagged after a reset [s]; after a gap
+            that is integrated across, as many samples as were missing, at most this.
         glitch_threshold: largest plausible |q_k − 2q_{k−1} + q_{k−2}| per joint
             [rad or m]; this second difference is dt²·q̈, so the default 1e-2 rad is an
             acceleration of 10⁴ rad/s² at 1 kHz. A sample beyond it is rejected and
@@ -427,11 +433,25 @@ class Observer(abc.ABC):
             self._k = -1  # the state is unusable until reset()
             raise
         if faults & _RESTARTED:
-            self._recover_until = tk + self.fault_settings.recovery_time
+            self._recover_until = max(self._recover_until, tk + self._recovery(faults, gap))
         elif tk < self._recover_until:
             faults |= _RECOVERING
         self._t_last = tk
         return faults
+
+    def _recovery(self, faults: int, gap: int) -> float:
+        """How long estimates stay flagged RECOVERING after a RESET or a bridged GAP [s].
+
+        After a reset, ``recovery_time``. After a gap of ``gap − 1`` missing samples that
+        was integrated across, as many samples as were missing (at most
+        ``recovery_time``): the bridge's error in q is second order in the gap and decays
+        within a few samples, so one dropped sample costs two flagged samples (the GAP
+        sample and one RECOVERING), not ``recovery_time``.
+        """
+        settings = self.fault_settings
+        if faults & _RESET:
+            return settings.recovery_time
+        return min(settings.recovery_time, (gap - 1 + 0.5) * self.dt)
 
     def _bridge(self, tk: float, gap: int, q: FloatArray) -> int:
         """Integrate across ``gap − 1`` missing samples, or reset after a long gap."""
@@ -580,8 +600,9 @@ class Observer(abc.ABC):
             tau: commanded joint torques, shape (N, nv) [N m].
             v: optional measured joint velocities, shape (N, nv) [rad/s], for observers
                 that use them.
-            t: optional sample times, shape (N,) [s], strictly increasing; gaps in them
-                are handled by the rules of :class:`FaultSettings`. ``None`` means
+            t: optional sample times, shape (N,) [s], strictly increasing, with a median
+                interval within 25 % of dt; gaps in them are handled by the rules of
+                :class:`FaultSettings`. ``None`` means
                 t_k = t0 + k·dt.
             t0: time of the first sample [s], when ``t`` is not given.
             **initial: observer-specific initial state, as for :meth:`reset`.
@@ -623,6 +644,7 @@ class Observer(abc.ABC):
             gaps = None
         else:
             times = self._check_times(t, n)
+            self._check_interval(times)
             t0 = float(times[0])
             steps = np.rint(np.diff(times) / self.dt).astype(np.int64)
             gaps = np.concatenate(([1], np.maximum(steps, 1)))
@@ -662,6 +684,16 @@ class Observer(abc.ABC):
             observer=self.name or type(self).__name__,
             faults=faults,
         )
+
+    def _check_interval(self, times: FloatArray) -> None:
+        """Refuse sample times whose median interval disagrees with dt by more than 25 %."""
+        med = float(np.median(np.diff(times)))
+        if not abs(med - self.dt) <= T_DT_RTOL * self.dt:
+            raise InvalidParameterError(
+                f"The sample times t have a median interval of {med:.6g} s, but the observer "
+                f"was built for dt = {self.dt:.6g} s; build it with the log's sample period, "
+                "or give t in seconds."
+            )
 
     @staticmethod
     def _check_times(t: Any, n: int) -> FloatArray:

@@ -37,8 +37,13 @@ __all__ = [
 DEFAULT_EXTRACTION_FILTER: Final = "butterworth"
 #: Largest dt·(Γ2 + ε_s/δ_u) run without substeps; explicit first-order loops need < 2.
 _MAX_EXPLICIT_LOOP_GAIN = 2.0
-#: Most internal substeps per sample; more means the gains do not suit dt.
+#: Most internal substeps per sample that ``substeps=`` accepts.
 _MAX_SUBSTEPS = 1000
+#: Most internal substeps the constructor chooses by itself (``substeps=None``): gains
+#: that need more are far too stiff for dt (a log's time in ms read as seconds gives
+#: dt = 1 s and 405 substeps with Table V), so the constructor refuses them unless
+#: ``substeps=`` is given.
+MAX_AUTO_SUBSTEPS = 10
 _ROW = {name: i for i, name in enumerate(step.ROWS)}
 _X2, _S, _E1, _HACC, _DH = _ROW["x2"], _ROW["s"], _ROW["e1"], _ROW["hacc"], _ROW["dh"]
 _QP, _QU, _X10 = _ROW["q_prev"], _ROW["q_used"], _ROW["x1_0"]
@@ -72,7 +77,8 @@ class ISMOSettings:
         filter_time_constant: τ of the extraction filter [s]; default 2.5 ms.
         discretization: ``"implicit"`` (default) or ``"euler"`` (docs/theory.md).
         substeps: internal substeps per sample of the implicit scheme; ``None`` chooses
-            the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2.
+            the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2, and refuses
+            gains that need more than ``MAX_AUTO_SUBSTEPS`` (10) of them.
         extraction: ``"injection"`` (default, Γ2 u1 + u2) or ``"u2"`` (23).
         extraction_filter: ``"first_order"`` (25), ``"butterworth"`` (default) or
             ``"critically_damped"``.
@@ -169,7 +175,8 @@ class IntegralSlidingModeObserver(Observer):
         filter_time_constant: τ of the extraction filter [s]; default 2.5 ms.
         discretization: ``"implicit"`` or ``"euler"``.
         substeps: internal substeps per sample for ``"implicit"``; ``None`` chooses
-            the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2.
+            the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2, and refuses
+            gains that need more than ``MAX_AUTO_SUBSTEPS`` (10) of them.
         extraction: ``"injection"`` (default) filters the whole injection Γ2 u1 + u2;
             ``"u2"`` filters u2 alone, as (23) reads (kept to show the bias).
         extraction_filter: the low-pass that extracts the equivalent injection:
@@ -252,11 +259,12 @@ class IntegralSlidingModeObserver(Observer):
             need = (
                 self.dt * loop_gain / _MAX_EXPLICIT_LOOP_GAIN if math.isfinite(loop_gain) else 1.0
             )
-            if not need <= _MAX_SUBSTEPS:
+            if not need <= MAX_AUTO_SUBSTEPS:
                 raise InvalidParameterError(
                     f"The e2 loop gain Γ2 + ε_s/δ_u = {loop_gain:.6g} 1/s is too stiff for "
-                    f"dt = {self.dt!r} s: it would need {need:.3g} internal substeps per sample "
-                    f"(at most {_MAX_SUBSTEPS}). Design gains for this dt with "
+                    f"dt = {self.dt!r} s: it would need {need:.3g} internal substeps per "
+                    f"sample (more than {MAX_AUTO_SUBSTEPS}). Is dt in seconds (a log's time "
+                    "in ms gives dt = 1 s)? Otherwise design gains for this dt with "
                     "ismo.design_gains(robot, dt=...), or pass substeps= explicitly."
                 )
             m = max(1, math.ceil(need))
