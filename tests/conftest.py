@@ -29,6 +29,20 @@ def panda() -> Robot:
     return Robot.from_example_robot_data("panda", locked_joints=PANDA_FINGERS)
 
 
+@pytest.fixture(scope="session")
+def bare(panda: Robot) -> Robot:
+    """The Panda arm without its hand (panda_hand removed with the fingers)."""
+    return panda.without_subtree("panda_hand")
+
+
+@pytest.fixture(scope="session")
+def panda_run(bare: Robot) -> object:
+    """0.6 s of the bare Panda arm under PD + gravity control with a push (_franka_logs)."""
+    from _franka_logs import bare_panda_run
+
+    return bare_panda_run(bare)
+
+
 @pytest.fixture(scope="session", params=["paper_arm", "panda"])
 def any_robot(request: pytest.FixtureRequest) -> Robot:
     return request.getfixturevalue(request.param)

@@ -483,3 +483,227 @@ def test_other_observer_by_name(paper_arm, logs, capsys, tmp_path):
     res = registry.make_observer("momentum", paper_arm, dt=log.dt).estimate(log.q, log.tau)
     _, data = read_csv(out)
     np.testing.assert_allclose(data[:, 4:7], res.tau_ext, rtol=1e-12, atol=1e-12)
+
+
+# -- real robots' logs: robot by name, tools, Franka layout, timestamps, honest output ------
+from _franka_logs import T0_MS, clean_csv, franka_csv  # noqa: E402
+
+PANDA = [
+    "--robot",
+    "panda",
+    "--locked-joint",
+    "panda_finger_joint1",
+    "panda_finger_joint2",
+    "--remove-subtree",
+    "panda_hand",
+]
+
+
+@pytest.fixture(scope="module")
+def franka_log(panda_run, tmp_path_factory) -> Path:
+    run = panda_run
+    ms = (T0_MS + np.arange(len(run.t))).astype(float)
+    d = tmp_path_factory.mktemp("franka")
+    return franka_csv(d / "franka.csv", ms, run.q, run.v, run.tau, run.tau_ext)
+
+
+def test_franka_log_end_to_end_matches_the_library(bare, panda_run, franka_log, tmp_path, capsys):
+    out = tmp_path / "e.csv"
+    rc = main(
+        ["estimate", *PANDA, "--preset", "franka", "--log", str(franka_log), "--out", str(out)]
+    )
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    clean = read_log(clean_csv(tmp_path / "clean.csv", panda_run, bare.joint_names), bare)
+    obs = ismo.IntegralSlidingModeObserver(bare, ismo.ISMOGains.paper(), dt=clean.dt)
+    ref = obs.estimate(clean.q, clean.tau, t=clean.t)
+    header, data = read_csv(out)
+    assert header == estimates_columns(bare.joint_names)
+    np.testing.assert_allclose(data[:, 8:15], ref.tau_ext, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(data[:, -2], ref.valid)
+    np.testing.assert_array_equal(data[:, -1], ref.faults)
+    assert "format franka" in cap.out and "gains: Table V of the paper, designed for" in cap.out
+    from ismo.cli import comparison
+
+    c = comparison(ref, panda_run.tau_ext)
+    for j, name in enumerate(bare.joint_names):
+        line = next(x for x in cap.out.splitlines() if x.strip().startswith(name + " "))
+        assert f"{c['bias'][j]:.4g}" in line and f"{c['rms'][j]:.4g}" in line
+        assert f"{c['corr'][j]:.3f}" in line
+
+
+def _fails(argv: list[str], capsys, *fragments: str) -> str:
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert len(lines) == 1 and lines[0].startswith("ismo: error: "), err
+    for f in fragments:
+        assert f in err, err
+    return err
+
+
+def test_bad_inputs_give_one_line_exit_1_and_write_nothing(
+    bare, panda_run, franka_log, tmp_path, capsys
+):
+    run = panda_run
+    out = tmp_path / "never.csv"
+    base = ["estimate", *PANDA, "--out", str(out)]
+    ms_log = write_log(
+        tmp_path / "ms.csv", (T0_MS + np.arange(len(run.t))) * 1.0, run.q, run.tau, bare.joint_names
+    )
+    _fails([*base, "--log", str(ms_log)], capsys, "--time-unit ms")
+    t = run.t.copy()
+    q2, tau2 = run.q.copy(), run.tau.copy()
+    t[11], q2[11], tau2[11] = t[10], q2[10], tau2[10]
+    dup = write_log(tmp_path / "dup.csv", t, q2, tau2, bare.joint_names)
+    _fails([*base, "--log", str(dup)], capsys, "--repair-timestamps")
+    flog = ["--preset", "franka", "--log", str(franka_log)]
+    _fails([*base, *flog, "--q-column", "pos[{i}]"], capsys, "'pos[0]'")
+    no_ref = franka_csv(
+        tmp_path / "noref.csv", (T0_MS + np.arange(len(run.t))) * 1.0, run.q, run.v, run.tau, None
+    )
+    _fails([*base, "--preset", "franka", "--log", str(no_ref)], capsys, "tau_ext_hat_filtered[0]")
+    _fails([*base, *flog, "--payload", "-1", "--payload-frame", "panda_link8"], capsys, "> 0 [kg]")
+    _fails(
+        [
+            *base,
+            *flog,
+            "--payload",
+            "1",
+            "--payload-frame",
+            "panda_link8",
+            "--payload-inertia",
+            "1",
+            "0",
+            "0",
+            "-1",
+            "0",
+            "1",
+        ],
+        capsys,
+        "not positive definite",
+    )
+    _fails([*base, *flog, "--payload-com", "0", "0", "0.1"], capsys, "--payload MASS")
+    _fails(
+        [*base, *flog, "--remove-subtree", "panda_gripper"],
+        capsys,
+        "'panda_gripper'",
+        "panda_link8",
+    )
+    _fails([*base, *flog, "--payload", "1", "--payload-frame", "tool0"], capsys, "'tool0'")
+    _fails(
+        [*base, *flog, "--observer", "momentum", "--filter-time-constant", "0.01"],
+        capsys,
+        "only to --observer ismo",
+    )
+    _fails(
+        [*base, *flog, "--observer", "ismo", "--momentum-gain", "50"],
+        capsys,
+        "only to --observer momentum",
+    )
+    assert not out.exists() and not list(tmp_path.glob(".never*"))
+    # --out equal to --log: refused, the recording untouched
+    before = franka_log.read_bytes()
+    _fails(["estimate", *PANDA, *flog, "--out", str(franka_log)], capsys, "overwrite the recording")
+    assert franka_log.read_bytes() == before
+
+
+def test_cheap_arguments_are_checked_before_the_log(tmp_path, capsys, monkeypatch):
+    import ismo.io.logs as logs
+
+    def boom(*a, **k):
+        raise AssertionError("the log was read before the arguments were checked")
+
+    monkeypatch.setattr(logs, "read_log", boom)
+    log = tmp_path / "big.csv"
+    log.write_text("t,x\n0,1\n")
+    base = ["estimate", "--urdf", str(URDF), "--log", str(log)]
+    _fails([*base, "--observer", "ismoo"], capsys, "Unknown observer 'ismoo'")
+    _fails([*base, "--gains", str(tmp_path / "none.toml")], capsys, "none.toml")
+    _fails([*base, "--out", str(tmp_path / "x.json")], capsys, ".csv or .npz")
+    _fails(
+        [*base, "--preset", "franka", "--log-format", str(tmp_path / "f.toml")], capsys, "give one"
+    )
+
+
+def test_repaired_log_and_momentum_options(bare, panda_run, tmp_path, capsys):
+    run = panda_run
+    t = run.t.copy()
+    q2, tau2, v2 = run.q.copy(), run.tau.copy(), run.v.copy()
+    t[11], q2[11], tau2[11], v2[11] = t[10], q2[10], tau2[10], v2[10]
+    dup = write_log(tmp_path / "dup.csv", t, q2, tau2, bare.joint_names, v=v2)
+    out = tmp_path / "m.npz"
+    argv = ["estimate", *PANDA, "--log", str(dup), "--out", str(out), "--repair-timestamps"]
+    rc = main([*argv, "--observer", "momentum", "--momentum-gain", "50", "--use-log-velocity"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "timestamps: dropped 1 repeated sample(s)" in cap.out
+    log = read_log(dup, bare, resample=False, repair_timestamps=True)
+    obs = ismo.make_observer("momentum", bare, dt=log.dt, gain=50.0)
+    ref = obs.estimate(log.q, log.tau, t=log.t, v=log.v)
+    with np.load(out) as z:
+        np.testing.assert_allclose(z["tau_ext"], ref.tau_ext, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(z["faults"], ref.faults)
+        np.testing.assert_array_equal(z["valid"], ref.faults == 0)
+
+
+def test_interrupted_write_leaves_no_file(paper_arm, logs, tmp_path, monkeypatch):
+    import ismo.io.logs as logs_mod
+
+    log = read_log(logs["csv"], paper_arm)
+    res = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=log.dt).estimate(
+        log.q, log.tau
+    )
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(logs_mod.os, "replace", interrupted)
+    for name in ("e.csv", "e.npz"):
+        with pytest.raises(KeyboardInterrupt):
+            logs_mod.write_estimates(tmp_path / name, res)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--box", "20", "30", "10"],
+        ["--contact-force-bound", "40", "--contact-frame", "link3"],
+        ["--polytope", "POLY"],
+        ["--disturbance-bound", "25", "--contact-force-bound", "40", "--contact-frame", "link3"],
+    ],
+)
+def test_design_gains_disturbance_sets(paper_arm, extra, tmp_path, capsys):
+    from ismo.design.rule import design_report
+
+    poly = tmp_path / "p.txt"
+    np.savetxt(poly, [[20, 0, 0], [-20, 0, 0], [0, 30, 5], [0, -30, -5]])
+    extra = [str(poly) if x == "POLY" else x for x in extra]
+    toml = tmp_path / "g.toml"
+    argv = ["design-gains", "--urdf", str(URDF), "--dt", "1e-3", "--samples", "64"]
+    rc = main([*argv, *extra, "--out", str(toml)])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    kw: dict = {}
+    if "--box" in extra:
+        kw["disturbance_bound"] = np.array([20.0, 30.0, 10.0])
+    if "--polytope" in extra:
+        kw["disturbance_bound"] = np.loadtxt(poly)
+    if "--disturbance-bound" in extra:
+        kw["disturbance_bound"] = 25.0
+    if "--contact-force-bound" in extra:
+        kw.update(contact_force_bound=40.0, contact_frame="link3")
+    ref = design_report(paper_arm, dt=1e-3, samples=64, seed=0, **kw)
+    from ismo.cli import _load_gains
+
+    assert _load_gains(toml) == ref.gains
+
+
+def test_design_gains_refuses_mismatched_sets(capsys):
+    argv = ["design-gains", "--urdf", str(URDF), "--dt", "1e-3", "--samples", "64"]
+    _fails([*argv, "--box", "1", "2"], capsys, "one bound per joint")
+    _fails([*argv, "--contact-force-bound", "40"], capsys, "go together")
+    _fails(argv, capsys, "needs a disturbance set")
+    _fails([*argv, "--box", "1", "2", "3", "--disturbance-bound", "3"], capsys, "give one")

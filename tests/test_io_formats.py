@@ -1,0 +1,275 @@
+"""Log layouts (ismo.io.formats, ismo.io.readers) and timestamps (ismo.io.timestamps).
+
+The synthetic logs are written in libfranka's layout (indexed columns, time in ms, a
+reference of opposite sign) with the faults real loggers add (repeated rows, jitter, gaps),
+and must read back to the same numbers as the clean log in ismo's own layout.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import ismo
+from _franka_logs import T0_MS, clean_csv, franka_csv
+from ismo.errors import ConfigError, InvalidParameterError, LogFormatError
+from ismo.io.formats import DEFAULT_FORMAT, PRESETS, load_log_format, preset
+from ismo.io.logs import RepeatedSamplesWarning, read_log, write_log
+from ismo.io.timestamps import repeated_samples, snap_to_tick, tick
+from ismo.sim.simulation import simulate
+
+
+def test_presets_are_valid_formats_and_documented():
+    assert set(PRESETS) == {"franka", "gaz"}
+    f = preset("franka")
+    assert (f.time, f.time_unit, f.q, f.tau, f.v, f.reference) == (
+        "duration",
+        "ms",
+        "q[{i}]",
+        "tau_J[{i}]",
+        "dq[{i}]",
+        "tau_ext_hat_filtered[{i}]",
+    )
+    assert f.reference_scale == -1.0 and f.seconds_per_unit == 1e-3
+    import ismo.io.formats as formats
+
+    for field in ("duration", "q[i]", "dq[i]", "tau_J[i]", "tau_ext_hat_filtered[i]"):
+        assert f"``{field}``" in formats.__doc__
+    with pytest.raises(InvalidParameterError, match="presets are: franka, gaz"):
+        preset("kuka")
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"time_unit": "min"}, "not a time unit"),
+        ({"q_scale": 0.0}, "finite non-zero"),
+        ({"tau_scale": True}, "finite non-zero"),
+        ({"q": "q[{k}]"}, "not valid"),
+        ({"required": ("q",)}, "only v, reference"),
+        ({"v": None, "required": ("v",)}, "pattern is None"),
+        ({"layout": "hdf5"}, "layout"),
+        ({"delimiter": "|"}, "delimiter"),
+    ],
+)
+def test_log_format_refuses_bad_fields(change, match):
+    with pytest.raises(InvalidParameterError, match=match):
+        DEFAULT_FORMAT.replace(**change)
+
+
+def test_log_format_round_trips_through_toml(tmp_path):
+    path = tmp_path / "f.toml"
+    path.write_text('preset = "franka"\ntime = "time"\nv = ""\nrequired = ["reference"]\n')
+    f = load_log_format(path)
+    assert f == preset("franka").replace(time="time", v=None, required=("reference",))
+    (tmp_path / "bad.toml").write_text('colour = "red"\n')
+    with pytest.raises(ConfigError, match="unknown key"):
+        load_log_format(tmp_path / "bad.toml")
+    (tmp_path / "bad2.toml").write_text('[format]\ntime_unit = "h"\n')
+    with pytest.raises(ConfigError, match="not a time unit"):
+        load_log_format(tmp_path / "bad2.toml")
+
+
+def test_franka_layout_reads_as_the_clean_log(bare, panda_run, tmp_path):
+    run = panda_run
+    ms = (T0_MS + np.arange(len(run.t))).astype(float)
+    fr = franka_csv(tmp_path / "franka.csv", ms, run.q, run.v, run.tau, run.tau_ext)
+    clean = read_log(clean_csv(tmp_path / "clean.csv", run, bare.joint_names), bare)
+    log = read_log(fr, bare, format="franka")
+    for key in ("t", "q", "tau", "tau_ext", "v"):
+        np.testing.assert_array_equal(getattr(log, key), getattr(clean, key), err_msg=key)
+    assert log.dt == clean.dt and log.format == "franka"
+    assert log.ignored_columns == ("success rate",)
+
+
+def test_messy_franka_log_repaired_gives_the_clean_numbers(bare, panda_run, tmp_path):
+    """Repeated rows, jitter and 1-3 sample gaps: repaired, the estimates are the clean ones."""
+    run = panda_run
+    rng = np.random.default_rng(7)
+    n = len(run.t)
+    keep = np.ones(n, dtype=bool)
+    for k0, m in ((150, 1), (300, 2), (480, 3)):  # dropped samples (2-4 ms gaps)
+        keep[k0 : k0 + m] = False
+    idx = np.flatnonzero(keep)
+    ms = (T0_MS + idx).astype(float)
+    jitter = rng.uniform(-0.25, 0.25, idx.size)
+    jitter[[0, -1]] = 0.0
+    ms = ms + jitter
+    rows = [run.q[idx], run.v[idx], run.tau[idx], run.tau_ext[idx]]
+    # the logger writes 40 states twice (same values, a later timestamp)
+    dup = np.sort(rng.choice(np.arange(5, idx.size - 5), 40, replace=False))
+    order = np.sort(np.concatenate([np.arange(idx.size), dup]))
+    ms_out = ms[order].copy()
+    again = np.concatenate([[False], order[1:] == order[:-1]])
+    ms_out[again] = 0.5 * (ms[order[again]] + ms[order[again] + 1])  # between two stamps
+    q, dq, tau, text = (a[order] for a in rows)
+    messy = franka_csv(tmp_path / "messy.csv", ms_out, q, dq, tau, text)
+
+    with pytest.warns(RepeatedSamplesWarning, match="40 exactly repeated"):
+        read_log(messy, bare, format="franka", resample=False)
+    log = read_log(messy, bare, format="franka", resample=False, repair_timestamps=True)
+    assert log.repairs is not None and log.repairs.repeated == 40
+    assert log.repairs.missing_ticks == 6 and log.repairs.snapped > 0
+    assert log.repairs.max_shift <= 0.5e-3
+    clean = read_log(
+        clean_csv(tmp_path / "clean_gaps.csv", run, bare.joint_names, keep),
+        bare,
+        resample=False,
+    )
+    np.testing.assert_allclose(log.t, clean.t, rtol=0, atol=1e-9)
+    for key in ("q", "tau", "tau_ext", "v"):
+        np.testing.assert_array_equal(getattr(log, key), getattr(clean, key), err_msg=key)
+    obs = ismo.IntegralSlidingModeObserver(bare, ismo.ISMOGains.paper(), dt=log.dt)
+    a = obs.estimate(log.q, log.tau, t=log.t)
+    b = obs.estimate(clean.q, clean.tau, t=clean.t)
+    np.testing.assert_allclose(a.tau_ext, b.tau_ext, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(a.faults, b.faults)
+    # each gap of m missing samples costs m + 1 invalid samples (<= 5 per gap)
+    assert int((~a.valid).sum()) == (1 + 1) + (1 + 2) + (1 + 3)
+
+
+def test_time_in_ms_without_a_unit_is_refused_with_the_hint(bare, panda_run, tmp_path):
+    run = panda_run
+    names = bare.joint_names
+    for unit, factor in (("ms", 1e3), ("us", 1e6), ("ns", 1e9)):
+        path = write_log(tmp_path / f"{unit}.csv", run.t * factor + 5.0, run.q, run.tau, names)
+        with pytest.raises(LogFormatError, match=f"--time-unit {unit}"):
+            read_log(path, bare)
+        log = read_log(path, bare, format=DEFAULT_FORMAT.replace(time_unit=unit))
+        assert log.dt == pytest.approx(1e-3, rel=1e-9)
+
+
+def test_robust_tick_ignores_jitter_and_counts_gaps():
+    rng = np.random.default_rng(3)
+    k = np.arange(20000)
+    k = k[(k % 997) != 5]  # some dropped samples
+    t = 12.0 + 1e-3 * k + rng.uniform(-20e-6, 20e-6, k.size)
+    assert abs(tick(t) - 1e-3) < 1e-8  # the median interval alone shifts with the gaps
+    snapped, rep = snap_to_tick(t)
+    np.testing.assert_allclose(np.diff(snapped) / tick(t), np.diff(k), rtol=0, atol=1e-6)
+    assert rep.missing_ticks == int(k[-1] - k[0] + 1 - k.size)
+
+
+def test_repeated_samples_mask_and_duplicated_rows(bare, panda_run, tmp_path):
+    q = np.array([[0.0, 1.0], [0.0, 1.0], [0.5, 1.0]])
+    tau = np.ones((3, 2))
+    np.testing.assert_array_equal(repeated_samples(q, tau), [False, True, False])
+    ref = np.array([[np.nan, 1.0]] * 3)
+    np.testing.assert_array_equal(repeated_samples(q, tau, ref), [False, False, False])
+    run = panda_run
+    t = run.t.copy()
+    q2, tau2 = run.q.copy(), run.tau.copy()
+    t[11], q2[11], tau2[11] = t[10], q2[10], tau2[10]  # a row written twice
+    path = write_log(tmp_path / "dup.csv", t, q2, tau2, bare.joint_names)
+    with pytest.raises(LogFormatError, match="--repair-timestamps"):
+        read_log(path, bare)
+    log = read_log(path, bare, repair_timestamps=True, resample=False)
+    assert len(log) == len(t) - 1 and log.repairs is not None and log.repairs.repeated == 1
+
+
+def test_nan_reference_voids_that_sample_only(bare, panda_run, tmp_path):
+    run = panda_run
+    ref = run.tau_ext.copy()
+    ref[100, 2] = np.nan
+    path = write_log(tmp_path / "nan.csv", run.t, run.q, run.tau, bare.joint_names, tau_ext=ref)
+    log = read_log(path, bare)
+    assert log.tau_ext is not None and np.isnan(log.tau_ext[100, 2])
+    assert np.isfinite(np.delete(log.tau_ext.ravel(), 100 * 7 + 2)).all()
+    q = run.q.copy()
+    q[100, 2] = np.nan
+    bad = write_log(tmp_path / "nanq.csv", run.t, q, run.tau, bare.joint_names)
+    with pytest.raises(LogFormatError, match="non-finite"):
+        read_log(bad, bare)
+
+
+def test_header_problems_get_their_own_message(bare, panda_run, tmp_path):
+    run = panda_run
+    path = write_log(tmp_path / "ok.csv", run.t, run.q, run.tau, bare.joint_names)
+    text = path.read_text()
+    (tmp_path / "semi.csv").write_text(text.replace(",", ";"))
+    with pytest.raises(LogFormatError, match="semicolon-delimited.*--delimiter ';'"):
+        read_log(tmp_path / "semi.csv", bare)
+    log = read_log(tmp_path / "semi.csv", bare, format=DEFAULT_FORMAT.replace(delimiter=";"))
+    np.testing.assert_array_equal(log.q, read_log(path, bare).q)
+    (tmp_path / "nohead.csv").write_text(text.split("\n", 1)[1])
+    with pytest.raises(LogFormatError, match="no header row"):
+        read_log(tmp_path / "nohead.csv", bare)
+
+
+def test_missing_columns_name_the_preset_and_the_fix(bare, panda_run, tmp_path):
+    run = panda_run
+    ms = (T0_MS + np.arange(len(run.t))).astype(float)
+    fr = franka_csv(tmp_path / "f.csv", ms, run.q, run.v, run.tau, None)
+    with pytest.raises(LogFormatError, match="--preset franka"):
+        read_log(fr, bare)  # default layout: q_<joint> missing, Franka names present
+    with pytest.raises(LogFormatError, match=r"tau_ext_hat_filtered\[0\].*format 'franka'"):
+        read_log(fr, bare, format="franka")  # a preset field missing from the log
+    fmt = preset("franka").replace(reference=None, required=("v",))
+    assert read_log(fr, bare, format=fmt).tau_ext is None
+    with pytest.raises(LogFormatError, match=r"'pos\[0\]'"):
+        read_log(fr, bare, format=fmt.replace(q="pos[{i}]"))  # a pattern matching nothing
+
+
+def test_npz_and_bags_take_no_format(bare, panda_run, tmp_path):
+    run = panda_run
+    path = write_log(tmp_path / "a.npz", run.t, run.q, run.tau, bare.joint_names)
+    with pytest.raises(InvalidParameterError, match="fixed layout"):
+        read_log(path, bare, format="franka")
+
+
+def test_gaz_folder_layout(bare, panda_run, tmp_path):
+    run = panda_run
+    folder = tmp_path / "rbt_log"
+    folder.mkdir()
+    np.savetxt(folder / "exciting_traj_time.txt", run.t)
+    for name, a in (("positions", run.q), ("velocity", run.v), ("torques", run.tau)):
+        np.savetxt(folder / f"exciting_traj_{name}.txt", a.reshape(-1))  # one value a line
+    log = read_log(folder, bare, format="gaz")
+    np.testing.assert_allclose(log.q, run.q, rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(log.v, run.v, rtol=1e-15, atol=1e-15)
+    assert log.tau_ext is None and log.dt == pytest.approx(1e-3)
+    (folder / "exciting_traj_torques.txt").write_text("1\n2\n")
+    with pytest.raises(LogFormatError, match="holds 2 values"):
+        read_log(folder, bare, format="gaz")
+
+
+def test_wrong_tool_model_bias_disappears_with_the_right_model(panda, panda_run):
+    """The plant is the bare arm; an observer that models the hand sees its weight."""
+    run = panda_run
+    bare = panda.without_subtree("panda_hand")
+    still = (run.t > 0.08) & (run.t < 0.19)  # before the push: no external torque
+    biases = {}
+    for label, model in (("hand", panda), ("bare", bare)):
+        obs = ismo.IntegralSlidingModeObserver(model, ismo.ISMOGains.paper(), dt=1e-3)
+        res = obs.estimate(run.q, run.tau)
+        biases[label] = np.abs((res.tau_ext - run.tau_ext)[still].mean(axis=0))
+    assert biases["hand"][[1, 3]].min() > 1.0  # the hand's 0.76 kg on joints 2 and 4
+    assert biases["bare"].max() < 0.05
+    # and the same for a payload: the plant carries 1.2 kg at the flange
+    loaded = bare.with_payload("panda_link8", 1.2, com=[0.0, 0.0, 0.05])
+    q_ref = run.q[0]
+
+    def control(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return loaded.gravity(q) + 80.0 * (q_ref - q) - 8.0 * v
+
+    sim = simulate(loaded, control, q0=q_ref, v0=np.zeros(7), duration=0.15, dt=1e-3, substeps=2)
+    late = sim.t > 0.08
+    for model, small in ((bare, False), (loaded, True)):
+        obs = ismo.IntegralSlidingModeObserver(model, ismo.ISMOGains.paper(), dt=1e-3)
+        bias = np.abs(obs.estimate(sim.q, sim.tau).tau_ext[late].mean(axis=0)).max()
+        assert (bias < 0.05) if small else (bias > 1.0)
+
+
+def test_resample_false_keeps_the_log_timestamps(bare, panda_run, tmp_path):
+    run = panda_run
+    t = run.t.copy()
+    t[300:] += 2e-3  # a 3 ms interval
+    path = write_log(tmp_path / "g.csv", t, run.q, run.tau, bare.joint_names)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        log = read_log(path, bare, resample=False)
+    np.testing.assert_array_equal(log.t, t)
+    assert not log.resampled and math.isclose(log.dt, 1e-3, rel_tol=1e-9)
