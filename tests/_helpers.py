@@ -59,3 +59,85 @@ def check_divergence_at_first_crossing(
     with pytest.raises(ObserverDivergedError) as info:
         obs.estimate(q, tau, v0_hat=v0_hat_beyond)
     assert info.value.step == 0
+
+
+# ------------------------------------------------------------------ figures
+def _data_lines(ax: Any) -> list[Any]:
+    """The curves of ``ax`` drawn in data coordinates (not the off-scale markers)."""
+    return [ln for ln in ax.get_lines() if ln.get_transform() == ax.transData]
+
+
+def assert_curves_inside_axes(fig: Any, clip_gid: str = "clipped") -> None:
+    """Every sample of every curve is inside its axes' y-limits or marked off-scale.
+
+    A sample outside the limits must belong to a contiguous off-scale stretch of its curve
+    that has a marker (gid ``clip_gid``) at the same edge and at a time inside the stretch.
+    """
+    for ax in fig.axes:
+        lo, hi = ax.get_ylim()
+        markers = [ln for ln in ax.get_lines() if ln.get_gid() == clip_gid]
+        for line in _data_lines(ax):
+            x = np.asarray(line.get_xdata(), dtype=float)
+            y = np.asarray(line.get_ydata(), dtype=float)
+            for out, edge in ((y > hi, 1.0), (y < lo, 0.0)):
+                at_edge = [
+                    np.asarray(m.get_xdata(), dtype=float)
+                    for m in markers
+                    if np.all(np.asarray(m.get_ydata()) == edge)
+                ]
+                xs = np.concatenate(at_edge) if at_edge else np.empty(0)
+                bounds = np.flatnonzero(np.diff(np.r_[0, out.astype(np.int8), 0]))
+                for a, b in zip(bounds[::2], bounds[1::2], strict=True):
+                    inside = (xs >= x[a]) & (xs <= x[b - 1])
+                    assert inside.any(), (
+                        f"{ax.get_ylabel()!r}: {line.get_label()!r} leaves the axes "
+                        f"(y-limits {lo:.4g}..{hi:.4g}) on t = {x[a]:.4g}..{x[b - 1]:.4g} s "
+                        "with no off-scale marker"
+                    )
+
+
+def _renderer(fig: Any) -> Any:
+    """Lay ``fig`` out and draw it on an Agg canvas (also after ``plt.close``)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+def assert_legends_clear_of_data(fig: Any) -> None:
+    """No legend's box covers a plotted data point of any curve (display coordinates)."""
+    renderer = _renderer(fig)
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    assert legends, "the figure has no legend"
+    for legend in legends:
+        box = legend.get_window_extent(renderer)
+        for ax in fig.axes:
+            lo, hi = ax.get_ylim()
+            for line in _data_lines(ax):
+                xy = np.column_stack([line.get_xdata(), line.get_ydata()]).astype(float)
+                xy = xy[np.isfinite(xy).all(axis=1) & (xy[:, 1] >= lo) & (xy[:, 1] <= hi)]
+                px = line.get_transform().transform(xy)
+                covered = (
+                    (px[:, 0] >= box.x0)
+                    & (px[:, 0] <= box.x1)
+                    & (px[:, 1] >= box.y0)
+                    & (px[:, 1] <= box.y1)
+                )
+                assert not covered.any(), (
+                    f"the legend covers {int(covered.sum())} point(s) of "
+                    f"{line.get_label()!r} in {ax.get_ylabel()!r}"
+                )
+
+
+def assert_title_clear_of_headings(fig: Any) -> None:
+    """The figure's suptitle overlaps no axes and no axes heading."""
+    renderer = _renderer(fig)
+    sup = fig.get_suptitle()
+    assert sup, "the figure has no suptitle"
+    box = fig._suptitle.get_window_extent(renderer)
+    for ax in fig.axes:
+        assert not box.overlaps(ax.get_window_extent(renderer)), "suptitle overlaps an axes"
+        if ax.get_title():
+            heading = ax.title.get_window_extent(renderer)
+            assert not box.overlaps(heading), f"suptitle overlaps {ax.get_title()!r}"

@@ -202,6 +202,19 @@ def test_settling_time_is_after_the_last_violation() -> None:
     assert settling_time(t, est, truth) == t[20]
 
 
+def test_settling_time_stop_examines_only_the_earlier_samples() -> None:
+    t = np.arange(1000) * 1e-3
+    truth = np.zeros((1000, 1))
+    truth[500:] = 10.0  # a jump at 0.5 s; the band is 5 % of the whole run's peak
+    est = truth.copy()
+    est[:60] = 3.0  # an initial transient, settled at 0.06 s
+    est[500:510] = 0.0  # the jump: the estimate is late by 10 samples
+    assert settling_time(t, est, truth) == t[510]
+    assert settling_time(t, est, truth, stop=0.5) == t[60]
+    with pytest.raises(InvalidParameterError, match="no sample before stop"):
+        settling_time(t, est, truth, stop=0.0)
+
+
 def test_settling_time_already_settled_and_never_settled() -> None:
     t = 0.25 + times(200)  # a run not starting at 0
     truth = np.ones((200, 1))

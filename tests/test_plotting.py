@@ -6,6 +6,7 @@ and .pgf without TeX; the CLI's --plot errors are tested there too.
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import struct
 import subprocess
@@ -24,6 +25,12 @@ import ismo.plotting as plotting  # noqa: E402
 from ismo.errors import InvalidParameterError  # noqa: E402
 from ismo.plotting import check_figure_path, figure_formats, plot_estimates  # noqa: E402
 from ismo.sim.scenarios import paper_scenario  # noqa: E402
+
+from _helpers import (  # noqa: E402
+    assert_curves_inside_axes,
+    assert_legends_clear_of_data,
+    assert_title_clear_of_headings,
+)
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -53,11 +60,12 @@ def figures(monkeypatch) -> list:
     return kept
 
 
-def _clip(truth: np.ndarray) -> tuple[float, float]:
-    """The y range documented in _clip_to: the values' span with 30 % padding."""
-    lo, hi = float(truth.min()), float(truth.max())
+def _fitted(*curves: np.ndarray, t: np.ndarray | None = None, transient: float = 0.0):
+    """The y range documented in fit_y_limits: the curves' span with Y_PAD padding."""
+    pool = np.concatenate([c if t is None else c[t >= t[0] + transient] for c in curves])
+    lo, hi = float(pool.min()), float(pool.max())
     span = max(hi - lo, 0.05 * max(abs(lo), abs(hi)), 1e-3)
-    return lo - 0.3 * span, hi + 0.3 * span
+    return lo - plotting.Y_PAD * span, hi + plotting.Y_PAD * span
 
 
 # ------------------------------------------------------------------ files
@@ -122,18 +130,19 @@ def test_figure_draws_each_selected_joint_against_truth(result, run, tmp_path, f
     for row, j in enumerate(joints):
         torque, velocity, sliding = axes[row]
         assert torque.get_ylabel().startswith(result.joint_names[j] + "\n")
-        truth, estimate = torque.get_lines()
+        estimate, truth = torque.get_lines()[:2]
         np.testing.assert_array_equal(truth.get_xdata(), result.t)
         np.testing.assert_array_equal(truth.get_ydata(), run.tau_ext[:, j])
         np.testing.assert_array_equal(estimate.get_ydata(), result.tau_ext[:, j])
-        # the axis holds the truth and the whole estimate
-        both = np.concatenate([run.tau_ext[:, j], result.tau_ext[:, j]])
-        np.testing.assert_allclose(torque.get_ylim(), _clip(both))
-        truth, estimate = velocity.get_lines()
+        assert truth.get_zorder() > estimate.get_zorder()  # the truth stays visible
+        # The axes hold the truth and the whole estimate (transient=0 by default).
+        np.testing.assert_allclose(
+            torque.get_ylim(), _fitted(run.tau_ext[:, j], result.tau_ext[:, j])
+        )
+        estimate, truth = velocity.get_lines()[:2]
         np.testing.assert_array_equal(truth.get_ydata(), run.v[:, j])
         np.testing.assert_array_equal(estimate.get_ydata(), result.velocity[:, j])
-        both = np.concatenate([run.v[:, j], result.velocity[:, j]])
-        np.testing.assert_allclose(velocity.get_ylim(), _clip(both))
+        np.testing.assert_allclose(velocity.get_ylim(), _fitted(run.v[:, j], result.velocity[:, j]))
         (s,) = sliding.get_lines()
         np.testing.assert_array_equal(s.get_ydata(), result.sliding[:, j])
 
@@ -149,37 +158,92 @@ def test_without_truth_only_estimates_are_drawn(result, tmp_path, figures):
     assert fig.get_suptitle() == ""  # no title given
 
 
-def test_flat_truth_axis_contains_the_estimate(result, tmp_path, figures):
-    # A zero reference (a free-motion check) must not put the estimate off-scale.
-    levels = np.array([0.0, 10.0, -4.0])
-    flat = np.tile(levels, (len(result), 1))
-    plot_estimates(result, tmp_path / "f.png", tau_ext_true=flat)
-    axes = np.array(figures[0].axes).reshape(3, 3)
-    for row, level in enumerate(levels):
-        lo, hi = axes[row, 0].get_ylim()
-        est = result.tau_ext[:, row]
-        assert lo < min(level, est.min()) and hi > max(level, est.max())
-        assert (lo, hi) == pytest.approx(_clip(np.concatenate([flat[:, row], est])))
-
-
-def test_constant_values_still_get_a_usable_y_range(result, tmp_path, figures):
-    # span = max(0, 0.05 |level|, 1e-3), padded by 30 % on each side.
+def test_flat_truth_and_estimate_still_get_a_usable_y_range(result, tmp_path, figures):
+    # span = max(0, 0.05 |level|, 1e-3), padded by Y_PAD on each side.
     levels, spans = np.array([0.0, 10.0, -4.0]), [1e-3, 0.5, 0.2]
     flat = np.tile(levels, (len(result), 1))
-    const = ismo.ObserverResult(
-        t=result.t,
-        velocity=result.velocity,
-        tau_ext=flat.copy(),
-        sliding=result.sliding,
-        valid=result.valid,
-        joint_names=result.joint_names,
-        observer="x",
-    )
-    plot_estimates(const, tmp_path / "f.png", tau_ext_true=flat)
+    same = dataclasses.replace(result, tau_ext=flat.copy())
+    plot_estimates(same, tmp_path / "f.png", tau_ext_true=flat)
     axes = np.array(figures[0].axes).reshape(3, 3)
+    pad = plotting.Y_PAD
     for row, (level, span) in enumerate(zip(levels, spans, strict=True)):
         lo, hi = axes[row, 0].get_ylim()
-        assert lo == pytest.approx(level - 0.3 * span) and hi == pytest.approx(level + 0.3 * span)
+        assert lo == pytest.approx(level - pad * span) and hi == pytest.approx(level + pad * span)
+
+
+def test_an_estimate_is_shown_where_the_truth_is_zero(result, tmp_path, figures):
+    # Fitted to the truth alone, a zero truth hid the whole estimate.
+    zero = np.zeros_like(result.tau_ext)
+    plot_estimates(result, tmp_path / "f.png", tau_ext_true=zero, velocity_true=zero)
+    (fig,) = figures
+    assert_curves_inside_axes(fig)
+    torque = fig.axes[0]
+    lo, hi = torque.get_ylim()
+    assert lo <= result.tau_ext[:, 0].min() and result.tau_ext[:, 0].max() <= hi
+
+
+@pytest.fixture(scope="module")
+def square(paper_arm):
+    """A square pulse from x̂(0) = 0: a start-up transient and three jumps."""
+    sim = paper_scenario("square", duration=1.2, onsets=(0.2, 0.8)).run(substeps=2)
+    obs = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=sim.dt)
+    z = np.zeros(paper_arm.nv)
+    return sim, obs.estimate(sim.q, sim.tau, q0_hat=z, v0_hat=z)
+
+
+def test_transient_is_clipped_only_with_a_visible_marker(square, tmp_path, figures):
+    sim, res = square
+    plot_estimates(
+        res, tmp_path / "f.png", tau_ext_true=sim.tau_ext, velocity_true=sim.v, transient=0.1
+    )
+    (fig,) = figures
+    assert_curves_inside_axes(fig)
+    torque = fig.axes[0]
+    # The start-up spike is off-scale and marked; after 0.1 s everything is inside.
+    np.testing.assert_allclose(
+        torque.get_ylim(), _fitted(sim.tau_ext[:, 0], res.tau_ext[:, 0], t=res.t, transient=0.1)
+    )
+    marks = [ln for ln in torque.get_lines() if ln.get_gid() == plotting.CLIP_GID]
+    assert marks and all(np.all(np.asarray(m.get_xdata()) < 0.1) for m in marks)
+    assert "off-scale" in " ".join(t.get_text() for t in fig.legends[0].get_texts())
+
+
+def test_square_figure_keeps_legend_off_the_data_and_title_off_the_headings(
+    square, tmp_path, figures
+):
+    sim, res = square
+    plot_estimates(
+        res,
+        tmp_path / "f.png",
+        tau_ext_true=sim.tau_ext,
+        velocity_true=sim.v,
+        title="Paper arm, disturbance (55) (square), implicit discretisation",
+        transient=0.1,
+    )
+    (fig,) = figures
+    assert_legends_clear_of_data(fig)
+    assert_title_clear_of_headings(fig)
+
+
+def test_title_clears_the_headings_of_a_tall_figure(result, run, tmp_path, figures):
+    # Seven rows, like the Panda: tight_layout put the suptitle on "(b) joint velocity".
+    plot_estimates(
+        result,
+        tmp_path / "f.png",
+        tau_ext_true=run.tau_ext,
+        velocity_true=run.v,
+        title="Panda: ISMO d̂_ext vs true Jᵀ F",
+        joints=[0, 1, 2, 0, 1, 2, 0],
+    )
+    (fig,) = figures
+    assert_title_clear_of_headings(fig)
+    assert_legends_clear_of_data(fig)
+    assert_curves_inside_axes(fig)
+
+
+def test_fit_y_limits_refuses_a_negative_transient(result, tmp_path):
+    with pytest.raises(InvalidParameterError, match="transient"):
+        plot_estimates(result, tmp_path / "f.png", transient=-1.0)
 
 
 # ------------------------------------------------------------------ formats and paths

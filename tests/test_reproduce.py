@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import ismo
-from ismo.metrics import rms_error, settling_time
+from ismo.metrics import recovery_times, rms_error, settling_time
 from ismo.reproduce import SKIP, reproduce_paper
 from ismo.sim.scenarios import paper_scenario
 
@@ -64,8 +64,31 @@ def test_metrics_equal_an_independent_recomputation(report):
     assert report.run("(54) implicit").rms_error_pct == report.run("(52) implicit").rms_error_pct
 
 
+def test_square_settling_is_the_initial_transient_and_recovery_is_per_jump(report):
+    # Settling used to be the last jump plus its recovery (4.009 s over 6 s).
+    sq = report.run("(55) implicit")
+    assert sq.jumps == (0.5,)  # the only jump inside the 0.8 s run
+    assert sq.settling_time < 0.1
+    assert len(sq.recovery_times) == 1 and 0.0 < sq.recovery_times[0] < 0.03
+    assert sq.recovery_time_max == sq.recovery_times[0]
+    # Recomputed: settling up to the first jump, recovery from each jump.
+    sc = paper_scenario("square", duration=DURATION)
+    sim = sc.run(substeps=4)
+    z = np.zeros(3)
+    res = ismo.IntegralSlidingModeObserver(sc.plant, ismo.ISMOGains.paper(), dt=sim.dt).estimate(
+        sim.q, sim.tau, q0_hat=z, v0_hat=z
+    )
+    assert sq.settling_time == settling_time(res.t, res.tau_ext, sim.tau_ext, stop=0.5)
+    rec = recovery_times(res.t, res.tau_ext, sim.tau_ext, [0.5])
+    assert sq.recovery_times == tuple(rec)
+    text = report.table.read_text()
+    assert f"| {1e3 * rec[0]:.0f} at 0.5 s |" in text
+    assert "initial settling [s]" in text and "recovery per jump [ms]" in text
+
+
 def test_square_run_reports_recovery_and_continuous_runs_do_not(report):
     assert np.isfinite(report.run("(55) implicit").recovery_time_max)
+    assert report.run("(56) implicit").recovery_times == ()
     assert np.isnan(report.run("(56) implicit").recovery_time_max)
     with pytest.raises(KeyError, match="runs are"):
         report.run("(99) implicit")

@@ -55,20 +55,38 @@ def peak(truth: FloatArray) -> FloatArray:
 
 
 def settling_time(
-    t: FloatArray, estimate: FloatArray, truth: FloatArray, *, fraction: float = 0.05
+    t: FloatArray,
+    estimate: FloatArray,
+    truth: FloatArray,
+    *,
+    fraction: float = 0.05,
+    stop: float = np.inf,
 ) -> float:
     """Earliest time after which |estimate − truth| ≤ fraction·peak on every joint [s].
 
-    Returns ``inf`` if the error band is still violated at the last sample.
+    The band is fraction times each joint's peak |truth| over the whole run; only samples
+    at t < ``stop`` are examined, so ``stop`` at a disturbance's first jump measures the
+    initial transient alone (the recovery after each jump is :func:`recovery_times`).
+
+    Returns ``inf`` if the error band is still violated at the last sample examined.
+
+    Raises:
+        InvalidParameterError: no sample lies before ``stop``.
     """
     t, est, tru = _check(t, estimate, truth)
     band = fraction * peak(tru)
-    bad = np.flatnonzero((np.abs(est - tru) > band).any(axis=1))
+    m = t < stop
+    if not m.any():
+        raise InvalidParameterError(
+            f"settling_time: no sample before stop = {stop} s; pick a later stop."
+        )
+    tm = t[m]
+    bad = np.flatnonzero((np.abs(est[m] - tru[m]) > band).any(axis=1))
     if bad.size == 0:
-        return float(t[0])
-    if bad[-1] + 1 >= len(t):
+        return float(tm[0])
+    if bad[-1] + 1 >= tm.size:
         return float("inf")
-    return float(t[bad[-1] + 1])
+    return float(tm[bad[-1] + 1])
 
 
 def rms_error(

@@ -16,9 +16,10 @@ which keeps the whole reproduction under a minute on two cores.
 
 It writes one PNG per run (``fig2_<discretisation>.png``, ``fig5_sin.png``,
 ``fig6_square.png``, ``fig7_triangle.png``) and ``metrics.md``, a Markdown table with, per
-run: the settling time of d̂_ext (5 % of the peak, every joint) [s], the RMS error of d̂_ext
-after 0.1 s relative to each joint's peak [%], max ‖s‖ after 0.1 s [rad], the velocity RMS
-error after 0.1 s [rad/s], and for the square pulses the longest recovery after a jump [s].
+run: the settling time of d̂_ext's initial transient (5 % of the peak, every joint,
+before the disturbance's first jump) [s], the RMS error of d̂_ext after 0.1 s relative to
+each joint's peak [%], max ‖s‖ after 0.1 s [rad], the velocity RMS error after 0.1 s
+[rad/s], and for the square pulses the recovery after each jump, separately [ms].
 """
 
 from __future__ import annotations
@@ -61,13 +62,17 @@ class RunMetrics:
         equation: the paper's disturbance equation, ``"52"``, ``"54"``, ``"55"`` or ``"56"``.
         waveform: ``"sin"``, ``"square"`` or ``"triangle"``.
         discretization: ``"implicit"`` or ``"euler"``.
-        settling_time: time after which the error of d̂_ext stays within 5 % of the peak
-            on every joint [s].
+        settling_time: settling time of the initial transient (from x̂(0) ≠ x(0)): the
+            time after which the error of d̂_ext stays within 5 % of each joint's peak on
+            every joint, examined up to the disturbance's first jump (the whole run for
+            the continuous waveforms) [s]; inf if it never settles there.
         rms_error_pct: per-joint RMS error of d̂_ext after 0.1 s, % of the joint's peak [%].
         max_s_norm: max ‖s‖ after 0.1 s [rad].
         velocity_rms: RMS error of x̂2 after 0.1 s over all joints [rad/s].
-        recovery_time_max: longest recovery after a jump of the square pulse [s]; NaN for
+        jumps: times of the square pulse's jumps inside the run [s]; empty for the
             continuous waveforms.
+        recovery_times: time after each jump until the error stays within the same band
+            [s], one per entry of ``jumps`` (inf if it does not within 0.5 s).
         figure: the PNG written, or None.
     """
 
@@ -79,8 +84,14 @@ class RunMetrics:
     rms_error_pct: tuple[float, ...]
     max_s_norm: float
     velocity_rms: float
-    recovery_time_max: float
+    jumps: tuple[float, ...]
+    recovery_times: tuple[float, ...]
     figure: Path | None
+
+    @property
+    def recovery_time_max(self) -> float:
+        """Longest recovery after a jump [s]; NaN without jumps (continuous waveforms)."""
+        return max(self.recovery_times) if self.recovery_times else float("nan")
 
     @property
     def rms_error_pct_max(self) -> float:
@@ -170,14 +181,14 @@ def reproduce_paper(
             t = res.t
             late = t >= SKIP
             rms = rms_error(t, res.tau_ext, sim.tau_ext, start=SKIP)
+            jumps: list[float] = []
             if waveform == "square":
                 jumps = [
                     x for t0, t1 in scenario.disturbance_windows for x in (t0, t1) if x < t[-1]
                 ]
-                rec = recovery_times(t, res.tau_ext, sim.tau_ext, jumps)
-                recovery = float(np.max(rec)) if rec.size else float("nan")
-            else:
-                recovery = float("nan")
+            recovery = recovery_times(t, res.tau_ext, sim.tau_ext, jumps) if jumps else ()
+            # Settling is of the initial transient alone: a jump is a recovery, not settling.
+            settle_stop = jumps[0] if jumps else np.inf
             figure = None
             if plot:
                 from ismo.plotting import plot_estimates
@@ -187,6 +198,7 @@ def reproduce_paper(
                     out / FIGURES[(waveform, disc, eq)],
                     tau_ext_true=sim.tau_ext,
                     velocity_true=sim.v,
+                    transient=SKIP,
                     title=(
                         f"Paper arm, disturbance ({eq}) ({waveform}), {disc} discretisation, "
                         f"Table V gains, dt = {sim.dt * 1e3:g} ms"
@@ -198,11 +210,12 @@ def reproduce_paper(
                     equation=eq,
                     waveform=waveform,
                     discretization=disc,
-                    settling_time=settling_time(t, res.tau_ext, sim.tau_ext),
+                    settling_time=settling_time(t, res.tau_ext, sim.tau_ext, stop=settle_stop),
                     rms_error_pct=tuple(float(x) for x in 100.0 * rms),
                     max_s_norm=float(np.linalg.norm(res.sliding[late], axis=1).max()),
                     velocity_rms=float(np.sqrt(np.mean((res.velocity[late] - sim.v[late]) ** 2))),
-                    recovery_time_max=recovery,
+                    jumps=tuple(jumps),
+                    recovery_times=tuple(float(x) for x in recovery),
                     figure=figure,
                 )
             )
@@ -219,7 +232,9 @@ def reproduce_paper(
 
 
 def _fmt(x: float, spec: str) -> str:
-    return "–" if not np.isfinite(x) else format(x, spec)
+    if np.isnan(x):
+        return "–"
+    return "never" if np.isinf(x) else format(x, spec)
 
 
 def metrics_table(runs: list[RunMetrics], *, duration: float, elapsed: float) -> str:
@@ -230,16 +245,27 @@ def metrics_table(runs: list[RunMetrics], *, duration: float, elapsed: float) ->
         f"Paper arm, Table V gains, dt = 1 ms, {duration:g} s per run, x̂1(0) = 0, x̂2(0) = 0; "
         f"metrics after t = {SKIP:g} s. Computed in {elapsed:.1f} s.",
         "",
-        "| run | waveform | settling time [s] | RMS error d̂_ext [% of peak] per joint "
-        "| max ‖s‖ [rad] | velocity RMS [rad/s] | max recovery [s] | figure |",
+        "Initial settling: when the error of d̂_ext enters 5 % of each joint's peak for good, "
+        "examined up to the disturbance's first jump. Recovery: the same band, after each "
+        "jump of the square pulse, per jump.",
+        "",
+        "| run | waveform | initial settling [s] | RMS error d̂_ext [% of peak] per joint "
+        "| max ‖s‖ [rad] | velocity RMS [rad/s] | recovery per jump [ms] | figure |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         rms = ", ".join(f"{x:.2f}" for x in r.rms_error_pct)
         fig = f"[{r.figure.name}]({r.figure.name})" if r.figure is not None else "–"
+        rec = (
+            ", ".join(
+                f"{_fmt(1e3 * x, '.0f')} at {tj:g} s"
+                for tj, x in zip(r.jumps, r.recovery_times, strict=True)
+            )
+            or "–"
+        )
         lines.append(
             f"| {r.name} | {r.waveform} | {_fmt(r.settling_time, '.3f')} | {rms} "
             f"| {r.max_s_norm:.3g} | {r.velocity_rms:.3g} "
-            f"| {_fmt(r.recovery_time_max, '.3f')} | {fig} |"
+            f"| {rec} | {fig} |"
         )
     return "\n".join(lines) + "\n"
