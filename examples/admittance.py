@@ -6,8 +6,12 @@ velocity estimate (``ismo.sim.control.AdmittanceController``). The robot holds a
 configuration; a force pushes its end effector for a while. The example shows, on the
 paper's 3-DOF arm and on the Panda:
 
-1. that the robot yields to the push (the joints and the end effector move along it) and
-   returns when the push ends;
+1. what (57) promises: the reference q_r yields to the estimated push, d̂_ext = K_p z +
+   K_d ż with z = q_r − q_d (against the same law driven by the true push), and returns
+   when the push ends; the contact torque against the displacement z. The robot's own q
+   adds the inner loop's tracking error q − q_r, which the push drives as well
+   (M⁻¹ d_ext / K_P in steady state; on the light paper arm it is larger than z, and of
+   the opposite sign on joint 1), so it is reported separately;
 2. where the loop goes unstable as K_d shrinks, as the paper warns: d̂_ext lags d_ext
    (filter (25), boundary layers (50)), and K_d⁻¹ is the gain from d̂_ext to the reference
    velocity. The sweep halves K_d from 50 and then bisects (geometrically) the last
@@ -36,7 +40,12 @@ import pinocchio as pin
 
 import ismo
 from ismo.contact import joint_torque_from_wrench
-from ismo.sim.control import AdmittanceResult, AdmittanceSettings, constant_reference
+from ismo.sim.control import (
+    AdmittanceController,
+    AdmittanceResult,
+    AdmittanceSettings,
+    constant_reference,
+)
 from ismo.sim.control import simulate_admittance as _simulate
 from ismo.sim.scenarios import PANDA_Q_HOME
 
@@ -149,16 +158,52 @@ def frame_position(robot: ismo.Robot, q: np.ndarray, frame: str) -> np.ndarray:
     return out
 
 
+def ideal_reference(case: Case, res: AdmittanceResult, kd: float = 50.0) -> np.ndarray:
+    """q_r that (57) gives when driven by the true push d_ext instead of d̂_ext [rad].
+
+    The same controller (``AdmittanceController``, K_p = 50 I, K_d = ``kd`` I) is stepped
+    along the run with d_ext in place of the estimate, so its reference is what (57)
+    promises with a perfect force sensor.
+    """
+    ctrl = AdmittanceController(case.robot, AdmittanceSettings(kp=50.0, kd=kd), res.dt)
+    ref = constant_reference(case.q0)
+    out = np.empty_like(res.q_r)
+    for k in range(len(res.t)):
+        ctrl.step(res.t[k], res.q[k], res.velocity_hat[k], res.tau_ext[k], ref(res.t[k]))
+        out[k] = ctrl.q_r
+    return out
+
+
 def yield_figures(
     case: Case, res: AdmittanceResult, window: tuple[float, float]
 ) -> dict[str, float]:
-    """Deflections at the push end and at the end of the run; hand motion along the push."""
+    """How the reference (57) and the robot yield to the push and return.
+
+    The reference's deflection z = q_r − q_d is what (57) shapes from d̂_ext; the robot's
+    q − q_d adds the inner loop's tracking error q − q_r, which the push drives too
+    (M⁻¹ d_ext / K_P in steady state), so both are reported.
+    """
     k_end = min(int(round(window[1] / DT)), len(res.t) - 1)
     rows = np.array([0, k_end, len(res.t) - 1])
     pos = frame_position(case.robot, res.q[rows], case.frame)
+    ref = frame_position(case.robot, res.q_r[rows], case.frame)
     direction = case.force / np.linalg.norm(case.force)
     along = (pos[1] - pos[0]) @ direction
+    ref_along = (ref[1] - ref[0]) @ direction
+    z = res.q_r - res.q_d
+    z_ideal = ideal_reference(case, res) - res.q_d
+    on = (res.t > window[0]) & (res.t <= window[1])
+    loaded = np.abs(res.tau_ext_hat[k_end]) > 0.05 * np.abs(res.tau_ext_hat[k_end]).max()
     return {
+        "reference_deflection_at_push_end_rad": float(np.abs(z[k_end]).max()),
+        "reference_deflection_at_end_rad": float(np.abs(z[-1]).max()),
+        "reference_hand_motion_along_push_mm": 1e3 * float(ref_along),
+        "reference_vs_ideal_57_pct": 100.0
+        * float(np.abs(z - z_ideal).max() / np.abs(z_ideal).max()),
+        "reference_along_estimate_fraction": float(
+            np.mean(np.sign(z[k_end][loaded]) == np.sign(res.tau_ext_hat[k_end][loaded]))
+        ),
+        "tracking_error_max_rad": float(np.abs(res.q - res.q_r)[on].max()),
         "joint_deflection_at_push_end_rad": float(np.abs(res.q[k_end] - case.q0).max()),
         "joint_deflection_at_end_rad": float(np.abs(res.q[-1] - case.q0).max()),
         "hand_motion_along_push_mm": 1e3 * float(along),
@@ -224,29 +269,67 @@ def sweep_kd(
 
 
 def plot_case(case: Case, res: AdmittanceResult, window: tuple[float, float], out: Path) -> Path:
-    """Joint positions, q_r and the push with its estimate, per joint."""
-    from ismo.plotting import _pyplot
+    """Per joint: the reference (57) yielding and returning, force against displacement.
+
+    Column (a): q_d, q_r from (57) with d̂_ext, q_r that (57) gives with the true push,
+    and the robot's q (which adds the inner loop's tracking error). Column (b): the
+    external torque against the reference's deflection q_r − q_d, with the static
+    stiffness line d = K_p (q_r − q_d) of (57); the loop around it is the damping K_d.
+    Column (c): d_ext and d̂_ext against time.
+    """
+    from ismo.plotting import _pyplot, fit_y_limits
 
     plt = _pyplot()
     n = case.robot.nv
-    fig, axes = plt.subplots(n, 2, figsize=(10, 1.8 * n + 1), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(n, 3, figsize=(14, 2.0 * n + 1.2), squeeze=False, layout="constrained")
+    ideal = ideal_reference(case, res)
+    kp = 50.0
     for i in range(n):
         ax = axes[i, 0]
-        ax.plot(res.t, res.q_d[:, i], "k:", lw=1, label="q_d")
-        ax.plot(res.t, res.q_r[:, i], "C1", lw=1, label="q_r (57)")
-        ax.plot(res.t, res.q[:, i], "C0", lw=1.2, label="q")
-        ax.axvspan(*window, color="0.9")
-        ax.set_ylabel(f"{case.robot.joint_names[i]}\n[rad]", fontsize=8)
+        curves = [
+            (res.q_d[:, i], "k", ":", "q_d"),
+            (ideal[:, i], "0.6", "-", "q_r of (57) with the true push"),
+            (res.q_r[:, i], "C1", "--", "q_r of (57) with d̂_ext"),
+            (res.q[:, i], "C0", "-", "q (robot: q_r + tracking error)"),
+        ]
+        for y, colour, style, label in curves:
+            ax.plot(res.t, y, style, color=colour, lw=1.6 if colour == "0.6" else 1.0, label=label)
+        fit_y_limits(ax, res.t, [(y, c) for y, c, _, _ in curves])
+        ax.axvspan(*window, color="0.93", zorder=0)
+        ax.set_ylabel(f"{case.robot.joint_names[i]}\nposition [rad]", fontsize=8)
         ax = axes[i, 1]
-        ax.plot(res.t, res.tau_ext[:, i], "k", lw=1.5, label="d_ext (push)")
+        z = res.q_r[:, i] - res.q_d[:, i]
+        ax.plot(z, res.tau_ext_hat[:, i], "C3", lw=1.0, label="d̂_ext against q_r − q_d")
+        z_ideal = ideal[:, i] - res.q_d[:, i]
+        ax.plot(z_ideal, res.tau_ext[:, i], "k:", lw=1.0, label="d_ext, (57) with the true push")
+        span = np.array([min(z.min(), z_ideal.min(), 0.0), max(z.max(), z_ideal.max(), 0.0)])
+        ax.plot(span, kp * span, "0.5", lw=0.8, label="K_p (q_r − q_d): static (57)")
+        ax.set_ylabel("torque [N m]", fontsize=8)
+        ax = axes[i, 2]
         ax.plot(res.t, res.tau_ext_hat[:, i], "C3--", lw=1, label="d̂_ext (in the loop)")
-        ax.set_ylabel("[N m]")
-    axes[0, 0].legend(fontsize=7, loc="upper right")
-    axes[0, 1].legend(fontsize=7, loc="upper right")
+        ax.plot(res.t, res.tau_ext[:, i], "k", lw=1.2, label="d_ext (push)", zorder=3)
+        fit_y_limits(ax, res.t, [(res.tau_ext_hat[:, i], "C3"), (res.tau_ext[:, i], "k")])
+        ax.set_ylabel("torque [N m]", fontsize=8)
+        for ax in axes[i]:
+            ax.grid(True, alpha=0.3)
+    axes[0, 0].set_title("(a) reference (57) yields and returns")
+    axes[0, 1].set_title("(b) torque against the reference's deflection")
+    axes[0, 2].set_title("(c) push and its estimate")
     axes[-1, 0].set_xlabel("t [s]")
-    axes[-1, 1].set_xlabel("t [s]")
-    fig.suptitle(f"{case.name}: sensorless admittance (57), K_p = K_d = 50 I")
-    fig.tight_layout()
+    axes[-1, 1].set_xlabel("q_r − q_d [rad]")
+    axes[-1, 2].set_xlabel("t [s]")
+    handles: dict[str, Any] = {}
+    for ax in axes[0]:
+        for line in ax.get_lines():
+            if not line.get_label().startswith("_"):
+                handles.setdefault(line.get_label(), line)
+    fig.legend(
+        list(handles.values()), list(handles), loc="outside lower center", ncols=4, fontsize=8
+    )
+    fig.suptitle(
+        f"{case.name}: sensorless admittance (57), K_p = K_d = 50 I, push "
+        f"{np.linalg.norm(case.force):.0f} N at {case.frame} on {window[0]:g}–{window[1]:g} s"
+    )
     path = out / f"admittance_{case.name}.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -197,7 +197,7 @@ def push_metrics(
 
 def plot(data: dict[str, Any], out: Path, joints: list[int] | None = None) -> list[Path]:
     """Joint torques against the truth, and the estimated wrench against the applied one."""
-    from ismo.plotting import _pyplot, plot_estimates
+    from ismo.plotting import _pyplot, fit_y_limits, plot_estimates
 
     sim, est = data["sim"], data["est"]
     paths = [
@@ -211,22 +211,29 @@ def plot(data: dict[str, Any], out: Path, joints: list[int] | None = None) -> li
         )
     ]
     plt = _pyplot()
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9.5), sharex=True, layout="constrained")
     w_hat, w_true = data["wrench_hat"].wrench, data["wrench_true"]
     for i, name in enumerate(("f_x", "f_y", "f_z")):
-        axes[i].plot(sim.t, w_true[:, i], "k", lw=1.5, label="applied")
         axes[i].plot(sim.t, w_hat[:, i], "C0", lw=1, label="estimated")
+        axes[i].plot(sim.t, w_true[:, i], "k", lw=1.5, label="applied", zorder=3)
+        fit_y_limits(axes[i], sim.t, [(w_hat[:, i], "C0"), (w_true[:, i], "k")])
         axes[i].set_ylabel(f"{name} [N]")
-    axes[3].plot(sim.t, np.linalg.norm(w_true[:, :3], axis=1), "k", lw=1.5, label="applied")
-    axes[3].plot(sim.t, data["wrench_hat"].force_norm, "C0", lw=1, label="estimated")
+    f_true = np.linalg.norm(w_true[:, :3], axis=1)
+    f_hat = data["wrench_hat"].force_norm
+    axes[3].plot(sim.t, f_hat, "C0", lw=1, label="estimated")
+    axes[3].plot(sim.t, f_true, "k", lw=1.5, label="applied", zorder=3)
+    fit_y_limits(axes[3], sim.t, [(f_hat, "C0"), (f_true, "k")])
     active = data["report"].active
-    axes[3].fill_between(sim.t, 0, 25 * active, color="C1", alpha=0.2, label="detected")
+    axes[3].fill_between(
+        sim.t, 0, axes[3].get_ylim()[1] * active, color="C1", alpha=0.2, label="detected"
+    )
     axes[3].set_ylabel("|f| [N]")
     axes[3].set_xlabel("t [s]")
-    axes[0].legend(loc="upper right")
-    axes[3].legend(loc="upper right")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    handles, labels = axes[3].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=3)
     fig.suptitle("Panda: wrench at panda_hand (world axes) from d̂_ext")
-    fig.tight_layout()
     path = out / "panda_wrench.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
