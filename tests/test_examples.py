@@ -15,6 +15,7 @@ import pytest
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
+
 from _helpers import (  # noqa: E402
     assert_curves_inside_axes,
     assert_legends_clear_of_data,
@@ -130,3 +131,15 @@ def test_paper_arm_example(tmp_path: Path) -> None:
         assert math.isfinite(metrics["velocity_rms_rad_s"])
     assert any(tmp_path.iterdir())
     assert np.isfinite(summary["implicit"]["max_s_norm_after_0.1s"])
+
+
+def test_gain_files_are_reproducible_byte_for_byte(tmp_path: Path) -> None:
+    # The committed examples/gains_*.toml are make_gain_files.py's output, unedited.
+    make = _load("make_gain_files")
+    written = make.main(["--out", str(tmp_path)])
+    assert [p.name for p in written] == list(make.FILES)
+    for p in written:
+        committed = EXAMPLES / p.name
+        assert p.read_bytes() == committed.read_bytes(), (
+            f"{committed} is not what examples/make_gain_files.py writes; rerun it"
+        )

@@ -22,15 +22,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 import ismo  # noqa: E402
 import ismo.plotting as plotting  # noqa: E402
-from ismo.errors import InvalidParameterError  # noqa: E402
-from ismo.plotting import check_figure_path, figure_formats, plot_estimates  # noqa: E402
-from ismo.sim.scenarios import paper_scenario  # noqa: E402
-
 from _helpers import (  # noqa: E402
     assert_curves_inside_axes,
     assert_legends_clear_of_data,
     assert_title_clear_of_headings,
 )
+from ismo.errors import InvalidParameterError  # noqa: E402
+from ismo.plotting import check_figure_path, figure_formats, plot_estimates  # noqa: E402
+from ismo.sim.scenarios import paper_scenario  # noqa: E402
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -1,0 +1,239 @@
+"""Every code block of README.md and docs/*.md runs as written; quoted numbers are checked.
+
+Like python-control's doc tests, the fenced blocks are extracted from the Markdown:
+
+* ``python`` blocks run in order, one namespace per file;
+* ``bash`` blocks run their ``ismo ...`` commands in-process through ``ismo.cli.main``;
+  each must exit 0;
+* ``text`` blocks are prose or formulas, ``{...}`` blocks are Sphinx directives;
+* a block directly preceded by ``<!-- docs-test: skip: REASON -->`` is not run (a shell
+  command that installs packages, say); there are few, and each gives its reason.
+
+Everything runs in one directory standing in for a user's: ``my_robot.urdf`` (the paper
+arm) and ``run.csv`` (a 1 s simulated log of it) are the files the docs name. The same
+command in two files (``ismo reproduce paper``) runs once, and its ``metrics.md`` is what
+the numbers of docs/reproduction.md and docs/theory.md are checked against.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import pytest
+
+matplotlib.use("Agg")
+
+from ismo.cli import main as ismo_main  # noqa: E402
+from ismo.io.logs import write_log  # noqa: E402
+from ismo.sim.scenarios import paper_scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+SKIP = re.compile(r"^<!--\s*docs-test:\s*skip:\s*(?P<reason>\S.*?)\s*-->$")
+#: At most this many skipped blocks in all the docs: keep them the exception.
+MAX_SKIPS = 4
+
+
+@dataclass(frozen=True)
+class Block:
+    """One fenced block: where it is, its info string, its text, why it is skipped."""
+
+    path: Path
+    line: int
+    lang: str
+    code: str
+    skip: str | None
+
+    def __str__(self) -> str:
+        return f"{self.path.relative_to(ROOT)}:{self.line}"
+
+
+def blocks(path: Path) -> list[Block]:
+    """The fenced blocks of a Markdown file, in order."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    out: list[Block] = []
+    k = 0
+    while k < len(lines):
+        m = re.match(r"^```(.*)$", lines[k])
+        if not m:
+            k += 1
+            continue
+        start = k
+        k += 1
+        body = []
+        while not lines[k].startswith("```"):
+            body.append(lines[k])
+            k += 1
+        k += 1
+        before = next((ln.strip() for ln in reversed(lines[:start]) if ln.strip()), "")
+        skip = SKIP.match(before)
+        out.append(
+            Block(path, start + 1, m[1].strip(), "\n".join(body), skip["reason"] if skip else None)
+        )
+    return out
+
+
+ALL = [b for f in FILES for b in blocks(f)]
+CODE = {"python", "bash"}
+
+
+@pytest.fixture(scope="session")
+def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A user's directory with the files the docs name: my_robot.urdf and run.csv."""
+    d = tmp_path_factory.mktemp("user")
+    shutil.copy(ROOT / "robots" / "paper_arm.urdf", d / "my_robot.urdf")
+    sc = paper_scenario("sin", duration=1.0, onsets=(0.3,))
+    sim = sc.run(substeps=2)
+    write_log(
+        d / "run.csv", sim.t, sim.q, sim.tau, sc.plant.joint_names, tau_ext=sim.tau_ext, v=sim.v
+    )
+    return d
+
+
+_RAN: dict[tuple[str, ...], int] = {}
+
+
+def run_command(argv: list[str], where: Block | str) -> None:
+    """Run one shell command of the docs in-process; the same command runs only once."""
+    if argv[:3] == ["python", "-m", "ismo"]:
+        argv = ["ismo", *argv[3:]]
+    if not argv or argv[0] != "ismo":
+        pytest.fail(
+            f"{where}: {shlex.join(argv)!r} is not an `ismo` command this test can run; "
+            "mark the block `<!-- docs-test: skip: REASON -->` if it cannot run here."
+        )
+    key = tuple(argv)
+    if key not in _RAN:
+        _RAN[key] = ismo_main(argv[1:])
+    assert _RAN[key] == 0, f"{where}: {shlex.join(argv)} exited {_RAN[key]}"
+
+
+def run_shell(block: Block) -> None:
+    """Run every command of a bash block (``\\`` continuations, ``&&``, ``#`` comments)."""
+    text = re.sub(r"\\\n", " ", block.code)
+    for line in text.splitlines():
+        words = shlex.split(line, comments=True)
+        cmd: list[str] = []
+        for w in [*words, "&&"]:
+            if w == "&&":
+                if cmd:
+                    run_command(cmd, block)
+                cmd = []
+            else:
+                cmd.append(w)
+
+
+def test_every_block_is_tagged_and_skips_are_few_with_reasons() -> None:
+    for b in ALL:
+        assert b.lang, f"{b}: tag the block (python, bash, text, or a {{directive}})"
+        assert b.lang in CODE | {"text"} or b.lang.startswith("{"), f"{b}: unknown {b.lang!r}"
+        if b.skip is not None:
+            assert b.lang in CODE and len(b.skip) > 20, f"{b}: a skip needs its reason"
+    skipped = [b for b in ALL if b.skip is not None]
+    assert len(skipped) <= MAX_SKIPS, [str(b) for b in skipped]
+    assert sum(b.lang in CODE and b.skip is None for b in ALL) >= 6
+
+
+@pytest.mark.parametrize(
+    "path",
+    [f for f in FILES if any(b.lang in CODE for b in blocks(f))],
+    ids=lambda p: str(p.relative_to(ROOT)),
+)
+def test_code_blocks_run_as_written(
+    path: Path, workdir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(workdir)
+    namespace: dict[str, Any] = {"__name__": f"docs_{path.stem}"}
+    for b in blocks(path):
+        if b.skip is not None or b.lang not in CODE:
+            continue
+        if b.lang == "python":
+            exec(compile(b.code, str(b), "exec"), namespace)  # noqa: S102
+        else:
+            run_shell(b)
+
+
+# ------------------------------------------------------------------ quoted numbers
+@pytest.fixture(scope="session")
+def metrics(workdir: Path) -> dict[str, list[str]]:
+    """The cells of each run's row of the metrics.md that ``ismo reproduce paper`` writes."""
+    import os
+
+    cwd = os.getcwd()
+    os.chdir(workdir)
+    try:
+        run_command(["ismo", "reproduce", "paper", "--out", "out/paper"], "docs")
+    finally:
+        os.chdir(cwd)
+    rows = (workdir / "out" / "paper" / "metrics.md").read_text(encoding="utf-8").splitlines()
+    table = [_cells(r) for r in rows if r.startswith("| (")]
+    return {cells[0]: cells[1:] for cells in table}
+
+
+def _cells(row: str) -> list[str]:
+    return [c.strip() for c in row.strip().strip("|").split("|")]
+
+
+def _doc_rows(name: str, first: str) -> list[list[str]]:
+    text = (ROOT / "docs" / name).read_text(encoding="utf-8")
+    return [_cells(r) for r in text.splitlines() if r.startswith(f"| {first}")]
+
+
+def test_reproduction_table_is_what_the_command_writes(metrics) -> None:
+    rows = _doc_rows("reproduction.md", "(")
+    assert [r[0] for r in rows] == list(metrics)
+    for r in rows:
+        assert r[1:] == metrics[r[0]][:-1], r[0]  # the doc drops the figure column
+
+
+def _rms(cells: list[str]) -> list[float]:
+    return [float(x) for x in cells[2].split(",")]
+
+
+def test_theory_scheme_table_is_the_reproduction(metrics) -> None:
+    imp, eul = metrics["(52) implicit"], metrics["(52) euler"]
+    expected = {
+        "implicit (default)": [
+            f"{float(imp[1]):.3f} s",
+            f"{max(_rms(imp)):.2f} % of peak",
+            f"{float(imp[3]):.2g}",
+        ],
+        "explicit Euler (paper)": [
+            f"{eul[1]} (chatters)",
+            f"{min(_rms(eul)):.0f}–{max(_rms(eul)):.0f} % of peak",
+            f"{float(eul[3]):.2g}",
+        ],
+    }
+    rows = {r[0]: r[1:] for r in _doc_rows("theory.md", "") if r[0] in expected}
+    assert rows == expected
+
+
+def test_theory_default_filter_row_is_the_reproduction(metrics) -> None:
+    imp, square = metrics["(52) implicit"], metrics["(55) implicit"]
+    # The Section IV filter table (five cells; the Panda force table has three).
+    (row,) = [r for r in _doc_rows("theory.md", "**Butterworth, 2.5 ms") if len(r) == 5]
+    assert row[1] == f"{float(imp[1]):.3f} s"
+    assert row[2] == f"{max(_rms(imp)):.2f} %"
+    recoveries = [int(x.split(" at ")[0]) for x in square[5].split(",")]
+    assert row[4] == f"{max(recoveries)} ms"
+    text = (ROOT / "docs" / "theory.md").read_text(encoding="utf-8")
+    assert f"RMS {max(_rms(imp)):.2f} % against 0.5 %" in text
+
+
+def test_theory_loop_gain_is_table_v() -> None:
+    import ismo
+
+    g = ismo.ISMOGains.paper()
+    gamma2 = float(g.gamma2_vector(3)[0])
+    share = g.eps_s / g.delta_u
+    text = (ROOT / "docs" / "theory.md").read_text(encoding="utf-8")
+    total = gamma2 + share
+    quoted = f"Γ2 + ε_s/δ_u = {gamma2:.0f} + {share:.0f} = {total:.0f} 1/s"
+    assert quoted in text.replace("\n", " ")
+    assert f"of which Γ2 is {100 * gamma2 / total:.0f} %" in text.replace("\n", " ")
