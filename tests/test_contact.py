@@ -132,6 +132,49 @@ def test_fewer_joints_than_wrench_directions() -> None:
     np.testing.assert_allclose(back, tau, atol=1e-6)
 
 
+def test_unknown_frame_names_the_close_matches_first(panda: ismo.Robot) -> None:
+    with pytest.raises(UnknownFrameError, match=r"did you mean .panda_hand.") as info:
+        contact_wrench(panda, Q_HOME, np.zeros(7), "panda_hnd")
+    assert info.value.close[0] == "panda_hand"
+    assert "panda_link0" in str(info.value)  # the valid names follow
+    # The design's contact frame says the same (it listed the last six frames).
+    from ismo.design.sets import compute_disturbance_bound
+
+    with pytest.raises(
+        UnknownFrameError, match=r"Unknown frame 'panda_hnd'.*did you mean 'panda_hand'"
+    ):
+        compute_disturbance_bound(
+            panda, contact_force_bound=1.0, contact_frame="panda_hnd", samples=8
+        )
+
+
+@pytest.mark.parametrize(
+    ("pinocchio_name", "ours"),
+    [
+        ("LOCAL_WORLD_ALIGNED", "world"),
+        (pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, "world"),
+        ("LOCAL", "local"),
+        (pin.ReferenceFrame.LOCAL, "local"),
+    ],
+)
+def test_pinocchio_reference_names_mean_ours(panda: ismo.Robot, pinocchio_name, ours) -> None:
+    tau = np.linspace(-1.0, 1.0, 7)
+    got = contact_wrench(panda, Q_HOME, tau, "panda_hand", reference=pinocchio_name)
+    want = contact_wrench(panda, Q_HOME, tau, "panda_hand", reference=ours)
+    np.testing.assert_array_equal(got.wrench, want.wrench)
+    assert got.reference == ours
+    f = joint_torque_from_wrench(panda, Q_HOME, np.ones(6), "panda_hand", reference=pinocchio_name)
+    np.testing.assert_array_equal(
+        f, joint_torque_from_wrench(panda, Q_HOME, np.ones(6), "panda_hand", reference=ours)
+    )
+
+
+@pytest.mark.parametrize("world", ["WORLD", pin.ReferenceFrame.WORLD])
+def test_pinocchio_world_is_refused_with_the_difference(panda: ismo.Robot, world) -> None:
+    with pytest.raises(InvalidParameterError, match="LOCAL_WORLD_ALIGNED.*WORLD.*world origin"):
+        contact_wrench(panda, Q_HOME, np.zeros(7), "panda_hand", reference=world)
+
+
 def test_errors(panda: ismo.Robot) -> None:
     with pytest.raises(UnknownFrameError, match="panda_hand"):
         contact_wrench(panda, Q_HOME, np.zeros(7), "hand")

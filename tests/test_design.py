@@ -9,6 +9,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+import ismo
 from _helpers import attribute_docs
 from ismo import GainConditionError, InvalidParameterError, ISMOGains, Robot
 from ismo.design.bounds import DynamicsBounds, compute_bounds, sample_configurations
@@ -91,7 +92,7 @@ def test_contact_force_bound(panda: Robot) -> None:
     assert naive > 5000.0  # the naive bound of a 30 N m ball (≈ 7000)
     with pytest.raises(InvalidParameterError, match="contact_frame"):
         compute_disturbance_bound(panda, contact_force_bound=20.0, samples=8)
-    with pytest.raises(InvalidParameterError, match="not a frame"):
+    with pytest.raises(ismo.UnknownFrameError, match="Unknown frame .nope."):
         compute_disturbance_bound(panda, contact_force_bound=1.0, contact_frame="nope", samples=8)
 
 
@@ -319,3 +320,14 @@ def test_every_line_of_the_summary_carries_a_unit(
     # An inequality of unknown name (an older file) prints without a unit.
     odd = Inequality("old", "(1)", "a > b", 2.0, 1.0, True, True, 1.0)
     assert odd.unit == "" and str(odd) == "(1) a > b: margin 1 (ok)"
+
+
+def test_misspelled_option_names_design_gains_and_lists_the_keywords(paper_arm):
+    # It used to surface as "design_report() got an unexpected keyword argument 'sample'".
+    with pytest.raises(ismo.UnknownKeywordError) as info:
+        ismo.design_gains(paper_arm, dt=1e-3, disturbance_bound=10.0, sample=64)
+    msg = str(info.value)
+    assert msg.startswith("design_gains() got an unexpected keyword 'sample'")
+    assert "did you mean 'samples'?" in msg and "design_report" not in msg
+    assert "quantization" in msg and "margin" in msg
+    assert isinstance(info.value, TypeError) and info.value.function == "design_gains"

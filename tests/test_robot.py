@@ -7,7 +7,7 @@ import pytest
 import yourdfpy
 
 from conftest import ALPHA, BETA, PANDA_FINGERS, random_state
-from ismo import Friction, Robot
+from ismo import Friction, Robot, ShapeError
 from ismo.model.robot import robots_dir
 
 N_SAMPLES = 50
@@ -347,6 +347,29 @@ def test_continuous_joint_robot():
         a = rng.normal(size=2)
         tau = cont.inverse_dynamics(q, v, a)
         np.testing.assert_allclose(cont.forward_dynamics(q, v, tau), a, atol=1e-9)
+
+
+def test_pinocchio_configuration_where_angles_go_names_the_conversion():
+    cont = Robot.from_example_robot_data("double_pendulum_continuous")  # nq = 4, nv = 2
+    q_pin = cont.to_pinocchio([0.3, -0.2])
+    for call in (
+        lambda: cont.mass_matrix(q_pin),
+        lambda: cont.gravity(q_pin),
+        lambda: cont.inverse_dynamics(q_pin, np.zeros(2), np.zeros(2)),
+        lambda: cont.to_pinocchio(q_pin),
+    ):
+        with pytest.raises(ShapeError, match=r"nq.*from_pinocchio\(q_pin\).*to_pinocchio"):
+            call()
+    from ismo.contact import contact_wrench
+
+    frame = cont.model.frames[-1].name
+    for q in (q_pin, np.tile(q_pin, (3, 1))):
+        with pytest.raises(ShapeError, match="from_pinocchio"):
+            contact_wrench(cont, q, np.zeros((1, 2) if q.ndim == 1 else (3, 2)), frame)
+    # A wrong size that is not nq gets the plain message.
+    with pytest.raises(ShapeError) as info:
+        cont.mass_matrix(np.zeros(3))
+    assert "from_pinocchio" not in str(info.value)
 
 
 def test_no_continuous_fast_path(paper_arm):

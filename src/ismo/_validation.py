@@ -7,12 +7,13 @@ asserting, so validation survives ``python -O``.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ismo.errors import InvalidParameterError, NonFiniteError, ShapeError
+from ismo.errors import InvalidParameterError, NonFiniteError, ShapeError, UnknownKeywordError
 
 __all__ = [
     "as_samples",
@@ -32,13 +33,26 @@ def _to_float_array(name: str, x: Any) -> FloatArray:
         raise ShapeError(name, "a numeric array", type(x).__name__, hint=str(exc)) from exc
 
 
-def as_vector(name: str, x: Any, n: int) -> FloatArray:
+def _nq_hint(name: str, n: int, nq: int | None, got: int) -> str:
+    """The hint for a Pinocchio configuration (nq entries) passed where nv angles go."""
+    if nq is None or nq == n or got != nq:
+        return ""
+    return (
+        f"{got} is the robot's Pinocchio nq, not its nv = {n}: {name!r} takes one angle per "
+        "joint (continuous joints as plain angles). Convert a Pinocchio configuration "
+        "with robot.from_pinocchio(q_pin) (and back with robot.to_pinocchio(q))."
+    )
+
+
+def as_vector(name: str, x: Any, n: int, *, nq: int | None = None) -> FloatArray:
     """Return ``x`` as a new float64 vector of length ``n``.
 
     Args:
         name: argument name used in error messages.
         x: array-like with ``n`` elements (shape ``(n,)``).
         n: required length.
+        nq: the robot's Pinocchio configuration size, if ``x`` is a joint configuration:
+            an ``(nq,)`` vector with nq ≠ n gets a message naming ``from_pinocchio``.
 
     Returns:
         A new float64 array of shape ``(n,)``.
@@ -49,7 +63,8 @@ def as_vector(name: str, x: Any, n: int) -> FloatArray:
     """
     arr = _to_float_array(name, x)
     if arr.shape != (n,):
-        raise ShapeError(name, (n,), arr.shape)
+        got = arr.shape[0] if arr.ndim == 1 else -1
+        raise ShapeError(name, (n,), arr.shape, hint=_nq_hint(name, n, nq, got))
     bad = ~np.isfinite(arr)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
@@ -57,13 +72,14 @@ def as_vector(name: str, x: Any, n: int) -> FloatArray:
     return arr
 
 
-def as_samples(name: str, x: Any, n: int) -> FloatArray:
+def as_samples(name: str, x: Any, n: int, *, nq: int | None = None) -> FloatArray:
     """Return ``x`` as a new float64 array of ``N >= 1`` samples of length ``n``.
 
     Args:
         name: argument name used in error messages.
         x: array-like of shape ``(N, n)``; shape ``(N,)`` is accepted when ``n == 1``.
         n: required number of columns (joints).
+        nq: as in :func:`as_vector`, for (N, nq) Pinocchio configurations.
 
     Returns:
         A new float64 array of shape ``(N, n)``.
@@ -76,7 +92,8 @@ def as_samples(name: str, x: Any, n: int) -> FloatArray:
     if arr.ndim == 1 and n == 1:
         arr = arr.reshape(-1, 1)
     if arr.ndim != 2 or arr.shape[1] != n:
-        raise ShapeError(name, f"(N, {n})", arr.shape)
+        got = arr.shape[1] if arr.ndim == 2 else -1
+        raise ShapeError(name, f"(N, {n})", arr.shape, hint=_nq_hint(name, n, nq, got))
     if arr.shape[0] < 1:
         raise ShapeError(name, f"(N, {n}) with N >= 1", arr.shape, hint="Pass at least one sample.")
     bad = ~np.isfinite(arr)
@@ -218,3 +235,20 @@ def positive_diagonal(name: str, x: Any, n: int) -> FloatArray:
             value=x,
         )
     return arr
+
+
+def check_keywords(function: str, given: Iterable[str], valid: Iterable[str]) -> None:
+    """Refuse keywords ``function`` does not take, naming it and listing the valid ones.
+
+    Args:
+        function: the name of the function the user called (not an internal helper).
+        given: the keywords passed.
+        valid: the keywords ``function`` accepts.
+
+    Raises:
+        UnknownKeywordError: a keyword is not valid (its close match is suggested).
+    """
+    ok = tuple(valid)
+    unknown = [k for k in given if k not in ok]
+    if unknown:
+        raise UnknownKeywordError(function, unknown, ok)

@@ -18,6 +18,11 @@ Conventions:
       wrench whatever the orientation of the hand.
     * ``reference="local"``: both parts are expressed in the frame's own axes (Pinocchio's
       ``LOCAL`` Jacobian), as a wrist force sensor reports them.
+    * Pinocchio's names are accepted too, as upper-case strings or as
+      ``pinocchio.ReferenceFrame`` values: ``"LOCAL_WORLD_ALIGNED"`` is ``"world"`` and
+      ``"LOCAL"`` is ``"local"``. Pinocchio's ``WORLD`` (the spatial wrench, moment about
+      the world origin) is refused: ismo's ``"world"`` keeps the moment about the frame
+      origin, i.e. ``LOCAL_WORLD_ALIGNED``, not ``WORLD``.
 """
 
 from __future__ import annotations
@@ -45,7 +50,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-Reference = Literal["world", "local"]
+Reference = Literal["world", "local", "LOCAL_WORLD_ALIGNED", "LOCAL"] | pin.ReferenceFrame
 
 #: Smallest singular value of J below which a wrench direction counts as unobservable.
 #: J mixes units (linear rows [m/rad], angular rows [1]); 1e-2 is 1 cm of lever arm.
@@ -54,6 +59,8 @@ DEFAULT_OBSERVABILITY_THRESHOLD = 1e-2
 _REFERENCE_FRAMES = {
     "world": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
     "local": pin.ReferenceFrame.LOCAL,
+    "LOCAL_WORLD_ALIGNED": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+    "LOCAL": pin.ReferenceFrame.LOCAL,
 }
 
 
@@ -73,7 +80,8 @@ class WrenchEstimate:
             the unobservable directions is set to zero by the damped inverse, so
             ``wrench`` is the smallest-norm wrench that explains the torques.
         frame: the frame name.
-        reference: ``"world"`` or ``"local"``, see the module docstring.
+        reference: ``"world"`` or ``"local"`` (ismo's name also when Pinocchio's was
+            given), see the module docstring.
         threshold: the singular value threshold used for ``rank`` and ``observable``.
         damping: λ of the damped least squares [same unit as J].
     """
@@ -115,22 +123,32 @@ def _frame_id(robot: Robot, frame: str) -> int:
     return int(model.getFrameId(frame))
 
 
-def _reference(reference: str) -> Any:
-    try:
-        return _REFERENCE_FRAMES[reference]
-    except (KeyError, TypeError):
-        raise InvalidParameterError(
-            f"reference must be 'world' (world axes at the frame origin) or 'local' "
-            f"(frame axes), but got {reference!r}."
-        ) from None
+def _reference(reference: Any) -> Any:
+    """Pinocchio's reference frame for ``reference`` (ismo's or Pinocchio's name)."""
+    if isinstance(reference, pin.ReferenceFrame):
+        name: Any = str(reference).rsplit(".", 1)[-1]
+    else:
+        name = reference
+    if isinstance(name, str) and name in _REFERENCE_FRAMES:
+        return _REFERENCE_FRAMES[name]
+    world = (
+        " Pinocchio's WORLD (moment about the world origin) is not supported."
+        if str(name).upper() == "WORLD"
+        else ""
+    )
+    raise InvalidParameterError(
+        f"reference must be 'world' (world axes, moment about the frame origin: Pinocchio's "
+        f"LOCAL_WORLD_ALIGNED) or 'local' (the frame's axes: Pinocchio's LOCAL), but got "
+        f"{name!r}.{world}"
+    )
 
 
-def _samples(name: str, x: Any, n: int) -> FloatArray:
+def _samples(name: str, x: Any, n: int, nq: int | None = None) -> FloatArray:
     """Return ``x``, one (n,) sample or (N, n) samples, as an (N, n) array."""
     arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim == 1 and arr.shape == (n,):
-        arr = arr.reshape(1, n)
-    return as_samples(name, arr, n)
+    if arr.ndim == 1 and (arr.shape == (n,) or arr.shape == (nq,)):
+        arr = arr.reshape(1, -1)
+    return as_samples(name, arr, n, nq=nq)
 
 
 def frame_jacobians(
@@ -152,7 +170,7 @@ def frame_jacobians(
     """
     fid = _frame_id(robot, frame)
     ref = _reference(reference)
-    qs = _samples("q", q, robot.nv)
+    qs = _samples("q", q, robot.nv, robot.nq)
     model = robot.model
     data = model.createData()
     out = np.empty((qs.shape[0], 6, robot.nv))
@@ -187,7 +205,7 @@ def joint_torque_from_wrench(
     q_arr = np.asarray(q, dtype=np.float64)
     w_arr = np.asarray(wrench, dtype=np.float64)
     single = q_arr.ndim == 1 and w_arr.ndim == 1
-    qs = as_samples("q", q_arr.reshape(1, -1) if q_arr.ndim == 1 else q_arr, nv)
+    qs = as_samples("q", q_arr.reshape(1, -1) if q_arr.ndim == 1 else q_arr, nv, nq=robot.nq)
     ws = as_samples("wrench", w_arr.reshape(1, -1) if w_arr.ndim == 1 else w_arr, 6)
     if qs.shape[0] != ws.shape[0] and 1 not in (qs.shape[0], ws.shape[0]):
         raise ShapeError(
@@ -237,7 +255,9 @@ def contact_wrench(
         frame: frame name, e.g. ``"panda_hand"``.
         damping: λ, the damping at a singularity (σ_min → 0) [same unit as J]; 0 < λ < ε.
             Larger values trade accuracy near singularities for boundedness.
-        reference: ``"world"`` (world axes at the frame origin, default) or ``"local"``.
+        reference: ``"world"`` (world axes at the frame origin, default; Pinocchio's
+            ``LOCAL_WORLD_ALIGNED``) or ``"local"`` (Pinocchio's ``LOCAL``); Pinocchio's
+            names and ``pinocchio.ReferenceFrame`` values are accepted too.
         threshold: ε, singular value of J below which a wrench direction counts as
             unobservable, and below which the damping starts.
 
@@ -258,7 +278,7 @@ def contact_wrench(
             "only where σ_min < threshold; lower damping or raise threshold."
         )
     nv = robot.nv
-    qs = _samples("q", q, nv)
+    qs = _samples("q", q, nv, robot.nq)
     taus = _samples("tau_ext", tau_ext, nv)
     if qs.shape[0] != taus.shape[0]:
         raise ShapeError(
@@ -284,7 +304,7 @@ def contact_wrench(
         rank=rank,
         observable=sigma_min > thr,
         frame=frame,
-        reference=reference,
+        reference="world" if _reference(reference) == _REFERENCE_FRAMES["world"] else "local",
         threshold=thr,
         damping=lam,
     )

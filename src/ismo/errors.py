@@ -10,6 +10,7 @@ Messages are full sentences that name the offending value and say how to fix it.
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -32,6 +33,7 @@ __all__ = [
     "URDFError",
     "URDFNotFoundError",
     "UnknownFrameError",
+    "UnknownKeywordError",
     "UnknownJointError",
     "UnknownNameError",
     "UnknownObserverError",
@@ -78,6 +80,7 @@ class UnknownNameError(IsmoError, ValueError):
         name: the name that was not found.
         valid: the names that do exist.
         source: the model or file looked in (``None`` if not given).
+        close: the valid names closest to ``name`` (``difflib``), best first; may be empty.
     """
 
     kind = "name"
@@ -87,9 +90,16 @@ class UnknownNameError(IsmoError, ValueError):
         self.name = name
         self.valid = tuple(valid)
         self.source = source
+        self.close = tuple(difflib.get_close_matches(str(name), self.valid, n=3, cutoff=0.6))
         where = f" of {source}" if source is not None else ""
+        hint = (
+            f" did you mean {' or '.join(repr(c) for c in self.close)}?"
+            f" Valid {self.kind} names are: "
+            if self.close
+            else f" valid {self.kind} names are: "
+        )
         super().__init__(
-            f"Unknown {self.kind} {name!r}{where}; valid {self.kind} names are: "
+            f"Unknown {self.kind} {name!r}{where};{hint}"
             f"{', '.join(repr(v) for v in self.valid) or '(none)'}."
         )
 
@@ -231,12 +241,38 @@ class UnknownObserverError(IsmoError, ValueError):
         )
 
 
+class UnknownKeywordError(IsmoError, TypeError):
+    """A function got a keyword argument it does not take; the message lists the valid ones.
+
+    Attributes:
+        function: the name of the function the user called, e.g. ``"design_gains"``.
+        unknown: the keywords it does not take.
+        valid: the keywords it does take.
+    """
+
+    def __init__(self, function: str, unknown: Sequence[str], valid: Sequence[str]) -> None:
+        """Build the message: the function, each unknown keyword's close match, the valid ones."""
+        self.function = function
+        self.unknown = tuple(unknown)
+        self.valid = tuple(valid)
+        parts = []
+        for k in self.unknown:
+            close = difflib.get_close_matches(k, self.valid, n=1, cutoff=0.6)
+            parts.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+        word = "keyword" if len(parts) == 1 else "keywords"
+        super().__init__(
+            f"{function}() got an unexpected {word} {', '.join(parts)}. Valid keywords: "
+            f"{', '.join(self.valid) or '(none)'}."
+        )
+
+
 class UnknownFrameError(UnknownNameError):
     """A frame name is not in the model; the message lists the valid frame names.
 
     Attributes:
         frame: the frame name that was not found (also :attr:`name`).
         valid: the frame names that do exist.
+        close: the valid names closest to ``frame`` (``difflib``), best first; may be empty.
     """
 
     kind = "frame"

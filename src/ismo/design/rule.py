@@ -7,10 +7,11 @@ the report in :mod:`ismo.design.report`; their public names are importable from 
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import TYPE_CHECKING, Any, Literal
 
-from ismo._validation import nonnegative_scalar
+from ismo._validation import check_keywords, nonnegative_scalar
 from ismo.design.bounds import DynamicsBounds, compute_bounds
 from ismo.design.conditions import INEQUALITY_UNITS as INEQUALITY_UNITS
 from ismo.design.conditions import Inequality as Inequality
@@ -287,7 +288,13 @@ def design_gains(
 
     Returns:
         The gains.
+
+    Raises:
+        UnknownKeywordError: an option is not a keyword of :func:`design_report`; the
+            message names ``design_gains`` and lists the valid keywords.
     """
+    valid = [p for p in inspect.signature(design_report).parameters if p != "robot"]
+    check_keywords("design_gains", options, valid)
     return design_report(
         robot,
         dt=dt,

@@ -32,7 +32,7 @@ from ismo.design.sampling import (
     sample_configurations,
     worst_indices,
 )
-from ismo.errors import InvalidParameterError
+from ismo.errors import InvalidParameterError, UnknownFrameError
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -245,12 +245,7 @@ class _DisturbanceEval:
             if isinstance(s, ContactForce):
                 if not model.existFrame(s.frame):
                     names = [f.name for f in model.frames]
-                    raise InvalidParameterError(
-                        f"contact_frame {s.frame!r} is not a frame of the model; valid frames "
-                        f"include {names[-6:]} (of {len(names)}).",
-                        name="contact_frame",
-                        value=s.frame,
-                    )
+                    raise UnknownFrameError(s.frame, names, source=robot.source or None)
                 self.contacts.append((int(model.getFrameId(s.frame)), s.force))
 
     def __call__(self, q: FloatArray) -> float:

@@ -525,7 +525,7 @@ class Robot:
         Returns:
             Pinocchio configuration, shape (nq,) (``(cos, sin)`` for continuous joints).
         """
-        q = as_vector("q", q, self._nv)
+        q = as_vector("q", q, self._nv, nq=self._nq)
         return self._to_pin(q)
 
     def from_pinocchio(self, q_pin: Any) -> FloatArray:
@@ -550,7 +550,7 @@ class Robot:
         return self._dyn.configuration(q)
 
     def _qv(self, q: Any, v: Any) -> tuple[FloatArray, FloatArray]:
-        return as_vector("q", q, self._nv), as_vector("v", v, self._nv)
+        return as_vector("q", q, self._nv, nq=self._nq), as_vector("v", v, self._nv)
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: Any) -> FloatArray:
@@ -562,7 +562,7 @@ class Robot:
         Returns:
             ``M(q)`` [kg m² / kg], shape (nv, nv), exactly symmetric.
         """
-        return self._dyn.mass_matrix(as_vector("q", q, self._nv))
+        return self._dyn.mass_matrix(as_vector("q", q, self._nv, nq=self._nq))
 
     def coriolis_matrix(self, q: Any, v: Any) -> FloatArray:
         """Coriolis/centrifugal matrix ``C(q, q̇)`` built from Christoffel symbols.
@@ -588,7 +588,7 @@ class Robot:
         Returns:
             ``G(q)`` [N m or N], shape (nv,).
         """
-        return self._dyn.gravity(as_vector("q", q, self._nv))
+        return self._dyn.gravity(as_vector("q", q, self._nv, nq=self._nq))
 
     def friction_torque(self, v: Any) -> FloatArray:
         """Friction torque ``F(v)``.
