@@ -54,7 +54,7 @@ def test_delay_is_the_time_to_half_a_step(
 def test_calibration_of_the_momentum_observer_is_its_low_pass_plus_the_differentiator() -> None:
     # r follows d_ext through 1/(s/K_O + 1), ½ after log(2)/K_O, behind the differentiated
     # velocity, which lags by about τ_v = 2 ms (the default differentiator).
-    obs = MomentumObserver(calibration_joint(), 1e-3, gain=50.0)
+    obs = MomentumObserver(calibration_joint(), 1e-3, gains=50.0)
     got = half_step_delay(obs, duration=0.1)
     assert abs(got - (np.log(2.0) / 50.0 + 2e-3)) < 1e-3
 
@@ -63,9 +63,9 @@ def test_calibration_of_the_momentum_observer_is_its_low_pass_plus_the_different
 def test_delay_and_bandwidth_together_or_out_of_reach_are_refused(
     paper_arm: Robot, name: str
 ) -> None:
-    own = {"momentum": "gain", "kalman": "settings"}.get(name, "filter_time_constant")
+    own = {"momentum": "gains", "kalman": "settings"}.get(name, "filter_time_constant")
     if own != "settings":
         with pytest.raises(InvalidParameterError, match="not both"):
-            make_observer(name, paper_arm, delay=5e-3, **{own: 1e-2})
+            make_observer(name, paper_arm, dt=1e-3, delay=5e-3, **{own: 1e-2})
     with pytest.raises(InvalidParameterError, match="out of reach"):
-        make_observer(name, paper_arm, delay=1e-4)
+        make_observer(name, paper_arm, dt=1e-3, delay=1e-4)

@@ -54,7 +54,7 @@ def test_residual_is_first_order_lowpass_of_dext(
     arm: Robot, runs: dict[str, SimulationResult], kind: str, gain: float
 ) -> None:
     run = runs[kind]
-    obs = MomentumObserver(arm, run.dt, gain=gain)
+    obs = MomentumObserver(arm, run.dt, gains=gain)
     np.testing.assert_allclose(obs.time_constant, 1.0 / gain)
     res = obs.estimate(run.q, run.tau, v=run.v)
     np.testing.assert_array_equal(res.velocity, run.v)  # it used the measured velocity
@@ -70,7 +70,7 @@ def test_residual_is_first_order_lowpass_of_dext(
 def test_wrong_time_constant_is_detected(arm: Robot, runs: dict[str, SimulationResult]) -> None:
     # The check above can fail: the response of K_O = 100 is far from that of K_O = 50.
     run = runs["square"]
-    res = MomentumObserver(arm, run.dt, gain=100.0).estimate(run.q, run.tau, v=run.v)
+    res = MomentumObserver(arm, run.dt, gains=100.0).estimate(run.q, run.tau, v=run.v)
     err = np.abs(res.tau_ext - lowpass_of_pulse("square", run.t, 50.0)).max(axis=0)
     assert np.all(err > 0.05 * PAPER_K_DST)
 

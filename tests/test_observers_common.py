@@ -43,13 +43,13 @@ def test_ismo_by_name_defaults_to_paper_gains(arm: Robot) -> None:
     assert isinstance(obs, ismo.IntegralSlidingModeObserver)
     assert obs.gains == ismo.ISMOGains.paper()
     mine = ismo.ISMOGains.paper().replace(rho_s=300.0)
-    assert make_observer("ismo", arm, gains=mine).gains.rho_s == 300.0
+    assert make_observer("ismo", arm, dt=1e-3, gains=mine).gains.rho_s == 300.0
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_unknown_option_is_a_clear_error(arm: Robot, name: str) -> None:
     with pytest.raises(InvalidParameterError, match="bogus"):
-        make_observer(name, arm, bogus=1.0)
+        make_observer(name, arm, dt=1e-3, bogus=1.0)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -126,6 +126,60 @@ def test_bad_dt_is_clear(arm: Robot, name: str, dt: float) -> None:
 def test_position_only_observers_refuse_v(
     arm: Robot, quiet_run: SimulationResult, name: str
 ) -> None:
-    obs = make_observer(name, arm)
+    obs = make_observer(name, arm, dt=1e-3)
     with pytest.raises(InvalidParameterError, match="velocity"):
         obs.estimate(quiet_run.q[:5], quiet_run.tau[:5], v=quiet_run.v[:5])
+
+
+#: The keyword each observer's tuning goes by: the same word for every observer.
+TUNING = {
+    "ismo": lambda: ismo.ISMOGains.paper(),
+    "momentum": lambda: 80.0,
+    "smo": lambda: ismo.SMOGains(),
+    "super_twisting": lambda: ismo.SuperTwistingGains(),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TUNING))
+def test_robot_dt_and_gains_are_accepted_by_keyword(arm: Robot, name: str) -> None:
+    cls = type(make_observer(name, arm, dt=1e-3))
+    obs = cls(robot=arm, dt=2e-3, gains=TUNING[name]())
+    assert obs.robot is arm and obs.dt == 2e-3
+
+
+def test_momentums_old_gain_keyword_still_works_with_a_deprecation(arm: Robot) -> None:
+    with pytest.warns(DeprecationWarning, match="gains="):
+        old = ismo.MomentumObserver(arm, 1e-3, gain=80.0)
+    np.testing.assert_array_equal(old.gains, ismo.MomentumObserver(arm, 1e-3, gains=80.0).gains)
+    with pytest.warns(DeprecationWarning, match=".gains"):
+        np.testing.assert_array_equal(old.gain, old.gains)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_misspelled_keyword_names_the_method_and_lists_the_valid_ones(
+    arm: Robot, quiet_run: SimulationResult, name: str
+) -> None:
+    obs = make_observer(name, arm, dt=quiet_run.dt)
+    cls = type(obs).__name__
+    q, tau = quiet_run.q[:5], quiet_run.tau[:5]
+    with pytest.raises(ismo.UnknownKeywordError) as info:
+        obs.estimate(q, tau, foo=1)
+    msg = str(info.value)
+    assert msg.startswith(f"{cls}.estimate() got an unexpected keyword 'foo'")
+    assert "reset()" not in msg and "v0_hat" in msg and "t0" in msg
+    with pytest.raises(TypeError, match=rf"{cls}\.reset\(\).*'v0hat' \(did you mean 'v0_hat'"):
+        obs.reset(q[0], v0hat=np.zeros(3))
+    obs.reset(q[0])
+    with pytest.raises(ismo.UnknownKeywordError, match=rf"{cls}\.update\(\).*'tt'"):
+        obs.update(q[0], tau[0], tt=0.0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_pinocchio_configuration_names_from_pinocchio(name: str) -> None:
+    cont = Robot.from_example_robot_data("double_pendulum_continuous")  # nq 4, nv 2
+    obs = make_observer(name, cont, dt=1e-3)
+    q_pin = np.tile(cont.to_pinocchio([0.1, 0.2]), (4, 1))
+    with pytest.raises(ismo.ShapeError, match="from_pinocchio"):
+        obs.estimate(q_pin, np.zeros((4, 2)))
+    with pytest.raises(ismo.ShapeError, match="from_pinocchio"):
+        obs.reset(q_pin[0])

@@ -24,7 +24,7 @@ from ismo.errors import UnknownObserverError
 from ismo.observers.differentiation import DifferentiatorSettings
 from ismo.observers.kalman import KalmanObserver, KalmanSettings
 from ismo.observers.momentum import MomentumObserver
-from ismo.observers.registry import DEFAULT_DT, available_observers, make_observer
+from ismo.observers.registry import available_observers, make_observer
 from ismo.observers.smo import SlidingModeObserver, SMOGains
 from ismo.observers.super_twisting import SuperTwistingGains, SuperTwistingObserver
 from ismo.sim.scenarios import paper_scenario
@@ -49,11 +49,11 @@ def run_2ms(paper_arm: Robot) -> SimulationResult:
 
 @pytest.mark.parametrize("name", sorted(CLASSES))
 def test_each_name_builds_a_new_unreset_observer_of_its_class(paper_arm: Robot, name: str) -> None:
-    obs = make_observer(name, paper_arm)
+    obs = make_observer(name, paper_arm, dt=2e-3)
     assert type(obs) is CLASSES[name]
-    assert obs.dt == DEFAULT_DT == 1e-3
+    assert obs.dt == 2e-3
     assert obs.robot is paper_arm
-    assert make_observer(name, paper_arm) is not obs
+    assert make_observer(name, paper_arm, dt=2e-3) is not obs
     with pytest.raises(ObserverStateError, match="reset"):
         obs.update(np.zeros(3), np.zeros(3))
 
@@ -85,11 +85,11 @@ OPTIONS: dict[str, tuple[dict[str, Any], Any]] = {
         ),
     ),
     "momentum": (
-        {"gain": 50.0, "differentiator": DifferentiatorSettings(time_constant=3e-3)},
+        {"gains": 50.0, "differentiator": DifferentiatorSettings(time_constant=3e-3)},
         lambda robot, dt: MomentumObserver(
             robot,
             dt,
-            gain=50.0,
+            gains=50.0,
             differentiator=DifferentiatorSettings(time_constant=3e-3),
             faults=FAULTS,
         ),
@@ -148,7 +148,7 @@ def test_options_are_passed_to_the_constructor(
 
 
 def test_ismo_gains_none_means_the_paper_gains(paper_arm: Robot) -> None:
-    assert make_observer("ismo", paper_arm, gains=None).gains == ISMOGains.paper()
+    assert make_observer("ismo", paper_arm, dt=1e-3, gains=None).gains == ISMOGains.paper()
 
 
 @pytest.mark.parametrize("name", ["ISMO", "smo ", "", "luenberger", None, 3, ["ismo"]])
@@ -165,7 +165,7 @@ def test_unknown_names_raise_unknown_observer_error(paper_arm: Robot, name: obje
     [
         ("smo", "gain"),  # the momentum observer's
         ("super_twisting", "extraction_filter"),  # the ISMO's
-        ("momentum", "gains"),  # the SMO's, super-twisting's and ISMO's
+        ("momentum", "extraction"),  # the ISMO's
         ("momentum", "divergence_threshold"),
         ("ismo", "differentiator"),  # the momentum observer's
         ("ismo", "v0_hat"),  # an initial state belongs to reset()/estimate()
@@ -176,7 +176,7 @@ def test_options_of_other_observers_are_a_clear_ismo_error(
     paper_arm: Robot, name: str, option: str
 ) -> None:
     with pytest.raises(InvalidParameterError) as info:
-        make_observer(name, paper_arm, **{option: 1.0})
+        make_observer(name, paper_arm, dt=1e-3, **{option: 1.0})
     message = str(info.value)
     assert repr(option) in message
     assert f"make_observer({name!r}" in message
@@ -191,4 +191,18 @@ def test_reserved_argument_names_as_options_are_a_clear_ismo_error(
     paper_arm: Robot, name: str, option: str
 ) -> None:
     with pytest.raises(InvalidParameterError, match=repr(option)):
-        make_observer(name, paper_arm, **{option: 1.0})
+        make_observer(name, paper_arm, dt=1e-3, **{option: 1.0})
+
+
+@pytest.mark.parametrize("name", sorted(CLASSES))
+def test_without_dt_it_raises_instead_of_assuming_1_ms(paper_arm: Robot, name: str) -> None:
+    with pytest.raises(InvalidParameterError, match=r"needs dt.*no longer assumes 1 ms"):
+        make_observer(name, paper_arm)
+
+
+def test_a_misspelled_option_gets_its_close_match_and_the_valid_list(paper_arm: Robot) -> None:
+    with pytest.raises(InvalidParameterError) as info:
+        make_observer("ismo", paper_arm, dt=1e-3, filter_tau=2e-3)
+    msg = str(info.value)
+    assert "'filter_tau' (did you mean 'filter_time_constant'?)" in msg
+    assert "Valid options: dt, gains, filter_time_constant" in msg

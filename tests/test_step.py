@@ -152,7 +152,7 @@ def test_base_screen_is_the_step_screen(paper_arm, run):
     """SMO and the others screen with the same rules: a spike is replaced identically."""
     q = run.q[:200].copy()
     q[100, 0] += 0.05
-    res = ismo.make_observer("smo", paper_arm).estimate(q, run.tau[:200])
+    res = ismo.make_observer("smo", paper_arm, dt=1e-3).estimate(q, run.tau[:200])
     assert res.faults[100] & int(ismo.Fault.GLITCH)
     assert not np.any(res.faults[:100])
 

@@ -28,7 +28,7 @@ Conventions:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, TypeAlias
 
 import numpy as np
 import pinocchio as pin
@@ -50,7 +50,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-Reference = Literal["world", "local", "LOCAL_WORLD_ALIGNED", "LOCAL"] | pin.ReferenceFrame
+#: ismo's names, Pinocchio's names, or a ``pinocchio.ReferenceFrame`` value.
+Reference: TypeAlias = Literal["world", "local", "LOCAL_WORLD_ALIGNED", "LOCAL"] | Any
 
 #: Smallest singular value of J below which a wrench direction counts as unobservable.
 #: J mixes units (linear rows [m/rad], angular rows [1]); 1e-2 is 1 cm of lever arm.

@@ -241,8 +241,11 @@ class UnknownObserverError(IsmoError, ValueError):
         )
 
 
-class UnknownKeywordError(IsmoError, TypeError):
+class UnknownKeywordError(InvalidParameterError, TypeError):
     """A function got a keyword argument it does not take; the message lists the valid ones.
+
+    It is a ``TypeError``, as Python raises for a wrong keyword, and an
+    :class:`InvalidParameterError` (so a ``ValueError``), as ismo raises for a bad option.
 
     Attributes:
         function: the name of the function the user called, e.g. ``"design_gains"``.
@@ -260,8 +263,9 @@ class UnknownKeywordError(IsmoError, TypeError):
             close = difflib.get_close_matches(k, self.valid, n=1, cutoff=0.6)
             parts.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
         word = "keyword" if len(parts) == 1 else "keywords"
+        call = function if function.endswith(")") else f"{function}()"
         super().__init__(
-            f"{function}() got an unexpected {word} {', '.join(parts)}. Valid keywords: "
+            f"{call} got an unexpected {word} {', '.join(parts)}. Valid keywords: "
             f"{', '.join(self.valid) or '(none)'}."
         )
 

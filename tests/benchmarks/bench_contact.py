@@ -282,7 +282,7 @@ def main() -> int:
                 lambda tf=tf: SecondOrderLowPass.butterworth(0.1 / tf * 0.9, DT, 7),
             )
         for gain in (25.0, 50.0, 100.0, 200.0, 400.0, 800.0):
-            mo = MomentumObserver(robot, DT, gain=gain)
+            mo = MomentumObserver(robot, DT, gains=gain)
             ff = force_of(robot, q_free, mo.estimate(q_free, free.tau).tau_ext)
             fp = force_of(robot, q_push, mo.estimate(q_push, pushed.tau).tau_ext)
             fig = push_figures(pushed.t, fp, pushes)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import abc
 import enum
+import inspect
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -24,7 +25,13 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from ismo._validation import as_samples, as_vector, positive_scalar, whole_number
+from ismo._validation import (
+    as_samples,
+    as_vector,
+    check_keywords,
+    positive_scalar,
+    whole_number,
+)
 from ismo.errors import (
     InvalidParameterError,
     NonFiniteError,
@@ -282,7 +289,8 @@ class Observer(abc.ABC):
             ImplausibleInputError: ``q0`` is far outside the joint limits (degrees?), unless
                 ``FaultSettings.check_units`` is off.
         """
-        q0 = as_vector("q0", q0, self.nv)
+        self._check_initial("reset", initial, ("t0",))
+        q0 = as_vector("q0", q0, self.nv, nq=self.robot.nq)
         if not math.isfinite(t0):
             raise InvalidParameterError(f"t0 must be finite [s], but got {t0!r}.")
         if self.fault_settings.check_units:
@@ -350,7 +358,7 @@ class Observer(abc.ABC):
         if measurements:
             v = measurements.pop("v", None)
             if measurements:
-                raise TypeError(f"update() got unexpected keyword(s) {sorted(measurements)}")
+                check_keywords(f"{type(self).__name__}.update", measurements, ("t", "v"))
             if v is not None:
                 self._refuse_velocity_if_unused()
                 v = as_vector("v", v, self.nv)
@@ -502,6 +510,14 @@ class Observer(abc.ABC):
         x2 = np.zeros(self.nv) if v0_hat is None else as_vector("v0_hat", v0_hat, self.nv)
         return x1, x2
 
+    def _check_initial(self, method: str, initial: dict[str, Any], own: tuple[str, ...]) -> None:
+        """Refuse initial-state keywords ``_reset`` does not take, naming ``method``."""
+        if not initial:
+            return
+        params = inspect.signature(self._reset).parameters.values()
+        names = [p.name for p in params if p.kind is inspect.Parameter.KEYWORD_ONLY]
+        check_keywords(f"{type(self).__name__}.{method}", initial, (*own, *names))
+
     def _initial_for_restart(self) -> dict[str, Any]:
         """Initial state for a fault-induced re-initialisation: the defaults."""
         return {}
@@ -616,7 +632,8 @@ class Observer(abc.ABC):
             ImplausibleInputError: positions far outside the joint limits (degrees?),
                 unless ``FaultSettings.check_units`` is off.
         """
-        q = as_samples("q", q, self.nv)
+        self._check_initial("estimate", initial, ("v", "t", "t0"))
+        q = as_samples("q", q, self.nv, nq=self.robot.nq)
         tau = as_samples("tau", tau, self.nv)
         n = q.shape[0]
         if n < 2:

@@ -7,6 +7,7 @@ KDL's ``ChainExternalWrenchEstimator``. Unlike the ISMO it needs the joint veloc
 from __future__ import annotations
 
 import math
+import warnings
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -67,7 +68,7 @@ class MomentumObserver(Observer):
     Args:
         robot: the observer's model (M, C, G and F come from it).
         dt: sample period [s].
-        gain: K_O, observer gain, scalar or per-joint diagonal [1/s]; the estimate
+        gains: K_O, observer gain, scalar or per-joint diagonal [1/s]; the estimate
             follows d_ext with time constant 1/K_O [s]. This is its bandwidth parameter;
             default ``DEFAULT_MOMENTUM_GAIN`` (100 1/s), or the one ``delay`` sets.
         differentiator: settings of the velocity differentiator used when no ``v`` is
@@ -76,7 +77,8 @@ class MomentumObserver(Observer):
         delay: the delay [s] the estimate may have to reach ½ of a step of d_ext: sets a
             scalar K_O (:mod:`ismo.observers.bandwidth`), with the velocity differentiated
             by ``differentiator`` (a measured ``v`` makes the estimate faster than this).
-            Give ``gain`` or ``delay``, not both.
+            Give ``gains`` or ``delay``, not both.
+        gain: deprecated name of ``gains`` (a DeprecationWarning; removed next release).
     """
 
     name = "momentum"
@@ -87,13 +89,25 @@ class MomentumObserver(Observer):
         robot: Robot,
         dt: float,
         *,
-        gain: Any = None,
+        gains: Any = None,
         differentiator: DifferentiatorSettings | None = None,
         faults: FaultSettings | None = None,
         delay: float | None = None,
+        gain: Any = None,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
         super().__init__(robot, dt, faults=faults)
+        if gain is not None:
+            warnings.warn(
+                "MomentumObserver(gain=) is deprecated and will be removed in the next "
+                "release; pass gains= (the same K_O [1/s]), the keyword every observer takes.",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            if gains is not None:
+                raise InvalidParameterError("Give gains= only (gain= is its deprecated name).")
+            gains = gain
+        gain = gains
         n = self.nv
         if differentiator is not None and not isinstance(differentiator, DifferentiatorSettings):
             raise InvalidParameterError(
@@ -106,13 +120,14 @@ class MomentumObserver(Observer):
         if delay is not None:
             if gain is not None:
                 raise InvalidParameterError(
-                    "Give the momentum observer either gain= [1/s] or delay= [s], not both."
+                    "Give the momentum observer either gains= [1/s] or delay= [s], not both."
                 )
             gain = self._gain_for_delay(delay)
-        self.gain = positive_diagonal("gain", DEFAULT_MOMENTUM_GAIN if gain is None else gain, n)
+        #: K_O per joint [1/s].
+        self.gains = positive_diagonal("gains", DEFAULT_MOMENTUM_GAIN if gain is None else gain, n)
         self._diff = BackwardDifference(self.dt, n, self.differentiator)
-        self._a = np.exp(-self.gain * self.dt)
-        self._b = -np.expm1(-self.gain * self.dt)
+        self._a = np.exp(-self.gains * self.dt)
+        self._b = -np.expm1(-self.gains * self.dt)
         self._inv_dt = 1.0 / self.dt
         # State.
         self._r = np.zeros(n)
@@ -120,7 +135,18 @@ class MomentumObserver(Observer):
         self._h_prev = np.zeros(n)
         self._tau_prev = np.zeros(n)
         self._w = np.zeros(n)
-        self._time_constant = 1.0 / self.gain
+        self._time_constant = 1.0 / self.gains
+
+    @property
+    def gain(self) -> FloatArray:
+        """Deprecated name of :attr:`gains` (K_O per joint [1/s]); removed next release."""
+        warnings.warn(
+            "MomentumObserver.gain is deprecated and will be removed in the next release; "
+            "use .gains.",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.gains
 
     def _gain_for_delay(self, delay: float) -> float:
         """K_O [1/s] whose estimate reaches ½ of a step after ``delay`` [s]."""
@@ -129,7 +155,7 @@ class MomentumObserver(Observer):
         joint = calibration_joint()
         return solve_for_delay(
             delay,
-            lambda k: MomentumObserver(joint, self.dt, gain=k, differentiator=self.differentiator),
+            lambda k: MomentumObserver(joint, self.dt, gains=k, differentiator=self.differentiator),
             lower=0.1,
             upper=20.0 / self.dt,
             increasing=False,

@@ -1,4 +1,4 @@
-"""Build any observer by name: ``make_observer("momentum", robot, dt=1e-3, gain=200.0)``.
+"""Build any observer by name: ``make_observer("momentum", robot, dt=1e-3, gains=200.0)``.
 
 Registered names:
 
@@ -14,6 +14,7 @@ in place of its own bandwidth parameter (:mod:`ismo.observers.bandwidth`).
 
 from __future__ import annotations
 
+import difflib
 import inspect
 from typing import TYPE_CHECKING, Any
 
@@ -31,7 +32,8 @@ if TYPE_CHECKING:
 
 __all__ = ["DEFAULT_DT", "available_observers", "make_observer"]
 
-#: Sample period used when ``dt`` is not given: the paper's 1 kHz [s].
+#: The paper's sample period, 1 kHz [s]. It is no longer a default: :func:`make_observer`
+#: needs ``dt``, the period of the user's own samples.
 DEFAULT_DT = 1e-3
 
 _REGISTRY: dict[str, type[Observer]] = {
@@ -57,8 +59,9 @@ def make_observer(name: str, robot: Robot, /, **options: Any) -> Observer:
     Args:
         name: one of :func:`available_observers`.
         robot: the observer's model of the robot.
-        **options: keyword arguments of the observer's constructor. ``dt`` is the sample
-            period [s], default :data:`DEFAULT_DT` (1 ms). For ``"ismo"``, ``gains``
+        **options: keyword arguments of the observer's constructor. ``dt``, the sample
+            period [s], is required (a silent 1 ms would be wrong for any other
+            rate). For ``"ismo"``, ``gains``
             defaults to ``ISMOGains.paper()`` (Table V) when not given; pass your own
             ``ISMOGains`` (e.g. from ``ismo.design_gains``) for another robot.
 
@@ -67,13 +70,21 @@ def make_observer(name: str, robot: Robot, /, **options: Any) -> Observer:
 
     Raises:
         UnknownObserverError: ``name`` is not registered; the message lists valid names.
-        InvalidParameterError: an option is not accepted by that observer.
+        InvalidParameterError: ``dt`` is missing.
+        InvalidParameterError: an option is not accepted by that observer; the message
+            suggests the close match and lists the valid options.
     """
     if not isinstance(name, str) or name not in _REGISTRY:
         raise UnknownObserverError(str(name), available_observers())
     cls = _REGISTRY[name]
     opts = dict(options)
-    dt = opts.pop("dt", DEFAULT_DT)
+    if "dt" not in opts:
+        raise InvalidParameterError(
+            f"make_observer({name!r}, robot) needs dt, the sample period [s] of the samples "
+            "the observer will see, e.g. dt=1e-3 for 1 kHz (dt=log.dt for a log read with "
+            "ismo.read_log); it no longer assumes 1 ms."
+        )
+    dt = opts.pop("dt")
     args: tuple[Any, ...] = (robot, dt)
     if cls is IntegralSlidingModeObserver:
         gains = opts.pop("gains", None)
@@ -83,7 +94,14 @@ def make_observer(name: str, robot: Robot, /, **options: Any) -> Observer:
         # raised inside the constructor is never mistaken for a wrong option.
         inspect.signature(cls).bind(*args, **opts)
     except TypeError as exc:
+        valid = [p for p in inspect.signature(cls).parameters if p not in ("robot", "dt")]
+        close = [
+            f"{k!r} (did you mean {m[0]!r}?)"
+            for k in opts
+            if k not in valid and (m := difflib.get_close_matches(k, valid, n=1, cutoff=0.6))
+        ]
         raise InvalidParameterError(
-            f"make_observer({name!r}, ...): {exc}. See help({cls.__name__}) for its options."
+            f"make_observer({name!r}, ...): {exc}.{' ' + '; '.join(close) + '.' if close else ''}"
+            f" Valid options: dt, {', '.join(valid)}. See help({cls.__name__}) for them."
         ) from exc
     return cls(*args, **opts)
