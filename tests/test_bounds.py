@@ -86,7 +86,9 @@ def test_recorded_configurations_attain_values(
     assert np.linalg.eigvalsh(paper_arm.mass_matrix(b.q_m_max))[-1] == pytest.approx(b.m_max)
     guar, _ = coriolis_norms(coriolis_slices(paper_arm, b.q_c_max))
     assert float(guar) == pytest.approx(b.c_max)
-    assert b.velocity_max == pytest.approx(math.sqrt(b.kinetic_max / b.m_min))
+    assert b.kinetic_speed_bound == pytest.approx(math.sqrt(b.kinetic_max / b.m_min))
+    with pytest.warns(DeprecationWarning, match="kinetic_speed_bound"):
+        assert b.velocity_max == b.kinetic_speed_bound  # the old name, for one release
     lo, hi = np.array(b.lower), np.array(b.upper)
     for q in (b.q_m_min, b.q_m_max, b.q_c_max, b.q_kinetic_max):
         assert np.all(np.array(q) >= lo) and np.all(np.array(q) <= hi)
@@ -220,3 +222,16 @@ def test_chunked_sampling_pass_gives_the_same_bounds(paper_arm: Robot, monkeypat
     whole = compute_bounds(paper_arm, samples=64, refine=False)
     monkeypatch.setattr(bounds_module, "CHUNK_NUMBERS", 5 * paper_arm.nv**3)  # 13 chunks
     assert compute_bounds(paper_arm, samples=64, refine=False) == whole
+
+
+def test_a_bounds_file_with_the_old_velocity_max_key_still_loads(paper_arm, tmp_path):
+    from ismo.io.config import load_bounds, save_bounds
+
+    b = compute_bounds(paper_arm, samples=64, seed=0)
+    path = save_bounds(b, tmp_path / "b.toml")
+    text = path.read_text(encoding="utf-8")
+    assert "kinetic_speed_bound = " in text and "velocity_max" not in text
+    old = tmp_path / "old.toml"
+    old.write_text(text.replace("kinetic_speed_bound = ", "velocity_max = "), encoding="utf-8")
+    with pytest.warns(DeprecationWarning, match="'velocity_max' is deprecated"):
+        assert load_bounds(old) == b

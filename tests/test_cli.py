@@ -165,7 +165,7 @@ def test_help_is_complete_with_units(cmd, capsys):
     if cmd == ["reproduce"]:
         assert "[% of peak]" in flat
     if cmd == ["bounds"]:
-        for quantity in ("m_min, m_max", "c_max", "g_max", "kinetic_max", "velocity_max"):
+        for quantity in ("m_min, m_max", "c_max", "g_max", "kinetic_max", "kinetic_speed_bound"):
             assert quantity in flat
         assert "[kg m^2]" in flat and "[kg m^2/rad]" in flat and "[N m]" in flat
     if cmd == ["design-gains"]:

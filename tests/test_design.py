@@ -331,3 +331,23 @@ def test_misspelled_option_names_design_gains_and_lists_the_keywords(paper_arm):
     assert "did you mean 'samples'?" in msg and "design_report" not in msg
     assert "quantization" in msg and "margin" in msg
     assert isinstance(info.value, TypeError) and info.value.function == "design_gains"
+
+
+def test_ball_and_box_are_named_and_the_bare_forms_are_deprecated(paper_arm):
+    from ismo.design.sets import disturbance_sets
+
+    # A scalar r is a ball, [r]*nv a box: different sets, so they are spelled out.
+    assert disturbance_sets(3, disturbance_bound=ismo.NormBall(10.0)) == (ismo.NormBall(10.0),)
+    box = ismo.Box((10.0, 10.0, 10.0))
+    assert disturbance_sets(3, disturbance_bound=box) == (box,)
+    with pytest.warns(DeprecationWarning, match=r"ball.*disturbance_bound=ismo\.NormBall\(10\.0\)"):
+        assert disturbance_sets(3, disturbance_bound=10.0) == (ismo.NormBall(10.0),)
+    with pytest.warns(DeprecationWarning, match=r"box.*ismo\.Box\(\[10\.0, 10\.0, 10\.0\]\)"):
+        assert disturbance_sets(3, disturbance_bound=[10.0] * 3) == (box,)
+    with pytest.warns(DeprecationWarning, match="Polytope"):
+        disturbance_sets(3, disturbance_bound=[[1.0, 2.0, 3.0], [-1.0, -2.0, -3.0]])
+    # The explicit and the old forms design the same gains.
+    explicit = ismo.design_gains(paper_arm, dt=1e-3, disturbance_bound=box, samples=64)
+    with pytest.warns(DeprecationWarning):
+        old = ismo.design_gains(paper_arm, dt=1e-3, disturbance_bound=[10.0] * 3, samples=64)
+    assert explicit == old

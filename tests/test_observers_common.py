@@ -183,3 +183,16 @@ def test_a_pinocchio_configuration_names_from_pinocchio(name: str) -> None:
         obs.estimate(q_pin, np.zeros((4, 2)))
     with pytest.raises(ismo.ShapeError, match="from_pinocchio"):
         obs.reset(q_pin[0])
+
+
+def test_result_repr_shows_shapes_and_a_summary_not_the_arrays(
+    arm: Robot, quiet_run: SimulationResult
+) -> None:
+    res = make_observer("ismo", arm, dt=quiet_run.dt).estimate(quiet_run.q, quiet_run.tau)
+    text = repr(res)
+    n = len(res)
+    assert text.startswith(f"ObserverResult(observer='ismo', N={n}, nv=3, t = 0..")
+    assert f"{n}×3" in text and "invalid samples: 0" in text
+    peak = np.abs(res.tau_ext).max(axis=0)
+    assert f"{arm.joint_names[0]} {peak[0]:.3g}" in text
+    assert "array(" not in text and len(text) < 300

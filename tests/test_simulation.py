@@ -10,6 +10,7 @@ do not come from the integrator under test.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -246,3 +247,30 @@ def test_integral_float_substeps_is_accepted_and_a_bool_is_not(paper_arm):
     for bad in (True, 2.5, "2"):
         with pytest.raises(InvalidParameterError, match="substeps"):
             simulate(paper_arm, _zero, substeps=bad, **args)
+
+
+def test_torques_beyond_the_effort_limits_are_reported_once(paper_arm, recwarn) -> None:
+    from ismo.sim.simulation import EffortLimitWarning
+
+    limit = paper_arm.effort_limits  # 60 N m per joint
+
+    def push_hard(t, q, v):
+        return np.array([1.5 * limit[0] if t < 0.05 else 0.0, 0.0, 0.0])
+
+    warnings.simplefilter("always")
+    simulate(paper_arm, push_hard, q0=np.zeros(3), v0=np.zeros(3), duration=0.2, dt=1e-3)
+    (w,) = [w for w in recwarn if issubclass(w.category, EffortLimitWarning)]
+    msg = str(w.message)
+    # Samples 0..49 of 201 exceed the limit, joint1 at 1.5× its 60 N m.
+    assert f"{100 * 50 / 201:.3g} % of the samples" in msg
+    assert "joint1, 1.5× its limit of 60" in msg and "SATURATION" in msg
+    recwarn.clear()
+    simulate(
+        paper_arm,
+        lambda t, q, v: np.zeros(3),
+        q0=np.zeros(3),
+        v0=np.zeros(3),
+        duration=0.05,
+        dt=1e-3,
+    )
+    assert not [w for w in recwarn if issubclass(w.category, EffortLimitWarning)]

@@ -602,7 +602,7 @@ def build_parser() -> argparse.ArgumentParser:
             "  c_max_unit_v      sampled max of ||C(q, v)|| over unit v [kg m^2/rad]\n"
             "  g_max             g_O of Property 3: ||G(q)|| <= g_O [N m]\n"
             "  kinetic_max       K_O of (12): sup of v^T M(q) v [J] (twice the kinetic energy)\n"
-            "  velocity_max      sqrt(K_O/m_o) of (14) [rad/s]\n"
+            "  kinetic_speed_bound  sqrt(K_O/m_o) of (14), ||v|| bound from K_O [rad/s]\n"
             "  speed_limit       largest ||v|| in the velocity set [rad/s]\n"
             "  velocity_limits   per-joint limits, or the radius of the ball [rad/s]\n"
             "  c_rel_max         bound of condition (47) per unit ||v|| [1/rad]\n"
@@ -1056,6 +1056,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
 
 def _disturbance_args(args: argparse.Namespace) -> dict[str, Any]:
     """The disturbance set of design-gains, checked before the robot is loaded."""
+    from ismo.design.sets import Box, NormBall, Polytope
+
     given = [
         args.disturbance_bound is not None,
         args.box is not None,
@@ -1081,9 +1083,9 @@ def _disturbance_args(args: argparse.Namespace) -> dict[str, Any]:
             raise InvalidParameterError(
                 f"--disturbance-bound must be > 0 [N m], but got {args.disturbance_bound}."
             )
-        kw["disturbance_bound"] = args.disturbance_bound
+        kw["disturbance_bound"] = NormBall(args.disturbance_bound)
     if args.box is not None:
-        kw["disturbance_bound"] = np.asarray(args.box, dtype=float)
+        kw["disturbance_bound"] = Box(tuple(float(b) for b in args.box))
     if args.polytope is not None:
         try:
             vertices = np.loadtxt(args.polytope, delimiter=None, ndmin=2, comments="#")
@@ -1095,7 +1097,7 @@ def _disturbance_args(args: argparse.Namespace) -> dict[str, Any]:
                     f"--polytope {str(args.polytope)!r} is not a table of numbers ({exc}); "
                     "write one vertex [N m] per line, nv values separated by spaces or commas."
                 ) from None
-        kw["disturbance_bound"] = vertices
+        kw["disturbance_bound"] = Polytope(tuple(tuple(float(x) for x in r) for r in vertices))
     if args.contact_force_bound is not None:
         if not args.contact_force_bound > 0:
             raise InvalidParameterError(
@@ -1118,9 +1120,10 @@ def _cmd_design_gains(args: argparse.Namespace) -> int:
             f"--box needs one bound per joint ({robot.nv}: {', '.join(robot.joint_names)}), "
             f"but got {len(args.box)}."
         )
-    if args.polytope is not None and kw["disturbance_bound"].shape[1] != robot.nv:
+    width = len(kw["disturbance_bound"].vertices[0]) if args.polytope is not None else 0
+    if args.polytope is not None and width != robot.nv:
         raise InvalidParameterError(
-            f"--polytope {str(args.polytope)!r} has {kw['disturbance_bound'].shape[1]} values "
+            f"--polytope {str(args.polytope)!r} has {width} values "
             f"per vertex; the robot has {robot.nv} joints ({', '.join(robot.joint_names)})."
         )
     report = design.design_report(robot, dt=args.dt, **kw, **_bounds_kwargs(args))

@@ -166,7 +166,7 @@ def sweep(case: Case, name: str) -> list[dict[str, float]]:
     rows = []
     if name == "momentum":
         grid: list[dict[str, Any]] = [
-            {"gain": k, "differentiator": DifferentiatorSettings(tv)}
+            {"gains": k, "differentiator": DifferentiatorSettings(tv)}
             for tv in MOMENTUM_TV
             for k in MOMENTUM_K
         ]
@@ -186,7 +186,7 @@ def sweep(case: Case, name: str) -> list[dict[str, float]]:
         except ObserverDivergedError:
             continue
         f = figures(case, res)
-        f["param"] = float(opts.get("gain", opts.get("filter_time_constant", np.nan)))
+        f["param"] = float(opts.get("gains", opts.get("filter_time_constant", np.nan)))
         f["setting"] = repr(sorted(opts.items()))
         if "differentiator" in opts:
             f["tv"] = opts["differentiator"].time_constant

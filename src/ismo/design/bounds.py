@@ -17,6 +17,7 @@ can only under-estimate a supremum), so the refined values are the ones to desig
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields
 from types import MappingProxyType
@@ -89,7 +90,11 @@ class DynamicsBounds:
         kinetic_max: K_O of (12), the sup of vᵀ M(q) v over q and the velocity set [J]
             (kg m²·(rad/s)² with rad taken as 1), i.e. twice the kinetic energy, as (12)
             defines it.
-        velocity_max: √(K_O/m_o) of Corollary 1 (14) [rad/s].
+        kinetic_speed_bound: √(K_O/m_o), the bound ‖x2‖ ≤ √(K_O/m_o) that Corollary 1
+            (14) derives from the kinetic-energy bound K_O and m_o [rad/s]. It is loose
+            when M(q) is ill-conditioned (137 rad/s on the Panda, whose joint speed limits
+            give 6.3); ``speed_limit`` is the direct bound. Formerly ``velocity_max``
+            (a deprecated alias for one release).
         speed_limit: the largest ‖v‖ in the velocity set itself [rad/s] (a tighter bound
             on ‖x2‖ than Corollary 1 when the velocity limits are known).
         q_m_min: configuration attaining ``m_min`` [rad].
@@ -127,7 +132,7 @@ class DynamicsBounds:
             "c_max_unit_v": "kg m^2/rad",
             "g_max": "N m",
             "kinetic_max": "J",
-            "velocity_max": "rad/s",
+            "kinetic_speed_bound": "rad/s",
             "speed_limit": "rad/s",
             "q_m_min": "rad",
             "q_m_max": "rad",
@@ -158,7 +163,7 @@ class DynamicsBounds:
     c_max_unit_v: float
     g_max: float
     kinetic_max: float
-    velocity_max: float
+    kinetic_speed_bound: float
     speed_limit: float
     q_m_min: Config
     q_m_max: Config
@@ -238,6 +243,17 @@ class DynamicsBounds:
                     name=f"DynamicsBounds.{name}",
                     value=getattr(self, name),
                 )
+
+    @property
+    def velocity_max(self) -> float:
+        """Deprecated name of :attr:`kinetic_speed_bound` [rad/s]; removed next release."""
+        warnings.warn(
+            "DynamicsBounds.velocity_max is deprecated and will be removed in the next "
+            "release; it is √(K_O/m_o), now named kinetic_speed_bound.",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.kinetic_speed_bound
 
     @property
     def nv(self) -> int:
@@ -552,7 +568,7 @@ def compute_bounds(
         c_max_unit_v=c_unit,
         g_max=values["g_max"],
         kinetic_max=values["kinetic_max"],
-        velocity_max=math.sqrt(values["kinetic_max"] / values["m_min"]),
+        kinetic_speed_bound=math.sqrt(values["kinetic_max"] / values["m_min"]),
         speed_limit=speed,
         q_m_min=tuple(configs["m_min"]),
         q_m_max=tuple(configs["m_max"]),

@@ -115,7 +115,7 @@ def check_conditions(
         d_max: d_O of (15) [rad/s²].
         uncertainty_bound: h_O of (21) [rad/s²].
         velocity_hat_bound: bound on ‖x̂2‖ for (35) [rad/s]; default
-            min(speed_limit, velocity_max) of ``bounds``.
+            min(speed_limit, kinetic_speed_bound) of ``bounds``.
         dt: sample period [s]; with it the discrete-time stability conditions are added.
         discretization: ``"implicit"`` or ``"euler"`` (which discrete conditions apply).
 
@@ -126,7 +126,7 @@ def check_conditions(
     g1 = gains.gamma1_vector(nv)
     g2 = gains.gamma2_vector(nv)
     v_hat = (
-        min(bounds.speed_limit, bounds.velocity_max)
+        min(bounds.speed_limit, bounds.kinetic_speed_bound)
         if velocity_hat_bound is None
         else float(velocity_hat_bound)
     )

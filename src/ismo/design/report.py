@@ -129,7 +129,7 @@ class DesignReport:
             f"bounds: m_o={b.m_min:.6g} [{bu['m_min']}], m_O={b.m_max:.6g} [{bu['m_max']}], "
             f"c_O={b.c_max:.6g} [{bu['c_max']}], c_rel={b.c_rel_max:.6g} [{bu['c_rel_max']}], "
             f"g_O={b.g_max:.6g} [{bu['g_max']}], K_O={b.kinetic_max:.6g} [{bu['kinetic_max']}], "
-            f"√(K_O/m_o)={b.velocity_max:.6g} [{bu['velocity_max']}] "
+            f"√(K_O/m_o)={b.kinetic_speed_bound:.6g} [{bu['kinetic_speed_bound']}] "
             f"(samples={b.samples} [{bu['samples']}], "
             f"{'refined' if b.refined else 'sampled only'})",
             f"disturbance: {self.disturbance}; d_O={self.d_max:.6g} [{u['d_max']}], "

@@ -164,7 +164,7 @@ def design_report(
     notes: list[str] = []
     nv = robot.nv
     v_hat = (
-        min(bounds.speed_limit, bounds.velocity_max)
+        min(bounds.speed_limit, bounds.kinetic_speed_bound)
         if velocity_hat_bound is None
         else _positive("velocity_hat_bound", velocity_hat_bound)
     )

@@ -14,6 +14,7 @@ exact per configuration. Sets given together add up (triangle inequality, per q)
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -146,8 +147,9 @@ def disturbance_sets(
 
     Args:
         nv: number of joints.
-        disturbance_bound: a scalar (ball ‖d_ext‖ ≤ r) [N m], a (nv,) array (box), a
-            (k, nv) array (polytope vertices), a set object, or None.
+        disturbance_bound: a :class:`NormBall`, :class:`Box` or :class:`Polytope`
+            [N m], or None. Deprecated (a DeprecationWarning): a bare scalar (read as a
+            ball ‖d_ext‖ ≤ r), (nv,) array (a box) or (k, nv) array (polytope vertices).
         contact_force_bound: ball of contact forces [N] at ``contact_frame``, or None.
         contact_frame: frame name; required with ``contact_force_bound``.
 
@@ -160,18 +162,33 @@ def disturbance_sets(
     elif disturbance_bound is not None:
         arr = np.asarray(disturbance_bound, dtype=np.float64)
         if arr.ndim == 0:
-            out.append(NormBall(float(arr)))
+            implicit: DisturbanceSet = NormBall(float(arr))
+            spelled = f"ismo.NormBall({float(arr)!r})"
+            reading = "a ball ‖d_ext‖ ≤ r"
         elif arr.ndim == 1 and arr.shape[0] == nv:
-            out.append(Box(tuple(float(x) for x in arr)))
+            implicit = Box(tuple(float(x) for x in arr))
+            spelled = f"ismo.Box({list(implicit.half_width)!r})"
+            reading = "a box |d_ext,i| ≤ b_i"
         elif arr.ndim == 2 and arr.shape[1] == nv:
-            out.append(Polytope(tuple(tuple(float(x) for x in r) for r in arr)))
+            implicit = Polytope(tuple(tuple(float(x) for x in r) for r in arr))
+            spelled = "ismo.Polytope(vertices)"
+            reading = "the vertices of a polytope"
         else:
             raise InvalidParameterError(
-                f"disturbance_bound must be a scalar [N m], a ({nv},) box or a (k, {nv}) "
-                f"array of polytope vertices, but got shape {arr.shape}.",
+                f"disturbance_bound must be an ismo.NormBall, ismo.Box or ismo.Polytope "
+                f"(or, deprecated, a scalar [N m], a ({nv},) box or a (k, {nv}) array of "
+                f"polytope vertices), but got shape {arr.shape}.",
                 name="disturbance_bound",
                 value=disturbance_bound,
             )
+        warnings.warn(
+            f"disturbance_bound as a bare {'number' if arr.ndim == 0 else 'array'} is "
+            f"deprecated: it is read as {reading} [N m], and a scalar r (a ball) and [r]*nv "
+            f"(a box) give different bounds. Say which with disturbance_bound={spelled}.",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        out.append(implicit)
     if contact_force_bound is not None:
         if contact_frame is None:
             raise InvalidParameterError(

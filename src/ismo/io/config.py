@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from collections.abc import Mapping
 from dataclasses import fields
 from pathlib import Path
@@ -186,7 +187,22 @@ def _gains_from(table: Any, where: str) -> ISMOGains:
     return gains
 
 
+#: Keys of files written before a rename: old name -> new name (read for one release).
+_RENAMED_BOUND_KEYS = {"velocity_max": "kinetic_speed_bound"}
+
+
 def _bounds_from(table: Any, where: str) -> DynamicsBounds:
+    if isinstance(table, Mapping) and any(k in table for k in _RENAMED_BOUND_KEYS):
+        table = dict(table)
+        for old, new in _RENAMED_BOUND_KEYS.items():
+            if old in table and new not in table:
+                warnings.warn(
+                    f"{where}: the key {old!r} is deprecated; it is read as {new!r}. Save "
+                    "the file again to write the new name.",
+                    DeprecationWarning,
+                    stacklevel=4,
+                )
+                table[new] = table.pop(old)
     values = _exact_keys(table, _BOUND_KEYS, where)
     b: DynamicsBounds = _build(DynamicsBounds, values, where)
     return b

@@ -168,6 +168,20 @@ class ObserverResult:
         """Return the number of samples N."""
         return int(self.t.shape[0])
 
+    def __repr__(self) -> str:
+        """Shapes and a summary (span, peak |d̂_ext| per joint, faults), not the arrays."""
+        n = len(self)
+        span = f"t = {self.t[0]:.6g}..{self.t[-1]:.6g} s" if n else "no samples"
+        peak = np.abs(self.tau_ext).max(axis=0) if n else np.zeros(0)
+        joints = ", ".join(f"{j} {p:.3g}" for j, p in zip(self.joint_names, peak, strict=False))
+        bad = int(np.count_nonzero(~self.valid))
+        shape = "×".join(str(x) for x in self.velocity.shape)
+        return (
+            f"ObserverResult(observer={self.observer!r}, N={n}, nv={len(self.joint_names)}, "
+            f"{span}; velocity, tau_ext, sliding: {shape}; max |tau_ext| [N m]: {joints}; "
+            f"invalid samples: {bad})"
+        )
+
 
 @dataclass(frozen=True, slots=True)
 class ObserverStep:

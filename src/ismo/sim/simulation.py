@@ -9,6 +9,7 @@ that switches in the middle of a sample interval is resolved at the fine step.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -23,7 +24,7 @@ from ismo.errors import NonFiniteError, ObserverDivergedError
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
 
-__all__ = ["Controller", "Disturbance", "SimulationResult", "simulate"]
+__all__ = ["Controller", "Disturbance", "EffortLimitWarning", "SimulationResult", "simulate"]
 
 FloatArray = NDArray[np.float64]
 #: τ = controller(t [s], q [rad], v [rad/s]) -> commanded torque [N m], shape (nv,).
@@ -79,6 +80,12 @@ def simulate(
     Returns:
         The sampled ground truth.
 
+    Warns:
+        EffortLimitWarning: once per run, if the controller commanded a torque beyond the
+            robot's effort limits (the plant applies it unclipped, but an observer flags
+            those samples ``SATURATION``); the message gives the share of samples and the
+            worst joint.
+
     Raises:
         ObserverDivergedError: the plant state became non-finite (an unstable controller).
     """
@@ -86,7 +93,7 @@ def simulate(
     dt = positive_scalar("dt", dt)
     duration = positive_scalar("duration", duration)
     substeps = whole_number("substeps", substeps)
-    q = as_vector("q0", q0, nv)
+    q = as_vector("q0", q0, nv, nq=robot.nq)
     v = as_vector("v0", v0, nv)
     n = int(round(duration / dt)) + 1
     model = robot.model
@@ -138,6 +145,35 @@ def simulate(
                 "check the controller gains.",
                 step=k,
             )
+    _warn_effort(robot, out_tau)
     return SimulationResult(
         t=np.arange(n, dtype=np.float64) * dt, q=out_q, v=out_v, tau=out_tau, tau_ext=out_d, dt=dt
+    )
+
+
+class EffortLimitWarning(UserWarning):
+    """A simulated controller commanded torques beyond the robot's effort limits."""
+
+
+def _warn_effort(robot: Robot, tau: FloatArray) -> None:
+    """Warn once if any commanded torque exceeds a finite, positive effort limit."""
+    limit = np.asarray(robot.effort_limits, dtype=np.float64)
+    known = np.isfinite(limit) & (limit > 0.0)
+    if not known.any():
+        return
+    over = np.abs(tau[:, known]) > limit[known]
+    if not over.any():
+        return
+    share = 100.0 * float(np.mean(over.any(axis=1)))
+    ratio = np.abs(tau[:, known]).max(axis=0) / limit[known]
+    worst = int(np.argmax(ratio))
+    name = np.asarray(robot.joint_names, dtype=object)[known][worst]
+    warnings.warn(
+        f"The controller commanded torques beyond the effort limits on {share:.3g} % of the "
+        f"samples (worst: {name}, {ratio[worst]:.3g}× its limit of "
+        f"{limit[known][worst]:.6g} [N m or N]). The plant applied them unclipped; an "
+        "observer flags those samples SATURATION (FaultSettings.flag_saturation). Lower "
+        "the controller gains or the disturbance.",
+        EffortLimitWarning,
+        stacklevel=3,
     )
