@@ -832,7 +832,7 @@ def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observe
     options: dict[str, Any] = {}
     if name == "momentum" and args.momentum_gain is not None:
         k = args.momentum_gain
-        options["gain"] = k[0] if len(k) == 1 else np.asarray(k, dtype=float)
+        options["gains"] = k[0] if len(k) == 1 else np.asarray(k, dtype=float)
     obs: Observer = make_observer(name, robot, dt=dt, faults=faults, **options)
     return obs
 
