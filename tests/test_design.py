@@ -351,3 +351,32 @@ def test_ball_and_box_are_named_and_the_bare_forms_are_deprecated(paper_arm):
     with pytest.warns(DeprecationWarning):
         old = ismo.design_gains(paper_arm, dt=1e-3, disturbance_bound=[10.0] * 3, samples=64)
     assert explicit == old
+
+
+def test_velocity_bound_is_one_keyword_for_bounds_and_design(paper_arm):
+    # compute_bounds(velocity_bound=) and design_report(velocity_hat_bound=) named one
+    # quantity twice; design_report now takes velocity_bound, the velocity set itself.
+    ball = ismo.NormBall(10.0)
+    new = ismo.design_report(
+        paper_arm, dt=1e-3, disturbance_bound=ball, velocity_bound=2.0, samples=64
+    )
+    assert new.bounds.speed_limit == 2.0  # K_O from the same set
+    assert new.velocity_hat_bound == min(2.0, new.bounds.kinetic_speed_bound)
+    with pytest.warns(DeprecationWarning, match="velocity_bound="):
+        old = ismo.design_report(
+            paper_arm, dt=1e-3, disturbance_bound=ball, velocity_hat_bound=2.0, samples=64
+        )
+    assert old.velocity_hat_bound == 2.0
+    assert old.gains.gamma2 == new.gains.gamma2  # Γ2 = (1 + margin) c_rel v̂ in both
+    with (
+        pytest.raises(InvalidParameterError, match="velocity_bound= only"),
+        pytest.warns(DeprecationWarning),
+    ):
+        ismo.design_report(
+            paper_arm,
+            dt=1e-3,
+            disturbance_bound=ball,
+            velocity_bound=2.0,
+            velocity_hat_bound=2.0,
+            samples=64,
+        )

@@ -51,6 +51,7 @@ __all__ = [
     "coriolis_norms",
     "coriolis_slices",
     "relative_coriolis",
+    "speed_of_velocity_set",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -390,6 +391,24 @@ def coriolis_norms(slices: FloatArray, *, iterations: int = 6) -> tuple[FloatArr
     return guaranteed, best
 
 
+def speed_of_velocity_set(robot: Robot, velocity_bound: Any) -> float:
+    """The largest ‖v‖ in the velocity set of ``velocity_bound`` [rad/s].
+
+    Args:
+        robot: the robot (its URDF velocity limits when ``velocity_bound`` is None).
+        velocity_bound: as for :func:`compute_bounds`: None, a ball radius or a box.
+
+    Returns:
+        The radius of a ball, or ‖v_lim‖ of a box.
+    """
+    return _speed(*_velocity_set(robot, velocity_bound))
+
+
+def _speed(kind: str, lim: FloatArray) -> float:
+    """The largest ‖v‖ in a ``"ball"`` (radius lim[0]) or ``"box"`` (half-widths lim)."""
+    return float(lim[0]) if kind == "ball" else float(np.linalg.norm(lim))
+
+
 def _velocity_set(robot: Robot, velocity_bound: Any) -> tuple[str, FloatArray]:
     if velocity_bound is None:
         lim = np.asarray(robot.velocity_limits, dtype=np.float64)
@@ -518,7 +537,7 @@ def compute_bounds(
             rel_guar[start:stop] = coriolis_norms(relative_coriolis(mass, cs), iterations=0)[0]
             kin[start:stop] = _kinetic(mass, kind, vlim)
             bar.update(part.shape[0])
-        speed = float(vlim[0]) if kind == "ball" else float(np.linalg.norm(vlim))
+        speed = _speed(kind, vlim)
 
         objectives: dict[str, tuple[FloatArray, Callable[[FloatArray], float]]] = {
             "m_min": (-eig[:, 0], lambda q: float(np.linalg.eigvalsh(dyn.mass_matrix(q))[0])),

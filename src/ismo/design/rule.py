@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import inspect
 import math
+import warnings
 from typing import TYPE_CHECKING, Any, Literal
 
 from ismo._validation import check_keywords, nonnegative_scalar
-from ismo.design.bounds import DynamicsBounds, compute_bounds
+from ismo.design.bounds import DynamicsBounds, compute_bounds, speed_of_velocity_set
 from ismo.design.conditions import INEQUALITY_UNITS as INEQUALITY_UNITS
 from ismo.design.conditions import Inequality as Inequality
 from ismo.design.conditions import check_conditions as check_conditions
@@ -72,10 +73,11 @@ def design_report(
     quantization: float = 0.0,
     discretization: Literal["implicit", "euler"] = "implicit",
     step_gain: float = DEFAULT_STEP_GAIN,
-    velocity_hat_bound: float | None = None,
+    velocity_bound: Any = None,
     initial_error: tuple[float, float | None] = (0.0, None),
     samples: int = DEFAULT_SAMPLES,
     seed: int = 0,
+    velocity_hat_bound: float | None = None,
 ) -> DesignReport:
     r"""Design ISMO gains from (26), (35) and (47) and return the full design report.
 
@@ -86,7 +88,7 @@ def design_report(
       inside the layer u2 = ε_s u1/(‖u1‖+δ_u) is only ε_s/2 at ‖u1‖ = δ_u, and e2
       stays in ‖e2‖ ≤ δ_u only if ε_s/2 + Γ2δ_u > d_O + h_O (Table V: 95 + 52 > 62);
     * (47): Γ2 = (1+margin)·c_rel·v̂ (``DynamicsBounds.c_rel_max``), v̂ =
-      ``velocity_hat_bound`` or min(‖v_lim‖, √(K_O/m_o)) (both bound ‖x2‖; x̂2 tracks x2
+      min(‖v‖ over the velocity set, √(K_O/m_o)) (both bound ‖x2‖; x̂2 tracks x2
       in the sliding mode). Theorem 2's proof needs Γ2 M + ½(C + Cᵀ) > 0, (47); (35)'s
       Γ2 > (c_O/m_o)‖x̂2‖ is a sufficient condition for it that is far more conservative
       when M is ill-conditioned (Panda: c_O/m_o = 843 against c_rel = 5.8 per rad/s).
@@ -118,10 +120,15 @@ def design_report(
         quantization: encoder step q_step [rad]; 0 for none.
         discretization: the observer's discretisation.
         step_gain: target dt·(Γ2 + ε_s/δ_u).
-        velocity_hat_bound: bound on ‖x̂2‖ for (35) [rad/s].
+        velocity_bound: the joint velocity set [rad/s], as for
+            :func:`~ismo.compute_bounds`: None for the URDF velocity limits, a scalar
+            for the ball ‖v‖ ≤ r, one value per joint for a box. It sets K_O (when
+            ``bounds`` is computed here) and v̂, the largest ‖v‖ in it, for Γ2 in (47).
         initial_error: (‖e1(0)‖ [rad], ‖e2(t1)‖ [rad/s] or None for v̂) for t1, t2.
         samples: configurations sampled for bounds and d_O.
         seed: sampling seed.
+        velocity_hat_bound: deprecated (a DeprecationWarning; removed next release): v̂
+            itself [rad/s], for Γ2 only; use ``velocity_bound``.
 
     Returns:
         The report; ``report.gains`` are the gains.
@@ -152,8 +159,20 @@ def design_report(
             "(scalar, per-joint box or (k, nv) vertices) or contact_force_bound [N] with "
             "contact_frame, or a non-zero uncertainty_bound."
         )
+    if velocity_hat_bound is not None:
+        warnings.warn(
+            "design_report(velocity_hat_bound=) is deprecated and will be removed in the next "
+            "release; pass velocity_bound= (the velocity set [rad/s], the keyword "
+            "compute_bounds takes), which sets v̂ and K_O together.",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        if velocity_bound is not None:
+            raise InvalidParameterError(
+                "Give velocity_bound= only (velocity_hat_bound= is its deprecated form)."
+            )
     if bounds is None:
-        bounds = compute_bounds(robot, samples=samples, seed=seed)
+        bounds = compute_bounds(robot, samples=samples, seed=seed, velocity_bound=velocity_bound)
     elif bounds.nv != robot.nv:
         raise InvalidParameterError(
             f"bounds were computed for {bounds.nv} joints but the robot has {robot.nv}.",
@@ -163,11 +182,12 @@ def design_report(
     dist = disturbance_bound_of_sets(robot, sets, samples=samples, seed=seed, refine=True)
     notes: list[str] = []
     nv = robot.nv
-    v_hat = (
-        min(bounds.speed_limit, bounds.kinetic_speed_bound)
-        if velocity_hat_bound is None
-        else _positive("velocity_hat_bound", velocity_hat_bound)
-    )
+    if velocity_hat_bound is not None:
+        v_hat = _positive("velocity_hat_bound", velocity_hat_bound)
+    elif velocity_bound is not None:
+        v_hat = min(speed_of_velocity_set(robot, velocity_bound), bounds.kinetic_speed_bound)
+    else:
+        v_hat = min(bounds.speed_limit, bounds.kinetic_speed_bound)
     k = 1.0 + margin
     rho_s = k * math.sqrt(bounds.kinetic_max / bounds.m_min)
     # Factor 2: at ‖u1‖ = δ_u the layer halves u2, and e2 must stay in ‖e2‖ ≤ δ_u.
@@ -181,7 +201,7 @@ def design_report(
         notes.append(
             f"Γ2 = {gamma2:.6g} [1/s] from (47) leaves no room at dt = {dt!r} [s]: the e2 "
             f"loop is {l2:.6g} [1/s], dt·L2 = {dt * l2:.3g} [-]; the implicit observer "
-            "substeps (use a smaller dt or a tighter velocity_hat_bound)."
+            "substeps (use a smaller dt or a tighter velocity_bound)."
         )
     delta_s = rho_s / (S_TO_E2_RATIO * l2)
     floor = QUANT_STEPS * q_step * math.sqrt(nv)
@@ -284,7 +304,7 @@ def design_gains(
         bounds: precomputed dynamics bounds; computed if None.
         margin: relative margin (> 0) of every gain over its condition.
         **options: further keywords of :func:`design_report` (quantization,
-            discretization, step_gain, velocity_hat_bound, initial_error, samples, seed).
+            discretization, step_gain, velocity_bound, initial_error, samples, seed).
 
     Returns:
         The gains.
