@@ -205,7 +205,7 @@ def plot(data: dict[str, Any], out: Path, joints: list[int] | None = None) -> li
             est,
             out / "panda_joint_torques.png",
             tau_ext_true=sim.tau_ext,
-            velocity_true=sim.v,
+            velocity_true=sim.velocity,
             title="Panda: ISMO d̂_ext vs true Jᵀ F",
             joints=joints,
         )

@@ -46,7 +46,7 @@ def test_delay_is_the_time_to_half_a_step(
     paper_arm: Robot, step_run: SimulationResult, name: str, delay: float
 ) -> None:
     obs = make_observer(name, paper_arm, dt=step_run.dt, delay=delay)
-    res = obs.estimate(step_run.q, step_run.tau, v0_hat=step_run.v[0])
+    res = obs.estimate(step_run.q, step_run.tau, v0_hat=step_run.velocity[0])
     got = measured_delay(step_run, res.tau_ext)
     np.testing.assert_allclose(got, delay, rtol=0.1)
 

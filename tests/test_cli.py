@@ -54,7 +54,7 @@ def logs(tmp_path_factory, sim, paper_arm) -> dict[str, Path]:
             sim.tau,
             names,
             tau_ext=sim.tau_ext,
-            v=sim.v,
+            v=sim.velocity,
             extra={"motor_temp": np.zeros(len(sim.t))},
         ),
         "npz": write_log(d / "run.npz", sim.t, sim.q, sim.tau, names),

@@ -83,7 +83,7 @@ def test_ismo_has_smaller_reaching_transient_than_smo(compare: ModuleType, case)
     "tests/benchmarks/README.md.",
 )
 def test_ismo_ahead_of_momentum_at_equal_delay(compare: ModuleType, case, sweeps) -> None:  # type: ignore[no-untyped-def]
-    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.v[0]})
+    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.velocity[0]})
     d0 = compare.figures(case, res)["delay"]
     rows = compare.equal_delay_ratio(sweeps["ismo"], sweeps["momentum"], [d0])
     assert rows, "the momentum sweep does not reach the ISMO's delay"
@@ -99,7 +99,7 @@ def test_lag_floor_puts_the_target_out_of_reach_at_the_default_delay(
     # error is the lag after the two jumps, √(n κ mean(A²) D / T_w), equal for every
     # observer at equal delay.
     exact = compare.build_case("quick exact", case_scenario(), [], substeps=4)
-    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.v[0]})
+    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.velocity[0]})
     d0 = compare.figures(case, res)["delay"]
     ideal = compare.ideal_filter_sweep(exact)
     rows = compare.lag_floor(case, exact, sweeps, ideal, [d0])
@@ -122,7 +122,7 @@ def test_ismo_is_ahead_of_momentum_at_its_own_default_delay(
 ) -> None:  # type: ignore[no-untyped-def]
     # The weaker claim that does hold: at the ISMO's default delay it beats the best
     # momentum-observer tuning (ratio < 1).
-    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.v[0]})
+    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.velocity[0]})
     d0 = compare.figures(case, res)["delay"]
     rows = compare.equal_delay_ratio(sweeps["ismo"], sweeps["momentum"], [d0])
     assert rows and rows[0][3] < 1.0, rows
@@ -133,7 +133,7 @@ def test_ismo_passes_less_noise_than_momentum_at_equal_delay(
 ) -> None:  # type: ignore[no-untyped-def]
     # Where the ISMO is ahead: noise at equal delay. Measured on this run at its default
     # delay: 0.84× the best τ_v, 0.36× the plain backward difference (τ_v = 0).
-    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.v[0]})
+    res, _ = compare.run_observer(case, "ismo", {}, initial={"v0_hat": case.truth.velocity[0]})
     d0 = compare.figures(case, res)["delay"]
     rows = compare.equal_delay_ratio(sweeps["ismo"], sweeps["momentum"], [d0], key="noise")
     assert rows and rows[0][3] < 0.95, rows

@@ -118,3 +118,16 @@ def test_validation() -> None:
         simulate_admittance(
             arm, obs, AdmittanceSettings(), constant_reference(Q0), push=None, duration=0.1, dt=DT
         )
+
+
+def test_admittance_result_velocity_with_v_as_deprecated_alias() -> None:
+    import dataclasses
+
+    from ismo.sim.control import AdmittanceResult
+
+    z = np.zeros((2, 3))
+    names = [f.name for f in dataclasses.fields(AdmittanceResult)]
+    assert "velocity" in names and "v" not in names
+    res = AdmittanceResult(**{n: (1e-3 if n == "dt" else z) for n in names})
+    with pytest.warns(DeprecationWarning, match=r"AdmittanceResult\.v "):
+        assert res.v is res.velocity

@@ -91,7 +91,13 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     sc = paper_scenario("sin", duration=1.0, onsets=(0.3,))
     sim = sc.run(substeps=2)
     write_log(
-        d / "run.csv", sim.t, sim.q, sim.tau, sc.plant.joint_names, tau_ext=sim.tau_ext, v=sim.v
+        d / "run.csv",
+        sim.t,
+        sim.q,
+        sim.tau,
+        sc.plant.joint_names,
+        tau_ext=sim.tau_ext,
+        v=sim.velocity,
     )
     return d
 

@@ -85,19 +85,22 @@ def test_csv_round_trip_is_exact_and_reports_extra_columns(paper_arm, sim, tmp_p
         sim.tau,
         paper_arm.joint_names,
         tau_ext=sim.tau_ext,
-        v=sim.v,
+        v=sim.velocity,
         extra={"temperature": np.full(sim.t.shape, 30.0)},
     )
     log = read_log(path, paper_arm)
     np.testing.assert_array_equal(log.q, sim.q)
     np.testing.assert_array_equal(log.tau, sim.tau)
     np.testing.assert_array_equal(log.tau_ext, sim.tau_ext)
-    np.testing.assert_array_equal(log.v, sim.v)
+    np.testing.assert_array_equal(log.velocity, sim.velocity)
     np.testing.assert_allclose(log.t, sim.t, rtol=0, atol=1e-12)
     assert log.dt == pytest.approx(1e-3, rel=1e-9)
     assert log.ignored_columns == ("temperature",)
     assert not log.resampled
     assert log.joint_names == paper_arm.joint_names
+    # One name for the joint velocity everywhere; Log.v is its deprecated alias.
+    with pytest.warns(DeprecationWarning, match=r"Log\.v .*\.velocity"):
+        assert log.v is log.velocity
     assert log.q.shape == (len(sim.t), paper_arm.nv)
 
 
@@ -117,7 +120,7 @@ def test_csv_columns_matched_by_name_not_position(paper_arm, sim, tmp_path):
     log = read_log(tmp_path / "shuffled.csv", paper_arm)
     np.testing.assert_array_equal(log.q, sim.q)
     np.testing.assert_array_equal(log.tau, sim.tau)
-    assert log.tau_ext is None and log.v is None
+    assert log.tau_ext is None and log.velocity is None
     assert log.ignored_columns == ()
 
 
@@ -345,14 +348,14 @@ def test_rosbag_round_trip(paper_arm, sim, tmp_path, storage):
         sim.q[:, perm],
         sim.tau[:, perm],
         [names[i] for i in perm],
-        v=sim.v[:, perm],
+        v=sim.velocity[:, perm],
         storage=storage,
         extra_publisher=True,
     )
     log = read_log(bag, paper_arm)
     np.testing.assert_array_equal(log.q, sim.q)
     np.testing.assert_array_equal(log.tau, sim.tau)
-    np.testing.assert_array_equal(log.v, sim.v)
+    np.testing.assert_array_equal(log.velocity, sim.velocity)
     assert log.dt == pytest.approx(1e-3, rel=1e-6)
     assert log.t[0] == pytest.approx(100.0)
     assert log.ignored_columns == ("joint 'gripper_joint'",)

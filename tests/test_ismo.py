@@ -74,7 +74,7 @@ def test_square_disturbance_recovers_within_30ms(paper_arm, run_square):
 def test_velocity_estimate_tracks_truth(paper_arm, run_1khz):
     res = _estimate(paper_arm, run_1khz)
     late = res.t >= 0.1
-    err = np.abs(res.velocity[late] - run_1khz.v[late])
+    err = np.abs(res.velocity[late] - run_1khz.velocity[late])
     # Inside the boundary layer e2 ≈ −d/(Γ2 + ε_s/δ_u): a few hundredths of a rad/s.
     assert np.sqrt(np.mean(err**2)) < 0.05
 
@@ -228,8 +228,8 @@ def test_panda_velocity_converges_with_gravity(panda):
     obs = IntegralSlidingModeObserver(panda, gains, dt=1e-3)
     res = obs.estimate(run.q, run.tau)  # x̂2(0) = 0 while q̇(0) ≠ 0
     late = res.t >= 0.3
-    assert np.abs(res.velocity[late] - run.v[late]).max() < 1e-2
-    assert np.abs(res.velocity[0] - run.v[0]).max() > 0.1  # it did have to converge
+    assert np.abs(res.velocity[late] - run.velocity[late]).max() < 1e-2
+    assert np.abs(res.velocity[0] - run.velocity[0]).max() > 0.1  # it did have to converge
     assert np.abs(res.tau_ext[late]).max() < 0.2  # no disturbance, no false torque
 
 
@@ -259,14 +259,14 @@ def test_continuous_joint_robot():
     late = res.t > 1.3
     np.testing.assert_allclose(res.tau_ext[late], np.tile(d_ext, (late.sum(), 1)), atol=2e-3)
     quiet = (res.t > 0.3) & (res.t <= 1.0)
-    assert np.abs(res.velocity[quiet] - run.v[quiet]).max() < 0.01
+    assert np.abs(res.velocity[quiet] - run.velocity[quiet]).max() < 0.01
     # Under a constant push, inside the boundary layers e2 ≈ −M⁻¹d_ext/(Γ2 + ε_s/δ_u).
     g = ISMOGains.paper()
     k = np.flatnonzero(late)[-1]
     e2_theory = -np.linalg.solve(robot.mass_matrix(run.q[k]), d_ext) / (
         g.gamma2 + g.eps_s / g.delta_u
     )
-    np.testing.assert_allclose(res.velocity[k] - run.v[k], e2_theory, rtol=0.3)
+    np.testing.assert_allclose(res.velocity[k] - run.velocity[k], e2_theory, rtol=0.3)
 
 
 # -- Bad input -------------------------------------------------------------------------------

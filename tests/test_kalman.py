@@ -69,11 +69,11 @@ def test_acceleration_noise_enters_the_process_noise() -> None:
 
 def test_recovers_a_square_pulse_on_the_paper_arm(paper_arm: Robot) -> None:
     run = paper_scenario("square", duration=0.6, plant=paper_arm, onsets=(0.2,)).run(substeps=4)
-    res = KalmanObserver(paper_arm, run.dt).estimate(run.q, run.tau, v0_hat=run.v[0])
+    res = KalmanObserver(paper_arm, run.dt).estimate(run.q, run.tau, v0_hat=run.velocity[0])
     late = (run.t > 0.3) & (run.t < 0.6)
     err = np.abs(res.tau_ext[late] - run.tau_ext[late]).max()
     assert err < 0.01 * np.abs(run.tau_ext).max()
-    assert np.abs(res.velocity[late] - run.v[late]).max() < 1e-3
+    assert np.abs(res.velocity[late] - run.velocity[late]).max() < 1e-3
 
 
 def test_settings_and_options_are_checked(paper_arm: Robot) -> None:

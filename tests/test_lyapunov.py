@@ -59,7 +59,7 @@ def test_trace_values(paper_arm: Robot, arm_trace: LyapunovTrace, arm_run) -> No
     assert tr.v_2[k] == pytest.approx(0.5 * tr.e2[k] @ m @ tr.e2[k])
     assert tr.v_1[k] == pytest.approx(0.5 * tr.e1[k] @ tr.e1[k])
     np.testing.assert_allclose(tr.e1[0], -arm_run.q[0])  # x̂1(0) = 0
-    np.testing.assert_allclose(tr.e2[0], -arm_run.v[0])  # x̂2(0) = 0
+    np.testing.assert_allclose(tr.e2[0], -arm_run.velocity[0])  # x̂2(0) = 0
     assert tr.v_s[0] == 0.0  # s(0) = 0 by (18)
     assert tr.s.shape == tr.e1.shape == tr.e2.shape == arm_run.q.shape
 
@@ -141,7 +141,7 @@ def test_breaking_26_breaks_sliding_from_start(
     # A large initial velocity error needs ϱ_s + ‖x̂2‖ > ‖e2‖ (31); ϱ_s = 0.05 breaks (26).
     bad = arm_design.gains.replace(rho_s=0.05)
     assert [i.equation for i in bad.check(arm_bounds)] == ["(26)"]
-    init = {"q0_hat": arm_run.q[0], "v0_hat": -3.0 * arm_run.v[0]}
+    init = {"q0_hat": arm_run.q[0], "v0_hat": -3.0 * arm_run.velocity[0]}
     assert check_sliding_from_start(_trace(paper_arm, arm_design.gains, arm_run, **init))
     res = check_sliding_from_start(_trace(paper_arm, bad, arm_run, **init))
     assert not res.passed, res.detail

@@ -56,8 +56,8 @@ def test_residual_is_first_order_lowpass_of_dext(
     run = runs[kind]
     obs = MomentumObserver(arm, run.dt, gains=gain)
     np.testing.assert_allclose(obs.time_constant, 1.0 / gain)
-    res = obs.estimate(run.q, run.tau, v=run.v)
-    np.testing.assert_array_equal(res.velocity, run.v)  # it used the measured velocity
+    res = obs.estimate(run.q, run.tau, v=run.velocity)
+    np.testing.assert_array_equal(res.velocity, run.velocity)  # it used the measured velocity
     np.testing.assert_array_equal(res.sliding, 0.0)
     expected = lowpass_of_pulse(kind, run.t, gain)
     err = np.abs(res.tau_ext - expected).max(axis=0)
@@ -70,7 +70,7 @@ def test_residual_is_first_order_lowpass_of_dext(
 def test_wrong_time_constant_is_detected(arm: Robot, runs: dict[str, SimulationResult]) -> None:
     # The check above can fail: the response of K_O = 100 is far from that of K_O = 50.
     run = runs["square"]
-    res = MomentumObserver(arm, run.dt, gains=100.0).estimate(run.q, run.tau, v=run.v)
+    res = MomentumObserver(arm, run.dt, gains=100.0).estimate(run.q, run.tau, v=run.velocity)
     err = np.abs(res.tau_ext - lowpass_of_pulse("square", run.t, 50.0)).max(axis=0)
     assert np.all(err > 0.05 * PAPER_K_DST)
 
@@ -81,13 +81,13 @@ def test_differentiated_velocity_is_documented_filter(
     run = runs["sin"]
     settings = DifferentiatorSettings(time_constant=3e-3)
     res = MomentumObserver(arm, run.dt, differentiator=settings).estimate(
-        run.q, run.tau, v0_hat=run.v[0]
+        run.q, run.tau, v0_hat=run.velocity[0]
     )
     beta = 1.0 - math.exp(-run.dt / 3e-3)
-    v = run.v[0].copy()
+    v = run.velocity[0].copy()
     for k in range(1, 50):
         v += beta * ((run.q[k] - run.q[k - 1]) / run.dt - v)
         np.testing.assert_allclose(res.velocity[k], v, rtol=0, atol=1e-12)
     # The differentiated velocity tracks the truth to a few mrad/s after the transient.
     late = run.t > 0.1
-    assert np.abs(res.velocity[late] - run.v[late]).max() < 0.02
+    assert np.abs(res.velocity[late] - run.velocity[late]).max() < 0.02

@@ -114,7 +114,7 @@ def test_trajectory_matches_the_rk4_plant_without_extras() -> None:
     ref = simulate(robot, ctrl, q0=q0, v0=v0, duration=0.2, dt=1e-3, substeps=10)
     assert run.q_true.shape == ref.q.shape == (201, 3)
     assert np.abs(run.q_true - ref.q).max() < 1e-9
-    assert np.abs(run.v - ref.v).max() < 1e-8
+    assert np.abs(run.velocity - ref.velocity).max() < 1e-8
     assert np.abs(run.q_true[-1] - q0).max() > 0.05  # it moved
     assert not run.contact_active.any()
     assert np.all(run.tau_ext_true == 0.0)
@@ -204,7 +204,7 @@ def test_collision_with_the_obstacle_gives_constraint_torque(panda: Robot) -> No
     # qfrc_constraint = contact rows + friction-loss rows (+ limit rows, none active here).
     assert np.allclose(
         d.qfrc_constraint,
-        run.tau_contact[-1] + run.tau_friction[-1] + plant.joint_damping * run.v[-1],
+        run.tau_contact[-1] + run.tau_friction[-1] + plant.joint_damping * run.velocity[-1],
         atol=1e-9,
     )
 
@@ -269,3 +269,15 @@ def test_invalid_arguments_name_the_fix(panda: Robot) -> None:
         MujocoPlant(panda, joint_damping=[0.1, -1.0, 0, 0, 0, 0, 0])
     with pytest.raises(InvalidParameterError, match="integrator"):
         MujocoPlant(panda, integrator="verlet")
+
+
+def test_mujoco_run_velocity_with_v_as_deprecated_alias() -> None:
+    import dataclasses
+
+    from ismo.sim.mujoco_plant import MujocoRun
+
+    names = [f.name for f in dataclasses.fields(MujocoRun)]
+    assert "velocity" in names and "v" not in names
+    run = MujocoRun(**{n: np.zeros(2) for n in names})
+    with pytest.warns(DeprecationWarning, match=r"MujocoRun\.v "):
+        assert run.v is run.velocity

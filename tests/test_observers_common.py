@@ -71,7 +71,7 @@ def test_streaming_equals_batch(arm: Robot, quiet_run: SimulationResult, name: s
     rng = np.random.default_rng(0)
     q = quiet_run.q[:300] + rng.normal(0.0, 1e-5, (300, arm.nv))
     tau = quiet_run.tau[:300]
-    init = {"v0_hat": quiet_run.v[0] * 0.5}
+    init = {"v0_hat": quiet_run.velocity[0] * 0.5}
     batch = make_observer(name, arm, dt=quiet_run.dt).estimate(q, tau, **init)
     obs = make_observer(name, arm, dt=quiet_run.dt)
     obs.reset(q[0], **init)
@@ -91,9 +91,9 @@ def test_converges_without_disturbance(arm: Robot, quiet_run: SimulationResult, 
     early = quiet_run.t < 0.05
     # 1 % of the paper's disturbance amplitude k_dst = [15, 18, 12] N m.
     assert np.abs(res.tau_ext[late]).max() < 0.15
-    assert np.abs(res.velocity[late] - quiet_run.v[late]).max() < 0.01
+    assert np.abs(res.velocity[late] - quiet_run.velocity[late]).max() < 0.01
     # It did converge from somewhere: the initial velocity error was large.
-    assert np.abs(res.velocity[early] - quiet_run.v[early]).max() > 0.1
+    assert np.abs(res.velocity[early] - quiet_run.velocity[early]).max() > 0.1
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -128,7 +128,7 @@ def test_position_only_observers_refuse_v(
 ) -> None:
     obs = make_observer(name, arm, dt=1e-3)
     with pytest.raises(InvalidParameterError, match="velocity"):
-        obs.estimate(quiet_run.q[:5], quiet_run.tau[:5], v=quiet_run.v[:5])
+        obs.estimate(quiet_run.q[:5], quiet_run.tau[:5], v=quiet_run.velocity[:5])
 
 
 #: The keyword each observer's tuning goes by: the same word for every observer.

@@ -70,7 +70,7 @@ def _fitted(*curves: np.ndarray, t: np.ndarray | None = None, transient: float =
 # ------------------------------------------------------------------ files
 def test_plot_estimates_writes_a_png_of_the_documented_size(result, run, tmp_path):
     out = plot_estimates(
-        result, tmp_path / "est.png", tau_ext_true=run.tau_ext, velocity_true=run.v
+        result, tmp_path / "est.png", tau_ext_true=run.tau_ext, velocity_true=run.velocity
     )
     assert out == tmp_path / "est.png"
     data = out.read_bytes()
@@ -119,7 +119,7 @@ def test_figure_draws_each_selected_joint_against_truth(result, run, tmp_path, f
         result,
         tmp_path / "f.png",
         tau_ext_true=run.tau_ext,
-        velocity_true=run.v,
+        velocity_true=run.velocity,
         title="Section IV",
         joints=joints,
     )
@@ -139,9 +139,11 @@ def test_figure_draws_each_selected_joint_against_truth(result, run, tmp_path, f
             torque.get_ylim(), _fitted(run.tau_ext[:, j], result.tau_ext[:, j])
         )
         estimate, truth = velocity.get_lines()[:2]
-        np.testing.assert_array_equal(truth.get_ydata(), run.v[:, j])
+        np.testing.assert_array_equal(truth.get_ydata(), run.velocity[:, j])
         np.testing.assert_array_equal(estimate.get_ydata(), result.velocity[:, j])
-        np.testing.assert_allclose(velocity.get_ylim(), _fitted(run.v[:, j], result.velocity[:, j]))
+        np.testing.assert_allclose(
+            velocity.get_ylim(), _fitted(run.velocity[:, j], result.velocity[:, j])
+        )
         (s,) = sliding.get_lines()
         np.testing.assert_array_equal(s.get_ydata(), result.sliding[:, j])
 
@@ -193,7 +195,7 @@ def square(paper_arm):
 def test_transient_is_clipped_only_with_a_visible_marker(square, tmp_path, figures):
     sim, res = square
     plot_estimates(
-        res, tmp_path / "f.png", tau_ext_true=sim.tau_ext, velocity_true=sim.v, transient=0.1
+        res, tmp_path / "f.png", tau_ext_true=sim.tau_ext, velocity_true=sim.velocity, transient=0.1
     )
     (fig,) = figures
     assert_curves_inside_axes(fig)
@@ -215,7 +217,7 @@ def test_square_figure_keeps_legend_off_the_data_and_title_off_the_headings(
         res,
         tmp_path / "f.png",
         tau_ext_true=sim.tau_ext,
-        velocity_true=sim.v,
+        velocity_true=sim.velocity,
         title="Paper arm, disturbance (55) (square), implicit discretisation",
         transient=0.1,
     )
@@ -230,7 +232,7 @@ def test_title_clears_the_headings_of_a_tall_figure(result, run, tmp_path, figur
         result,
         tmp_path / "f.png",
         tau_ext_true=run.tau_ext,
-        velocity_true=run.v,
+        velocity_true=run.velocity,
         title="Panda: ISMO d̂_ext vs true Jᵀ F",
         joints=[0, 1, 2, 0, 1, 2, 0],
     )

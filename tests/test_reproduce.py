@@ -58,7 +58,7 @@ def test_metrics_equal_an_independent_recomputation(report):
         assert got.max_s_norm == pytest.approx(
             np.linalg.norm(res.sliding[late], axis=1).max(), rel=1e-12
         )
-        v_rms = np.sqrt(np.mean((res.velocity[late] - sim.v[late]) ** 2))
+        v_rms = np.sqrt(np.mean((res.velocity[late] - sim.velocity[late]) ** 2))
         assert got.velocity_rms == pytest.approx(v_rms, rel=1e-12)
     # (54) is the same disturbance as (52): the same numbers.
     assert report.run("(54) implicit").rms_error_pct == report.run("(52) implicit").rms_error_pct

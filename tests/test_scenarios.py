@@ -254,10 +254,10 @@ def test_paper_scenario_run_shapes_and_recorded_disturbance():
     run = s.run(substeps=2)
     n = round(1.0 / dt) + 1
     assert run.t.shape == (n,) and run.dt == dt
-    for arr in (run.q, run.v, run.tau, run.tau_ext):
+    for arr in (run.q, run.velocity, run.tau, run.tau_ext):
         assert arr.shape == (n, 3)
     np.testing.assert_array_equal(run.q[0], s.q0)
-    np.testing.assert_array_equal(run.v[0], s.v0)
+    np.testing.assert_array_equal(run.velocity[0], s.v0)
     expected = np.outer(_pulse("triangle", run.t - 0.3), PAPER_K_DST)
     np.testing.assert_allclose(run.tau_ext, expected, rtol=1e-12, atol=1e-12)
     # The disturbance is non-zero only inside its window.

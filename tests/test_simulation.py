@@ -38,13 +38,15 @@ def _energy(robot: Robot, q: np.ndarray, v: np.ndarray) -> float:
 
 
 def _base_momentum(robot: Robot, run: SimulationResult) -> np.ndarray:
-    return np.array([(robot.mass_matrix(q) @ v)[0] for q, v in zip(run.q, run.v, strict=True)])
+    return np.array(
+        [(robot.mass_matrix(q) @ v)[0] for q, v in zip(run.q, run.velocity, strict=True)]
+    )
 
 
 # ------------------------------------------------------------------ physics of the plant
 def test_zero_torque_conserves_kinetic_energy_and_base_momentum(paper_arm):
     run = simulate(paper_arm, _zero, q0=Q0, v0=V0, duration=1.0, dt=1e-3, substeps=10)
-    energy = np.array([_energy(paper_arm, q, v) for q, v in zip(run.q, run.v, strict=True)])
+    energy = np.array([_energy(paper_arm, q, v) for q, v in zip(run.q, run.velocity, strict=True)])
     assert np.ptp(run.q, axis=0).min() > 0.5  # every joint swung through a large motion
     assert np.abs(energy - energy[0]).max() <= 1e-10 * energy[0]
     p1 = _base_momentum(paper_arm, run)
@@ -67,7 +69,7 @@ def test_rk4_error_is_fourth_order_in_the_internal_step(paper_arm):
     errors = []
     for substeps in (1, 2, 4):
         run = simulate(paper_arm, _zero, q0=Q0, v0=V0, duration=duration, dt=dt, substeps=substeps)
-        errors.append(max(np.abs(run.q - ref.q).max(), np.abs(run.v - ref.v).max()))
+        errors.append(max(np.abs(run.q - ref.q).max(), np.abs(run.velocity - ref.velocity).max()))
     orders = [math.log2(errors[i] / errors[i + 1]) for i in range(2)]
     assert all(3.6 <= p <= 4.4 for p in orders), (errors, orders)
 
@@ -77,8 +79,8 @@ def test_viscous_friction_of_the_plant_dissipates_its_power(rng):
     b = rng.uniform(0.05, 0.2, 3)
     robot = Robot.paper_arm(friction=Friction(viscous=b, coulomb=np.zeros(3)))
     run = simulate(robot, _zero, q0=Q0, v0=V0, duration=0.5, dt=1e-3, substeps=5)
-    energy = np.array([_energy(robot, q, v) for q, v in zip(run.q, run.v, strict=True)])
-    power = np.einsum("kj,j,kj->k", run.v, b, run.v)
+    energy = np.array([_energy(robot, q, v) for q, v in zip(run.q, run.velocity, strict=True)])
+    power = np.einsum("kj,j,kj->k", run.velocity, b, run.velocity)
     dissipated = np.concatenate(([0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * run.dt)))
     assert energy[-1] < 0.9 * energy[0]  # friction did take a visible share
     np.testing.assert_allclose(energy - energy[0], -dissipated, atol=1e-5 * energy[0])
@@ -92,13 +94,13 @@ def test_result_shapes_and_uniform_sample_times(paper_arm):
     run = simulate(paper_arm, _zero, q0=q0, v0=V0, duration=duration, dt=dt, substeps=2)
     assert isinstance(run, SimulationResult)
     assert run.t.shape == (n,)
-    for arr in (run.q, run.v, run.tau, run.tau_ext):
+    for arr in (run.q, run.velocity, run.tau, run.tau_ext):
         assert arr.shape == (n, 3)
     np.testing.assert_allclose(run.t, dt * np.arange(n), rtol=0, atol=1e-15)
     np.testing.assert_allclose(np.diff(run.t), dt, rtol=1e-12)
     assert run.dt == dt
     np.testing.assert_array_equal(run.q[0], Q0)
-    np.testing.assert_array_equal(run.v[0], V0)
+    np.testing.assert_array_equal(run.velocity[0], V0)
     np.testing.assert_array_equal(q0, Q0)  # the caller's array is not touched
     assert not run.tau_ext.any()  # no disturbance given: d_ext = 0
 
@@ -128,7 +130,7 @@ def test_controller_is_called_once_per_sample_on_the_true_state(paper_arm, rng):
     assert len(seen) == len(run.t)  # not once per RK4 stage or substep
     np.testing.assert_allclose([s[0] for s in seen], run.t, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(np.array([s[1] for s in seen]), run.q)
-    np.testing.assert_array_equal(np.array([s[2] for s in seen]), run.v)
+    np.testing.assert_array_equal(np.array([s[2] for s in seen]), run.velocity)
     np.testing.assert_array_equal(np.array([s[3] for s in seen]), run.tau)
 
 
@@ -274,3 +276,10 @@ def test_torques_beyond_the_effort_limits_are_reported_once(paper_arm, recwarn) 
         dt=1e-3,
     )
     assert not [w for w in recwarn if issubclass(w.category, EffortLimitWarning)]
+
+
+def test_velocity_is_the_name_and_v_a_deprecated_alias(paper_arm) -> None:
+    run = simulate(paper_arm, _zero, q0=Q0, v0=V0, duration=0.01, dt=1e-3)
+    assert run.velocity.shape == run.q.shape  # the name ObserverResult uses
+    with pytest.warns(DeprecationWarning, match=r"SimulationResult\.v .*\.velocity"):
+        assert run.v is run.velocity

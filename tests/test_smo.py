@@ -227,7 +227,7 @@ def test_constant_disturbance_and_boundary_layer_bias(
     e1 = -u1 * ((ne1 + g.delta_s) / ks)[:, None]
     e2 = g.gamma1 * e1 - u1
     np.testing.assert_allclose(res.sliding[late], e1, rtol=0.01, atol=0)
-    bias = res.velocity[late] - run.v[late]
+    bias = res.velocity[late] - run.velocity[late]
     assert np.all(np.abs(bias - e2) <= 0.1 * np.abs(e2)), np.abs(bias - e2) / np.abs(e2)
     assert np.abs(e2).min() > 0.01  # the bias is real: above 10 mrad/s on every joint
 

@@ -104,7 +104,7 @@ def test_each_sample_solves_the_implicit_euler_equations(
     """
     run = const_run
     obs = SuperTwistingObserver(paper_arm, run.dt)
-    res = obs.estimate(run.q, run.tau, q0_hat=run.q[0] + OFFSET, v0_hat=run.v[0] + 3.0)
+    res = obs.estimate(run.q, run.tau, q0_hat=run.q[0] + OFFSET, v0_hat=run.velocity[0] + 3.0)
     g, h = obs.gains, run.dt
     e, x2 = res.sliding, res.velocity
     x1 = run.q - e
@@ -154,10 +154,10 @@ def test_finite_time_convergence_to_the_exact_velocity(
     backward = np.diff(run.q, axis=0) / h
     k0 = k_conv + 1
     np.testing.assert_allclose(res.velocity[k0:], backward[k0 - 1 :], rtol=0, atol=1e-9)
-    qdd = np.abs(np.diff(run.v, axis=0) / h).max(axis=0)
-    err = np.abs(res.velocity[k0:] - run.v[k0:]).max(axis=0)
+    qdd = np.abs(np.diff(run.velocity, axis=0) / h).max(axis=0)
+    err = np.abs(res.velocity[k0:] - run.velocity[k0:]).max(axis=0)
     assert np.all(err <= 1.1 * 0.5 * h * qdd), (err, 0.5 * h * qdd)
-    early = np.abs(res.velocity[1:k_conv] - run.v[1:k_conv]).max()
+    early = np.abs(res.velocity[1:k_conv] - run.velocity[1:k_conv]).max()
     assert early > 10 * err.max()  # it converged from a real error
 
 
@@ -187,7 +187,7 @@ def test_without_the_gain_condition_the_error_never_reaches_zero(
     obs = SuperTwistingObserver(paper_arm, run.dt, gains=gains, divergence_threshold=1e9)
     res = obs.estimate(run.q, run.tau, q0_hat=run.q[0] + OFFSET)
     assert np.all(res.sliding[late, 2] != 0.0)
-    assert abs(res.velocity[-1, 2] - run.v[-1, 2]) > 1.0
+    assert abs(res.velocity[-1, 2] - run.velocity[-1, 2]) > 1.0
 
 
 # -- divergence ---------------------------------------------------------------------------

@@ -856,7 +856,7 @@ def run_observer(
         observer: the observer, built for ``log.dt``.
         log: the recorded log.
         progress: show a progress bar (needs ``tqdm``).
-        use_velocity: feed the log's measured velocity ``log.v`` to the observer.
+        use_velocity: feed the log's measured velocity ``log.velocity`` to the observer.
         **initial: the observer's initial state, as for :meth:`Observer.reset`.
 
     Returns:
@@ -864,7 +864,7 @@ def run_observer(
     """
     from ismo.observers.base import ObserverResult
 
-    v = log.v if use_velocity else None
+    v = log.velocity if use_velocity else None
     if use_velocity and v is None:
         raise InvalidParameterError(
             f"--use-log-velocity: log {log.source!r} has no velocity columns; name them with "
@@ -952,7 +952,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
             result,
             args.plot,
             tau_ext_true=log.tau_ext,
-            velocity_true=log.v,
+            velocity_true=log.velocity,
             title=f"{observer.name or type(observer).__name__} estimates from {args.log.name}",
         )
         print(f"figure: {fig}")

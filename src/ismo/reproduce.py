@@ -197,7 +197,7 @@ def reproduce_paper(
                     res,
                     out / FIGURES[(waveform, disc, eq)],
                     tau_ext_true=sim.tau_ext,
-                    velocity_true=sim.v,
+                    velocity_true=sim.velocity,
                     transient=SKIP,
                     title=(
                         f"Paper arm, disturbance ({eq}) ({waveform}), {disc} discretisation, "
@@ -213,7 +213,9 @@ def reproduce_paper(
                     settling_time=settling_time(t, res.tau_ext, sim.tau_ext, stop=settle_stop),
                     rms_error_pct=tuple(float(x) for x in 100.0 * rms),
                     max_s_norm=float(np.linalg.norm(res.sliding[late], axis=1).max()),
-                    velocity_rms=float(np.sqrt(np.mean((res.velocity[late] - sim.v[late]) ** 2))),
+                    velocity_rms=float(
+                        np.sqrt(np.mean((res.velocity[late] - sim.velocity[late]) ** 2))
+                    ),
                     jumps=tuple(jumps),
                     recovery_times=tuple(float(x) for x in recovery),
                     figure=figure,

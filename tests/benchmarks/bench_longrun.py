@@ -90,7 +90,7 @@ def periodic_data() -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     # Sample b is the first sample of the next period: it should equal sample a.
     seam = max(
         float(np.abs(run.q[b] - run.q[a]).max()),
-        float(np.abs(run.v[b] - run.v[a]).max()),
+        float(np.abs(run.velocity[b] - run.velocity[a]).max()),
         float(np.abs(run.tau[b] - run.tau[a]).max()),
     )
     return run.q[a:b].copy(), run.tau[a:b].copy(), run.tau_ext[a:b].copy(), seam

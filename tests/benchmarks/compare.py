@@ -138,7 +138,7 @@ def torque_figures(case: Case, tau_ext: np.ndarray) -> dict[str, float]:
 
 def figures(case: Case, res: Any) -> dict[str, float]:
     """Accuracy figures of one result on a case (absolute, pooled over joints)."""
-    t, v = case.truth.t, case.truth.v
+    t, v = case.truth.t, case.truth.velocity
     v_rms = float(np.sqrt(np.mean(rms_error(t, res.velocity, v, start=0.2, relative=False) ** 2)))
     v_pk = float(peak_error(t, res.velocity, v, start=0.2).max())
     return torque_figures(case, res.tau_ext) | {"v_rms": v_rms, "v_peak": v_pk}
@@ -182,7 +182,7 @@ def sweep(case: Case, name: str) -> list[dict[str, float]]:
         grid = [{"filter_time_constant": tf} for tf in ISMO_TF]
     for opts in grid:
         try:
-            res, _ = run_observer(case, name, opts, initial={"v0_hat": case.truth.v[0]})
+            res, _ = run_observer(case, name, opts, initial={"v0_hat": case.truth.velocity[0]})
         except ObserverDivergedError:
             continue
         f = figures(case, res)
@@ -552,7 +552,9 @@ def plot(all_cases: list[Case], sweeps: dict[str, list[dict[str, float]]], out: 
     c = all_cases[0]
     fig, axes = plt.subplots(c.model.nv, 1, figsize=(9, 2.2 * c.model.nv), sharex=True)
     for name in OBSERVERS:
-        res, _ = run_observer(c, name, default_options(name), initial={"v0_hat": c.truth.v[0]})
+        res, _ = run_observer(
+            c, name, default_options(name), initial={"v0_hat": c.truth.velocity[0]}
+        )
         for j, ax in enumerate(axes):
             ax.plot(c.truth.t, res.tau_ext[:, j], lw=0.8, label=name)
     for j, ax in enumerate(axes):
@@ -620,7 +622,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name in OBSERVERS:
             try:
                 res, cost = run_observer(
-                    c, name, default_options(name), initial={"v0_hat": c.truth.v[0]}
+                    c, name, default_options(name), initial={"v0_hat": c.truth.velocity[0]}
                 )
                 c.runs[name] = (
                     figures(c, res) | {"cost": cost} | reaching(c, name, default_options(name))

@@ -151,7 +151,7 @@ def lyapunov_trace(
         step = observer.update(q_meas[k], truth.tau[k])
         s[k] = step.sliding
         e1[k] = observer.position_error
-        e2[k] = step.velocity - truth.v[k]
+        e2[k] = step.velocity - truth.velocity[k]
         v2[k] = 0.5 * float(e2[k] @ robot.mass_matrix(truth.q[k]) @ e2[k])
     return LyapunovTrace(
         t=np.asarray(truth.t, dtype=np.float64).copy(),

@@ -130,7 +130,8 @@ class Log:
             (:func:`ismo.io.timestamps.tick`).
         tau_ext: reference (true, or separately estimated) external torque, shape
             (N, nv) [N m], if the log has it; NaN where the log had none.
-        v: true (or measured) joint velocity, shape (N, nv) [rad/s], if the log has it.
+        velocity: true (or measured) joint velocity, shape (N, nv) [rad/s], if the log has
+            it (``v`` is its deprecated alias).
         ignored_columns: CSV columns / NPZ keys / bag joints that were not used.
         resampled: True if the timestamps were not uniform and the log was resampled.
         max_interval: the largest interval between samples after repairs [s].
@@ -146,7 +147,7 @@ class Log:
     source: str
     dt: float
     tau_ext: FloatArray | None = None
-    v: FloatArray | None = None
+    velocity: FloatArray | None = None
     ignored_columns: tuple[str, ...] = field(default=())
     resampled: bool = False
     max_interval: float = 0.0
@@ -156,6 +157,18 @@ class Log:
     def __len__(self) -> int:
         """Return the number of samples N."""
         return int(self.t.shape[0])
+
+    @property
+    def v(self) -> FloatArray | None:
+        """Deprecated name of :attr:`velocity` [rad/s]; removed in the next release."""
+        warnings.warn(
+            "Log.v is deprecated and will be removed in the next release; use "
+            ".velocity "
+            "(the name ObserverResult uses for the joint velocity).",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.velocity
 
     @property
     def duration(self) -> float:
@@ -601,7 +614,7 @@ def _finish(
         source=source,
         dt=dt,
         tau_ext=text,
-        v=v,
+        velocity=v,
         ignored_columns=raw.ignored,
         resampled=resample and not uniform,
         max_interval=max_interval,

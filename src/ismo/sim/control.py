@@ -28,6 +28,7 @@ K_d downward to find the limit.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -194,7 +195,7 @@ class AdmittanceResult:
     Attributes:
         t: sample times [s], shape (N,).
         q: true joint positions [rad].
-        v: true joint velocities [rad/s].
+        velocity: true joint velocities [rad/s] (``v`` is its deprecated alias).
         tau: commanded torque [N m].
         tau_ext: true external joint torque [N m].
         q_d: desired positions [rad].
@@ -206,7 +207,7 @@ class AdmittanceResult:
 
     t: FloatArray
     q: FloatArray
-    v: FloatArray
+    velocity: FloatArray
     tau: FloatArray
     tau_ext: FloatArray
     q_d: FloatArray
@@ -214,6 +215,18 @@ class AdmittanceResult:
     velocity_hat: FloatArray
     tau_ext_hat: FloatArray
     dt: float
+
+    @property
+    def v(self) -> FloatArray:
+        """Deprecated name of :attr:`velocity` [rad/s]; removed in the next release."""
+        warnings.warn(
+            "AdmittanceResult.v is deprecated and will be removed in the next release; use "
+            ".velocity "
+            "(the name ObserverResult uses for the joint velocity).",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.velocity
 
 
 def simulate_admittance(
@@ -312,7 +325,7 @@ def simulate_admittance(
     return AdmittanceResult(
         t=sim.t,
         q=sim.q,
-        v=sim.v,
+        velocity=sim.velocity,
         tau=sim.tau,
         tau_ext=sim.tau_ext,
         q_d=np.array(log_qd),

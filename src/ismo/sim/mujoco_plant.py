@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -219,7 +220,7 @@ class MujocoRun:
         t: sample times t_k = k·dt, shape (N,) [s].
         q: sampled joint positions the observer sees (after ``quantization``) [rad].
         q_true: true joint positions [rad].
-        v: true joint velocities [rad/s].
+        velocity: true joint velocities [rad/s] (``v`` is its deprecated alias).
         tau: commanded torque τ_k, held over [t_k, t_{k+1}) [N m].
         tau_ext_true: tau_contact + tau_push [N m].
         tau_contact: joint torque of the obstacle contact forces [N m].
@@ -235,7 +236,7 @@ class MujocoRun:
     t: FloatArray
     q: FloatArray
     q_true: FloatArray
-    v: FloatArray
+    velocity: FloatArray
     tau: FloatArray
     tau_ext_true: FloatArray
     tau_contact: FloatArray
@@ -246,6 +247,18 @@ class MujocoRun:
     contact_active: NDArray[np.bool_]
     dt: float
     timestep: float = field(default=1e-4)
+
+    @property
+    def v(self) -> FloatArray:
+        """Deprecated name of :attr:`velocity` [rad/s]; removed in the next release."""
+        warnings.warn(
+            "MujocoRun.v is deprecated and will be removed in the next release; use "
+            ".velocity "
+            "(the name ObserverResult uses for the joint velocity).",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.velocity
 
 
 # ---------------------------------------------------------------------- URDF
@@ -644,7 +657,7 @@ class MujocoPlant:
             t=np.arange(n_samples, dtype=np.float64) * dt,
             q=q_meas,
             q_true=q_true,
-            v=out["v"],
+            velocity=out["v"],
             tau=out["tau"],
             tau_ext_true=out["contact"] + out["push"],
             tau_contact=out["contact"],

@@ -40,7 +40,7 @@ class SimulationResult:
     Attributes:
         t: sample times t_k = k·dt, shape (N,) [s].
         q: true joint positions at t_k [rad].
-        v: true joint velocities at t_k [rad/s].
+        velocity: true joint velocities at t_k [rad/s] (``v`` is its deprecated alias).
         tau: commanded torque τ_k, held over [t_k, t_{k+1}) [N m].
         tau_ext: external joint torque d_ext(t_k) [N m].
         dt: sample period [s].
@@ -48,10 +48,22 @@ class SimulationResult:
 
     t: FloatArray
     q: FloatArray
-    v: FloatArray
+    velocity: FloatArray
     tau: FloatArray
     tau_ext: FloatArray
     dt: float
+
+    @property
+    def v(self) -> FloatArray:
+        """Deprecated name of :attr:`velocity` [rad/s]; removed in the next release."""
+        warnings.warn(
+            "SimulationResult.v is deprecated and will be removed in the next release; use "
+            ".velocity "
+            "(the name ObserverResult uses for the joint velocity).",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.velocity
 
 
 def simulate(
@@ -147,7 +159,12 @@ def simulate(
             )
     _warn_effort(robot, out_tau)
     return SimulationResult(
-        t=np.arange(n, dtype=np.float64) * dt, q=out_q, v=out_v, tau=out_tau, tau_ext=out_d, dt=dt
+        t=np.arange(n, dtype=np.float64) * dt,
+        q=out_q,
+        velocity=out_v,
+        tau=out_tau,
+        tau_ext=out_d,
+        dt=dt,
     )
 
 
