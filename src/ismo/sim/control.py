@@ -280,7 +280,7 @@ def simulate_admittance(
     nv = robot.nv
     ctrl = AdmittanceController(robot, settings, dt)
     qd0, vd0, _ = reference(0.0)
-    q_start = as_vector("q0", qd0 if q0 is None else q0, nv)
+    q_start = as_vector("q0", qd0 if q0 is None else q0, nv, nq=robot.nq)
     v_start = as_vector("v0", vd0 if v0 is None else v0, nv)
     observer.reset(q_start)
     est_v = np.zeros(nv)

@@ -576,7 +576,8 @@ class MujocoPlant:
             push_list.append((p, self._body_id(p.frame)))
         n_samples = int(round(duration / dt)) + 1
         mj.mj_resetData(m, d)
-        self._set_state(d, as_vector("q0", q0, n), as_vector("v0", v0, n))
+        q_start = as_vector("q0", q0, n, nq=self.robot.nq)
+        self._set_state(d, q_start, as_vector("v0", v0, n))
         dadr, qadr = self._dadr, self._qadr
         jacp = np.zeros((3, m.nv))
         out = {
