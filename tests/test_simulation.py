@@ -283,3 +283,18 @@ def test_velocity_is_the_name_and_v_a_deprecated_alias(paper_arm) -> None:
     assert run.velocity.shape == run.q.shape  # the name ObserverResult uses
     with pytest.warns(DeprecationWarning, match=r"SimulationResult\.v .*\.velocity"):
         assert run.v is run.velocity
+
+
+def test_a_pinocchio_q0_names_from_pinocchio() -> None:
+    from ismo import ShapeError
+
+    cont = Robot.from_example_robot_data("double_pendulum_continuous")  # nq 4, nv 2
+    with pytest.raises(ShapeError, match="from_pinocchio"):
+        simulate(
+            cont,
+            lambda t, q, v: np.zeros(2),
+            q0=cont.to_pinocchio([0.1, 0.2]),
+            v0=np.zeros(2),
+            duration=0.01,
+            dt=1e-3,
+        )
