@@ -243,3 +243,25 @@ def test_theory_loop_gain_is_table_v() -> None:
     quoted = f"Γ2 + ε_s/δ_u = {gamma2:.0f} + {share:.0f} = {total:.0f} 1/s"
     assert quoted in text.replace("\n", " ")
     assert f"of which Γ2 is {100 * gamma2 / total:.0f} %" in text.replace("\n", " ")
+
+
+def test_gain_design_paper_arm_disturbance_bounds_are_computed() -> None:
+    # docs/gain_design.md quotes d_O of (52)'s set ±k_dst as a polytope, a box and a ball.
+    import numpy as np
+
+    import ismo
+    from ismo.design.sets import compute_disturbance_bound
+
+    arm = ismo.Robot.paper_arm()
+    k = np.array([15.0, 18.0, 12.0])  # k_dst of (52) [N m]
+    sets = {
+        "polytope": ismo.Polytope((tuple(k), tuple(-k))),
+        "box": ismo.Box(tuple(k)),
+        "ball": ismo.NormBall(float(np.linalg.norm(k))),
+    }
+    d = {
+        name: compute_disturbance_bound(arm, disturbance_bound=s).d_max for name, s in sets.items()
+    }
+    text = " ".join((ROOT / "docs" / "gain_design.md").read_text(encoding="utf-8").split())
+    assert f"the polytope ±k_dst: d_O = {d['polytope']:.1f}" in text
+    assert f"the box gives {d['box']:.1f} and the ball of radius ‖k_dst‖ {d['ball']:.1f}" in text
