@@ -74,5 +74,5 @@ def clean_csv(path: Path, run: ismo.SimulationResult, names, keep=None) -> Path:
         run.tau[keep],
         names,
         tau_ext=run.tau_ext[keep],
-        v=run.v[keep],
+        v=run.velocity[keep],
     )

@@ -504,7 +504,7 @@ def franka_log(panda_run, tmp_path_factory) -> Path:
     run = panda_run
     ms = (T0_MS + np.arange(len(run.t))).astype(float)
     d = tmp_path_factory.mktemp("franka")
-    return franka_csv(d / "franka.csv", ms, run.q, run.v, run.tau, run.tau_ext)
+    return franka_csv(d / "franka.csv", ms, run.q, run.velocity, run.tau, run.tau_ext)
 
 
 def test_franka_log_end_to_end_matches_the_library(bare, panda_run, franka_log, tmp_path, capsys):
@@ -561,7 +561,12 @@ def test_bad_inputs_give_one_line_exit_1_and_write_nothing(
     flog = ["--preset", "franka", "--log", str(franka_log)]
     _fails([*base, *flog, "--q-column", "pos[{i}]"], capsys, "'pos[0]'")
     no_ref = franka_csv(
-        tmp_path / "noref.csv", (T0_MS + np.arange(len(run.t))) * 1.0, run.q, run.v, run.tau, None
+        tmp_path / "noref.csv",
+        (T0_MS + np.arange(len(run.t))) * 1.0,
+        run.q,
+        run.velocity,
+        run.tau,
+        None,
     )
     _fails([*base, "--preset", "franka", "--log", str(no_ref)], capsys, "tau_ext_hat_filtered[0]")
     _fails([*base, *flog, "--payload", "-1", "--payload-frame", "panda_link8"], capsys, "> 0 [kg]")
@@ -630,7 +635,7 @@ def test_cheap_arguments_are_checked_before_the_log(tmp_path, capsys, monkeypatc
 def test_repaired_log_and_momentum_options(bare, panda_run, tmp_path, capsys):
     run = panda_run
     t = run.t.copy()
-    q2, tau2, v2 = run.q.copy(), run.tau.copy(), run.v.copy()
+    q2, tau2, v2 = run.q.copy(), run.tau.copy(), run.velocity.copy()
     t[11], q2[11], tau2[11], v2[11] = t[10], q2[10], tau2[10], v2[10]
     dup = write_log(tmp_path / "dup.csv", t, q2, tau2, bare.joint_names, v=v2)
     out = tmp_path / "m.npz"
@@ -640,8 +645,8 @@ def test_repaired_log_and_momentum_options(bare, panda_run, tmp_path, capsys):
     assert rc == 0, cap.err
     assert "timestamps: dropped 1 repeated sample(s)" in cap.out
     log = read_log(dup, bare, resample=False, repair_timestamps=True)
-    obs = ismo.make_observer("momentum", bare, dt=log.dt, gain=50.0)
-    ref = obs.estimate(log.q, log.tau, t=log.t, v=log.v)
+    obs = ismo.make_observer("momentum", bare, dt=log.dt, gains=50.0)
+    ref = obs.estimate(log.q, log.tau, t=log.t, v=log.velocity)
     with np.load(out) as z:
         np.testing.assert_allclose(z["tau_ext"], ref.tau_ext, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(z["faults"], ref.faults)

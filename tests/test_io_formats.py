@@ -76,7 +76,7 @@ def test_log_format_round_trips_through_toml(tmp_path):
 def test_franka_layout_reads_as_the_clean_log(bare, panda_run, tmp_path):
     run = panda_run
     ms = (T0_MS + np.arange(len(run.t))).astype(float)
-    fr = franka_csv(tmp_path / "franka.csv", ms, run.q, run.v, run.tau, run.tau_ext)
+    fr = franka_csv(tmp_path / "franka.csv", ms, run.q, run.velocity, run.tau, run.tau_ext)
     clean = read_log(clean_csv(tmp_path / "clean.csv", run, bare.joint_names), bare)
     log = read_log(fr, bare, format="franka")
     for key in ("t", "q", "tau", "tau_ext", "v"):
@@ -98,7 +98,7 @@ def test_messy_franka_log_repaired_gives_the_clean_numbers(bare, panda_run, tmp_
     jitter = rng.uniform(-0.25, 0.25, idx.size)
     jitter[[0, -1]] = 0.0
     ms = ms + jitter
-    rows = [run.q[idx], run.v[idx], run.tau[idx], run.tau_ext[idx]]
+    rows = [run.q[idx], run.velocity[idx], run.tau[idx], run.tau_ext[idx]]
     # the logger writes 40 states twice (same values, a later timestamp)
     dup = np.sort(rng.choice(np.arange(5, idx.size - 5), 40, replace=False))
     order = np.sort(np.concatenate([np.arange(idx.size), dup]))
@@ -202,7 +202,7 @@ def test_header_problems_get_their_own_message(bare, panda_run, tmp_path):
 def test_missing_columns_name_the_preset_and_the_fix(bare, panda_run, tmp_path):
     run = panda_run
     ms = (T0_MS + np.arange(len(run.t))).astype(float)
-    fr = franka_csv(tmp_path / "f.csv", ms, run.q, run.v, run.tau, None)
+    fr = franka_csv(tmp_path / "f.csv", ms, run.q, run.velocity, run.tau, None)
     with pytest.raises(LogFormatError, match="--preset franka"):
         read_log(fr, bare)  # default layout: q_<joint> missing, Franka names present
     with pytest.raises(LogFormatError, match=r"tau_ext_hat_filtered\[0\].*format 'franka'"):
@@ -225,11 +225,11 @@ def test_gaz_folder_layout(bare, panda_run, tmp_path):
     folder = tmp_path / "rbt_log"
     folder.mkdir()
     np.savetxt(folder / "exciting_traj_time.txt", run.t)
-    for name, a in (("positions", run.q), ("velocity", run.v), ("torques", run.tau)):
+    for name, a in (("positions", run.q), ("velocity", run.velocity), ("torques", run.tau)):
         np.savetxt(folder / f"exciting_traj_{name}.txt", a.reshape(-1))  # one value a line
     log = read_log(folder, bare, format="gaz")
     np.testing.assert_allclose(log.q, run.q, rtol=1e-15, atol=1e-15)
-    np.testing.assert_allclose(log.v, run.v, rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(log.velocity, run.velocity, rtol=1e-15, atol=1e-15)
     assert log.tau_ext is None and log.dt == pytest.approx(1e-3)
     (folder / "exciting_traj_torques.txt").write_text("1\n2\n")
     with pytest.raises(LogFormatError, match="holds 2 values"):
