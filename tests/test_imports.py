@@ -11,6 +11,9 @@ import everything, and only the command line may import it.
 from __future__ import annotations
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
@@ -177,3 +180,24 @@ def test_every_module_is_in_a_layer() -> None:
     assert ranks["ismo.errors"] == 0
     assert ranks["ismo.cli"] == len(LAYERS) - 1
     assert ranks["ismo.observers.gains"] < ranks["ismo.design.rule"] < ranks["ismo"]
+
+
+#: Modules ``import ismo`` must not load: imported where first needed (issue 12). The
+#: first five are the issue's; scipy.linalg/scipy.signal keep ``import ismo`` within 1.5×
+#: of ``import pinocchio`` (tests/benchmarks/bench_import.py).
+LAZY = ("scipy.optimize", "scipy.stats", "numba", "matplotlib", "mujoco", "scipy.linalg")
+
+
+def test_import_ismo_loads_no_heavy_module() -> None:
+    code = (
+        "import sys, ismo\n"
+        f"print(','.join(m for m in {LAZY!r} if m in sys.modules))\n"
+        "ismo.compute_bounds(ismo.Robot.paper_arm(), samples=8)\n"
+        "print('scipy.optimize' in sys.modules)"
+    )
+    env = {**os.environ, "PYTHONPATH": str(SRC) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env
+    ).stdout.split("\n")
+    assert out[0] == "", f"`import ismo` loaded {out[0]}; import them inside the functions"
+    assert out[1] == "True"  # and they are loaded when first needed

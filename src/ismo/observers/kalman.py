@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
-import scipy.linalg
 
 from ismo._validation import nonnegative_scalar, positive_scalar
 from ismo.errors import InvalidParameterError, ObserverDivergedError, ShapeError
@@ -110,6 +109,8 @@ def steady_state_gain(settings: KalmanSettings, dt: float) -> tuple[FloatArray, 
     Returns:
         (K, P⁻): K of shape (3,) [-, 1/s, 1/s²], P⁻ of shape (3, 3).
     """
+    import scipy.linalg  # here, not at module level: `import ismo` stays light (issue 12)
+
     phi = joint_transition(dt)
     h = np.array([[1.0, 0.0, 0.0]])
     r = np.array([[settings.position_noise**2]])
