@@ -79,7 +79,7 @@ def test_franka_layout_reads_as_the_clean_log(bare, panda_run, tmp_path):
     fr = franka_csv(tmp_path / "franka.csv", ms, run.q, run.velocity, run.tau, run.tau_ext)
     clean = read_log(clean_csv(tmp_path / "clean.csv", run, bare.joint_names), bare)
     log = read_log(fr, bare, format="franka")
-    for key in ("t", "q", "tau", "tau_ext", "v"):
+    for key in ("t", "q", "tau", "tau_ext", "velocity"):
         np.testing.assert_array_equal(getattr(log, key), getattr(clean, key), err_msg=key)
     assert log.dt == clean.dt and log.format == "franka"
     assert log.ignored_columns == ("success rate",)
@@ -120,7 +120,7 @@ def test_messy_franka_log_repaired_gives_the_clean_numbers(bare, panda_run, tmp_
         resample=False,
     )
     np.testing.assert_allclose(log.t, clean.t, rtol=0, atol=1e-9)
-    for key in ("q", "tau", "tau_ext", "v"):
+    for key in ("q", "tau", "tau_ext", "velocity"):
         np.testing.assert_array_equal(getattr(log, key), getattr(clean, key), err_msg=key)
     obs = ismo.IntegralSlidingModeObserver(bare, ismo.ISMOGains.paper(), dt=log.dt)
     a = obs.estimate(log.q, log.tau, t=log.t)

@@ -278,7 +278,7 @@ def test_scenario_run_is_simulate_with_its_fields():
         disturbance=s.disturbance,
         substeps=3,
     )
-    for name in ("t", "q", "v", "tau", "tau_ext"):
+    for name in ("t", "q", "velocity", "tau", "tau_ext"):
         np.testing.assert_array_equal(getattr(run, name), getattr(ref, name))
     coarse = s.run(substeps=1)
     assert np.abs(coarse.q - run.q).max() > 0.0  # substeps is passed on
