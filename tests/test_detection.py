@@ -131,6 +131,10 @@ def test_settings_validation() -> None:
         DetectorSettings(thresholds=np.ones(2), release_ratio=1.5)
     with pytest.raises(InvalidParameterError, match="min_duration"):
         DetectorSettings(thresholds=np.ones(2), min_duration=-1.0)
+    for name in ("release_ratio", "min_duration", "hold_time"):  # booleans are not numbers
+        with pytest.raises(InvalidParameterError, match=name) as info:
+            DetectorSettings(thresholds=np.ones(2), **{name: True})
+        assert (info.value.name, info.value.value) == (name, True)
     det = _detector()
     with pytest.raises(ShapeError, match="tau_ext"):
         det.update(np.zeros(3))

@@ -18,7 +18,9 @@ def test_default_time_constant_is_2ms() -> None:
     assert DifferentiatorSettings().time_constant == 2e-3
 
 
-@pytest.mark.parametrize("tc", [-1e-3, math.nan, math.inf, -math.inf, "abc", None, [1e-3]])
+@pytest.mark.parametrize(
+    "tc", [-1e-3, math.nan, math.inf, -math.inf, "abc", None, [1e-3], True, False, np.True_]
+)
 def test_settings_refuse_negative_or_non_finite_time_constant(tc: object) -> None:
     with pytest.raises(InvalidParameterError, match="time_constant"):
         DifferentiatorSettings(tc)  # type: ignore[arg-type]

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ismo.errors import ConfigError, InvalidParameterError, IsmoError, MissingDependencyError
+from ismo.errors import InvalidParameterError, IsmoError, MissingDependencyError
 from ismo.observers.ismo import DEFAULT_EXTRACTION_FILTER, DEFAULT_FILTER_TIME_CONSTANT
 
 if TYPE_CHECKING:
@@ -381,15 +381,14 @@ def read_log_from_args(
 
 def _add_sampling(p: argparse.ArgumentParser) -> None:
     """The sampling options of the dynamics bounds (design-gains, bounds)."""
-    bounds = _optional_module("ismo.design.bounds")
-    default_samples = getattr(bounds, "DEFAULT_SAMPLES", None)
+    from ismo.design.sampling import DEFAULT_SAMPLES
+
     p.add_argument(
         "--samples",
         type=int,
         default=None,
         metavar="N",
-        help="number of configurations sampled for the bounds"
-        + (f" (default: {default_samples})" if default_samples is not None else ""),
+        help=f"number of configurations sampled for the bounds (default: {DEFAULT_SAMPLES})",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed of the sampling")
 
@@ -668,15 +667,6 @@ def _optional_module(name: str) -> Any:
         raise
 
 
-def _require_module(name: str, what: str) -> Any:
-    mod = _optional_module(name)
-    if mod is None:
-        raise MissingDependencyError(
-            f"{what} needs the module {name!r}, which this installation of ismo lacks; update ismo."
-        )
-    return mod
-
-
 # -- reproduce --------------------------------------------------------------------------------
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from ismo.reproduce import reproduce_paper
@@ -700,30 +690,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 # -- estimate ---------------------------------------------------------------------------------
 def _load_gains(path: Path) -> Any:
-    """Load ISMOGains from TOML: ``ismo.io.config`` if present, else a [gains] table."""
-    config = _optional_module("ismo.io.config")
-    loader = getattr(config, "load_gains", None)
-    if loader is not None:
-        return loader(path)
-    tomllib = _optional_module("tomllib") or _optional_module("tomli")
-    if tomllib is None:
-        raise MissingDependencyError(
-            "Reading TOML on Python 3.10 needs 'tomli'; install it with: pip install tomli."
-        )
-    from ismo.observers.gains import ISMOGains
+    """Load ISMOGains from a TOML file (:func:`ismo.io.config.load_gains`)."""
+    from ismo.io.config import load_gains
 
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"Gains file {str(path)!r} is not valid TOML: {exc}.") from exc
-    table = data.get("gains", data)
-    try:
-        return ISMOGains(**table)
-    except TypeError as exc:
-        raise ConfigError(
-            f"Gains file {str(path)!r}: {exc}; expected the keys alpha_s, rho_s, eps_s, gamma1, "
-            "gamma2, delta_e, delta_s, delta_u (optionally in a [gains] table)."
-        ) from exc
+    return load_gains(path)
 
 
 #: Options of ``ismo estimate`` that only one observer uses: (dest, flag, observer).
@@ -1047,10 +1017,11 @@ def _bounds_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_bounds(args: argparse.Namespace) -> int:
-    compute_bounds = _require_module("ismo.design.bounds", "ismo bounds").compute_bounds
+    from ismo.design.bounds import compute_bounds
+
     robot = robot_from_args(args)
     bounds = compute_bounds(robot, **_bounds_kwargs(args))
-    print(_describe(bounds))
+    print(bounds.summary())
     return 0
 
 
@@ -1109,7 +1080,9 @@ def _disturbance_args(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_design_gains(args: argparse.Namespace) -> int:
-    design = _require_module("ismo.design.rule", "ismo design-gains")
+    from ismo.design.rule import design_report
+    from ismo.io.config import save_report
+
     if not args.dt > 0:
         raise InvalidParameterError(f"--dt must be > 0 [s], but got {args.dt}.")
     kw = _disturbance_args(args)
@@ -1126,61 +1099,9 @@ def _cmd_design_gains(args: argparse.Namespace) -> int:
             f"--polytope {str(args.polytope)!r} has {width} values "
             f"per vertex; the robot has {robot.nv} joints ({', '.join(robot.joint_names)})."
         )
-    report = design.design_report(robot, dt=args.dt, **kw, **_bounds_kwargs(args))
-    gains = report.gains
-    print(_describe(report))
+    report = design_report(robot, dt=args.dt, **kw, **_bounds_kwargs(args))
+    print(report.summary())
     if args.out is not None:
-        _save_design(args.out, gains, report)
+        save_report(report, args.out)
         print(f"gains: {args.out}")
     return 0
-
-
-def _save_design(path: Path, gains: Any, report: Any) -> None:
-    """Write the gains (and the report) as TOML: ``ismo.io.config`` if present, else [gains]."""
-    config = _optional_module("ismo.io.config")
-    for name, fargs in (
-        ("save_design_report", (report, path)),
-        ("save_report", (report, path)),
-        ("save_gains", (gains, path)),
-    ):
-        fn = getattr(config, name, None)
-        if callable(fn):
-            fn(*fargs)
-            return
-    lines = ['format = "ismo"', "version = 1", "", "[gains]"]
-    for key, value in gains.to_dict().items():
-        text = (
-            "[" + ", ".join(repr(float(x)) for x in value) + "]"
-            if isinstance(value, list)
-            else repr(float(value))
-        )
-        lines.append(f"{key} = {text}")
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text("\n".join(lines) + "\n")
-
-
-def _describe(obj: Any) -> str:
-    """Text of a bounds/report/gains object: its own summary if it has one.
-
-    Without one, ``to_dict()`` is printed one ``key  value  [unit]`` line per field, with
-    the units of the object's ``UNITS`` mapping where it has one.
-    """
-    for meth in ("summary", "to_text", "format", "describe"):
-        fn = getattr(obj, meth, None)
-        if callable(fn):
-            text = fn()
-            if isinstance(text, str):
-                return text
-    to_dict = getattr(obj, "to_dict", None)
-    if callable(to_dict):
-        d = to_dict()
-        units = getattr(obj, "UNITS", None) or {}
-        width = max((len(str(k)) for k in d), default=0)
-        return "\n".join(f"{k:<{width}}  {v}{_unit_suffix(units, k)}" for k, v in d.items())
-    return str(obj)
-
-
-def _unit_suffix(units: Any, key: Any) -> str:
-    """``"  [unit]"`` for a key of a units mapping, ``""`` if it has none."""
-    unit = units.get(key) if hasattr(units, "get") else None
-    return f"  [{unit}]" if unit else ""

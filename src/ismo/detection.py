@@ -83,6 +83,13 @@ class DetectorSettings:
             )
         thr.setflags(write=False)
         object.__setattr__(self, "thresholds", thr)
+        for name in ("release_ratio", "min_duration", "hold_time"):
+            if isinstance(getattr(self, name), (bool, np.bool_, str, bytes)):
+                raise InvalidParameterError(
+                    f"{name} must be a real number, but got {getattr(self, name)!r}.",
+                    name=name,
+                    value=getattr(self, name),
+                )
         ratio = float(self.release_ratio)
         if not (0.0 < ratio <= 1.0):
             raise InvalidParameterError(

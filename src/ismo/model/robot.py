@@ -247,8 +247,8 @@ class Robot:
             path: URDF file.
             locked_joints: names of joints to lock at the neutral configuration (a new,
                 reduced model is built with ``pinocchio.buildReducedModel``).
-            package_dirs: directories for resolving ``package://`` mesh URIs. Dynamics need
-                no meshes, so this is only kept for messages and future geometry use.
+            package_dirs: directories for resolving ``package://`` mesh URIs; accepted for
+                compatibility and not used (dynamics need no meshes).
             friction: ``None`` (no friction), ``"urdf"`` (read ``<dynamics damping=...
                 friction=...>`` per joint: damping -> viscous, friction -> Coulomb), or a
                 :class:`~ismo.model.friction.Friction` for the joints left after locking.
@@ -295,7 +295,6 @@ class Robot:
             source=str(path),
             check_inertia=check_inertia,
         )
-        robot._package_dirs = tuple(str(p) for p in package_dirs or ())
         locked = (locked_joints,) if isinstance(locked_joints, str) else tuple(locked_joints)
         robot._urdf_info = UrdfInfo(ET.tostring(urdf.root, encoding="utf-8"), locked, check_inertia)
         return robot
@@ -351,11 +350,9 @@ class Robot:
                 "to fix it at its root link."
             )
         urdf = Path(wrapper.urdf).resolve()
-        package_dirs = [p.parent for p in urdf.parents if p.name == "robots"][:1]
         robot = cls.from_urdf(
             urdf,
             locked_joints=locked_joints,
-            package_dirs=package_dirs,
             friction=friction,
             check_inertia=check_inertia,
         )
@@ -380,7 +377,6 @@ class Robot:
             source=self._source,
             check_inertia=False,  # this model was already accepted
         )
-        robot._package_dirs = self._package_dirs
         robot._urdf_info = self._urdf_info
         return robot
 
@@ -448,7 +444,6 @@ class Robot:
         return self._urdf_info
 
     # ------------------------------------------------------------------ facts
-    _package_dirs: tuple[str, ...] = ()
     _urdf_info: UrdfInfo | None = None
 
     @property

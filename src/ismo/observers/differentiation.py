@@ -47,7 +47,13 @@ class DifferentiatorSettings:
     time_constant: float = 2e-3
 
     def __post_init__(self) -> None:
-        """Validate ``time_constant``: finite and >= 0."""
+        """Validate ``time_constant``: a real number (not a bool), finite and >= 0."""
+        if isinstance(self.time_constant, (bool, np.bool_, str, bytes)):
+            raise InvalidParameterError(
+                f"time_constant must be a real number >= 0 [s], but got {self.time_constant!r}.",
+                name="time_constant",
+                value=self.time_constant,
+            )
         try:
             tc = float(self.time_constant)
         except (TypeError, ValueError) as exc:

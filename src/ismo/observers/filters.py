@@ -53,21 +53,6 @@ class FirstOrderLowPass:
         return s
 
 
-def _expm(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Matrix exponential by scaling and squaring of a Taylor series (small matrices)."""
-    norm = float(np.abs(a).sum(axis=1).max())
-    squarings = max(0, math.ceil(math.log2(norm)) + 1) if norm > 0.5 else 0
-    x = a / 2.0**squarings
-    out = np.eye(a.shape[0])
-    term = np.eye(a.shape[0])
-    for i in range(1, 20):
-        term = term @ x / i
-        out = out + term
-    for _ in range(squarings):
-        out = out @ out
-    return out
-
-
 class SecondOrderLowPass:
     """Second-order low-pass, F(s) = ω²/(s² + 2ζω s + ω²), one channel per joint.
 
@@ -103,7 +88,9 @@ class SecondOrderLowPass:
         aug[1, 0] = -w * w
         aug[1, 1] = -2.0 * z * w
         aug[1, 2] = w * w
-        e = _expm(aug * self.dt)
+        from scipy.linalg import expm  # here: `import ismo` does not load scipy.linalg
+
+        e = expm(aug * self.dt)
         self._phi = e[:2, :2].copy()
         self._gamma = e[:2, 2].copy()
         self._x = np.zeros((2, whole_number("n", n)))
