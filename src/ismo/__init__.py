@@ -28,6 +28,7 @@ from ismo.detection import ContactDetector, ContactReport, DetectorSettings, det
 from ismo.errors import (
     ConfigError,
     GainConditionError,
+    IdentificationError,
     ImplausibleInputError,
     InertiaError,
     InvalidParameterError,
@@ -37,6 +38,7 @@ from ismo.errors import (
     NonFiniteError,
     ObserverDivergedError,
     ObserverStateError,
+    PoorExcitationWarning,
     ShapeError,
     UnknownFrameError,
     UnknownJointError,
@@ -47,6 +49,11 @@ from ismo.errors import (
     UnsupportedModelError,
     URDFError,
     URDFNotFoundError,
+)
+from ismo.identification import (
+    IdentificationResult,
+    IdentificationSettings,
+    identify,
 )
 from ismo.io.config import (
     load_bounds,
@@ -104,6 +111,9 @@ __all__ = [
     "GainConditionError",
     "ISMOGains",
     "ISMOSettings",
+    "IdentificationError",
+    "IdentificationResult",
+    "IdentificationSettings",
     "ImplausibleInputError",
     "Inequality",
     "InertiaError",
@@ -126,6 +136,7 @@ __all__ = [
     "ObserverResult",
     "ObserverStateError",
     "ObserverStep",
+    "PoorExcitationWarning",
     "Obstacle",
     "Push",
     "Robot",
@@ -156,6 +167,7 @@ __all__ = [
     "design_gains",
     "design_report",
     "detection_metrics",
+    "identify",
     "joint_torque_from_wrench",
     "load_bounds",
     "load_gains",

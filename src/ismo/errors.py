@@ -20,6 +20,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ConfigError",
     "GainConditionError",
+    "IdentificationError",
     "ImplausibleInputError",
     "InertiaError",
     "InvalidParameterError",
@@ -29,6 +30,7 @@ __all__ = [
     "NonFiniteError",
     "ObserverDivergedError",
     "ObserverStateError",
+    "PoorExcitationWarning",
     "ShapeError",
     "URDFError",
     "URDFNotFoundError",
@@ -311,3 +313,11 @@ class ImplausibleInputError(IsmoError, ValueError):
         self.sample = sample
         self.value = value
         super().__init__(message)
+
+
+class IdentificationError(IsmoError, ValueError):
+    """A log cannot identify a model: too short, no motion, or missing columns."""
+
+
+class PoorExcitationWarning(UserWarning):
+    """The log excites the parameters poorly (a large regressor condition number)."""

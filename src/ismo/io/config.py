@@ -10,6 +10,7 @@ exactly. A file has a header and up to three tables::
     [bounds]           # the fields of DynamicsBounds (optional)
     [report]           # the scalars of DesignReport (optional; needs [bounds])
     [[report.inequalities]]
+    [friction]         # joints, viscous, coulomb, offset, sign_velocity (ismo.Friction)
 
 Unknown keys, missing keys and non-positive gains are refused with :class:`ConfigError`.
 """
@@ -27,6 +28,7 @@ from typing import Any
 from ismo.design.bounds import DynamicsBounds
 from ismo.design.rule import DesignReport, Inequality
 from ismo.errors import ConfigError, IsmoError, MissingDependencyError
+from ismo.model.friction import Friction
 from ismo.observers.gains import ISMOGains
 
 if sys.version_info >= (3, 11):
@@ -44,9 +46,11 @@ __all__ = [
     "VERSION",
     "dumps",
     "load_bounds",
+    "load_friction",
     "load_gains",
     "load_report",
     "save_bounds",
+    "save_friction",
     "save_gains",
     "save_report",
 ]
@@ -146,11 +150,11 @@ def _read(path: str | Path) -> dict[str, Any]:
             f'Config file {str(p)!r} must start with format = "{FORMAT}" and version = '
             f"{VERSION}; got format = {data.get('format')!r}, version = {data.get('version')!r}."
         )
-    unknown = set(data) - {"format", "version", "gains", "bounds", "report"}
+    unknown = set(data) - {"format", "version", "gains", "bounds", "report", "friction"}
     if unknown:
         raise ConfigError(
             f"Config file {str(p)!r} has unknown top-level key(s) {sorted(unknown)}; allowed "
-            "are format, version, [gains], [bounds], [report]."
+            "are format, version, [gains], [bounds], [report], [friction]."
         )
     return data
 
@@ -299,3 +303,71 @@ def load_report(path: str | Path) -> DesignReport:
         "[report]",
     )
     return report
+
+
+_FRICTION_KEYS = ("joints", "viscous", "coulomb", "offset", "sign_velocity")
+
+
+def save_friction(friction: Friction, joint_names: Any, path: str | Path) -> Path:
+    """Write a friction model to a TOML file (a ``[friction]`` table); return the path.
+
+    Args:
+        friction: the model; its vectors are written in ``joint_names`` order
+            (viscous [N m s/rad], coulomb [N m], offset [N m], sign_velocity [rad/s]).
+        joint_names: the joint of each entry, so the file is checked against the robot.
+        path: the output file.
+    """
+    names = [str(n) for n in joint_names]
+    if len(names) != friction.nv:
+        raise ConfigError(
+            f"save_friction got {len(names)} joint names for a friction model of "
+            f"{friction.nv} joints; pass robot.joint_names."
+        )
+    table = {
+        "joints": names,
+        "viscous": [float(x) for x in friction.viscous],
+        "coulomb": [float(x) for x in friction.coulomb],
+        "offset": [float(x) for x in friction.offset],
+        "sign_velocity": [float(x) for x in friction.sign_velocity],
+    }
+    return _write(path, {**_header(), "friction": table})
+
+
+def load_friction(path: str | Path, joint_names: Any = None) -> Friction:
+    """Read the ``[friction]`` table of a TOML file written by :func:`save_friction`.
+
+    Args:
+        path: the file.
+        joint_names: the robot's joints; the file's entries are reordered to them, and
+            a file for other joints is refused. None keeps the file's order.
+
+    Raises:
+        ConfigError: missing file or table, unknown or missing key, a value that is no
+            number, negative viscous/Coulomb coefficients, or joints that do not match.
+    """
+    data = _read(path)
+    if "friction" not in data:
+        raise ConfigError(f"Config file {str(path)!r} has no [friction] table.")
+    table = _exact_keys(data["friction"], _FRICTION_KEYS, "[friction]")
+    names = table.pop("joints")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ConfigError("[friction].joints must be a list of joint names.")
+    for k, v in table.items():
+        if not isinstance(v, list) or len(v) != len(names) or any(
+            isinstance(x, bool) or not isinstance(x, (int, float)) for x in v
+        ):
+            raise ConfigError(
+                f"[friction].{k} must be a list of {len(names)} numbers (one per joint of "
+                f"'joints'), got {v!r}."
+            )
+    if joint_names is not None:
+        wanted = [str(n) for n in joint_names]
+        if sorted(wanted) != sorted(names):
+            raise ConfigError(
+                f"Friction file {str(path)!r} is for the joints {names}, but the robot has "
+                f"{wanted}; identify the friction for this robot (ismo identify)."
+            )
+        order = [names.index(n) for n in wanted]
+        table = {k: [v[i] for i in order] for k, v in table.items()}
+    fric: Friction = _build(Friction, table, "[friction]")
+    return fric

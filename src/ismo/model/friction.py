@@ -5,16 +5,21 @@ together with the Coriolis and gravity terms::
 
     M(q) q̈ + C(q, q̇) q̇ + G(q) + F(q̇) = τ + d_ext
 
-with the viscous + Coulomb model used here::
+with the viscous + Coulomb + offset model used here::
 
-    F(q̇) = viscous ⊙ q̇ + coulomb ⊙ sign(q̇)
+    F(q̇) = viscous ⊙ q̇ + coulomb ⊙ sgn_ε(q̇) + offset
 
-where ``⊙`` is the element-wise product and ``sign(0) = 0``.
+where ``⊙`` is the element-wise product and ``sgn_ε`` is the sign function, either exact
+(``sign_velocity = 0``, with ``sign(0) = 0``) or smooth,
+``sgn_ε(v) = tanh(v / sign_velocity)``. The constant ``offset`` [N m] absorbs what a
+torque sensor or a motor-current model adds at rest (a calibration bias); fitted by
+:func:`ismo.identify`. With the defaults (no offset, exact sign) this is the plain
+viscous + Coulomb model ``F(q̇) = viscous ⊙ q̇ + coulomb ⊙ sign(q̇)``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -26,13 +31,13 @@ from ismo.errors import InvalidParameterError, ShapeError
 __all__ = ["Friction"]
 
 
-def _read_only_nonnegative(name: str, x: Any) -> NDArray[np.float64]:
+def _read_only(name: str, x: Any, *, nonnegative: bool) -> NDArray[np.float64]:
     arr = np.array(x, dtype=np.float64)
     if arr.ndim != 1:
         raise ShapeError(name, "(nv,)", arr.shape, hint="Pass one value per joint.")
     arr = as_vector(name, arr, arr.shape[0])
     neg = arr < 0.0
-    if neg.any():
+    if nonnegative and neg.any():
         i = int(np.flatnonzero(neg)[0])
         raise InvalidParameterError(
             f"Friction coefficient {name!r} must be >= 0 for every joint, "
@@ -44,25 +49,47 @@ def _read_only_nonnegative(name: str, x: Any) -> NDArray[np.float64]:
     return arr
 
 
+def _per_joint(name: str, x: Any, n: int, *, nonnegative: bool) -> NDArray[np.float64]:
+    """A scalar (broadcast to every joint) or an (n,) vector, validated and read-only."""
+    arr = np.array(x, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    arr = _read_only(name, arr, nonnegative=nonnegative)
+    if arr.shape != (n,):
+        raise ShapeError(
+            name,
+            (n,),
+            arr.shape,
+            hint=f"{name!r} needs one value per joint, like 'viscous', or a scalar.",
+        )
+    return arr
+
+
 @dataclass(frozen=True)
 class Friction:
-    """Viscous + Coulomb joint friction ``F(q̇) = viscous ⊙ q̇ + coulomb ⊙ sign(q̇)``.
+    """Joint friction ``F(q̇) = viscous ⊙ q̇ + coulomb ⊙ sgn_ε(q̇) + offset``.
 
-    Both coefficient vectors are validated (finite, non-negative, same length) and stored
-    as read-only float64 arrays.
+    Every coefficient vector is validated (finite, same length; ``viscous``, ``coulomb``
+    and ``sign_velocity`` non-negative) and stored as a read-only float64 array.
 
     Attributes:
         viscous: viscous coefficients [N m s/rad or N s/m], shape (nv,).
         coulomb: Coulomb friction torques [N m or N], shape (nv,).
+        offset: constant torque offset [N m or N], shape (nv,); any sign. ``None`` (the
+            default) means zero for every joint.
+        sign_velocity: velocity scale ε of the smooth sign ``tanh(v / ε)`` [rad/s or m/s],
+            shape (nv,) or a scalar for every joint; 0 (the default) is the exact sign.
     """
 
     viscous: NDArray[np.float64]
     coulomb: NDArray[np.float64]
+    offset: NDArray[np.float64] = field(default=None)  # type: ignore[assignment]
+    sign_velocity: NDArray[np.float64] = field(default=0.0)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         """Validate and freeze the coefficient arrays."""
-        viscous = _read_only_nonnegative("viscous", self.viscous)
-        coulomb = _read_only_nonnegative("coulomb", self.coulomb)
+        viscous = _read_only("viscous", self.viscous, nonnegative=True)
+        coulomb = _read_only("coulomb", self.coulomb, nonnegative=True)
         if viscous.shape != coulomb.shape:
             raise ShapeError(
                 "coulomb",
@@ -70,8 +97,15 @@ class Friction:
                 coulomb.shape,
                 hint="'viscous' and 'coulomb' need one value per joint each.",
             )
+        n = viscous.shape[0]
+        offset = _per_joint(
+            "offset", 0.0 if self.offset is None else self.offset, n, nonnegative=False
+        )
+        eps = _per_joint("sign_velocity", self.sign_velocity, n, nonnegative=True)
         object.__setattr__(self, "viscous", viscous)
         object.__setattr__(self, "coulomb", coulomb)
+        object.__setattr__(self, "offset", offset)
+        object.__setattr__(self, "sign_velocity", eps)
 
     @classmethod
     def none(cls, nv: int) -> Friction:
@@ -86,8 +120,25 @@ class Friction:
 
     @property
     def is_zero(self) -> bool:
-        """True if both coefficient vectors are identically zero."""
-        return not (self.viscous.any() or self.coulomb.any())
+        """True if the viscous, Coulomb and offset vectors are all identically zero."""
+        return not (self.viscous.any() or self.coulomb.any() or self.offset.any())
+
+    def smooth_sign(self, v: Any) -> NDArray[np.float64]:
+        """The sign function of the Coulomb term, ``sgn_ε(v)`` [-].
+
+        Args:
+            v: joint velocities [rad/s or m/s], shape (nv,) or (N, nv).
+
+        Returns:
+            ``tanh(v / ε)`` where ``ε = sign_velocity > 0``, ``sign(v)`` where ``ε = 0``;
+            the shape of ``v``.
+        """
+        v = np.asarray(v, dtype=np.float64)
+        eps = self.sign_velocity
+        if not eps.any():
+            return np.sign(v)
+        safe = np.where(eps > 0.0, eps, 1.0)
+        return np.where(eps > 0.0, np.tanh(v / safe), np.sign(v))
 
     def __call__(self, v: Any) -> NDArray[np.float64]:
         """Evaluate the friction torque.
@@ -99,7 +150,7 @@ class Friction:
             Friction torque ``F(v)`` [N m or N], shape (nv,), a new array.
         """
         v = as_vector("v", v, self.nv)
-        return self.viscous * v + self.coulomb * np.sign(v)
+        return self.viscous * v + self.coulomb * self.smooth_sign(v) + self.offset
 
     def __eq__(self, other: object) -> bool:
         """Compare coefficients element-wise."""
@@ -108,12 +159,26 @@ class Friction:
         return bool(
             np.array_equal(self.viscous, other.viscous)
             and np.array_equal(self.coulomb, other.coulomb)
+            and np.array_equal(self.offset, other.offset)
+            and np.array_equal(self.sign_velocity, other.sign_velocity)
         )
 
     def __hash__(self) -> int:
         """Hash the coefficient bytes (arrays are read-only)."""
-        return hash((self.viscous.tobytes(), self.coulomb.tobytes()))
+        return hash(
+            (
+                self.viscous.tobytes(),
+                self.coulomb.tobytes(),
+                self.offset.tobytes(),
+                self.sign_velocity.tobytes(),
+            )
+        )
 
     def __repr__(self) -> str:
-        """Short representation with the coefficient lists."""
-        return f"Friction(viscous={self.viscous.tolist()}, coulomb={self.coulomb.tolist()})"
+        """Short representation with the coefficient lists (offset/ε only when set)."""
+        text = f"Friction(viscous={self.viscous.tolist()}, coulomb={self.coulomb.tolist()}"
+        if self.offset.any():
+            text += f", offset={self.offset.tolist()}"
+        if self.sign_velocity.any():
+            text += f", sign_velocity={self.sign_velocity.tolist()}"
+        return text + ")"
