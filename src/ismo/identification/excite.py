@@ -203,8 +203,8 @@ def excite(robot: Robot, *, settings: ExcitationSettings | None = None) -> Excit
         raise InvalidParameterError("excite needs harmonics >= 2 (one is used for the rest).")
     q0, bounds, _ = _limits(robot, s)
     omega = 2.0 * math.pi / s.period
-    t_eval = np.arange(s.samples) * (s.period / s.samples)
-    t_check = np.linspace(0.0, s.period, 40 * h + 1)
+    t_eval = np.asarray(np.arange(s.samples) * (s.period / s.samples), dtype=np.float64)
+    t_check = np.asarray(np.linspace(0.0, s.period, 40 * h + 1), dtype=np.float64)
     base = base_parameters(robot)
 
     def regressor(coef: FloatArray) -> FloatArray:
@@ -222,10 +222,11 @@ def excite(robot: Robot, *, settings: ExcitationSettings | None = None) -> Excit
     sol = scipy.optimize.minimize(
         cost, x0, method="L-BFGS-B", options={"maxiter": s.iterations, "eps": 1e-4}
     )
-    coef = _scaled(_shape(sol.x, nv, h), np.linspace(0.0, s.period, 400 * h + 1), omega, bounds)
-    cond = condition_number(regressor(coef))
     n = int(round(s.duration / s.dt)) + 1
-    t = np.arange(n) * s.dt
+    t = np.asarray(np.arange(n) * s.dt, dtype=np.float64)
+    # Scale on the written samples themselves, so no written sample exceeds a limit.
+    coef = _scaled(_shape(sol.x, nv, h), t[t <= s.period], omega, bounds)
+    cond = condition_number(regressor(coef))
     dq, v, a = _series(coef, t, omega)
     return ExcitingTrajectory(
         t=t,
@@ -242,8 +243,10 @@ def excite(robot: Robot, *, settings: ExcitationSettings | None = None) -> Excit
 
 
 def write_trajectory(trajectory: ExcitingTrajectory, path: str | Path) -> Path:
-    """Write a trajectory as CSV: ``t`` [s], ``q_<joint>`` [rad], ``v_<joint>`` [rad/s],
-    ``a_<joint>`` [rad/s²] per sample.
+    """Write a trajectory as CSV, one row per sample.
+
+    The columns are ``t`` [s], ``q_<joint>`` [rad], ``v_<joint>`` [rad/s] and
+    ``a_<joint>`` [rad/s²].
 
     Args:
         trajectory: the trajectory.

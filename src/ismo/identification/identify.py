@@ -5,7 +5,9 @@ Pipeline of :func:`identify` (docs/identify.md):
 1. **Data.** The log is on a uniform grid (:func:`ismo.read_log` resamples). The velocity
    q̇ (from the log, else the central difference of q) and the torque τ are filtered by the
    same zero-phase Butterworth low-pass (``cutoff``, default 5 Hz, ``sosfiltfilt``); the
-   acceleration is the central difference of the filtered velocity. ``trim`` seconds are
+   acceleration is the central difference of the filtered velocity. The Coulomb column
+   tanh(q̇/ε) is computed on the unfiltered velocity and then filtered like τ, since a
+   sign's sharp switch is smoothed in the filtered τ too. ``trim`` seconds are
    dropped at both ends (filter transients) and the samples are decimated to
    ``sample_rate`` (the band is ≪ that rate, so nothing is lost).
 2. **Regressor.** τ = Y(q, q̇, q̈) π + Y_F(q̇) φ (:mod:`ismo.identification.regressor`),
@@ -16,15 +18,16 @@ Pipeline of :func:`identify` (docs/identify.md):
    π_b = π(θ_b) (:mod:`ismo.identification.consistency`), so every estimate is a real
    body, and ``Σ_j ‖(Y π(θ) + Y_F φ − τ)_j / σ_j‖² + λ ‖(π(θ) − π_URDF) / s‖²`` is
    minimised over (θ, φ) by a trust-region least-squares solver. The prior term (weight
-   λ = ``prior_weight``, scales s = (m, mL, mL², L = 0.1 m) per body) is weak: it only
-   decides the combinations the data cannot (unidentifiable or unexcited ones) and
-   leaves the base parameters to the data.
+   λ = ``prior_weight``, scales s = (m, mL, mL², L = 0.1 m) per body) decides the
+   combinations the data cannot (unidentifiable or unexcited ones) and limits how far
+   the well-excited ones follow one log (docs/identify.md shows the trade-off).
 5. **Checks.** The condition number of the base regressor with unit-norm columns
-   (friction columns included, the fitted samples and the held-out ones) is reported and a :class:`PoorExcitationWarning`
-   given above ``condition_warning`` (default 1000: the Gaz et al. Panda log gives about
-   17, ordinary task logs 6e4–3e5). Joints that do not move (peak-to-peak below
-   ``min_motion``) get no friction fit; they and the base parameters the data pins down
-   less tightly than the prior are listed as unidentified. A negative fitted viscous or
+   (friction columns included; the fitted and the held-out samples) is reported and a
+   :class:`PoorExcitationWarning` given above ``condition_warning`` (default 1000: the
+   Gaz et al. Panda log gives about 20, ordinary task logs 6e4–3e5). Joints that do not
+   move (peak-to-peak below ``min_motion``) get no friction fit and are listed as
+   unidentified; a base parameter whose posterior standard deviation is not below half
+   its prior one is marked unidentified (its value is the prior's). A negative fitted viscous or
    Coulomb coefficient is clamped to 0 with a warning and the fit repeated.
 6. **Validation** on held-out data: a time split (fit on the first 70 %, validate on the
    rest) or a phase split (validate on a window [t₀, t₁], fit on the remainder), RMS of
@@ -93,6 +96,8 @@ DEFAULT_CONDITION_WARNING = 1000.0
 PRIOR_LENGTH = 0.1
 #: Default weight λ of the pull toward the URDF (docs/identify.md: chosen on the Gaz log) [-].
 DEFAULT_PRIOR_WEIGHT = 1e5
+#: A parameter counts as identified when the data shrinks its prior std below this share.
+_IDENTIFIED_SHARE = 0.5
 #: Bound of the log-Cholesky exponents α, d_i during the fit [-] (e^40 ≈ 2e17).
 _EXP_LIMIT = 20.0
 #: What the validation RMS rose to on the Gaz log without measured velocity [N m].
@@ -169,6 +174,8 @@ class PreparedData:
         v: filtered joint velocities [rad/s], shape (n, nv).
         a: joint accelerations, derivative of the filtered velocity [rad/s²], (n, nv).
         tau: filtered joint torques [N m], shape (n, nv).
+        sign: the smooth sign tanh(q̇/ε) of the *unfiltered* velocity, then filtered like τ
+            [-], shape (n, nv): the Coulomb column as it appears in the filtered τ.
         measured_velocity: True if the log had a velocity column, False if q̇ was
             differentiated from q.
     """
@@ -178,6 +185,7 @@ class PreparedData:
     v: FloatArray
     a: FloatArray
     tau: FloatArray
+    sign: FloatArray
     measured_velocity: bool
 
 
@@ -390,6 +398,7 @@ def prepare_data(
     v = scipy.signal.sosfiltfilt(sos, v_raw, axis=0)
     a = np.gradient(v, dt, axis=0)
     tau = scipy.signal.sosfiltfilt(sos, np.asarray(log.tau, dtype=np.float64), axis=0)
+    sign = scipy.signal.sosfiltfilt(sos, np.tanh(v_raw / s.sign_velocity), axis=0)
     step = max(1, int(math.floor(fs / s.sample_rate)))
     sel = slice(trim, n - trim, step)
     return (
@@ -399,6 +408,7 @@ def prepare_data(
             v=v[sel],
             a=a[sel],
             tau=tau[sel],
+            sign=sign[sel],
             measured_velocity=measured,
         ),
         notes,
@@ -447,7 +457,7 @@ def _compress(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
 def _solve_gram(x: FloatArray, y: FloatArray) -> FloatArray:
     """Least-squares solution of X b ≈ y through the Gram matrix (pseudo-inverse)."""
     r_mat, z = _compress(x, y)
-    return np.linalg.lstsq(r_mat, z, rcond=None)[0]
+    return np.asarray(np.linalg.lstsq(r_mat, z, rcond=None)[0], dtype=np.float64)
 
 
 # ---------------------------------------------------------------------- helpers
@@ -585,8 +595,16 @@ def _consistent_fit(
 
     x0 = np.concatenate([theta0, phi0])
     sol = scipy.optimize.least_squares(
-        fun, x0, jac=jac, method="trf", tr_solver="exact", x_scale="jac",
-        max_nfev=max_iterations, xtol=1e-10, ftol=1e-10, gtol=1e-10,
+        fun,
+        x0,
+        jac=jac,
+        method="trf",
+        tr_solver="exact",
+        x_scale="jac",
+        max_nfev=max_iterations,
+        xtol=1e-10,
+        ftol=1e-10,
+        gtol=1e-10,
     )
     th, phi = split(sol.x)
     pi, _ = _pi_of(th, nb)
@@ -667,8 +685,8 @@ def identify(
     s = settings or IdentificationSettings()
     log = _check_log(robot, log)
     if payload_frame is not None and not robot.model.existFrame(payload_frame):
-        names = [f.name for f in robot.model.frames]
-        raise UnknownFrameError(payload_frame, names, source=robot.source or None)
+        frames = [f.name for f in robot.model.frames]
+        raise UnknownFrameError(payload_frame, frames, source=robot.source or None)
     if not (isinstance(friction, Friction) or friction in ("fit", "robot", "none")):
         raise InvalidParameterError(
             f"friction={friction!r} is not understood; use 'fit', 'robot', 'none' or an "
@@ -699,8 +717,9 @@ def identify(
 
     if payload_frame is not None:
         fixed = friction if isinstance(friction, Friction) else robot.friction
-        return _identify_payload(robot, log, data, payload_frame, fixed, train, val, split,
-                                 unidentified, s, messages)
+        return _identify_payload(
+            robot, log, data, payload_frame, fixed, train, val, split, unidentified, s, messages
+        )
 
     y = joint_torque_regressor(robot, data.q, data.v, data.a)
     fit_friction = friction == "fit"
@@ -713,14 +732,15 @@ def identify(
     # Friction columns fitted: every term of every moving joint.
     cols = [k * nv + j for k in range(3) for j in range(nv) if moving[j]] if fit_friction else []
     active = np.array(cols, dtype=np.intp)
-    yf_all = friction_regressor(data.v, s.sign_velocity)
+    yf_all = friction_regressor(data.v, s.sign_velocity, sign=data.sign)
     prior_phi = np.concatenate(
         [prior_friction.viscous, prior_friction.coulomb, prior_friction.offset]
     )
     if fit_friction:
-        fixed_fric = yf_all[:, :, np.setdiff1d(np.arange(3 * nv), active)] @ prior_phi[
-            np.setdiff1d(np.arange(3 * nv), active)
-        ]
+        fixed_fric = (
+            yf_all[:, :, np.setdiff1d(np.arange(3 * nv), active)]
+            @ prior_phi[np.setdiff1d(np.arange(3 * nv), active)]
+        )
     else:
         fixed_fric = np.array([prior_friction(v) for v in data.v])
     target = data.tau - fixed_fric
@@ -762,12 +782,22 @@ def identify(
         )
         warnings.warn(msg, PoorExcitationWarning, stacklevel=2)
         messages.append(msg)
-    # Standard deviations of the weighted least-squares estimate.
+    # Standard deviations: the posterior of the weighted least squares with the prior.
     a_w = (x_b[train] * w[None, :, None]).reshape(-1, n_unknown)
     info = a_w.T @ a_w
-    cov = np.linalg.pinv(info, rcond=1e-12, hermitian=True)
+    lam_prior = float(s.prior_weight)
+    prior_sd = np.full(n_unknown, np.inf)
+    prior_info = np.zeros((n_unknown, n_unknown))
+    if base is not None and lam_prior > 0.0:
+        ks = base.matrix() * _prior_scales(pi0)
+        prior_cov = ks @ ks.T / lam_prior
+        nb_ = base.count
+        prior_sd[:nb_] = np.sqrt(np.diag(prior_cov))
+        prior_info[:nb_, :nb_] = np.linalg.pinv(prior_cov, hermitian=True)
+    ridge = 1e-12 * max(float(np.max(np.diag(info))), 1e-300)
+    cov = np.linalg.inv(info + prior_info + ridge * np.eye(n_unknown))
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    std[np.diag(info) <= 1e-12 * max(float(np.max(np.diag(info))), 1e-300)] = np.inf
+    std[std >= 0.5 / math.sqrt(ridge)] = np.inf
 
     phi = prior_phi.copy()
     pi_hat = pi0.copy()
@@ -799,8 +829,9 @@ def identify(
     for _ in range(2 * nv + 1):
         free = np.array([c for c in active if c not in clamped], dtype=np.intp)
         pi_hat, phi_free = fit(train, lam, free)
-        negative = [int(c) for c, val_ in zip(free, phi_free, strict=True)
-                    if c < 2 * nv and val_ < 0.0]
+        negative = [
+            int(c) for c, val_ in zip(free, phi_free, strict=True) if c < 2 * nv and val_ < 0.0
+        ]
         phi = prior_phi.copy()
         phi[free] = phi_free
         for c in clamped:
@@ -818,9 +849,12 @@ def identify(
             messages.append(msg)
             clamped.add(c)
     fric = Friction(
-        viscous=phi[:nv], coulomb=phi[nv : 2 * nv], offset=phi[2 * nv :],
-        sign_velocity=np.full(nv, s.sign_velocity) if fit_friction else
-        prior_friction.sign_velocity,
+        viscous=phi[:nv],
+        coulomb=phi[nv : 2 * nv],
+        offset=phi[2 * nv :],
+        sign_velocity=np.full(nv, s.sign_velocity)
+        if fit_friction
+        else prior_friction.sign_velocity,
     )
     identified = _robot_with(robot, pi_hat if inertial else None, fric)
     pred = y @ pi_hat + yf_all @ phi if fit_friction else y @ pi_hat + fixed_fric
@@ -829,27 +863,20 @@ def identify(
     rms_val = _rms(err, val) if val.any() else None
 
     params: list[ParameterEstimate] = []
-    prior_sd = (
-        np.full(n_unknown, np.inf)
-        if lam == 0.0
-        else np.concatenate(
-            [
-                np.sqrt(np.diag((base.matrix() * _prior_scales(pi0)) @ (base.matrix() * _prior_scales(pi0)).T))
-                if base is not None
-                else np.zeros(0),
-                np.full(active.shape[0], np.inf),
-            ]
-        )
-        / math.sqrt(max(lam, 1e-300))
-    )
     if base is not None:
         beta = base.of(pi_hat)
         beta0 = base.of(pi0)
         units = [_unit_of(int(i)) for i in base.independent]
         for i, name in enumerate(base.names):
             params.append(
-                ParameterEstimate(name, units[i], float(beta[i]), float(std[i]), float(beta0[i]),
-                                  bool(std[i] < prior_sd[i]))
+                ParameterEstimate(
+                    name,
+                    units[i],
+                    float(beta[i]),
+                    float(std[i]),
+                    float(beta0[i]),
+                    bool(std[i] < _IDENTIFIED_SHARE * prior_sd[i]),
+                )
             )
     off = 0 if base is None else base.count
     std_of = {int(c): float(std[off + k]) for k, c in enumerate(active)}
@@ -859,9 +886,12 @@ def identify(
             fitted = c in std_of and c not in clamped
             params.append(
                 ParameterEstimate(
-                    f"{term}[{names[j]}]", unit, float(phi[c]),
+                    f"{term}[{names[j]}]",
+                    unit,
+                    float(phi[c]),
                     std_of.get(c, math.inf) if fitted else math.inf,
-                    float(prior_phi[c]), fitted and math.isfinite(std_of.get(c, math.inf)),
+                    float(prior_phi[c]),
+                    fitted and math.isfinite(std_of.get(c, math.inf)),
                 )
             )
     return IdentificationResult(
@@ -906,9 +936,7 @@ def _payload_map(placement: Any) -> FloatArray:
             + m * (float(p @ p) * np.eye(3) - np.outer(p, p))
         )
         hj = hr + m * p
-        return np.array(
-            [m, *hj, i_j[0, 0], i_j[0, 1], i_j[1, 1], i_j[0, 2], i_j[1, 2], i_j[2, 2]]
-        )
+        return np.array([m, *hj, i_j[0, 0], i_j[0, 1], i_j[1, 1], i_j[0, 2], i_j[1, 2], i_j[2, 2]])
 
     return np.column_stack([apply(e) for e in np.eye(10)])
 
@@ -935,7 +963,6 @@ def _identify_payload(
             f"Frame {frame!r} is fixed to the base; a payload there moves with no joint and "
             "cannot be identified. Pick a frame on the arm."
         )
-    nv = robot.nv
     y = joint_torque_regressor(robot, data.q, data.v, data.a)
     body = model.joints[jid].idx_v  # body index = joint order (one body per joint)
     a_map = _payload_map(fr.placement)
@@ -963,8 +990,14 @@ def _identify_payload(
     prior = np.asarray(pin.Inertia.FromSphere(0.1, 0.05).toDynamicParameters())
     scales = _prior_scales(np.array([1.0] + [0.0] * 9))
     pi_p, _ = _consistent_fit(
-        r_mat, z, log_cholesky_from_parameters(prior), np.zeros(0), prior, scales,
-        s.prior_weight, s.max_iterations,
+        r_mat,
+        z,
+        log_cholesky_from_parameters(prior),
+        np.zeros(0),
+        prior,
+        scales,
+        s.prior_weight,
+        s.max_iterations,
     )
     inertia = pin.Inertia.FromDynamicParameters(pi_p)
     identified = _robot_with(robot, None, fixed, extra=(jid, fr.placement.act(inertia)))
@@ -982,8 +1015,14 @@ def _identify_payload(
     from ismo.identification.regressor import PARAMETER_NAMES
 
     params = tuple(
-        ParameterEstimate(f"{n}[payload@{frame}]", u, float(pi_p[i]), float(std[i]),
-                          float(prior[i]), bool(std[i] < prior_sd[i]))
+        ParameterEstimate(
+            f"{n}[payload@{frame}]",
+            u,
+            float(pi_p[i]),
+            float(std[i]),
+            float(prior[i]),
+            bool(std[i] < prior_sd[i]),
+        )
         for i, (n, u) in enumerate(PARAMETER_NAMES)
     )
     return IdentificationResult(

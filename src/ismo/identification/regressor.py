@@ -103,12 +103,14 @@ def joint_torque_regressor(robot: Robot, q: Any, v: Any, a: Any) -> FloatArray:
     return out
 
 
-def friction_regressor(v: Any, sign_velocity: Any) -> FloatArray:
+def friction_regressor(v: Any, sign_velocity: Any, *, sign: Any = None) -> FloatArray:
     """Friction columns ``Y_F(q̇)`` (module docstring) for each sample.
 
     Args:
         v: joint velocities [rad/s or m/s], shape (N, nv).
         sign_velocity: ε of the smooth sign [rad/s or m/s], scalar or (nv,); 0 = sign.
+        sign: the Coulomb columns if already computed [-], shape (N, nv) (e.g. the
+            filtered sign of :func:`ismo.identification.identify.prepare_data`).
 
     Returns:
         ``Y_F``, shape (N, nv, 3·nv): viscous [rad/s], Coulomb [-] and offset [-] blocks.
@@ -116,7 +118,10 @@ def friction_regressor(v: Any, sign_velocity: Any) -> FloatArray:
     v = np.atleast_2d(np.asarray(v, dtype=np.float64))
     n, nv = v.shape
     eps = np.broadcast_to(np.asarray(sign_velocity, dtype=np.float64), (nv,))
-    sgn = np.where(eps > 0, np.tanh(v / np.where(eps > 0, eps, 1.0)), np.sign(v))
+    if sign is not None:
+        sgn = np.asarray(sign, dtype=np.float64)
+    else:
+        sgn = np.where(eps > 0, np.tanh(v / np.where(eps > 0, eps, 1.0)), np.sign(v))
     out = np.zeros((n, nv, 3 * nv))
     idx = np.arange(nv)
     out[:, idx, idx] = v
@@ -202,6 +207,6 @@ def base_parameters(robot: Robot, *, seed: int = 0) -> BaseParameters:
     return BaseParameters(
         independent=p1.astype(np.intp),
         dependent=p2.astype(np.intp),
-        combination=comb,
+        combination=np.asarray(comb, dtype=np.float64),
         names=tuple(names),
     )

@@ -149,17 +149,19 @@ def urdf_text(robot: Robot, *, digits: int = 6, name: str | None = None) -> str:
         if axis is None:
             axis = _vec(np.asarray(joint.extract().axis, dtype=float), digits)
         ET.SubElement(el, "axis", xyz=axis)
-        attrs = {}
+        attrs: dict[str, str] = {}
         if kind != "continuous":
             attrs["lower"] = _fmt(float(limits.lower[i]), digits)
             attrs["upper"] = _fmt(float(limits.upper[i]), digits)
-        attrs["effort"] = _fmt(float(limits.effort[i]), digits) if math.isfinite(
-            float(limits.effort[i])
-        ) else "0"
-        attrs["velocity"] = _fmt(float(limits.velocity[i]), digits) if math.isfinite(
-            float(limits.velocity[i])
-        ) else "0"
-        ET.SubElement(el, "limit", **attrs)
+        attrs["effort"] = (
+            _fmt(float(limits.effort[i]), digits) if math.isfinite(float(limits.effort[i])) else "0"
+        )
+        attrs["velocity"] = (
+            _fmt(float(limits.velocity[i]), digits)
+            if math.isfinite(float(limits.velocity[i]))
+            else "0"
+        )
+        ET.SubElement(el, "limit", attrs)
         ET.SubElement(
             el,
             "dynamics",

@@ -353,8 +353,10 @@ def load_friction(path: str | Path, joint_names: Any = None) -> Friction:
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise ConfigError("[friction].joints must be a list of joint names.")
     for k, v in table.items():
-        if not isinstance(v, list) or len(v) != len(names) or any(
-            isinstance(x, bool) or not isinstance(x, (int, float)) for x in v
+        if (
+            not isinstance(v, list)
+            or len(v) != len(names)
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)
         ):
             raise ConfigError(
                 f"[friction].{k} must be a list of {len(names)} numbers (one per joint of "

@@ -19,7 +19,7 @@ viscous + Coulomb model ``F(q̇) = viscous ⊙ q̇ + coulomb ⊙ sign(q̇)``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -83,8 +83,8 @@ class Friction:
 
     viscous: NDArray[np.float64]
     coulomb: NDArray[np.float64]
-    offset: NDArray[np.float64] = field(default=None)  # type: ignore[assignment]
-    sign_velocity: NDArray[np.float64] = field(default=0.0)  # type: ignore[assignment]
+    offset: Any = None
+    sign_velocity: Any = 0.0
 
     def __post_init__(self) -> None:
         """Validate and freeze the coefficient arrays."""
