@@ -321,7 +321,10 @@ def test_payload_is_identified_with_the_base_model_fixed() -> None:
     loaded = robot.with_payload("link3", 1.5, com=[0.05, 0.02, 0.0])
     t, q, v, a = _trajectory(3, 12.0)
     log = _log(loaded, t, q, v, a, noise=0.02)
-    res = identify(robot, log, payload_frame="link3", validation=None)
+    # The planar arm never turns the payload about x or y: those parameters are unseen.
+    with pytest.warns(PoorExcitationWarning, match="payload"):
+        res = identify(robot, log, payload_frame="link3", validation=None)
+    assert not all(p.identified for p in res.parameters)
     assert res.payload is not None
     assert res.payload.mass == pytest.approx(1.5, rel=0.02)
     assert np.allclose(res.payload.com[:2], [0.05, 0.02], atol=0.005)
@@ -332,7 +335,9 @@ def test_payload_is_identified_with_the_base_model_fixed() -> None:
 # ---------------------------------------------------------------------- excite
 def test_excite_stays_within_limits_and_starts_at_rest(tmp_path: Path) -> None:
     robot = ismo.Robot.paper_arm()
-    s = ExcitationSettings(duration=8.0, period=4.0, harmonics=3, iterations=3, samples=40)
+    s = ExcitationSettings(
+        duration=8.0, period=4.0, harmonics=3, iterations=30, starts=5, samples=40
+    )
     traj = excite(robot, settings=s)
     lower, upper = robot.position_limits
     assert np.all(traj.q >= lower) and np.all(traj.q <= upper)

@@ -8,6 +8,13 @@ Commands::
                   [--no-unit-check]
     ismo design-gains --urdf FILE --disturbance-bound NM --dt S [--out FILE.toml]
     ismo bounds --urdf FILE
+    ismo identify --robot NAME | --urdf FILE [--remove-subtree LINK] --log FILE
+                  [log-format options] --out model.urdf [--friction-out friction.toml]
+                  [--report report.md] [--plot fig.png] [--validation time|T0,T1|none]
+    ismo excite --robot NAME | --urdf FILE --out trajectory.csv [--duration S]
+
+Every command that takes a robot takes ``--friction friction.toml`` (written by
+``ismo identify --friction-out``) to give the model that friction.
 
 Exit codes: 0 on success, 2 on bad usage (argparse), 1 on a failure, with a one-line reason
 on stderr and no traceback for an error of the user's (any :class:`ismo.IsmoError` or
@@ -113,6 +120,14 @@ def add_robot_options(p: argparse.ArgumentParser) -> None:
         "robot does not carry (panda_hand); repeatable",
     )
     g.add_argument(
+        "--friction",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="joint friction of the model (viscous, Coulomb, offset), e.g. from ismo "
+        "identify --friction-out",
+    )
+    g.add_argument(
         "--payload",
         type=float,
         default=None,
@@ -209,6 +224,10 @@ def robot_from_args(args: argparse.Namespace) -> Robot:
         robot = robot.with_payload(
             args.payload_frame, args.payload, com=args.payload_com, inertia=_payload_inertia(args)
         )
+    if getattr(args, "friction", None) is not None:
+        from ismo.io.config import load_friction
+
+        robot = robot.with_friction(load_friction(args.friction, robot.joint_names))
     return robot
 
 
@@ -613,6 +632,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_robot_options(p)
     _add_sampling(p)
     p.set_defaults(func=_cmd_bounds)
+    _add_identify(sub)
+    _add_excite(sub)
     return parser
 
 
@@ -1104,4 +1125,166 @@ def _cmd_design_gains(args: argparse.Namespace) -> int:
     if args.out is not None:
         save_report(report, args.out)
         print(f"gains: {args.out}")
+    return 0
+
+
+# -- identify and excite (issue 14) ---------------------------------------------------------
+def _add_identify(sub: Any) -> None:
+    p = sub.add_parser(
+        "identify",
+        help="identify a physically consistent model (inertials, friction) from a log",
+        description=(
+            "Fit the robot's inertial base parameters (physically consistent, pulled toward "
+            "the URDF) and per-joint viscous + smooth Coulomb + offset friction to a "
+            "free-motion log, validate on held-out data and write the model as a URDF. "
+            "See docs/identify.md."
+        ),
+        formatter_class=_Formatter,
+    )
+    add_robot_options(p)
+    add_log_options(p)
+    p.add_argument("--out", required=True, type=Path, metavar="FILE.urdf",
+                   help="the identified model (URDF, 6 significant digits)")  # fmt: skip
+    p.add_argument("--friction-out", type=Path, default=None, metavar="FILE.toml",
+                   help="the identified friction (TOML, for --friction)")  # fmt: skip
+    p.add_argument("--report", type=Path, default=None, metavar="FILE.md",
+                   help="a Markdown report: condition number, RMS, parameters")  # fmt: skip
+    p.add_argument("--plot", type=Path, default=None, metavar="FIGURE",
+                   help="measured and predicted torque per joint (needs ismo[plot])")  # fmt: skip
+    p.add_argument(
+        "--validation", default="time", metavar="time|T0,T1|none",
+        help="held-out data: 'time' (last 30 %%), a window T0,T1 [s], or 'none'",
+    )  # fmt: skip
+    p.add_argument("--payload-identify", default=None, metavar="FRAME",
+                   help="identify a payload at this frame instead, model held fixed")  # fmt: skip
+    p.add_argument("--prior-weight", type=float, default=None, metavar="X",
+                   help="weight of the pull toward the URDF [-] (default 1e5)")  # fmt: skip
+    p.set_defaults(func=_cmd_identify)
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from ismo.identification.identify import IdentificationSettings, identify
+    from ismo.identification.urdf import write_urdf
+    from ismo.io.config import save_friction
+
+    if args.out.suffix.lower() != ".urdf":
+        raise InvalidParameterError(f"--out {str(args.out)!r} must be a .urdf file.")
+    if args.plot is not None:  # before any work, like estimate's --plot
+        from ismo.plotting import check_figure_path
+
+        check_figure_path(args.plot, what="--plot")
+    val: Any = args.validation
+    if val == "none":
+        val = None
+    elif val != "time":
+        try:
+            t0, t1 = (float(x) for x in val.split(","))
+        except ValueError:
+            raise InvalidParameterError(
+                f"--validation {val!r} is not 'time', 'none' or a window T0,T1 [s]."
+            ) from None
+        val = (t0, t1)
+    robot = robot_from_args(args)
+    log = read_log_from_args(args, robot, log_format_from_args(args), resample=True)
+    settings = IdentificationSettings(
+        **({} if args.prior_weight is None else {"prior_weight": args.prior_weight})
+    )
+    res = identify(robot, log, payload_frame=args.payload_identify, validation=val,
+                   settings=settings)  # fmt: skip
+    write_urdf(res.robot, args.out, digits=6)
+    print(f"condition number: {res.condition_number:.4g} [-]")
+    rms = res.rms_validation if res.rms_validation is not None else res.rms_train
+    which = "validation" if res.rms_validation is not None else "train"
+    print(f"{which} RMS per joint [N m]: " + ", ".join(f"{x:.4f}" for x in rms)
+          + f" (mean {rms.mean():.4f})")  # fmt: skip
+    if res.unidentified_joints:
+        print("unidentified joints: " + ", ".join(res.unidentified_joints))
+    print(f"wrote {args.out}")
+    if args.friction_out is not None:
+        save_friction(res.friction, res.robot.joint_names, args.friction_out)
+        print(f"wrote {args.friction_out}")
+    if args.report is not None:
+        args.report.write_text(res.report(), encoding="utf-8")
+        print(f"wrote {args.report}")
+    if args.plot is not None:
+        _plot_identification(res, log, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _plot_identification(res: Any, log: Any, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ismo.identification.identify import prepare_data
+    from ismo.identification.regressor import joint_torque_regressor
+
+    data, _ = prepare_data(log, res.settings)
+    robot = res.robot
+    pred = joint_torque_regressor(robot, data.q, data.v, data.a) @ _stacked(robot)
+    pred += np.array([robot.friction(v) for v in data.v])
+    nv = robot.nv
+    fig, axes = plt.subplots(nv, 1, figsize=(8, 1.6 * nv), sharex=True)
+    for j, ax in enumerate(np.atleast_1d(axes)):
+        ax.plot(data.t, data.tau[:, j], lw=0.8, label="measured (filtered)")
+        ax.plot(data.t, pred[:, j], lw=0.8, label="identified model")
+        ax.set_ylabel(f"{robot.joint_names[j]}\n[N m]", fontsize=7)
+        if res.split.validation is not None:
+            ax.axvspan(*res.split.validation, color="0.9", zorder=0)
+    np.atleast_1d(axes)[0].legend(fontsize=7, loc="upper right")
+    np.atleast_1d(axes)[-1].set_xlabel("t [s] (shaded: validation)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _stacked(robot: Any) -> Any:
+    from ismo.identification.regressor import standard_parameters
+
+    return standard_parameters(robot)
+
+
+def _add_excite(sub: Any) -> None:
+    p = sub.add_parser(
+        "excite",
+        help="design an exciting trajectory for identification (CSV)",
+        description=(
+            "Optimise a finite Fourier series per joint for the condition number of the "
+            "identification regressor, within the URDF's position and velocity limits and "
+            "an acceleration limit; the trajectory starts and ends at rest. Writes t, q_*, "
+            "v_*, a_* [s, rad, rad/s, rad/s^2] as CSV."
+        ),
+        formatter_class=_Formatter,
+    )
+    add_robot_options(p)
+    p.add_argument("--out", required=True, type=Path, metavar="FILE.csv",
+                   help="the trajectory (CSV)")  # fmt: skip
+    p.add_argument("--duration", type=float, default=20.0, metavar="S", help="length [s]")
+    p.add_argument("--period", type=float, default=10.0, metavar="S", help="period [s]")
+    p.add_argument("--harmonics", type=int, default=5, metavar="N", help="harmonics per joint")
+    p.add_argument("--max-acceleration", type=float, nargs="+", default=None, metavar="A",
+                   help="acceleration limit [rad/s^2], one or one per joint "
+                   "(default 3 x the velocity limit)")  # fmt: skip
+    p.add_argument("--iterations", type=int, default=1000, metavar="N",
+                   help="optimiser steps (cost evaluations)")  # fmt: skip
+    p.set_defaults(func=_cmd_excite)
+
+
+def _cmd_excite(args: argparse.Namespace) -> int:
+    from ismo.identification.excite import ExcitationSettings, excite, write_trajectory
+
+    if args.out.suffix.lower() != ".csv":
+        raise InvalidParameterError(f"--out {str(args.out)!r} must be a .csv file.")
+    settings = ExcitationSettings(
+        duration=args.duration, period=args.period, harmonics=args.harmonics,
+        acceleration_limits=args.max_acceleration, iterations=args.iterations,
+    )  # fmt: skip
+    robot = robot_from_args(args)
+    traj = excite(robot, settings=settings)
+    write_trajectory(traj, args.out)
+    print(f"condition number: {traj.condition_number:.4g} [-]")
+    print("start (and end) at rest at q0 [rad]: " + ", ".join(f"{x:.4f}" for x in traj.q0))
+    print(f"wrote {args.out}")
     return 0

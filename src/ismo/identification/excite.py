@@ -12,8 +12,11 @@ by the largest factor that keeps it within ``position_fraction`` of its position
 ``velocity_fraction`` of its velocity limit and its acceleration limit, so every
 candidate is feasible. The shape minimises the condition number of the regressor
 (base parameters + friction columns, unit-norm columns, :func:`ismo.identification.
-condition_number`, the quantity :func:`ismo.identify` reports) over one period, by
-L-BFGS-B from a seeded random start.
+condition_number`, the quantity :func:`ismo.identify` reports) over one period. The
+scaling makes the cost non-smooth, so it is minimised by a seeded (1+1) evolution
+strategy with the 1/5 success rule (Rechenberg): the best of ``starts`` random shapes is
+perturbed by Gaussian steps of size σ, a better shape is kept and σ grows ×1.5, a worse
+one shrinks σ by 1.5^(−1/4); σ is reset when it collapses.
 """
 
 from __future__ import annotations
@@ -25,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 from numpy.typing import NDArray
 
 from ismo._validation import positive_scalar, whole_number
@@ -42,6 +44,8 @@ __all__ = ["ExcitationSettings", "ExcitingTrajectory", "excite", "write_trajecto
 
 FloatArray = NDArray[np.float64]
 
+#: Initial (and reset) step size of the evolution strategy, relative to the shapes [-].
+_SIGMA0 = 0.3
 #: Acceleration limit used where none is given: this many times the velocity limit [1/s].
 DEFAULT_ACCELERATION_PER_VELOCITY = 3.0
 
@@ -60,7 +64,8 @@ class ExcitationSettings:
         acceleration_limits: acceleration limit per joint [rad/s²] (a scalar or (nv,));
             None uses DEFAULT_ACCELERATION_PER_VELOCITY × the velocity limit.
         samples: samples per period at which the condition number is evaluated [-].
-        iterations: L-BFGS-B iteration limit [-].
+        iterations: evolution-strategy steps (cost evaluations) after the starts [-].
+        starts: random shapes evaluated first [-].
         sign_velocity: ε of the smooth Coulomb sign in the friction columns [rad/s].
         seed: seed of the random start [-].
     """
@@ -73,7 +78,8 @@ class ExcitationSettings:
     velocity_fraction: float = 0.7
     acceleration_limits: Any = None
     samples: int = 100
-    iterations: int = 40
+    iterations: int = 1000
+    starts: int = 30
     sign_velocity: float = 0.02
     seed: int = 0
 
@@ -81,7 +87,7 @@ class ExcitationSettings:
         """Validate every field."""
         for name in ("duration", "period", "dt", "sign_velocity"):
             object.__setattr__(self, name, positive_scalar(name, getattr(self, name)))
-        for name in ("harmonics", "samples", "iterations"):
+        for name in ("harmonics", "samples", "iterations", "starts"):
             object.__setattr__(self, name, whole_number(name, getattr(self, name)))
         object.__setattr__(self, "seed", whole_number("seed", self.seed, minimum=0))
         for name in ("position_fraction", "velocity_fraction"):
@@ -218,14 +224,29 @@ def excite(robot: Robot, *, settings: ExcitationSettings | None = None) -> Excit
         return math.log(c) if math.isfinite(c) else 50.0
 
     rng = np.random.default_rng(s.seed)
-    x0 = rng.standard_normal(nv * 2 * (h - 1))
-    sol = scipy.optimize.minimize(
-        cost, x0, method="L-BFGS-B", options={"maxiter": s.iterations, "eps": 1e-4}
-    )
+    size = nv * 2 * (h - 1)
+    best_x = rng.standard_normal(size)
+    best = cost(best_x)
+    for _ in range(s.starts - 1):
+        x = rng.standard_normal(size)
+        c = cost(x)
+        if c < best:
+            best_x, best = x, c
+    sigma = _SIGMA0
+    for _ in range(s.iterations):
+        x = best_x + sigma * rng.standard_normal(size)
+        c = cost(x)
+        if c < best:
+            best_x, best = x, c
+            sigma *= 1.5
+        else:
+            sigma *= 1.5**-0.25
+            if sigma < 1e-4:
+                sigma = _SIGMA0
     n = int(round(s.duration / s.dt)) + 1
     t = np.asarray(np.arange(n) * s.dt, dtype=np.float64)
     # Scale on the written samples themselves, so no written sample exceeds a limit.
-    coef = _scaled(_shape(sol.x, nv, h), t[t <= s.period], omega, bounds)
+    coef = _scaled(_shape(best_x, nv, h), t[t <= s.period], omega, bounds)
     cond = condition_number(regressor(coef))
     dq, v, a = _series(coef, t, omega)
     return ExcitingTrajectory(

@@ -96,6 +96,8 @@ DEFAULT_CONDITION_WARNING = 1000.0
 PRIOR_LENGTH = 0.1
 #: Default weight λ of the pull toward the URDF (docs/identify.md: chosen on the Gaz log) [-].
 DEFAULT_PRIOR_WEIGHT = 1e5
+#: Weight of the payload's prior (a 0.1 kg sphere of 5 cm radius, scales 1 kg, 0.1 m) [-].
+PAYLOAD_PRIOR_WEIGHT = 1.0
 #: A parameter counts as identified when the data shrinks its prior std below this share.
 _IDENTIFIED_SHARE = 0.5
 #: Bound of the log-Cholesky exponents α, d_i during the fit [-] (e^40 ≈ 2e17).
@@ -985,10 +987,11 @@ def _identify_payload(
         messages.append(msg)
     a_w = (y_p[train] * w[None, :, None]).reshape(-1, 10)
     info = a_w.T @ a_w
-    std = np.sqrt(np.maximum(np.diag(np.linalg.pinv(info, rcond=1e-12, hermitian=True)), 0.0))
     r_mat, z = _compress(a_w, (target[train] * w).reshape(-1))
     prior = np.asarray(pin.Inertia.FromSphere(0.1, 0.05).toDynamicParameters())
     scales = _prior_scales(np.array([1.0] + [0.0] * 9))
+    prior_sd = scales / math.sqrt(PAYLOAD_PRIOR_WEIGHT)
+    std = np.sqrt(np.maximum(np.diag(np.linalg.inv(info + np.diag(1.0 / prior_sd**2))), 0.0))
     pi_p, _ = _consistent_fit(
         r_mat,
         z,
@@ -996,7 +999,7 @@ def _identify_payload(
         np.zeros(0),
         prior,
         scales,
-        s.prior_weight,
+        PAYLOAD_PRIOR_WEIGHT,
         s.max_iterations,
     )
     inertia = pin.Inertia.FromDynamicParameters(pi_p)
@@ -1011,7 +1014,6 @@ def _identify_payload(
         parameters=pi_p,
         std=std,
     )
-    prior_sd = scales / math.sqrt(max(s.prior_weight, 1e-300))
     from ismo.identification.regressor import PARAMETER_NAMES
 
     params = tuple(
@@ -1021,7 +1023,7 @@ def _identify_payload(
             float(pi_p[i]),
             float(std[i]),
             float(prior[i]),
-            bool(std[i] < prior_sd[i]),
+            bool(std[i] < _IDENTIFIED_SHARE * prior_sd[i]),
         )
         for i, (n, u) in enumerate(PARAMETER_NAMES)
     )
