@@ -87,27 +87,35 @@ def _round_trip(robot: ismo.Robot) -> tuple[bool, float]:
 
 
 def _mujoco_recovery(traj: object, robot: ismo.Robot) -> tuple[float, float, float, float]:
-    """Play ``traj`` on the MuJoCo plant (computed torque + PD), identify, compare."""
+    """Play ``traj`` on the MuJoCo plant (computed torque + PD), identify, compare.
+
+    The plant's friction: MuJoCo's joint damping (viscous) and a Coulomb torque
+    ``coulomb · tanh(q̇/0.02)`` subtracted from the logged torque before MuJoCo applies it
+    (MuJoCo's own ``frictionloss`` is a constraint, not this model). The logged τ is the
+    commanded torque, as a robot logs it.
+    """
     viscous = np.array([0.6, 0.5, 0.4, 0.4, 0.2, 0.2, 0.1])
     coulomb = np.array([0.5, 0.4, 0.4, 0.3, 0.2, 0.2, 0.1])
     t_d, q_d, v_d, a_d = traj.t, traj.q, traj.v, traj.a  # type: ignore[attr-defined]
     dt = 1e-3
     with tempfile.TemporaryDirectory() as d:
         urdf = write_urdf(robot, Path(d) / "plant.urdf", digits=17)
-        plant = ismo.MujocoPlant(
-            robot, timestep=1e-4, joint_damping=viscous, friction_loss=coulomb, urdf=urdf
-        )
+        plant = ismo.MujocoPlant(robot, timestep=1e-4, joint_damping=viscous, urdf=urdf)
         kp, kd = 400.0, 40.0
+
+        commanded: list[np.ndarray] = []
 
         def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
             k = min(int(round(t / dt)), t_d.size - 1)
             acc = a_d[k] + kp * (q_d[k] - q) + kd * (v_d[k] - v)
-            return robot.inverse_dynamics(q, v, acc) + viscous * v + coulomb * np.tanh(v / 0.02)
+            tau = robot.inverse_dynamics(q, v, acc) + viscous * v + coulomb * np.tanh(v / 0.02)
+            commanded.append(tau)
+            return tau - coulomb * np.tanh(v / 0.02)  # what reaches the joint after Coulomb
 
         run = plant.simulate(controller, q0=q_d[0], v0=v_d[0], duration=float(t_d[-1]), dt=dt)
     log = Log(
-        t=run.t, q=run.q, tau=run.tau, joint_names=robot.joint_names, source="mujoco",
-        dt=dt, v=run.v,
+        t=run.t, q=run.q, tau=np.array(commanded), joint_names=robot.joint_names,
+        source="mujoco", dt=dt, v=run.v,
     )  # fmt: skip
     # Start from a wrong prior: every body's mass and inertia 20 % off.
     import pinocchio as pin
@@ -120,7 +128,10 @@ def _mujoco_recovery(traj: object, robot: ismo.Robot) -> tuple[float, float, flo
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = ismo.identify(
-            prior, log, validation=None, settings=IdentificationSettings(prior_weight=1.0)
+            prior,
+            log,
+            validation=None,
+            settings=IdentificationSettings(prior_weight=1.0, torque_hold=True),
         )
     base = res.base
     assert base is not None

@@ -127,6 +127,10 @@ class IdentificationSettings:
         sample_rate: rate the filtered samples are decimated to for the fit [Hz]; at
             least 4·cutoff.
         max_iterations: iteration limit of the consistent fit [-].
+        torque_hold: τ is a command held over each sample period (zero-order hold, as
+            :class:`ismo.Log` documents for commanded torques): it acts on
+            [t_k, t_k + dt], so the kinematics at t_k are compared with
+            (τ_{k−1} + τ_k)/2. Leave False for measured (sensor) torques.
     """
 
     cutoff: float = 5.0
@@ -139,6 +143,7 @@ class IdentificationSettings:
     validation_fraction: float = 0.3
     sample_rate: float = 200.0
     max_iterations: int = 200
+    torque_hold: bool = False
 
     def __post_init__(self) -> None:
         """Validate every field."""
@@ -147,6 +152,10 @@ class IdentificationSettings:
         for name in ("prior_weight", "trim"):
             object.__setattr__(self, name, nonnegative_scalar(name, getattr(self, name)))
         object.__setattr__(self, "filter_order", whole_number("filter_order", self.filter_order))
+        if not isinstance(self.torque_hold, bool):
+            raise InvalidParameterError(
+                f"torque_hold must be True or False, got {self.torque_hold!r}."
+            )
         object.__setattr__(
             self, "max_iterations", whole_number("max_iterations", self.max_iterations)
         )
@@ -399,7 +408,10 @@ def prepare_data(
         )
     v = scipy.signal.sosfiltfilt(sos, v_raw, axis=0)
     a = np.gradient(v, dt, axis=0)
-    tau = scipy.signal.sosfiltfilt(sos, np.asarray(log.tau, dtype=np.float64), axis=0)
+    tau_raw = np.asarray(log.tau, dtype=np.float64)
+    if s.torque_hold:
+        tau_raw = np.concatenate([tau_raw[:1], 0.5 * (tau_raw[:-1] + tau_raw[1:])])
+    tau = scipy.signal.sosfiltfilt(sos, tau_raw, axis=0)
     sign = scipy.signal.sosfiltfilt(sos, np.tanh(v_raw / s.sign_velocity), axis=0)
     step = max(1, int(math.floor(fs / s.sample_rate)))
     sel = slice(trim, n - trim, step)
