@@ -365,3 +365,30 @@ def test_friction_toml_round_trip(tmp_path: Path) -> None:
     assert swapped.viscous.tolist() == [0.2, 0.1]
     with pytest.raises(ConfigError, match="joints"):
         load_friction(path, ["a", "c"])
+
+
+def test_torque_hold_aligns_a_held_command_with_the_motion() -> None:
+    # A plant driven by a torque held over each 1 ms sample (RK4, ismo.simulate): the
+    # command acts half a sample after the state it is logged with.
+    truth = _true_arm()
+    t_ref, q_ref, v_ref, a_ref = _trajectory(3, 5.0)
+
+    def controller(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        k = min(int(round(t / DT)), t_ref.size - 1)
+        acc = a_ref[k] + 400.0 * (q_ref[k] - q) + 40.0 * (v_ref[k] - v)
+        return truth.inverse_dynamics(q, v, acc)
+
+    sim = ismo.simulate(truth, controller, q0=q_ref[0], v0=v_ref[0], duration=5.0, dt=DT,
+                        substeps=1)  # fmt: skip
+    log = Log(t=sim.t, q=sim.q, tau=sim.tau, joint_names=truth.joint_names, source="zoh",
+              dt=DT, v=sim.v)  # fmt: skip
+
+    def viscous_error(hold: bool) -> float:
+        settings = IdentificationSettings(prior_weight=1.0, torque_hold=hold)
+        res = identify(ismo.Robot.paper_arm(), log, validation=None, settings=settings)
+        return float(np.abs(res.friction.viscous - truth.friction.viscous).max())
+
+    held = viscous_error(True)
+    assert held < 1e-3 and held < 0.1 * viscous_error(False)
+    with pytest.raises(ismo.InvalidParameterError, match="torque_hold"):
+        IdentificationSettings(torque_hold="yes")  # type: ignore[arg-type]
