@@ -392,3 +392,16 @@ def test_torque_hold_aligns_a_held_command_with_the_motion() -> None:
     assert held < 1e-3 and held < 0.1 * viscous_error(False)
     with pytest.raises(ismo.InvalidParameterError, match="torque_hold"):
         IdentificationSettings(torque_hold="yes")  # type: ignore[arg-type]
+
+
+def test_a_log_on_its_own_timestamps_is_resampled_with_a_note() -> None:
+    truth = _true_arm()
+    t, q, v, a = _trajectory(3, 6.0)
+    log = _log(truth, t, q, v, a)
+    jittered = Log(
+        t=t + 2e-4 * np.sin(37.0 * t), q=q, tau=log.tau, joint_names=truth.joint_names,
+        source="jitter", dt=DT, v=v,
+    )  # fmt: skip
+    with pytest.warns(UserWarning, match="not on a uniform grid"):
+        res = identify(ismo.Robot.paper_arm(), jittered, validation=None, settings=WEAK)
+    assert res.rms_train.max() < 0.05

@@ -70,7 +70,7 @@ from ismo.identification.regressor import (
     joint_torque_regressor,
     standard_parameters,
 )
-from ismo.io.logs import Log, read_log
+from ismo.io.logs import Log, read_log, resample_uniform
 from ismo.model.friction import Friction
 from ismo.model.robot import Robot
 
@@ -396,8 +396,20 @@ def prepare_data(
             "free-motion log (tens of seconds)."
         )
     q = np.asarray(log.q, dtype=np.float64)
-    if log.v is not None:
-        v_raw = np.asarray(log.v, dtype=np.float64)
+    tau_log = np.asarray(log.tau, dtype=np.float64)
+    v_log = None if log.v is None else np.asarray(log.v, dtype=np.float64)
+    t_log = np.asarray(log.t, dtype=np.float64)
+    if np.any(np.abs(np.diff(t_log) - dt) > 1e-3 * dt):
+        # A log kept on its own timestamps (read_log(..., resample=False)): put it on the
+        # uniform grid the filter needs (q, v linear, τ held), and say so.
+        t_log, (q, tau_log, _, v_log) = resample_uniform(t_log, dt, q, tau_log, None, v_log)
+        notes.append(
+            f"The log {log.source!r} is not on a uniform grid; it was resampled to dt = "
+            f"{dt:.6g} s for the filter."
+        )
+        n = t_log.shape[0]
+    if v_log is not None:
+        v_raw = v_log
         measured = True
     else:
         v_raw = np.gradient(q, dt, axis=0)
@@ -408,7 +420,7 @@ def prepare_data(
         )
     v = scipy.signal.sosfiltfilt(sos, v_raw, axis=0)
     a = np.gradient(v, dt, axis=0)
-    tau_raw = np.asarray(log.tau, dtype=np.float64)
+    tau_raw = tau_log
     if s.torque_hold:
         tau_raw = np.concatenate([tau_raw[:1], 0.5 * (tau_raw[:-1] + tau_raw[1:])])
     tau = scipy.signal.sosfiltfilt(sos, tau_raw, axis=0)
@@ -417,7 +429,7 @@ def prepare_data(
     sel = slice(trim, n - trim, step)
     return (
         PreparedData(
-            t=np.asarray(log.t, dtype=np.float64)[sel],
+            t=t_log[sel],
             q=q[sel],
             v=v[sel],
             a=a[sel],
