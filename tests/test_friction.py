@@ -116,3 +116,23 @@ def test_friction_size_mismatch(paper_arm):
         paper_arm.with_friction(Friction.none(2))
     with pytest.raises(ShapeError):
         Robot.from_urdf(paper_arm.source, friction=Friction.none(5))
+
+
+def test_offset_smooth_sign_and_derivative():
+    f = Friction([0.5, 0.0], [0.2, 0.3], offset=[0.1, -0.2], sign_velocity=0.02)
+    v = np.array([0.01, -1.0])
+    expected = np.array([0.5 * 0.01 + 0.2 * np.tanh(0.5) + 0.1, -0.3 * np.tanh(50.0) - 0.2])
+    np.testing.assert_allclose(f(v), expected)
+    assert not f.is_zero and not Friction([0.0], [0.0], offset=[0.1]).is_zero
+    eps = 1e-7
+    numeric = (f(v + eps) - f(v - eps)) / (2 * eps)
+    np.testing.assert_allclose(f.derivative(v), numeric, rtol=1e-5)
+    # The exact sign (default) keeps the old model, and its slope is the viscous one.
+    plain = Friction([0.5], [0.2])
+    assert plain(np.array([0.001]))[0] == pytest.approx(0.5 * 0.001 + 0.2)
+    assert plain.derivative(np.array([0.3]))[0] == 0.5
+    assert f != plain and "offset" in repr(f) and "offset" not in repr(plain)
+    with pytest.raises(InvalidParameterError):
+        Friction([0.1], [0.1], sign_velocity=-1.0)
+    with pytest.raises(ShapeError):
+        Friction([0.1], [0.1], offset=[0.0, 0.0])

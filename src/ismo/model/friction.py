@@ -140,6 +140,22 @@ class Friction:
         safe = np.where(eps > 0.0, eps, 1.0)
         return np.where(eps > 0.0, np.tanh(v / safe), np.sign(v))
 
+    def derivative(self, v: Any) -> NDArray[np.float64]:
+        """The slope ``∂F/∂q̇`` per joint (F is per joint, so its Jacobian is diagonal).
+
+        Args:
+            v: joint velocities [rad/s or m/s], shape (nv,).
+
+        Returns:
+            ``viscous + coulomb (1 − tanh²(v/ε)) / ε`` [N m s/rad], shape (nv,); the exact
+            sign (ε = 0) contributes nothing away from v = 0.
+        """
+        v = as_vector("v", v, self.nv)
+        eps = self.sign_velocity
+        safe = np.where(eps > 0.0, eps, 1.0)
+        slope = np.where(eps > 0.0, (1.0 - np.tanh(v / safe) ** 2) / safe, 0.0)
+        return self.viscous + self.coulomb * slope
+
     def __call__(self, v: Any) -> NDArray[np.float64]:
         """Evaluate the friction torque.
 

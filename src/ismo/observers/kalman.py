@@ -205,8 +205,6 @@ class KalmanObserver(Observer):
         self._phi[:n, 2 * n :] = 0.5 * h * h * eye
         self._phi[n : 2 * n, 2 * n :] = h * eye
         self._acc = np.zeros(n)
-        friction = self._dyn.friction
-        self._viscous = None if friction is None else np.diag(friction.viscous)
 
     def _noise_for_delay(self, settings: KalmanSettings, delay: float) -> float:
         """σ_d [rad/s²/√s] whose estimate reaches ½ of a step after ``delay`` [s]."""
@@ -270,8 +268,8 @@ class KalmanObserver(Observer):
         torque = tau if dyn.friction is None else tau - dyn.friction(v)
         da_dq, da_dv, minv = pin.computeABADerivatives(dyn.model, dyn.data, qp, v, torque)
         a0 = np.array(dyn.data.ddq)
-        if self._viscous is not None:
-            da_dv = da_dv - minv @ self._viscous
+        if dyn.friction is not None:  # ∂F/∂q̇ is diagonal: viscous + smooth Coulomb slope
+            da_dv = da_dv - minv * dyn.friction.derivative(v)
         self._acc[:] = a0 + self._x[2 * n :]
         phi = self._phi
         phi[:n, :n] = np.eye(n) + 0.5 * h * h * da_dq
