@@ -2,7 +2,9 @@
 
 Pipeline of :func:`identify` (docs/identify.md):
 
-1. **Data.** The log is on a uniform grid (:func:`ismo.read_log` resamples). The velocity
+1. **Data.** The log is put on a uniform grid if it is not one (q and q̇ linear, τ held;
+   :func:`ismo.read_log` resamples by default). With ``torque_hold`` a commanded τ held
+   over each sample is centred on the state it acts from. The velocity
    q̇ (from the log, else the central difference of q) and the torque τ are filtered by the
    same zero-phase Butterworth low-pass (``cutoff``, default 5 Hz, ``sosfiltfilt``); the
    acceleration is the central difference of the filtered velocity. The Coulomb column
