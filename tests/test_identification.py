@@ -85,7 +85,7 @@ def _log(robot: ismo.Robot, t, q, v, a, *, noise: float = 0.0, velocity: bool = 
     tau += noise * np.random.default_rng(11).standard_normal(tau.shape)
     return Log(
         t=t, q=q, tau=tau, joint_names=robot.joint_names, source="synthetic", dt=DT,
-        v=v if velocity else None,
+        velocity=v if velocity else None,
     )  # fmt: skip
 
 
@@ -295,7 +295,13 @@ def test_joint_mismatch_and_unknown_payload_frame_are_errors() -> None:
     t, q, v, a = _trajectory(3, 4.0)
     log = _log(truth, t, q, v, a)
     other = Log(
-        t=log.t, q=log.q, tau=log.tau, joint_names=("a", "b", "c"), source="x", dt=DT, v=log.v
+        t=log.t,
+        q=log.q,
+        tau=log.tau,
+        joint_names=("a", "b", "c"),
+        source="x",
+        dt=DT,
+        velocity=log.velocity,
     )
     with pytest.raises(IdentificationError, match="joints"):
         identify(ismo.Robot.paper_arm(), other)
@@ -308,7 +314,7 @@ def test_negative_viscous_fit_is_clamped_with_a_warning() -> None:
     t, q, v, a = _trajectory(3, 12.0)
     log = _log(robot, t, q, v, a)
     tau = log.tau - 0.2 * v * np.array([1.0, 0.0, 0.0])  # a "negative viscous" on joint 1
-    bad = Log(t=t, q=q, tau=tau, joint_names=robot.joint_names, source="neg", dt=DT, v=v)
+    bad = Log(t=t, q=q, tau=tau, joint_names=robot.joint_names, source="neg", dt=DT, velocity=v)
     with pytest.warns(UserWarning, match="negative"):
         res = identify(robot, bad, validation=None, settings=WEAK)
     assert res.friction.viscous[0] == 0.0
@@ -341,13 +347,15 @@ def test_excite_stays_within_limits_and_starts_at_rest(tmp_path: Path) -> None:
     traj = excite(robot, settings=s)
     lower, upper = robot.position_limits
     assert np.all(traj.q >= lower) and np.all(traj.q <= upper)
-    assert np.all(np.abs(traj.v) <= s.velocity_fraction * robot.velocity_limits * (1 + 1e-9))
-    assert np.all(np.abs(traj.a) <= 3.0 * robot.velocity_limits * (1 + 1e-9))
-    assert np.allclose(traj.v[0], 0.0, atol=1e-12) and np.allclose(traj.v[-1], 0.0, atol=1e-9)
-    assert np.allclose(traj.a[0], 0.0, atol=1e-12) and np.allclose(traj.q[-1], traj.q[0])
+    assert np.all(np.abs(traj.velocity) <= s.velocity_fraction * robot.velocity_limits * (1 + 1e-9))
+    assert np.all(np.abs(traj.acceleration) <= 3.0 * robot.velocity_limits * (1 + 1e-9))
+    assert np.allclose(traj.velocity[0], 0.0, atol=1e-12) and np.allclose(
+        traj.velocity[-1], 0.0, atol=1e-9
+    )
+    assert np.allclose(traj.acceleration[0], 0.0, atol=1e-12) and np.allclose(traj.q[-1], traj.q[0])
     assert 1.0 < traj.condition_number < 1e3
     # Velocity and acceleration are the derivatives of the position.
-    assert np.allclose(np.gradient(traj.q, s.dt, axis=0)[1:-1], traj.v[1:-1], atol=1e-4)
+    assert np.allclose(np.gradient(traj.q, s.dt, axis=0)[1:-1], traj.velocity[1:-1], atol=1e-4)
     path = write_trajectory(traj, tmp_path / "traj.csv")
     header = path.read_text().splitlines()[0].split(",")
     assert header[:2] == ["t", "q_joint1"] and len(header) == 1 + 3 * 3
@@ -381,7 +389,7 @@ def test_torque_hold_aligns_a_held_command_with_the_motion() -> None:
     sim = ismo.simulate(truth, controller, q0=q_ref[0], v0=v_ref[0], duration=5.0, dt=DT,
                         substeps=1)  # fmt: skip
     log = Log(t=sim.t, q=sim.q, tau=sim.tau, joint_names=truth.joint_names, source="zoh",
-              dt=DT, v=sim.v)  # fmt: skip
+              dt=DT, velocity=sim.velocity)  # fmt: skip
 
     def viscous_error(hold: bool) -> float:
         settings = IdentificationSettings(prior_weight=1.0, torque_hold=hold)
@@ -400,7 +408,7 @@ def test_a_log_on_its_own_timestamps_is_resampled_with_a_note() -> None:
     log = _log(truth, t, q, v, a)
     jittered = Log(
         t=t + 2e-4 * np.sin(37.0 * t), q=q, tau=log.tau, joint_names=truth.joint_names,
-        source="jitter", dt=DT, v=v,
+        source="jitter", dt=DT, velocity=v,
     )  # fmt: skip
     with pytest.warns(UserWarning, match="not on a uniform grid"):
         res = identify(ismo.Robot.paper_arm(), jittered, validation=None, settings=WEAK)

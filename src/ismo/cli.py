@@ -1223,8 +1223,8 @@ def _plot_identification(res: Any, log: Any, path: Path) -> None:
 
     data, _ = prepare_data(log, res.settings)
     robot = res.robot
-    pred = joint_torque_regressor(robot, data.q, data.v, data.a) @ _stacked(robot)
-    pred += np.array([robot.friction(v) for v in data.v])
+    pred = joint_torque_regressor(robot, data.q, data.velocity, data.acceleration) @ _stacked(robot)
+    pred += np.array([robot.friction(v) for v in data.velocity])
     nv = robot.nv
     fig, axes = plt.subplots(nv, 1, figsize=(8, 1.6 * nv), sharex=True)
     for j, ax in enumerate(np.atleast_1d(axes)):

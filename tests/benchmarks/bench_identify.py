@@ -96,7 +96,7 @@ def _mujoco_recovery(traj: object, robot: ismo.Robot) -> tuple[float, float, flo
     """
     viscous = np.array([0.6, 0.5, 0.4, 0.4, 0.2, 0.2, 0.1])
     coulomb = np.array([0.5, 0.4, 0.4, 0.3, 0.2, 0.2, 0.1])
-    t_d, q_d, v_d, a_d = traj.t, traj.q, traj.v, traj.a  # type: ignore[attr-defined]
+    t_d, q_d, v_d, a_d = traj.t, traj.q, traj.velocity, traj.acceleration  # type: ignore[attr-defined]
     dt = 1e-3
     with tempfile.TemporaryDirectory() as d:
         urdf = write_urdf(robot, Path(d) / "plant.urdf", digits=17)
@@ -115,7 +115,7 @@ def _mujoco_recovery(traj: object, robot: ismo.Robot) -> tuple[float, float, flo
         run = plant.simulate(controller, q0=q_d[0], v0=v_d[0], duration=float(t_d[-1]), dt=dt)
     log = Log(
         t=run.t, q=run.q, tau=np.array(commanded), joint_names=robot.joint_names,
-        source="mujoco", dt=dt, v=run.v,
+        source="mujoco", dt=dt, velocity=run.velocity,
     )  # fmt: skip
     # Start from a wrong prior: every body's mass and inertia 20 % off.
     import pinocchio as pin
@@ -203,17 +203,18 @@ def main() -> int:
     # The condition number as identify reports it, on the trajectory sampled at 1 kHz.
     ex_log = Log(
         t=traj.t, q=traj.q, tau=np.zeros_like(traj.q), joint_names=robot.joint_names,
-        source="excite", dt=float(traj.t[1] - traj.t[0]), v=traj.v,
+        source="excite", dt=float(traj.t[1] - traj.t[0]), velocity=traj.velocity,
     )  # fmt: skip
     from ismo.identification.identify import prepare_data
     from ismo.identification.regressor import friction_regressor, joint_torque_regressor
 
     data, _ = prepare_data(ex_log)
     base = base_parameters(robot)
+    y = joint_torque_regressor(robot, data.q, data.velocity, data.acceleration)
     cols = np.concatenate(
-        [joint_torque_regressor(robot, data.q, data.v, data.a)[:, :, base.independent],
-         friction_regressor(data.v, 0.02, sign=data.sign)], axis=2,
-    )  # fmt: skip
+        [y[:, :, base.independent], friction_regressor(data.velocity, 0.02, sign=data.sign)],
+        axis=2,
+    )
     c_ex = condition_number(cols)
     _row("condition number, excite Panda 20 s (as identify reports it)",
          f"{c_ex:.2f} (design {t_exc:.0f} s)", f"< Gaz log's {res.condition_number:.2f}",

@@ -110,8 +110,8 @@ class ExcitingTrajectory:
     Attributes:
         t: sample times [s], shape (N,).
         q: joint positions [rad], shape (N, nv).
-        v: joint velocities [rad/s], shape (N, nv).
-        a: joint accelerations [rad/s²], shape (N, nv).
+        velocity: joint velocities [rad/s], shape (N, nv).
+        acceleration: joint accelerations [rad/s²], shape (N, nv).
         q0: start (= end) configuration, the middle of each range [rad], shape (nv,).
         coefficients_a: cosine coefficients a_jl of q̇ [rad/s], shape (nv, H).
         coefficients_b: sine coefficients b_jl of q̇ [rad/s], shape (nv, H).
@@ -122,8 +122,8 @@ class ExcitingTrajectory:
 
     t: FloatArray
     q: FloatArray
-    v: FloatArray
-    a: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
     q0: FloatArray
     coefficients_a: FloatArray
     coefficients_b: FloatArray
@@ -252,8 +252,8 @@ def excite(robot: Robot, *, settings: ExcitationSettings | None = None) -> Excit
     return ExcitingTrajectory(
         t=t,
         q=q0 + dq,
-        v=v,
-        a=a,
+        velocity=v,
+        acceleration=a,
         q0=q0,
         coefficients_a=coef[:, 0, :].copy(),
         coefficients_b=coef[:, 1, :].copy(),
@@ -281,7 +281,9 @@ def write_trajectory(trajectory: ExcitingTrajectory, path: str | Path) -> Path:
     header = (
         ["t"] + [f"q_{j}" for j in names] + [f"v_{j}" for j in names] + [f"a_{j}" for j in names]
     )
-    table = np.column_stack([trajectory.t, trajectory.q, trajectory.v, trajectory.a])
+    table = np.column_stack(
+        [trajectory.t, trajectory.q, trajectory.velocity, trajectory.acceleration]
+    )
     with out.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(header)

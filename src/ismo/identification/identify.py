@@ -184,8 +184,9 @@ class PreparedData:
     Attributes:
         t: sample times [s], shape (n,).
         q: joint positions [rad], shape (n, nv) (unfiltered: q is smooth already).
-        v: filtered joint velocities [rad/s], shape (n, nv).
-        a: joint accelerations, derivative of the filtered velocity [rad/s²], (n, nv).
+        velocity: filtered joint velocities [rad/s], shape (n, nv).
+        acceleration: joint accelerations, derivative of the filtered velocity [rad/s²],
+            shape (n, nv).
         tau: filtered joint torques [N m], shape (n, nv).
         sign: the smooth sign tanh(q̇/ε) of the *unfiltered* velocity, then filtered like τ
             [-], shape (n, nv): the Coulomb column as it appears in the filtered τ.
@@ -195,8 +196,8 @@ class PreparedData:
 
     t: FloatArray
     q: FloatArray
-    v: FloatArray
-    a: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
     tau: FloatArray
     sign: FloatArray
     measured_velocity: bool
@@ -399,7 +400,7 @@ def prepare_data(
         )
     q = np.asarray(log.q, dtype=np.float64)
     tau_log = np.asarray(log.tau, dtype=np.float64)
-    v_log = None if log.v is None else np.asarray(log.v, dtype=np.float64)
+    v_log = None if log.velocity is None else np.asarray(log.velocity, dtype=np.float64)
     t_log = np.asarray(log.t, dtype=np.float64)
     if np.any(np.abs(np.diff(t_log) - dt) > 1e-3 * dt):
         # A log kept on its own timestamps (read_log(..., resample=False)): put it on the
@@ -433,8 +434,8 @@ def prepare_data(
         PreparedData(
             t=t_log[sel],
             q=q[sel],
-            v=v[sel],
-            a=a[sel],
+            velocity=v[sel],
+            acceleration=a[sel],
             tau=tau[sel],
             sign=sign[sel],
             measured_velocity=measured,
@@ -749,7 +750,7 @@ def identify(
             robot, log, data, payload_frame, fixed, train, val, split, unidentified, s, messages
         )
 
-    y = joint_torque_regressor(robot, data.q, data.v, data.a)
+    y = joint_torque_regressor(robot, data.q, data.velocity, data.acceleration)
     fit_friction = friction == "fit"
     if isinstance(friction, Friction):
         prior_friction = friction
@@ -760,7 +761,7 @@ def identify(
     # Friction columns fitted: every term of every moving joint.
     cols = [k * nv + j for k in range(3) for j in range(nv) if moving[j]] if fit_friction else []
     active = np.array(cols, dtype=np.intp)
-    yf_all = friction_regressor(data.v, s.sign_velocity, sign=data.sign)
+    yf_all = friction_regressor(data.velocity, s.sign_velocity, sign=data.sign)
     prior_phi = np.concatenate(
         [prior_friction.viscous, prior_friction.coulomb, prior_friction.offset]
     )
@@ -770,7 +771,7 @@ def identify(
             @ prior_phi[np.setdiff1d(np.arange(3 * nv), active)]
         )
     else:
-        fixed_fric = np.array([prior_friction(v) for v in data.v])
+        fixed_fric = np.array([prior_friction(v) for v in data.velocity])
     target = data.tau - fixed_fric
     pi0 = standard_parameters(robot)
     base = base_parameters(robot) if inertial else None
@@ -991,11 +992,11 @@ def _identify_payload(
             f"Frame {frame!r} is fixed to the base; a payload there moves with no joint and "
             "cannot be identified. Pick a frame on the arm."
         )
-    y = joint_torque_regressor(robot, data.q, data.v, data.a)
+    y = joint_torque_regressor(robot, data.q, data.velocity, data.acceleration)
     body = model.joints[jid].idx_v  # body index = joint order (one body per joint)
     a_map = _payload_map(fr.placement)
     y_p = y[:, :, 10 * body : 10 * body + 10] @ a_map
-    base_tau = y @ standard_parameters(robot) + np.array([fixed(v) for v in data.v])
+    base_tau = y @ standard_parameters(robot) + np.array([fixed(v) for v in data.velocity])
     target = data.tau - base_tau
     a_tr = y_p[train].reshape(-1, 10)
     x_ols = _solve_gram(a_tr, target[train].reshape(-1))
