@@ -50,8 +50,6 @@ from typing import Any, Literal
 
 import numpy as np
 import pinocchio as pin
-import scipy.optimize
-import scipy.signal
 from numpy.typing import NDArray
 
 from ismo._validation import nonnegative_scalar, positive_scalar, whole_number
@@ -379,6 +377,8 @@ def prepare_data(
     Raises:
         IdentificationError: the log is too short for the filter and the trim.
     """
+    import scipy.signal  # imported where first needed: `import ismo` stays light
+
     s = settings or IdentificationSettings()
     notes: list[str] = []
     dt = float(log.dt)
@@ -603,6 +603,8 @@ def _consistent_fit(
     max_iterations: int,
 ) -> tuple[FloatArray, FloatArray]:
     """Minimise ‖R [π(θ); φ] − z‖² + λ‖(π(θ) − π0)/s‖² over (θ, φ)."""
+    import scipy.optimize  # imported where first needed: `import ismo` stays light
+
     nb = theta0.shape[0] // 10
     npi = 10 * nb
     sq = math.sqrt(weight)

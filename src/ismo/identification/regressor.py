@@ -27,7 +27,6 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-import scipy.linalg
 from numpy.typing import NDArray
 
 from ismo.model.robot import Robot
@@ -180,6 +179,8 @@ def base_parameters(robot: Robot, *, seed: int = 0) -> BaseParameters:
     Returns:
         The base parameter map; its :attr:`BaseParameters.count` is the regressor rank.
     """
+    import scipy.linalg  # imported where first needed: `import ismo` stays light
+
     rng = np.random.default_rng(seed)
     lower, upper = robot.position_limits
     lo = np.where(np.isfinite(lower), lower, -np.pi)
