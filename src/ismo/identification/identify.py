@@ -660,7 +660,6 @@ def _robot_with(
         source=f"identified:{robot.source}",
         check_inertia=True,
     )
-    out._package_dirs = robot._package_dirs
     return out
 
 
