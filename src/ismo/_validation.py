@@ -11,8 +11,8 @@ from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import InvalidParameterError, NonFiniteError, ShapeError, UnknownKeywordError
 
 __all__ = [
@@ -21,8 +21,6 @@ __all__ = [
     "positive_diagonal",
     "positive_scalar",
 ]
-
-FloatArray = NDArray[np.float64]
 
 
 def _to_float_array(name: str, x: Any) -> FloatArray:

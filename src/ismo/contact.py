@@ -34,6 +34,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import as_samples, positive_scalar
 from ismo.errors import InvalidParameterError, ShapeError, UnknownFrameError
 
@@ -49,7 +50,6 @@ __all__ = [
     "joint_torque_from_wrench",
 ]
 
-FloatArray = NDArray[np.float64]
 #: ismo's names, Pinocchio's names, or a ``pinocchio.ReferenceFrame`` value.
 Reference: TypeAlias = Literal["world", "local", "LOCAL_WORLD_ALIGNED", "LOCAL"] | Any
 

@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import as_samples, as_vector, positive_scalar
 from ismo.errors import InvalidParameterError, ShapeError
 
@@ -41,7 +42,6 @@ __all__ = [
     "detection_metrics",
 ]
 
-FloatArray = NDArray[np.float64]
 Interval = tuple[float, float]
 
 

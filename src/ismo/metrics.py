@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import InvalidParameterError, ShapeError
 
 __all__ = [
@@ -21,8 +22,6 @@ __all__ = [
     "rms_error",
     "settling_time",
 ]
-
-FloatArray = NDArray[np.float64]
 
 
 def _check(

@@ -24,8 +24,8 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import as_vector, whole_number
 from ismo.design.sampling import DEFAULT_SAMPLES as DEFAULT_SAMPLES
 from ismo.design.sampling import (
@@ -54,7 +54,6 @@ __all__ = [
     "speed_of_velocity_set",
 ]
 
-FloatArray = NDArray[np.float64]
 Config = tuple[float, ...]
 
 #: Numbers of the Coriolis slices C(q, e_i) held at once (nv³ per sample): 4·10⁶ float64,

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import InvalidParameterError
 from ismo.observers.gains import ISMOGains
 
@@ -41,8 +41,6 @@ __all__ = [
     "check_v1_rate",
     "lyapunov_trace",
 ]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import whole_number
 
 if TYPE_CHECKING:
@@ -32,8 +33,6 @@ __all__ = [
     "sample_configurations",
     "worst_indices",
 ]
-
-FloatArray = NDArray[np.float64]
 
 #: Default number of quasi-random configurations.
 DEFAULT_SAMPLES = 4096

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import nonnegative_scalar
 from ismo.design.sampling import (
     DEFAULT_SAMPLES,
@@ -50,8 +50,6 @@ __all__ = [
     "disturbance_bound_of_sets",
     "disturbance_sets",
 ]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -62,6 +62,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
 from ismo.io.formats import DEFAULT_FORMAT, LogFormat, preset
 from ismo.io.readers import RawLog, read_table
@@ -91,8 +92,6 @@ __all__ = [
     "write_estimates",
     "write_log",
 ]
-
-FloatArray = NDArray[np.float64]
 
 #: Largest accepted interval between samples, in units of the median interval.
 DEFAULT_GAP_THRESHOLD = 10.0

@@ -20,14 +20,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import LogFormatError
 from ismo.io.formats import PRESETS, SIGNALS, LogFormat
 
 __all__ = ["RawLog", "read_files", "read_table"]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass

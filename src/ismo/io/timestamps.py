@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import LogFormatError
 from ismo.io.formats import TIME_UNITS
 
@@ -39,8 +40,6 @@ __all__ = [
     "snap_to_tick",
     "tick",
 ]
-
-FloatArray = NDArray[np.float64]
 
 #: Longest sample period accepted for a robot log [s]; 10 Hz is slower than any joint
 #: torque loop, while a ms column read as seconds gives 1 s.

@@ -29,6 +29,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import as_vector
 from ismo.errors import (
     InvalidParameterError,
@@ -51,8 +52,6 @@ from ismo.model.urdf import (
 from ismo.model.urdf import robots_dir as robots_dir
 
 __all__ = ["JointLimits", "Robot"]
-
-FloatArray = NDArray[np.float64]
 
 
 def _readonly(x: Any) -> FloatArray:

@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import (
     InvalidParameterError,
     UnknownJointError,
@@ -43,8 +44,6 @@ __all__ = [
     "read_urdf",
     "robots_dir",
 ]
-
-FloatArray = NDArray[np.float64]
 
 #: File name of the paper's planar 3-DOF arm in :func:`robots_dir`.
 PAPER_ARM_FILE = "paper_arm.urdf"

@@ -20,8 +20,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import InvalidParameterError
 from ismo.model.robot import Robot
 from ismo.sim.simulation import Controller, Disturbance, SimulationResult, simulate
@@ -38,8 +38,6 @@ __all__ = [
     "scaled_inertia",
     "waveform",
 ]
-
-FloatArray = NDArray[np.float64]
 
 #: k_dst of (52) [N m].
 PAPER_K_DST = np.array([15.0, 18.0, 12.0])

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import positive_scalar
 from ismo.errors import InvalidParameterError, ShapeError
 
@@ -29,8 +29,6 @@ __all__ = [
     "SensorModel",
     "measure",
 ]
-
-FloatArray = NDArray[np.float64]
 
 
 class SensorModel(Protocol):
