@@ -24,6 +24,7 @@ GAIN_UNITS: Mapping[str, str] = MappingProxyType(
         "delta_e": "rad",
         "delta_s": "rad",
         "delta_u": "rad/s",
+        "delay": "s",
     }
 )
 

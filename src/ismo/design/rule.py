@@ -10,7 +10,10 @@ from __future__ import annotations
 import inspect
 import math
 import warnings
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
 
 from ismo._validation import check_keywords, nonnegative_scalar
 from ismo.design.bounds import DynamicsBounds, compute_bounds, speed_of_velocity_set
@@ -22,14 +25,14 @@ from ismo.design.conditions import gains_check as gains_check
 from ismo.design.report import GAIN_UNITS as GAIN_UNITS
 from ismo.design.report import REPORT_FIELDS as REPORT_FIELDS
 from ismo.design.report import DesignReport
-from ismo.design.sampling import DEFAULT_SAMPLES
+from ismo.design.sampling import DEFAULT_SAMPLES, sample_configurations
 from ismo.design.sets import Box as Box
 from ismo.design.sets import ContactForce as ContactForce
 from ismo.design.sets import DisturbanceBound as DisturbanceBound
+from ismo.design.sets import DisturbanceSet, disturbance_bound_of_sets
 from ismo.design.sets import NormBall as NormBall
 from ismo.design.sets import Polytope as Polytope
 from ismo.design.sets import compute_disturbance_bound as compute_disturbance_bound
-from ismo.design.sets import disturbance_bound_of_sets
 from ismo.design.sets import disturbance_sets as disturbance_sets
 from ismo.errors import InvalidParameterError
 from ismo.observers.gains import ISMOGains
@@ -58,6 +61,19 @@ DELTA_E_OVER_S = 2.0
 QUANT_STEPS = 3.0
 #: ε_s/δ_u is at least this share of L2, so Γ2 never takes the whole e2 loop.
 MIN_INJECTION_SHARE = 0.25
+#: Noise of the extracted d̂ [rad/s²] per position noise σ [rad], times the delay squared:
+#: std(d̂) ≈ EXTRACTION_NOISE_GAIN · σ / D² [-]. Measured on a unit joint with white
+#: uniform quantisation noise, disturbance feedback on, 17-bit encoder, UR5 and Panda
+#: gains: 0.41–0.48 · Δ/D² for the critically damped and Butterworth extractions at
+#: D = 4–17 ms, i.e. 1.4–1.7 · σ/D² with σ = Δ/√12.
+EXTRACTION_NOISE_GAIN = 1.6
+#: Largest noise of d̂_ext on a joint the design accepts, as a share of that joint's
+#: disturbance bound [-].
+NOISE_SHARE = 0.05
+#: Shortest delay :func:`design_report` picks [s]: the ISMO's default (3.2 ms at 1 kHz).
+MIN_DESIGN_DELAY = 3.2e-3
+#: Configurations sampled for the per-joint inertia and contact torque of the delay rule.
+DELAY_SAMPLES = 64
 
 
 def design_report(
@@ -71,6 +87,7 @@ def design_report(
     bounds: DynamicsBounds | None = None,
     margin: float = 0.25,
     quantization: float = 0.0,
+    position_noise: float = 0.0,
     discretization: Literal["implicit", "euler"] = "implicit",
     step_gain: float = DEFAULT_STEP_GAIN,
     velocity_bound: Any = None,
@@ -117,7 +134,10 @@ def design_report(
         uncertainty_bound: h_O of (21) [rad/s²].
         bounds: precomputed :func:`~ismo.compute_bounds`; computed if None.
         margin: relative margin (> 0) of every gain over its condition.
-        quantization: encoder step q_step [rad]; 0 for none.
+        quantization: encoder step q_step [rad]; 0 for none. It sets the δ_s floor and,
+            with ``position_noise``, the extraction delay (below).
+        position_noise: standard deviation of white position noise besides the
+            quantisation [rad]; 0 for none.
         discretization: the observer's discretisation.
         step_gain: target dt·(Γ2 + ε_s/δ_u).
         velocity_bound: the joint velocity set [rad/s], as for
@@ -147,6 +167,9 @@ def design_report(
     step_gain = _positive("step_gain", step_gain)
     h_o = nonnegative_scalar("uncertainty_bound", uncertainty_bound)
     q_step = nonnegative_scalar("quantization", quantization)
+    sigma_q = math.hypot(
+        q_step / math.sqrt(12.0), nonnegative_scalar("position_noise", position_noise)
+    )
     sets = disturbance_sets(
         robot.nv,
         disturbance_bound=disturbance_bound,
@@ -221,6 +244,14 @@ def design_report(
     l1 = min(l2, l2_dt) / E2_TO_E1_RATIO
     gamma1 = GAMMA1_SHARE * l1
     alpha_s = (1.0 - GAMMA1_SHARE) * l1 * delta_e
+    delay = _noise_delay(robot, sets, sigma_q, samples=min(samples, DELAY_SAMPLES), seed=seed)
+    if delay is not None:
+        notes.append(
+            f"extraction delay {1e3 * delay:.3g} [ms]: the shortest (at least "
+            f"{1e3 * MIN_DESIGN_DELAY:g} [ms]) at which the position noise σ = {sigma_q:.3g} "
+            f"[rad] leaves d̂_ext noise below {100 * NOISE_SHARE:g} % of every joint's "
+            "disturbance bound."
+        )
     gains = ISMOGains(
         alpha_s=alpha_s,
         rho_s=rho_s,
@@ -230,6 +261,7 @@ def design_report(
         delta_e=delta_e,
         delta_s=delta_s,
         delta_u=delta_u,
+        delay=delay,
     )
     ineqs = check_conditions(
         gains,
@@ -326,6 +358,46 @@ def design_gains(
         margin=margin,
         **options,
     ).gains
+
+
+def _noise_delay(
+    robot: Robot, sets: Sequence[DisturbanceSet], sigma_q: float, *, samples: int, seed: int
+) -> float | None:
+    """The extraction delay [s] for position noise σ_q [rad]; None without noise.
+
+    Joint j's d̂_ext noise is about M_jj · EXTRACTION_NOISE_GAIN · σ_q / D² [N m]; it must
+    stay below NOISE_SHARE times the largest |d_ext,j| of the disturbance sets, A_j. So
+    D = max_j √(M_jj · EXTRACTION_NOISE_GAIN · σ_q / (NOISE_SHARE · A_j)), at least
+    MIN_DESIGN_DELAY, with M_jj the largest diagonal inertia over sampled configurations.
+    """
+    if sigma_q <= 0.0:
+        return None
+    nv = robot.nv
+    qs = sample_configurations(robot, samples, seed=seed)
+    dyn = robot.dynamics()
+    m_diag = np.zeros(nv)
+    a = np.zeros(nv)
+    jac_max = np.zeros(nv)
+    contacts = [s for s in sets if isinstance(s, ContactForce)]
+    for q in qs:
+        m_diag = np.maximum(m_diag, np.diag(dyn.mass_matrix(q)))
+        for c in contacts:
+            fid = int(robot.model.getFrameId(c.frame))
+            jac = dyn.frame_jacobian(q, fid, reference="world")[:3]
+            jac_max = np.maximum(jac_max, c.force * np.linalg.norm(jac, axis=0))
+    for st in sets:
+        if isinstance(st, NormBall):
+            a += st.radius
+        elif isinstance(st, Box):
+            a += np.asarray(st.half_width)
+        elif isinstance(st, Polytope):
+            a += np.abs(np.asarray(st.vertices)).max(axis=0)
+    a += jac_max
+    use = a > 0.0
+    if not use.any():
+        return None
+    need = m_diag[use] * EXTRACTION_NOISE_GAIN * sigma_q / (NOISE_SHARE * a[use])
+    return max(MIN_DESIGN_DELAY, float(np.sqrt(need.max())))
 
 
 def _positive(name: str, value: Any) -> float:

@@ -115,6 +115,11 @@ class ISMOGains:
         delta_e: δ_e of (50), boundary layer of the e1 unit vector [rad].
         delta_s: δ_s of (50), boundary layer of the s unit vector [rad].
         delta_u: δ_u of (50), boundary layer of the u1 unit vector [rad/s].
+        delay: the extraction delay these gains were designed for [s], the time d̂_ext
+            takes to reach ½ of a step; :func:`ismo.design_gains` picks it from the
+            sensor's quantisation and noise. The observer uses it when it is given
+            neither ``delay`` nor ``filter_time_constant``; ``None`` (default): the
+            observer's own default.
 
     A boundary layer of 0 gives the discontinuous unit-vector control of (17).
     """
@@ -127,6 +132,7 @@ class ISMOGains:
     delta_e: float
     delta_s: float
     delta_u: float
+    delay: float | None = None
 
     def __post_init__(self) -> None:
         """Validate every gain; boundary layers may be zero, all other gains must be > 0."""
@@ -140,6 +146,10 @@ class ISMOGains:
             )
         for name in ("gamma1", "gamma2"):
             object.__setattr__(self, name, _diag_field(name, getattr(self, name)))
+        if self.delay is not None:
+            object.__setattr__(
+                self, "delay", _scalar_field("delay", self.delay, strictly_positive=True)
+            )
 
     @classmethod
     def paper(cls) -> ISMOGains:
@@ -178,10 +188,12 @@ class ISMOGains:
         return ISMOGains(**values)
 
     def to_dict(self) -> dict[str, Any]:
-        """Return the gains as a plain mapping (tuples become lists)."""
+        """Return the gains as a plain mapping (tuples become lists; no ``delay`` if None)."""
         out: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)
+            if v is None:
+                continue
             out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
 
