@@ -14,7 +14,7 @@ from ismo.sim.simulation import SimulationResult
 
 #: The step starts right after the sample at ONSET [s] (as in the calibration).
 ONSET = 0.2
-NAMES = ("momentum", "smo", "super_twisting", "kalman")
+NAMES = ("ismo", "momentum", "smo", "super_twisting", "kalman")
 
 
 @pytest.fixture(scope="module")

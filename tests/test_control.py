@@ -94,7 +94,10 @@ def test_uses_velocity_estimate_only() -> None:
 
 def test_small_kd_diverges() -> None:
     arm = ismo.Robot.paper_arm()
-    obs = ismo.IntegralSlidingModeObserver(arm, ismo.ISMOGains.paper(), DT)
+    # The extraction without disturbance feedback, the one the K_D condition was found for.
+    obs = ismo.IntegralSlidingModeObserver(
+        arm, ismo.ISMOGains.paper(), DT, disturbance_feedback=False
+    )
     push = pulse_disturbance("square", PUSH, [0.1])
     with pytest.raises(ObserverDivergedError):
         simulate_admittance(

@@ -293,7 +293,8 @@ def test_every_line_of_the_summary_carries_a_unit(
         *INEQUALITY_UNITS.values(),
         "N m",
     }
-    # A coarse dt and a coarse encoder give both notes; euler adds the discrete conditions.
+    # A coarse dt and a coarse encoder give all three notes (the dt, the δ_s floor and the
+    # extraction delay); euler adds the discrete conditions.
     rep = design_report(
         paper_arm,
         dt=0.5,
@@ -303,7 +304,7 @@ def test_every_line_of_the_summary_carries_a_unit(
         quantization=0.01,
         discretization="euler",
     )
-    assert len(rep.notes) == 2
+    assert len(rep.notes) == 3
     names = {i.name for i in rep.inequalities}
     assert names == set(INEQUALITY_UNITS)
     lines = rep.summary().splitlines()

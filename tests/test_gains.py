@@ -13,6 +13,8 @@ from ismo import ISMOGains
 from ismo.errors import InvalidParameterError, ShapeError
 
 FIELDS = ("alpha_s", "rho_s", "eps_s", "gamma1", "gamma2", "delta_e", "delta_s", "delta_u")
+#: Besides Table V: the designed extraction delay, None for the paper's gains.
+EXTRA_FIELDS = ("delay",)
 TABLE_V = {
     "alpha_s": 10.0,
     "rho_s": 240.0,
@@ -27,7 +29,8 @@ TABLE_V = {
 
 def test_paper_gains_are_table_v():
     g = ISMOGains.paper()
-    assert tuple(f.name for f in dataclasses.fields(g)) == FIELDS
+    assert tuple(f.name for f in dataclasses.fields(g)) == FIELDS + EXTRA_FIELDS
+    assert g.delay is None
     assert {name: getattr(g, name) for name in FIELDS} == TABLE_V
     assert g == ISMOGains(**TABLE_V)
 

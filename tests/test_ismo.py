@@ -105,8 +105,10 @@ def test_explicit_euler_works_when_the_loop_gain_is_small(paper_arm):
 
 
 def test_u2_alone_underestimates_the_disturbance(paper_arm, run_1khz):
-    whole = _estimate(paper_arm, run_1khz)
-    u2 = _estimate(paper_arm, run_1khz, extraction="u2")
+    # The paper's extraction (23), without disturbance feedback: with feedback the
+    # injection is driven to zero and u2 alone is unbiased too.
+    whole = _estimate(paper_arm, run_1khz, disturbance_feedback=False)
+    u2 = _estimate(paper_arm, run_1khz, extraction="u2", disturbance_feedback=False)
     on = (whole.t > 1.0) & (whole.t < 2.0)  # inside the first pulse
     d = run_1khz.tau_ext[on]
     gain_whole = np.sum(whole.tau_ext[on] * d) / np.sum(d * d)
@@ -122,7 +124,10 @@ def test_low_rate_uses_substeps_and_stays_accurate(paper_arm):
     res = obs.estimate(run.q, run.tau, **PAPER_X0)
     rms = rms_error(res.t, res.tau_ext, run.tau_ext, start=0.3)
     assert np.all(rms < 0.05), rms
-    one = IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), 4e-3, substeps=1)
+    # Without disturbance feedback, so that the injection loop alone is at stake.
+    one = IntegralSlidingModeObserver(
+        paper_arm, ISMOGains.paper(), 4e-3, substeps=1, disturbance_feedback=False
+    )
     res1 = one.estimate(run.q, run.tau, **PAPER_X0)
     # Without substeps the explicit e2 loop (dt·(Γ2 + ε_s/δ_u) = 3.2 > 2) oscillates at
     # the sample rate: x̂2 jumps between samples instead of following the motion.
@@ -260,13 +265,17 @@ def test_continuous_joint_robot():
     np.testing.assert_allclose(res.tau_ext[late], np.tile(d_ext, (late.sum(), 1)), atol=2e-3)
     quiet = (res.t > 0.3) & (res.t <= 1.0)
     assert np.abs(res.velocity[quiet] - run.velocity[quiet]).max() < 0.01
-    # Under a constant push, inside the boundary layers e2 ≈ −M⁻¹d_ext/(Γ2 + ε_s/δ_u).
+    # Under a constant push, without disturbance feedback, inside the boundary layers
+    # e2 ≈ −M⁻¹d_ext/(Γ2 + ε_s/δ_u); with feedback (the default) e2 → 0.
     g = ISMOGains.paper()
+    off = IntegralSlidingModeObserver(robot, g, dt=1e-3, disturbance_feedback=False)
+    res_off = off.estimate(run.q, run.tau)
     k = np.flatnonzero(late)[-1]
     e2_theory = -np.linalg.solve(robot.mass_matrix(run.q[k]), d_ext) / (
         g.gamma2 + g.eps_s / g.delta_u
     )
-    np.testing.assert_allclose(res.velocity[k] - run.velocity[k], e2_theory, rtol=0.3)
+    np.testing.assert_allclose(res_off.velocity[k] - run.velocity[k], e2_theory, rtol=0.3)
+    assert np.abs(res.velocity[k] - run.velocity[k]).max() < 0.1 * np.abs(e2_theory).max()
 
 
 # -- Bad input -------------------------------------------------------------------------------
@@ -357,7 +366,7 @@ def test_shrink_factor_solves_the_implicit_step():
 @pytest.mark.parametrize("kind", ["butterworth", "critically_damped"])
 def test_second_order_extraction_filters(paper_arm, run_1khz, kind):
     obs = IntegralSlidingModeObserver(
-        paper_arm, ISMOGains.paper(), dt=1e-3, extraction_filter=kind, filter_time_constant=1e-3
+        paper_arm, ISMOGains.paper(), dt=1e-3, extraction_filter=kind, filter_time_constant=2e-3
     )
     res = obs.estimate(run_1khz.q, run_1khz.tau, **PAPER_X0)
     # Unit DC gain: the slowly varying pulses are extracted without bias.
@@ -369,3 +378,117 @@ def test_second_order_extraction_filters(paper_arm, run_1khz, kind):
 def test_unknown_extraction_filter_is_refused(paper_arm):
     with pytest.raises(ismo.InvalidParameterError, match="extraction_filter"):
         IntegralSlidingModeObserver(paper_arm, ISMOGains.paper(), 1e-3, extraction_filter="x")
+
+
+# -- disturbance feedback (issue 15) ---------------------------------------------------------
+
+PANDA_STATIC_Q = np.array([0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.5])
+
+
+def _static_panda(panda: ismo.Robot, n: int = 1500) -> tuple[np.ndarray, np.ndarray]:
+    """The Panda at rest with 5 N m on every joint, balanced by τ = G − d_ext."""
+    tau = panda.gravity(PANDA_STATIC_Q) - 5.0
+    return np.tile(PANDA_STATIC_Q, (n, 1)), np.tile(tau, (n, 1))
+
+
+def _static_bias(robot: ismo.Robot, gains: ISMOGains, q: np.ndarray, d_ext: np.ndarray):
+    """e2 = −u1 with Γ2 u1 + ε_s u1/(‖u1‖+δ_u) = d + M⁻¹ C(q, e2) e2 (docs/theory.md)."""
+    from scipy.optimize import fsolve
+
+    m = robot.mass_matrix(q)
+    d = np.linalg.solve(m, d_ext)
+
+    def residual(e2: np.ndarray) -> np.ndarray:
+        u1 = -e2
+        y = gains.gamma2 * u1 + gains.eps_s * u1 / (np.linalg.norm(u1) + gains.delta_u)
+        return y - d - np.linalg.solve(m, robot.coriolis_matrix(q, e2) @ e2)
+
+    return fsolve(residual, -d / (gains.gamma2 + gains.eps_s / gains.delta_u), xtol=1e-13)
+
+
+def test_static_bias_is_the_derived_fixed_point(panda):
+    q, tau = _static_panda(panda)
+    g = ISMOGains.paper()
+    off = IntegralSlidingModeObserver(panda, g, 1e-3, disturbance_feedback=False)
+    res = off.estimate(q, tau)
+    want = _static_bias(panda, g, PANDA_STATIC_Q, np.full(7, 5.0))
+    np.testing.assert_allclose(res.velocity[-1], want, rtol=1e-6, atol=1e-9)
+    assert abs(want[6]) > 3.0  # −3.59 rad/s on joint 7: the bias is large
+    # With feedback the injection balances only changes of d: no bias, d̂_ext exact.
+    on = IntegralSlidingModeObserver(panda, g, 1e-3).estimate(q, tau)
+    late = on.t >= 0.5
+    assert np.abs(on.velocity[late]).max() < 1e-6
+    np.testing.assert_allclose(on.tau_ext[-1], 5.0, atol=1e-6)
+
+
+def test_feedback_stability_limit_separates_stable_from_divergent():
+    # One joint at rest, started 1e-6 rad/s off: inside every layer the loop is linear, so
+    # just inside the limit the error dies out and just outside it grows without bound.
+    from ismo.observers.bandwidth import calibration_joint
+    from ismo.observers.ismo import feedback_stability_limit
+
+    joint = calibration_joint()
+    g = ISMOGains.paper()
+    n = 3000
+    for kind in ("butterworth", "critically_damped"):
+        limit = feedback_stability_limit(g, 1e-3, kind)
+        assert 2e-4 < limit < 2e-3, (kind, limit)
+        peaks = {}
+        for factor in (1.1, 0.9):
+            obs = IntegralSlidingModeObserver(
+                joint, g, 1e-3, extraction_filter=kind, filter_time_constant=factor * limit
+            )
+            res = obs.estimate(np.zeros((n, 1)), np.zeros((n, 1)), v0_hat=np.array([1e-6]))
+            peaks[factor] = float(np.abs(res.velocity[-200:]).max())
+        assert peaks[1.1] < 1e-9, (kind, peaks)
+        assert peaks[0.9] > 1e-4, (kind, peaks)
+
+
+K_DST = np.array([15.0, 18.0, 12.0])
+
+
+@pytest.fixture(scope="module")
+def arm_design(paper_arm):
+    from ismo.design.bounds import compute_bounds
+
+    bounds = compute_bounds(paper_arm, samples=64)
+    return ismo.design_report(
+        paper_arm, dt=1e-3, disturbance_bound=K_DST, bounds=bounds, samples=64
+    )
+
+
+def _pulses(paper_arm, d_norm: float, duration: float, windows: tuple[tuple[float, float], ...]):
+    """Section IV with d = M⁻¹ d_ext of norm ``d_norm`` [rad/s²] (along (1, −1, 1)/√3)
+    inside ``windows``: a disturbance measured in the norm of the design bound d_O (15)."""
+    import dataclasses
+
+    unit = np.array([1.0, -1.0, 1.0]) / math.sqrt(3.0)
+
+    def d_ext(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        on = any(a < t <= b for a, b in windows)
+        return paper_arm.mass_matrix(q) @ (d_norm * unit) if on else np.zeros(3)
+
+    sc = paper_scenario("square", duration=duration, plant=paper_arm, onsets=())
+    return dataclasses.replace(sc, disturbance=d_ext).run(substeps=2)
+
+
+def test_out_of_bounds_flags_three_times_the_design_bound_within_20_ms(paper_arm, arm_design):
+    run = _pulses(paper_arm, 3.0 * arm_design.d_max, 0.6, ((0.3, 0.5),))
+    obs = IntegralSlidingModeObserver(paper_arm, arm_design.gains, 1e-3)
+    res = obs.estimate(run.q, run.tau, v0_hat=run.v[0])
+    flagged = (res.faults & ismo.Fault.OUT_OF_BOUNDS) != 0
+    assert not flagged[res.t <= 0.3].any()
+    first = float(res.t[flagged][0])
+    assert first - 0.3 <= 0.02, first
+    assert not res.valid[flagged].any()
+    # It ends with the disturbance (after OUT_OF_BOUNDS_TIME of d̂ back inside the set).
+    assert not flagged[res.t > 0.55].any()
+
+
+def test_out_of_bounds_never_flags_half_the_design_bound(paper_arm, arm_design):
+    # Pulses of ½ d_O, on and off, in 6 s; the 60 s run is in tests/benchmarks/bench_sensors.py.
+    windows = ((0.3, 1.3), (2.0, 2.5), (3.0, 4.5), (5.0, 5.2))
+    run = _pulses(paper_arm, 0.5 * arm_design.d_max, 6.0, windows)
+    obs = IntegralSlidingModeObserver(paper_arm, arm_design.gains, 1e-3)
+    res = obs.estimate(run.q, run.tau, v0_hat=run.v[0])
+    assert not np.any(res.faults & ismo.Fault.OUT_OF_BOUNDS)

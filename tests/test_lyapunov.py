@@ -44,7 +44,9 @@ def arm_run() -> SimulationResult:
 
 
 def _trace(robot: Robot, gains, run: SimulationResult, **initial) -> LyapunovTrace:
-    return lyapunov_trace(IntegralSlidingModeObserver(robot, gains, run.dt), run, **initial)
+    # The paper's observer, without disturbance feedback: Theorems 1 and 2 are about it.
+    obs = IntegralSlidingModeObserver(robot, gains, run.dt, disturbance_feedback=False)
+    return lyapunov_trace(obs, run, **initial)
 
 
 @pytest.fixture(scope="module")

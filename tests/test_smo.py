@@ -18,8 +18,8 @@ from ismo import (
     ISMOGains,
     Robot,
 )
-from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
 from ismo.observers.smo import SlidingModeObserver, SMOGains
+from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT
 from ismo.sim.scenarios import PAPER_K_DST, paper_scenario
 from ismo.sim.simulation import SimulationResult
 

@@ -40,7 +40,8 @@ BRANCHES = {
     "per-joint Γ2": {"gains": "per_joint"},
     "u2 extraction": {"extraction": "u2"},
     "first order": {"extraction_filter": "first_order"},
-    "critically damped": {"extraction_filter": "critically_damped"},
+    "butterworth": {"extraction_filter": "butterworth"},
+    "no feedback": {"disturbance_feedback": False},
     "substeps": {"substeps": 3},
     "euler": {"discretization": "euler", "extraction_filter": "first_order"},
     "euler u2": {"discretization": "euler", "extraction": "u2"},
@@ -91,6 +92,9 @@ def test_numba_and_numpy_backends_are_bit_identical(paper_arm, run, branch, faul
             | ismo.Fault.GLITCH
             | ismo.Fault.SATURATION
             | ismo.Fault.RECOVERING
+            # The 1 kN m command the plant never got is, to the observer, a disturbance
+            # far outside its design set for 20 ms.
+            | ismo.Fault.OUT_OF_BOUNDS
         )
     assert np.abs(out["numpy"].tau_ext).max() > 1.0  # a real estimate, not zeros
 

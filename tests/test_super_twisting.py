@@ -13,8 +13,8 @@ import pytest
 
 from _helpers import check_divergence_at_first_crossing
 from ismo import InvalidParameterError, Robot
-from ismo.observers.ismo import DEFAULT_FILTER_TIME_CONSTANT
 from ismo.observers.smo import SMOGains
+from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT
 from ismo.observers.super_twisting import SuperTwistingGains, SuperTwistingObserver
 from ismo.sim.scenarios import PAPER_K_DST, paper_scenario
 from ismo.sim.simulation import SimulationResult

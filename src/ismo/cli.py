@@ -500,6 +500,16 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="skip the check that positions lie near the joint limits (it catches degrees)",
     )
+    p.add_argument(
+        "--delay",
+        type=float,
+        default=None,
+        metavar="S",
+        help="delay of the torque estimate to half of a step [s]: sets the bandwidth of any "
+        "--observer (the ISMO's filter and τ, the momentum observer's K_O, the others' τ); "
+        "longer means less noise (README, 'Bandwidth by delay') (default: the delay the "
+        "--gains file was designed for, else each observer's own setting)",
+    )
     g = p.add_argument_group("ISMO options (only for --observer ismo)")
     g.add_argument(
         "--gains",
@@ -793,6 +803,7 @@ def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observe
     name = args.observer
     # The log was checked above (or the user turned the check off): the observer need not.
     faults = FaultSettings(check_units=False)
+    delay = getattr(args, "delay", None)
     if name == "ismo":
         if args.gains is not None:
             gains = _load_gains(args.gains)
@@ -812,15 +823,12 @@ def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observe
             gains,
             dt,
             discretization=args.discretization or "implicit",
-            filter_time_constant=(
-                DEFAULT_FILTER_TIME_CONSTANT
-                if args.filter_time_constant is None
-                else args.filter_time_constant
-            ),
-            extraction_filter=args.extraction_filter or DEFAULT_EXTRACTION_FILTER,
+            filter_time_constant=args.filter_time_constant,
+            extraction_filter=args.extraction_filter,
+            delay=delay,
             faults=faults,
         )
-    options: dict[str, Any] = {}
+    options: dict[str, Any] = {} if delay is None else {"delay": delay}
     if name == "momentum" and args.momentum_gain is not None:
         k = args.momentum_gain
         options["gains"] = k[0] if len(k) == 1 else np.asarray(k, dtype=float)

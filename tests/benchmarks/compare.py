@@ -59,7 +59,9 @@ MOMENTUM_TV = (0.0, 5e-4, 1e-3, 2e-3, 5e-3)
 OTHERS = ("smo", "super_twisting")
 ENCODERS = {
     "paper encoder (7.85 µrad)": EncoderQuantization.paper(),
-    "17-bit encoder (47.9 µrad)": EncoderQuantization(counts_per_revolution=2.0**17, gear_ratio=1.0),
+    "17-bit encoder (47.9 µrad)": EncoderQuantization(
+        counts_per_revolution=2.0**17, gear_ratio=1.0
+    ),
 }
 PULSES = ("square", "sin", "triangle")
 ONSET = 0.5

@@ -159,11 +159,13 @@ def _read(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def _exact_keys(table: Any, keys: tuple[str, ...], where: str) -> dict[str, Any]:
+def _exact_keys(
+    table: Any, keys: tuple[str, ...], where: str, optional: tuple[str, ...] = ()
+) -> dict[str, Any]:
     if not isinstance(table, Mapping):
         raise ConfigError(f"{where} must be a TOML table, got {type(table).__name__}.")
     unknown = sorted(set(table) - set(keys))
-    missing = [k for k in keys if k not in table]
+    missing = [k for k in keys if k not in table and k not in optional]
     if unknown:
         raise ConfigError(f"{where} has unknown key(s) {unknown}; valid keys are {list(keys)}.")
     if missing:
@@ -179,7 +181,8 @@ def _build(cls: Any, values: dict[str, Any], where: str) -> Any:
 
 
 def _gains_from(table: Any, where: str) -> ISMOGains:
-    values = _exact_keys(table, _GAIN_KEYS, where)
+    # ``delay`` (the designed extraction delay [s]) is written only when the design set it.
+    values = _exact_keys(table, _GAIN_KEYS, where, optional=("delay",))
     for k in ("gamma1", "gamma2"):
         if isinstance(values[k], list):
             values[k] = tuple(values[k])

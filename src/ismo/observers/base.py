@@ -65,6 +65,9 @@ class Fault(enum.IntFlag):
     #: Within ``recovery_time`` after a RESET, or as many samples as were missing after
     #: a GAP: the estimate is still settling.
     RECOVERING = 16
+    #: The disturbance left the observer's design set: its injection saturated for longer
+    #: than a set time (ISMO: ``ismo.observers.ismo.OUT_OF_BOUNDS_TIME``).
+    OUT_OF_BOUNDS = 32
 
 
 _GLITCH = int(Fault.GLITCH)

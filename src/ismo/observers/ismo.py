@@ -18,10 +18,10 @@ import numpy as np
 from ismo._validation import positive_scalar, whole_number
 from ismo.errors import InvalidParameterError, MissingDependencyError
 from ismo.observers import step
-from ismo.observers.base import FaultSettings, FloatArray, Observer
+from ismo.observers.base import Fault, FaultSettings, FloatArray, Observer
 from ismo.observers.filters import FirstOrderLowPass, SecondOrderLowPass
 from ismo.observers.gains import ISMOGains
-from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT, shrink_factor
+from ismo.observers.step import shrink_factor
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -30,11 +30,24 @@ __all__ = [
     "DEFAULT_FILTER_TIME_CONSTANT",
     "ISMOSettings",
     "IntegralSlidingModeObserver",
+    "feedback_stability_limit",
     "shrink_factor",
 ]
 
-#: Default extraction filter and its τ [s]; see docs/theory.md, "Extraction filter".
-DEFAULT_EXTRACTION_FILTER: Final = "butterworth"
+#: Default extraction filter and its τ [s], with disturbance feedback; see docs/theory.md,
+#: "Disturbance feedback" (the default, from the measurements): delay 3.2 ms at 1 kHz.
+DEFAULT_EXTRACTION_FILTER: Final = "critically_damped"
+DEFAULT_FILTER_TIME_CONSTANT = 1.5e-3
+#: With ``delay=`` and no ``extraction_filter``: the critically damped filter below this
+#: delay [s] (better damped with feedback), the Butterworth filter from it on (less noise
+#: at equal delay; docs/theory.md).
+BUTTERWORTH_FROM_DELAY = 4e-3
+#: Fault.OUT_OF_BOUNDS: ‖u1‖ beyond this many boundary layers δ_u [-] ...
+OUT_OF_BOUNDS_LAYERS = 3.0
+#: ... or ‖d̂‖ beyond the injection's in-layer capacity ε_s/2 + min Γ2·δ_u, for this
+#: long [s] without a break, flags the samples until it ends. Not checked within
+#: ``FaultSettings.recovery_time`` of a (re)set, while x̂2 converges from x̂2(0).
+OUT_OF_BOUNDS_TIME = 10e-3
 #: Largest dt·(Γ2 + ε_s/δ_u) run without substeps; explicit first-order loops need < 2.
 _MAX_EXPLICIT_LOOP_GAIN = 2.0
 #: Most internal substeps per sample that ``substeps=`` accepts.
@@ -49,6 +62,8 @@ _X2, _S, _E1, _HACC, _DH = _ROW["x2"], _ROW["s"], _ROW["e1"], _ROW["hacc"], _ROW
 _QP, _QU, _X10 = _ROW["q_prev"], _ROW["q_used"], _ROW["x1_0"]
 _CONSTANT_ROWS = ("c1", "g1", "g2", "inv_effort")
 _P_FAULTS = step.PARAMS.index("faults_out")
+_P_U1 = step.PARAMS.index("u1_norm")
+_OUT_OF_BOUNDS = int(Fault.OUT_OF_BOUNDS)
 _P_HISTORY = step.PARAMS.index("history")
 
 
@@ -74,28 +89,36 @@ class ISMOSettings:
     """Options of :class:`IntegralSlidingModeObserver` (settings; validated on construction).
 
     Attributes:
-        filter_time_constant: τ of the extraction filter [s]; default 2.5 ms.
+        filter_time_constant: τ of the extraction filter [s]; ``None`` (default): set by
+            ``delay``, else by ``gains.delay``, else 1.5 ms.
         discretization: ``"implicit"`` (default) or ``"euler"`` (docs/theory.md).
         substeps: internal substeps per sample of the implicit scheme; ``None`` chooses
             the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2, and refuses
             gains that need more than ``MAX_AUTO_SUBSTEPS`` (10) of them.
         extraction: ``"injection"`` (default, Γ2 u1 + u2) or ``"u2"`` (23).
-        extraction_filter: ``"first_order"`` (25), ``"butterworth"`` (default) or
-            ``"critically_damped"``.
+        extraction_filter: ``"first_order"`` (25), ``"butterworth"`` or
+            ``"critically_damped"``; ``None`` (default): critically damped, or with a
+            delay of 4 ms or more the Butterworth filter.
         divergence_threshold: ‖x̂2‖ [rad/s] beyond which the observer raises
             :class:`~ismo.ObserverDivergedError`.
         backend: ``"auto"``, ``"numpy"`` or ``"numba"``: who runs the sample update.
+        disturbance_feedback: feed the extracted d̂ back into the x̂2 dynamics, so that
+            the injection balances only its change: an unbiased velocity under a lasting
+            disturbance (docs/theory.md, "Disturbance feedback"); default True.
+        delay: the delay [s] of d̂_ext to ½ of a step: sets ``filter_time_constant``
+            (and, unless given, ``extraction_filter``) by :mod:`ismo.observers.bandwidth`.
+            Give ``delay`` or ``filter_time_constant``, not both.
     """
 
-    filter_time_constant: float = DEFAULT_FILTER_TIME_CONSTANT
+    filter_time_constant: float | None = None
     discretization: Literal["implicit", "euler"] = "implicit"
     substeps: int | None = None
     extraction: Literal["injection", "u2"] = "injection"
-    extraction_filter: Literal["first_order", "butterworth", "critically_damped"] = (
-        DEFAULT_EXTRACTION_FILTER
-    )
+    extraction_filter: Literal["first_order", "butterworth", "critically_damped"] | None = None
     divergence_threshold: float = 1e4
     backend: Literal["auto", "numpy", "numba"] = "auto"
+    disturbance_feedback: bool = True
+    delay: float | None = None
 
     #: The accepted values of each choice field (the CLI offers these).
     DISCRETIZATIONS: ClassVar[tuple[str, ...]] = ("implicit", "euler")
@@ -109,11 +132,22 @@ class ISMOSettings:
 
     def __post_init__(self) -> None:
         """Validate every field."""
-        for name in ("filter_time_constant", "divergence_threshold"):
-            object.__setattr__(self, name, positive_scalar(name, getattr(self, name)))
+        for name in ("filter_time_constant", "divergence_threshold", "delay"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, positive_scalar(name, getattr(self, name)))
+        if self.delay is not None and self.filter_time_constant is not None:
+            raise InvalidParameterError(
+                "Give the ISMO either filter_time_constant= [s] or delay= [s], not both."
+            )
+        if not isinstance(self.disturbance_feedback, bool):
+            raise InvalidParameterError(
+                "disturbance_feedback must be True or False, but got "
+                f"{self.disturbance_feedback!r}."
+            )
         _choice("discretization", self.discretization, self.DISCRETIZATIONS)
         _choice("extraction", self.extraction, self.EXTRACTIONS)
-        _choice("extraction_filter", self.extraction_filter, self.EXTRACTION_FILTERS)
+        if self.extraction_filter is not None:
+            _choice("extraction_filter", self.extraction_filter, self.EXTRACTION_FILTERS)
         _choice("backend", self.backend, self.BACKENDS)
         if self.substeps is not None:
             object.__setattr__(
@@ -215,6 +249,8 @@ class IntegralSlidingModeObserver(Observer):
         backend: Literal["auto", "numpy", "numba"] | None = None,
         faults: FaultSettings | None = None,
         settings: ISMOSettings | None = None,
+        disturbance_feedback: bool | None = None,
+        delay: float | None = None,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
         super().__init__(robot, dt, faults=faults)
@@ -237,18 +273,27 @@ class IntegralSlidingModeObserver(Observer):
             "extraction_filter": extraction_filter,
             "divergence_threshold": divergence_threshold,
             "backend": backend,
+            "disturbance_feedback": disturbance_feedback,
+            "delay": delay,
         }
         given = {k: v for k, v in given.items() if v is not None}
         if given:
+            if "filter_time_constant" in given:
+                given.setdefault("delay", None)
+            elif "delay" in given:
+                given.setdefault("filter_time_constant", None)
             settings = dataclasses.replace(settings, **given)
-        #: The observer's options.
-        self.settings = settings
         self.gains = gains
+        #: The observer's options as given (``filter_time_constant`` and
+        #: ``extraction_filter`` below are the values in use).
+        self.settings = settings
+        settings = self._resolve_bandwidth(settings, gains)
         self.discretization = settings.discretization
         self.extraction = settings.extraction
-        self.filter_time_constant = settings.filter_time_constant
+        self.filter_time_constant = float(settings.filter_time_constant)  # type: ignore[arg-type]
         self.divergence_threshold = settings.divergence_threshold
-        self.extraction_filter = settings.extraction_filter
+        self.extraction_filter = str(settings.extraction_filter)
+        self.disturbance_feedback = settings.disturbance_feedback
         n = self.nv
         g1 = gains.gamma1_vector(n)
         g2 = gains.gamma2_vector(n)
@@ -276,7 +321,7 @@ class IntegralSlidingModeObserver(Observer):
         h = self.dt if euler else self.dt / m
         self._h = h
         phi, gam = _extraction_filter(
-            settings.extraction_filter, self.filter_time_constant, h, n
+            self.extraction_filter, self.filter_time_constant, h, n
         ).transition
         rows = np.zeros((len(step.ROWS), n))
         rows[_ROW["c1"]] = 1.0 - h * g1  # e1 decay by Γ1 over one (sub)step
@@ -304,7 +349,19 @@ class IntegralSlidingModeObserver(Observer):
             "gam1": gam[1],
             "u2_only": 1.0 if settings.extraction == "u2" else 0.0,
             "euler": 1.0 if euler else 0.0,
+            "feedback": 1.0 if settings.disturbance_feedback else 0.0,
+            "y_max": gains.eps_s + float(g2.max()) * gains.delta_u,
+            "u1_norm": 0.0,
         }
+        # Fault.OUT_OF_BOUNDS (see OUT_OF_BOUNDS_LAYERS): the two thresholds and the run.
+        self._oob_u1 = OUT_OF_BOUNDS_LAYERS * gains.delta_u
+        #: ε_s/2 + min Γ2·δ_u [rad/s²]: the largest ‖d‖ the injection balances with ‖u1‖ ≤ δ_u.
+        self.injection_capacity = 0.5 * gains.eps_s + float(g2.min()) * gains.delta_u
+        self._oob_samples = max(1, round(OUT_OF_BOUNDS_TIME / self.dt))
+        # Not checked for recovery_time after a (re)set: x̂2 converges from its initial
+        # value there, which saturates the injection without any disturbance.
+        self._oob_skip = round(self.fault_settings.recovery_time / self.dt)
+        self._oob_run = -self._oob_skip
         if settings.backend == "numba" and not step.have_numba():
             raise MissingDependencyError(
                 "backend='numba' needs numba; install it with: pip install 'ismo[fast]'."
@@ -350,6 +407,7 @@ class IntegralSlidingModeObserver(Observer):
         self._set_row(_X2, v0)
         self._params[_P_FAULTS] = 0.0
         self._params[_P_HISTORY] = 0.0
+        self._oob_run = -self._oob_skip
 
     @property
     def position_error(self) -> FloatArray:
@@ -395,4 +453,138 @@ class IntegralSlidingModeObserver(Observer):
         hacc *= self._h
         if not self._compiled:
             self._state[_HACC] = hacc.tolist()
+        # Fault.OUT_OF_BOUNDS: the injection saturated (‖u1‖ well beyond δ_u) or the
+        # disturbance exceeds what it balances inside its layer, for OUT_OF_BOUNDS_TIME.
+        if P[_P_U1] > self._oob_u1 or math.sqrt(float(np.dot(dh, dh))) > self.injection_capacity:
+            self._oob_run += 1
+            if self._oob_run >= self._oob_samples:
+                faults |= _OUT_OF_BOUNDS
+        elif self._oob_run > 0:
+            self._oob_run = 0
+        else:
+            self._oob_run = min(self._oob_run + 1, 0)
         return faults
+
+    # -- bandwidth -----------------------------------------------------------------------
+    def _resolve_bandwidth(self, settings: ISMOSettings, gains: ISMOGains) -> ISMOSettings:
+        """Fill in the extraction filter and τ from ``delay``, ``gains.delay`` or defaults."""
+        delay = settings.delay
+        if delay is None and settings.filter_time_constant is None:
+            delay = gains.delay
+        #: The delay [s] τ was set from (``delay`` or ``gains.delay``), or None.
+        self.delay: float | None = None
+        kind = settings.extraction_filter
+        if delay is None:
+            tc = settings.filter_time_constant
+            return dataclasses.replace(
+                settings,
+                extraction_filter=kind if kind is not None else DEFAULT_EXTRACTION_FILTER,
+                filter_time_constant=tc if tc is not None else DEFAULT_FILTER_TIME_CONSTANT,
+            )
+        if kind is None:
+            kind = "butterworth" if delay >= BUTTERWORTH_FROM_DELAY else "critically_damped"
+        from ismo.observers.bandwidth import calibration_joint, solve_for_delay
+
+        joint = calibration_joint()
+        one = _one_joint_gains(gains)
+        base = dataclasses.replace(settings, extraction_filter=kind, delay=None)
+
+        def build(tc: float) -> IntegralSlidingModeObserver:
+            return IntegralSlidingModeObserver(
+                joint,
+                one,
+                self.dt,
+                settings=dataclasses.replace(base, filter_time_constant=tc, substeps=None),
+            )
+
+        limit = (
+            feedback_stability_limit(one, self.dt, kind) if settings.disturbance_feedback else 0.0
+        )
+        tc = solve_for_delay(
+            delay,
+            build,
+            lower=max(1.05 * limit, 0.05 * self.dt),
+            upper=1.0,
+            increasing=True,
+            what="filter_time_constant [s]",
+        )
+        self.delay = delay
+        return dataclasses.replace(base, filter_time_constant=tc)
+
+
+def _one_joint_gains(gains: ISMOGains) -> ISMOGains:
+    """The gains for one joint: the largest Γ1 and Γ2 of per-joint diagonals, no delay."""
+    g1 = gains.gamma1 if isinstance(gains.gamma1, float) else max(gains.gamma1)
+    g2 = gains.gamma2 if isinstance(gains.gamma2, float) else max(gains.gamma2)
+    return gains.replace(gamma1=g1, gamma2=g2, delay=None)
+
+
+def feedback_stability_limit(
+    gains: ISMOGains, dt: float, extraction_filter: str, *, substeps: int | None = None
+) -> float:
+    """Smallest τ [s] for which the disturbance-feedback loop of the sampled ISMO is stable.
+
+    The loop is linear inside the boundary layers (docs/theory.md, "The stability
+    condition of the feedback loop"). This takes the exact sampled update: on one joint of
+    unit inertia at rest (:func:`ismo.observers.bandwidth.calibration_joint`), the
+    Jacobian of one sample with respect to the state (x̂2, s, e1 and the filter's states)
+    is taken by central differences of 1e-9 (inside every layer), and its spectral radius
+    is bisected on log τ for the value 1. Stable means a radius below 1.
+
+    Args:
+        gains: the gains (per-joint Γ1, Γ2: the largest entry is used).
+        dt: sample period [s].
+        extraction_filter: ``"first_order"``, ``"butterworth"`` or ``"critically_damped"``.
+        substeps: as for the observer; ``None`` chooses them the same way.
+
+    Returns:
+        τ_min [s]; every τ above it is stable (0 when even 1 µs is).
+    """
+    from ismo.observers.bandwidth import calibration_joint
+
+    _choice("extraction_filter", extraction_filter, ISMOSettings.EXTRACTION_FILTERS)
+    joint = calibration_joint()
+    one = _one_joint_gains(gains)
+    rows = (_X2, _S, _E1, _DH, _ROW["dh2"])
+    used = rows if extraction_filter != "first_order" else rows[:-1]
+
+    def radius(tc: float) -> float:
+        obs = IntegralSlidingModeObserver(
+            joint,
+            one,
+            dt,
+            settings=ISMOSettings(
+                filter_time_constant=tc,
+                extraction_filter=extraction_filter,  # type: ignore[arg-type]
+                substeps=substeps,
+                backend="numpy",
+            ),
+        )
+        obs.reset(np.zeros(1))
+        obs._step(0, True, np.zeros(1), np.zeros(1), None, *np.zeros((3, 1)))
+
+        def sample(x: FloatArray) -> FloatArray:
+            for r, v in zip(used, x, strict=True):
+                obs._state[r] = [float(v)]
+            obs._state[_HACC] = [0.0]
+            obs._sample(obs._state, obs._params, [0.0], [0.0], False)
+            return np.array([obs._state[r][0] for r in used])
+
+        eps = 1e-9
+        jac = np.empty((len(used), len(used)))
+        for i in range(len(used)):
+            e = np.zeros(len(used))
+            e[i] = eps
+            jac[:, i] = (sample(e) - sample(-e)) / (2.0 * eps)
+        return float(np.max(np.abs(np.linalg.eigvals(jac))))
+
+    lo, hi = math.log(1e-6), math.log(1.0)
+    if radius(math.exp(lo)) < 1.0:
+        return 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if radius(math.exp(mid)) < 1.0:
+            hi = mid
+        else:
+            lo = mid
+    return math.exp(hi)

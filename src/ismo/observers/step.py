@@ -78,6 +78,9 @@ PARAMS = (
     "gam1",
     "u2_only",  # 1.0: the filter extracts u2 alone (23)
     "euler",  # 1.0: the paper's forward-Euler scheme
+    "feedback",  # 1.0: d̂ is fed back into the x̂2 dynamics (disturbance feedback)
+    "y_max",  # [rad/s²] with feedback: largest ‖Γ2 u1 + u2‖ the extraction integrates
+    "u1_norm",  # output: largest ‖u1‖ over the sample's (sub)steps [rad/s]
 )
 _R = {name: i for i, name in enumerate(ROWS)}
 _X2, _S, _E1, _HACC, _DH, _DH2 = _R["x2"], _R["s"], _R["e1"], _R["hacc"], _R["dh"], _R["dh2"]
@@ -91,6 +94,7 @@ _GLITCH_THR, _CHECK_SAT = _P["glitch_threshold"], _P["check_saturation"]
 _FAULTS, _HISTORY = _P["faults_out"], _P["history"]
 _PHI00, _PHI01, _PHI10, _PHI11 = _P["phi00"], _P["phi01"], _P["phi10"], _P["phi11"]
 _GAM0, _GAM1, _U2_ONLY, _EULER = _P["gam0"], _P["gam1"], _P["u2_only"], _P["euler"]
+_FEEDBACK, _Y_MAX, _U1_NORM = _P["feedback"], _P["y_max"], _P["u1_norm"]
 #: Default τ of the sliding-mode observers' extraction filter [s] (docs/theory.md,
 #: "Extraction filter").
 DEFAULT_FILTER_TIME_CONSTANT = 2.5e-3
@@ -200,6 +204,19 @@ def extraction_filter(dh: Any, dh2: Any, ext: Any, P: Any) -> None:
         dh2[i] = phi10 * z1 + phi11 * z2 + gam1 * ext[i]
 
 
+def feedback_input(ext: Any, dh: Any, norm: float, y_max: float) -> None:
+    """Step 6 input with disturbance feedback: the whole estimate y + d̂, in place.
+
+    The injection y then balances only d − d̂, and the filter F extracts d̂ = F·(y + d̂),
+    i.e. d̂ = F/(1 − F)·y (docs/theory.md, "Disturbance feedback"). y is first scaled
+    down to ‖y‖ ≤ ``y_max`` [rad/s²], the injection's capacity, so that the velocity
+    correction of a reaching phase does not wind d̂ up.
+    """
+    scale = y_max / norm if norm > y_max else 1.0
+    for i in range(len(ext)):
+        ext[i] = scale * ext[i] + dh[i]
+
+
 def implicit_interval(S: Any, P: Any) -> None:
     """Advance the implicit scheme from t_{k−1} to t_k (docs/theory.md, steps 1–6).
 
@@ -218,10 +235,13 @@ def implicit_interval(S: Any, P: Any) -> None:
     w = S[_W]
     u1 = S[_U1]
     ext = S[_EXT]
+    dh = S[_DH]
     n = len(x2)
     h = P[_H]
     u2_only = P[_U2_ONLY] > 0.0
+    feedback = P[_FEEDBACK] > 0.0
     m = int(P[_M])
+    nu1_max = 0.0
     for _ in range(m):
         nsm2 = 0.0
         nx2 = 0.0
@@ -233,8 +253,10 @@ def implicit_interval(S: Any, P: Any) -> None:
             v = h * x2[i] + s[i] - dq
             sm[i] = v
             nsm2 += v * v
-            # Step 2: x̂2⁻ = x̂2 + h·a.
+            # Step 2: x̂2⁻ = x̂2 + h·a, plus h·d̂ with disturbance feedback.
             x2[i] += hacc[i]
+            if feedback:
+                x2[i] += h * dh[i]
             nx2 += x2[i] * x2[i]
         # Step 3: s = f·s⁻, backward Euler on the s unit vector, k_s = ϱ_s + ‖x̂2‖.
         ks = P[_RHO] + math.sqrt(nx2)
@@ -259,15 +281,23 @@ def implicit_interval(S: Any, P: Any) -> None:
             e1[i] = w[i] * fe
             nu2 += ui * ui
         # Step 5: u2 = ε_s u1/(‖u1‖ + δ_u) (50).
-        den = math.sqrt(nu2) + P[_DU]
+        nu1 = math.sqrt(nu2)
+        if nu1 > nu1_max:
+            nu1_max = nu1
+        den = nu1 + P[_DU]
         u2g = P[_EPS] / den if den > 0.0 else 0.0
+        ny2 = 0.0
         for i in range(n):
             # Step 5: y = Γ2 u1 + u2; x̂2 = x̂2⁻ + h·y.
             y = u1[i] * (g2[i] + u2g)
             x2[i] += y * h
             # Step 6 input: the whole injection (24), or u2 alone (23).
             ext[i] = u1[i] * u2g if u2_only else y
+            ny2 += ext[i] * ext[i]
+        if feedback:
+            feedback_input(ext, dh, math.sqrt(ny2), P[_Y_MAX])
         extraction_filter(S[_DH], S[_DH2], ext, P)
+    P[_U1_NORM] = nu1_max
 
 
 def euler_inputs(S: Any, P: Any) -> None:
@@ -299,12 +329,17 @@ def euler_inputs(S: Any, P: Any) -> None:
         u1[i] = ui
         nu2 += ui * ui
     nu1 = math.sqrt(nu2)
+    P[_U1_NORM] = nu1
     u2g = P[_EPS] / (nu1 + P[_DU]) if nu1 > 0.0 else 0.0
     u2_only = P[_U2_ONLY] > 0.0
     y = S[_Y]
+    ny2 = 0.0
     for i in range(n):
         y[i] = (g2[i] + u2g) * u1[i]
         ext[i] = u2g * u1[i] if u2_only else y[i]
+        ny2 += ext[i] * ext[i]
+    if P[_FEEDBACK] > 0.0:
+        feedback_input(ext, S[_DH], math.sqrt(ny2), P[_Y_MAX])
     extraction_filter(S[_DH], S[_DH2], ext, P)
 
 
@@ -320,13 +355,17 @@ def euler_interval(S: Any, P: Any) -> None:
     u1 = S[_U1]
     b = S[_B]
     y = S[_Y]
+    dh = S[_DH]
     h = P[_H]
+    feedback = P[_FEEDBACK] > 0.0
     for i in range(len(x2)):
         dq = q[i] - q_prev[i]
         # ṡ = e2 − k_s s/(‖s‖+δ_s) and ė1 = x̂2 − ẋ1 − Γ1 e1 + u1, both at t_{k−1}.
         s[i] += h * x2[i] + h * b[i] - dq
         e1[i] += h * (x2[i] - g1[i] * e1[i] + u1[i]) - dq
         x2[i] += hacc[i] + h * y[i]
+        if feedback:
+            x2[i] += h * dh[i]
     euler_inputs(S, P)
 
 
@@ -391,6 +430,7 @@ _FUNCTIONS = (
     "shrink_factor",
     "screen",
     "extraction_filter",
+    "feedback_input",
     "implicit_interval",
     "euler_inputs",
     "euler_interval",
