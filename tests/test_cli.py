@@ -171,7 +171,7 @@ def test_help_is_complete_with_units(cmd, capsys):
     if cmd == ["design-gains"]:
         assert "eps_s [rad/s^2]" in flat and "gamma2 [1/s]" in flat
     if cmd == ["estimate"]:
-        assert "--filter-time-constant S" in text and "default 0.0015 s" in flat
+        assert "--filter-time-constant S" in text and "(default: 0.0015)" in flat
         assert "--delay S" in text and "half of a step [s]" in flat
     assert "(default: None)" not in flat
 
