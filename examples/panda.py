@@ -129,8 +129,12 @@ def run(
     encoder_kind: str,
     gains_file: Path | None = None,
     extraction_filter: str = DEFAULT_EXTRACTION_FILTER,
+    delay: float | None = None,
 ) -> dict[str, Any]:
-    """Simulate, estimate, map to a wrench and detect contacts; return all arrays."""
+    """Simulate, estimate, map to a wrench and detect contacts; return all arrays.
+
+    ``delay`` [s], when given, sets the extraction filter and τ instead (``delay=``).
+    """
     robot = load_panda()
     gains, source = panda_gains(robot, DT, gains_file)
 
@@ -153,9 +157,12 @@ def run(
     )
     quant = encoder(encoder_kind)
     q_meas = sim.q if quant is None else measure(sim.q, quant)
-    observer = ismo.IntegralSlidingModeObserver(
-        robot, gains, DT, filter_time_constant=filter_tau, extraction_filter=extraction_filter
-    )
+    if delay is None:
+        observer = ismo.IntegralSlidingModeObserver(
+            robot, gains, DT, filter_time_constant=filter_tau, extraction_filter=extraction_filter
+        )
+    else:
+        observer = ismo.IntegralSlidingModeObserver(robot, gains, DT, delay=delay)
     est = observer.estimate(q_meas, sim.tau)
     wrench_hat = contact_wrench(robot, sim.q, est.tau_ext, FRAME)
     wrench_true = np.array([applied_wrench(t) for t in sim.t])
@@ -259,6 +266,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         default=DEFAULT_EXTRACTION_FILTER,
         help="extraction filter (first_order is the paper's (25))",
     )
+    parser.add_argument(
+        "--delay",
+        type=float,
+        default=None,
+        help="delay of the estimate to half of a step [s]; sets the filter and τ instead "
+        "(longer: less noise, see the README)",
+    )
     parser.add_argument("--encoder", choices=ENCODERS, default="paper", help="position sensor")
     parser.add_argument(
         "--gains", type=Path, default=None, help="TOML gains file instead of design_gains"
@@ -276,11 +290,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         args.encoder,
         args.gains,
         args.extraction_filter,
+        args.delay,
     )
-    print(
-        f"encoder: {args.encoder}; extraction filter: {args.extraction_filter}, "
-        f"τ = {1e3 * args.filter_tau:g} ms"
+    setting = (
+        f"extraction filter: {args.extraction_filter}, τ = {1e3 * args.filter_tau:g} ms"
+        if args.delay is None
+        else f"delay {1e3 * args.delay:g} ms"
     )
+    print(f"encoder: {args.encoder}; {setting}")
     print(f"gains: {data['gains_source']}")
     print(f"  {data['gains']}")
     intervals = data["intervals"]

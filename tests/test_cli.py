@@ -713,3 +713,21 @@ def test_design_gains_refuses_mismatched_sets(capsys):
     _fails([*argv, "--contact-force-bound", "40"], capsys, "go together")
     _fails(argv, capsys, "needs a disturbance set")
     _fails([*argv, "--box", "1", "2", "3", "--disturbance-bound", "3"], capsys, "give one")
+
+
+@pytest.mark.parametrize("observer", ["ismo", "momentum"])
+def test_estimate_delay_sets_the_bandwidth(observer, logs, tmp_path):
+    from ismo.observers.registry import make_observer
+
+    out = tmp_path / "est.npz"
+    rc = main(
+        ["estimate", "--urdf", str(URDF), "--log", str(logs["npz"]), "--out", str(out),
+         "--observer", observer, "--delay", "0.01"]
+    )  # fmt: skip
+    assert rc == 0
+    robot = ismo.Robot.from_urdf(URDF)
+    log = read_log(logs["npz"], robot)
+    obs = make_observer(observer, robot, dt=log.dt, delay=0.01)
+    ref = obs.estimate(log.q, log.tau, t0=float(log.t[0]))
+    with np.load(out) as data:
+        np.testing.assert_allclose(data["tau_ext"], ref.tau_ext, rtol=1e-9, atol=1e-9)

@@ -183,10 +183,17 @@ class IntegralSlidingModeObserver(Observer):
 
     The paper takes u2 alone (23); with boundary layers Γ2 u1 carries a large share of
     the disturbance, so u2 alone underestimates it (docs/theory.md). The paper's F is the
-    first-order (25), 1/(τ s + 1); the default here is the second-order Butterworth
-    ω²/(s² + √2 ω s + ω²), ω = 1/τ, τ = 2.5 ms: the injection carries encoder
-    quantisation differentiated twice, and at equal delay the second-order filter passes
-    several times less of it (docs/theory.md, "Extraction filter").
+    first-order (25), 1/(τ s + 1); the default here is second order (the critically damped
+    1/(τ s + 1)², τ = 1.5 ms): the injection carries encoder quantisation differentiated
+    twice, and at equal delay a second-order filter passes several times less of it
+    (docs/theory.md, "Extraction filter").
+
+    Disturbance feedback (``disturbance_feedback``, default on): d̂ is added to the x̂2
+    dynamics, ẋ̂2 = M̂⁻¹(τ − Ĉx̂2 − Ĝ − F̂) + d̂ + Γ2 u1 + u2, and F filters y + d̂, so the
+    injection balances only the change of d: no velocity bias under a lasting disturbance.
+    Stable for τ above :func:`feedback_stability_limit` (docs/theory.md, "Disturbance
+    feedback"). ``Fault.OUT_OF_BOUNDS`` marks samples where ‖u1‖ > 3 δ_u or ‖d̂‖ exceeds
+    ε_s/2 + min Γ2·δ_u, what the injection balances inside its layer, for 10 ms on end.
 
     Discretisation (``discretization``):
         * ``"implicit"`` (default): the two unit-vector terms of u1 are integrated by
@@ -206,7 +213,8 @@ class IntegralSlidingModeObserver(Observer):
         robot: the observer's model (M̂, Ĉ, Ĝ, F̂ come from it).
         gains: observer gains, e.g. ``ISMOGains.paper()`` (Table V).
         dt: sample period [s].
-        filter_time_constant: τ of the extraction filter [s]; default 2.5 ms.
+        filter_time_constant: τ of the extraction filter [s]; default: from ``delay``,
+            else from ``gains.delay``, else 1.5 ms.
         discretization: ``"implicit"`` or ``"euler"``.
         substeps: internal substeps per sample for ``"implicit"``; ``None`` chooses
             the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2, and refuses
@@ -228,6 +236,10 @@ class IntegralSlidingModeObserver(Observer):
         settings: all of the options above except ``faults`` as one
             :class:`ISMOSettings`; a keyword given explicitly (not ``None``) overrides
             its field. The observer keeps the result as :attr:`settings`.
+        disturbance_feedback: feed d̂ back into the x̂2 dynamics (default True).
+        delay: the delay [s] of d̂_ext to ½ of a step; sets ``filter_time_constant`` and,
+            unless given, ``extraction_filter`` (critically damped below 4 ms, else
+            Butterworth) by :mod:`ismo.observers.bandwidth`.
     """
 
     name = "ismo"
