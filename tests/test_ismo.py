@@ -492,3 +492,27 @@ def test_out_of_bounds_never_flags_half_the_design_bound(paper_arm, arm_design):
     obs = IntegralSlidingModeObserver(paper_arm, arm_design.gains, 1e-3)
     res = obs.estimate(run.q, run.tau, v0_hat=run.v[0])
     assert not np.any(res.faults & ismo.Fault.OUT_OF_BOUNDS)
+
+
+def test_output_filter_is_a_first_order_low_pass_of_the_extraction():
+    # On a unit joint (M = 1) d̂_ext is d̂ itself: the output stage must be exactly the
+    # held-input first-order filter of the estimate without it, and leave x̂2 alone.
+    from ismo.observers.bandwidth import calibration_joint
+    from ismo.observers.filters import FirstOrderLowPass, filter_samples
+
+    joint = calibration_joint()
+    n = 400
+    t = 1e-3 * np.arange(n)
+    q = (0.5 * np.where(t > 0.1, (t - 0.1) ** 2, 0.0))[:, None]
+    plain = IntegralSlidingModeObserver(joint, ISMOGains.paper(), 1e-3).estimate(q, 0 * q)
+    obs = IntegralSlidingModeObserver(
+        joint, ISMOGains.paper(), 1e-3, output_filter_time_constant=4e-3
+    )
+    res = obs.estimate(q, 0 * q)
+    want = filter_samples(FirstOrderLowPass(4e-3, 1e-3, 1), plain.tau_ext)
+    np.testing.assert_allclose(res.tau_ext, want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(res.velocity, plain.velocity)
+    # With delay= from 4 ms on the output stage takes 0.35 of the delay.
+    assert IntegralSlidingModeObserver(
+        joint, ISMOGains.paper(), 1e-3, delay=0.01
+    ).output_filter_time_constant == pytest.approx(3.5e-3)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Final, Literal
 
 import numpy as np
 
-from ismo._validation import positive_scalar, whole_number
+from ismo._validation import nonnegative_scalar, positive_scalar, whole_number
 from ismo.errors import InvalidParameterError, MissingDependencyError
 from ismo.observers import step
 from ismo.observers.base import Fault, FaultSettings, FloatArray, Observer
@@ -42,6 +42,10 @@ DEFAULT_FILTER_TIME_CONSTANT = 1.5e-3
 #: delay [s] (better damped with feedback), the Butterworth filter from it on (less noise
 #: at equal delay; docs/theory.md).
 BUTTERWORTH_FROM_DELAY = 4e-3
+#: With ``delay=`` from BUTTERWORTH_FROM_DELAY on: an output low-pass of τ_o = this share
+#: of the delay after the extraction [-], a third order in all, which passes less noise
+#: at equal delay (measured at 10 and 15 ms: 0.69–0.78× the noise without it).
+OUTPUT_FILTER_SHARE = 0.35
 #: Fault.OUT_OF_BOUNDS: ‖u1‖ beyond this many boundary layers δ_u [-] ...
 OUT_OF_BOUNDS_LAYERS = 3.0
 #: ... or ‖d̂‖ beyond the injection's in-layer capacity ε_s/2 + min Γ2·δ_u, for this
@@ -106,8 +110,12 @@ class ISMOSettings:
             the injection balances only its change: an unbiased velocity under a lasting
             disturbance (docs/theory.md, "Disturbance feedback"); default True.
         delay: the delay [s] of d̂_ext to ½ of a step: sets ``filter_time_constant``
-            (and, unless given, ``extraction_filter``) by :mod:`ismo.observers.bandwidth`.
-            Give ``delay`` or ``filter_time_constant``, not both.
+            (and, unless given, ``extraction_filter`` and ``output_filter_time_constant``)
+            by :mod:`ismo.observers.bandwidth`. Give ``delay`` or
+            ``filter_time_constant``, not both.
+        output_filter_time_constant: τ_o [s] of a first-order low-pass on d̂ after the
+            extraction, outside the feedback loop; ``None`` (default): none, or with a
+            ``delay`` of 4 ms or more, 0.35 × the delay.
     """
 
     filter_time_constant: float | None = None
@@ -119,6 +127,7 @@ class ISMOSettings:
     backend: Literal["auto", "numpy", "numba"] = "auto"
     disturbance_feedback: bool = True
     delay: float | None = None
+    output_filter_time_constant: float | None = None
 
     #: The accepted values of each choice field (the CLI offers these).
     DISCRETIZATIONS: ClassVar[tuple[str, ...]] = ("implicit", "euler")
@@ -132,9 +141,16 @@ class ISMOSettings:
 
     def __post_init__(self) -> None:
         """Validate every field."""
-        for name in ("filter_time_constant", "divergence_threshold", "delay"):
+        names = ("filter_time_constant", "divergence_threshold", "delay")
+        for name in names:
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, positive_scalar(name, getattr(self, name)))
+        if self.output_filter_time_constant is not None:
+            object.__setattr__(
+                self,
+                "output_filter_time_constant",
+                nonnegative_scalar("output_filter_time_constant", self.output_filter_time_constant),
+            )
         if self.delay is not None and self.filter_time_constant is not None:
             raise InvalidParameterError(
                 "Give the ISMO either filter_time_constant= [s] or delay= [s], not both."
@@ -263,6 +279,7 @@ class IntegralSlidingModeObserver(Observer):
         settings: ISMOSettings | None = None,
         disturbance_feedback: bool | None = None,
         delay: float | None = None,
+        output_filter_time_constant: float | None = None,
     ) -> None:
         """Build the observer; see the class docstring for the arguments."""
         super().__init__(robot, dt, faults=faults)
@@ -287,6 +304,7 @@ class IntegralSlidingModeObserver(Observer):
             "backend": backend,
             "disturbance_feedback": disturbance_feedback,
             "delay": delay,
+            "output_filter_time_constant": output_filter_time_constant,
         }
         given = {k: v for k, v in given.items() if v is not None}
         if given:
@@ -306,6 +324,10 @@ class IntegralSlidingModeObserver(Observer):
         self.divergence_threshold = settings.divergence_threshold
         self.extraction_filter = str(settings.extraction_filter)
         self.disturbance_feedback = settings.disturbance_feedback
+        #: τ_o of the output low-pass on d̂ [s]; 0 for none.
+        self.output_filter_time_constant = float(settings.output_filter_time_constant or 0.0)
+        tau_o = self.output_filter_time_constant
+        self._out_a = math.exp(-self.dt / tau_o) if tau_o > 0.0 else 0.0
         n = self.nv
         g1 = gains.gamma1_vector(n)
         g2 = gains.gamma2_vector(n)
@@ -389,6 +411,7 @@ class IntegralSlidingModeObserver(Observer):
         self._compiled = compiled
         # Row views the tail reads and writes (numba: into the state; numpy: a buffer).
         self._views = (rows[_QU], rows[_X2], rows[_DH], rows[_HACC])
+        self._dh_out = np.zeros(n)
         self._s_view = rows[_S]
         self._hacc = np.zeros(n)
         self._state_rows = [i for i, r in enumerate(step.ROWS) if r not in _CONSTANT_ROWS]
@@ -420,6 +443,7 @@ class IntegralSlidingModeObserver(Observer):
         self._params[_P_FAULTS] = 0.0
         self._params[_P_HISTORY] = 0.0
         self._oob_run = -self._oob_skip
+        self._dh_out[:] = 0.0
 
     @property
     def position_error(self) -> FloatArray:
@@ -461,7 +485,13 @@ class IntegralSlidingModeObserver(Observer):
             out_sliding[:] = S[_S]
         # Step 7: d̂_ext = M̂(q) d̂ (24) and the model acceleration a for the next
         # interval, with τ_k held until t_{k+1}; the state keeps h·a.
-        self._finish(index, q_used, x2, dh, tau, out_velocity, out_tau_ext, hacc, nx2)
+        d_out = dh
+        if self._out_a > 0.0:
+            # Output low-pass on d̂, exact for a held input: d̂_o ← a·d̂_o + (1 − a)·d̂.
+            d_out = self._dh_out
+            d_out *= self._out_a
+            d_out += (1.0 - self._out_a) * np.asarray(dh)
+        self._finish(index, q_used, x2, d_out, tau, out_velocity, out_tau_ext, hacc, nx2)
         hacc *= self._h
         if not self._compiled:
             self._state[_HACC] = hacc.tolist()
@@ -495,11 +525,16 @@ class IntegralSlidingModeObserver(Observer):
             )
         if kind is None:
             kind = "butterworth" if delay >= BUTTERWORTH_FROM_DELAY else "critically_damped"
+        tau_o = settings.output_filter_time_constant
+        if tau_o is None:
+            tau_o = OUTPUT_FILTER_SHARE * delay if delay >= BUTTERWORTH_FROM_DELAY else 0.0
         from ismo.observers.bandwidth import calibration_joint, solve_for_delay
 
         joint = calibration_joint()
         one = _one_joint_gains(gains)
-        base = dataclasses.replace(settings, extraction_filter=kind, delay=None)
+        base = dataclasses.replace(
+            settings, extraction_filter=kind, delay=None, output_filter_time_constant=tau_o
+        )
 
         def build(tc: float) -> IntegralSlidingModeObserver:
             return IntegralSlidingModeObserver(
