@@ -512,7 +512,7 @@ def test_output_filter_is_a_first_order_low_pass_of_the_extraction():
     want = filter_samples(FirstOrderLowPass(4e-3, 1e-3, 1), plain.tau_ext)
     np.testing.assert_allclose(res.tau_ext, want, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(res.velocity, plain.velocity)
-    # With delay= from 4 ms on the output stage takes 0.35 of the delay.
+    # With delay= from 7.5 ms on the output stage takes 0.35 of the delay.
     assert IntegralSlidingModeObserver(
         joint, ISMOGains.paper(), 1e-3, delay=0.01
     ).output_filter_time_constant == pytest.approx(3.5e-3)

@@ -42,10 +42,12 @@ DEFAULT_FILTER_TIME_CONSTANT = 1.5e-3
 #: delay [s] (better damped with feedback), the Butterworth filter from it on (less noise
 #: at equal delay; docs/theory.md).
 BUTTERWORTH_FROM_DELAY = 4e-3
-#: With ``delay=`` from BUTTERWORTH_FROM_DELAY on: an output low-pass of τ_o = this share
-#: of the delay after the extraction [-], a third order in all, which passes less noise
-#: at equal delay (measured at 10 and 15 ms: 0.69–0.78× the noise without it).
+#: With ``delay=`` from OUTPUT_FILTER_FROM_DELAY [s] on: an output low-pass of τ_o = this
+#: share of the delay after the extraction [-], a third order in all, which passes less
+#: noise at equal delay (measured at 10 and 15 ms: 0.69–0.87× the noise without it; at
+#: 7.5 ms the same; at 4–5 ms more, so not there).
 OUTPUT_FILTER_SHARE = 0.35
+OUTPUT_FILTER_FROM_DELAY = 7.5e-3
 #: Fault.OUT_OF_BOUNDS: ‖u1‖ beyond this many boundary layers δ_u [-] ...
 OUT_OF_BOUNDS_LAYERS = 3.0
 #: ... or ‖d̂‖ beyond the injection's in-layer capacity ε_s/2 + min Γ2·δ_u, for this
@@ -115,7 +117,7 @@ class ISMOSettings:
             ``filter_time_constant``, not both.
         output_filter_time_constant: τ_o [s] of a first-order low-pass on d̂ after the
             extraction, outside the feedback loop; ``None`` (default): none, or with a
-            ``delay`` of 4 ms or more, 0.35 × the delay.
+            ``delay`` of 7.5 ms or more, 0.35 × the delay.
     """
 
     filter_time_constant: float | None = None
@@ -527,7 +529,7 @@ class IntegralSlidingModeObserver(Observer):
             kind = "butterworth" if delay >= BUTTERWORTH_FROM_DELAY else "critically_damped"
         tau_o = settings.output_filter_time_constant
         if tau_o is None:
-            tau_o = OUTPUT_FILTER_SHARE * delay if delay >= BUTTERWORTH_FROM_DELAY else 0.0
+            tau_o = OUTPUT_FILTER_SHARE * delay if delay >= OUTPUT_FILTER_FROM_DELAY else 0.0
         from ismo.observers.bandwidth import calibration_joint, solve_for_delay
 
         joint = calibration_joint()
