@@ -475,7 +475,7 @@ def _pulses(paper_arm, d_norm: float, duration: float, windows: tuple[tuple[floa
 def test_out_of_bounds_flags_three_times_the_design_bound_within_20_ms(paper_arm, arm_design):
     run = _pulses(paper_arm, 3.0 * arm_design.d_max, 0.6, ((0.3, 0.5),))
     obs = IntegralSlidingModeObserver(paper_arm, arm_design.gains, 1e-3)
-    res = obs.estimate(run.q, run.tau, v0_hat=run.v[0])
+    res = obs.estimate(run.q, run.tau, v0_hat=run.velocity[0])
     flagged = (res.faults & ismo.Fault.OUT_OF_BOUNDS) != 0
     assert not flagged[res.t <= 0.3].any()
     first = float(res.t[flagged][0])
@@ -490,7 +490,7 @@ def test_out_of_bounds_never_flags_half_the_design_bound(paper_arm, arm_design):
     windows = ((0.3, 1.3), (2.0, 2.5), (3.0, 4.5), (5.0, 5.2))
     run = _pulses(paper_arm, 0.5 * arm_design.d_max, 6.0, windows)
     obs = IntegralSlidingModeObserver(paper_arm, arm_design.gains, 1e-3)
-    res = obs.estimate(run.q, run.tau, v0_hat=run.v[0])
+    res = obs.estimate(run.q, run.tau, v0_hat=run.velocity[0])
     assert not np.any(res.faults & ismo.Fault.OUT_OF_BOUNDS)
 
 

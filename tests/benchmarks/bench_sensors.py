@@ -113,7 +113,7 @@ def section4() -> None:
         obs = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 1e-3, **opts)
         res = obs.estimate(run.q, run.tau, **x0)
         m = res.t >= 0.1
-        v_rms = float(np.sqrt(np.mean((res.velocity[m] - run.v[m]) ** 2)))
+        v_rms = float(np.sqrt(np.mean((res.velocity[m] - run.velocity[m]) ** 2)))
         rms = rms_error(res.t, res.tau_ext, run.tau_ext, start=0.1)
         ts = settling_time(res.t, res.tau_ext, run.tau_ext)
         smax = float(np.linalg.norm(res.sliding[m], axis=1).max())
@@ -228,7 +228,7 @@ def out_of_bounds() -> None:
         sc = paper_scenario("square", duration=duration, onsets=())
         run = dataclasses.replace(sc, disturbance=d_ext).run(substeps=2)
         obs = ismo.IntegralSlidingModeObserver(arm, rep.gains, 1e-3)
-        res = obs.estimate(run.q, run.tau, v0_hat=run.v[0])
+        res = obs.estimate(run.q, run.tau, v0_hat=run.velocity[0])
         return res, (res.faults & ismo.Fault.OUT_OF_BOUNDS) != 0
 
     res, flagged = run_with(3.0 * rep.d_max, 0.8, [(0.3, 0.6)])

@@ -119,7 +119,7 @@ def run(case: Case, name: str, opts: dict[str, Any]) -> Any:
     """Run one observer on a case from x̂2(0) = q̇(0); ``None`` if it cannot be built/run."""
     try:
         obs = make_observer(name, Robot.paper_arm(), dt=case.truth.dt, **opts)
-        return obs.estimate(case.q_meas, case.truth.tau, v0_hat=case.truth.v[0])
+        return obs.estimate(case.q_meas, case.truth.tau, v0_hat=case.truth.velocity[0])
     except (InvalidParameterError, ObserverDivergedError):
         return None
 
