@@ -222,14 +222,15 @@ def test_theory_scheme_table_is_the_reproduction(metrics) -> None:
 
 def test_theory_default_filter_row_is_the_reproduction(metrics) -> None:
     imp, square = metrics["(52) implicit"], metrics["(55) implicit"]
-    # The Section IV filter table (five cells; the Panda force table has three).
-    (row,) = [r for r in _doc_rows("theory.md", "**Butterworth, 2.5 ms") if len(r) == 5]
-    assert row[1] == f"{float(imp[1]):.3f} s"
-    assert row[2] == f"{max(_rms(imp)):.2f} %"
+    # The default's row of "The default, from the measurements" (disturbance feedback).
+    (row,) = _doc_rows("theory.md", "**feedback, critically damped 1.5 ms (default)")
+    assert row[4] == f"{float(imp[1]):.3f} s"
+    assert row[3] == f"{max(_rms(imp)):.2f} %"
+    assert abs(float(row[2].split()[0]) - float(imp[4])) < 0.05 * float(imp[4])  # velocity RMS
     recoveries = [int(x.split(" at ")[0]) for x in square[5].split(",")]
-    assert row[4] == f"{max(recoveries)} ms"
+    assert row[5] == f"{max(recoveries)} ms"
     text = (ROOT / "docs" / "theory.md").read_text(encoding="utf-8")
-    assert f"RMS {max(_rms(imp)):.2f} % against 0.5 %" in text
+    assert f"RMS {max(_rms(imp)):.2f} % against" in text
 
 
 def test_theory_loop_gain_is_table_v() -> None:

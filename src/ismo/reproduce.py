@@ -168,10 +168,12 @@ def reproduce_paper(
         for disc in discs:
             if progress is not None:
                 progress(f"estimating ({eq}) with the {disc} discretisation")
-            # "euler" is the paper's scheme: explicit Euler and its first-order filter (25).
+            # "euler" is the paper's scheme: explicit Euler and its first-order filter (25),
+            # without disturbance feedback.
             paper: dict[str, Any] = {
                 "extraction_filter": "first_order",
                 "filter_time_constant": 2e-3,
+                "disturbance_feedback": False,
             }
             obs = IntegralSlidingModeObserver(
                 robot, gains, dt=sim.dt, discretization=disc, **(paper if disc == "euler" else {})
