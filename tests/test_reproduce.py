@@ -39,8 +39,13 @@ def test_metrics_equal_an_independent_recomputation(report):
     sc = paper_scenario("sin", duration=DURATION)
     sim = sc.run(substeps=4)
     z = np.zeros(3)
-    # The Euler run is the paper's scheme: explicit Euler with its first-order filter (25).
-    paper = {"extraction_filter": "first_order", "filter_time_constant": 2e-3}
+    # The Euler run is the paper's scheme: explicit Euler with its first-order filter (25),
+    # without disturbance feedback.
+    paper = {
+        "extraction_filter": "first_order",
+        "filter_time_constant": 2e-3,
+        "disturbance_feedback": False,
+    }
     for disc in ("implicit", "euler"):
         obs = ismo.IntegralSlidingModeObserver(
             sc.plant,

@@ -72,6 +72,10 @@ EXTRACTION_NOISE_GAIN = 1.6
 NOISE_SHARE = 0.05
 #: Shortest delay :func:`design_report` picks [s]: the ISMO's default (3.2 ms at 1 kHz).
 MIN_DESIGN_DELAY = 3.2e-3
+#: Longest delay :func:`design_report` picks [s].
+MAX_DESIGN_DELAY = 0.1
+#: A joint's disturbance bound in the delay rule is at least this share of the largest [-].
+MIN_BOUND_SHARE = 0.1
 #: Configurations sampled for the per-joint inertia and contact torque of the delay rule.
 DELAY_SAMPLES = 64
 
@@ -367,8 +371,9 @@ def _noise_delay(
 
     Joint j's d̂_ext noise is about M_jj · EXTRACTION_NOISE_GAIN · σ_q / D² [N m]; it must
     stay below NOISE_SHARE times the largest |d_ext,j| of the disturbance sets, A_j. So
-    D = max_j √(M_jj · EXTRACTION_NOISE_GAIN · σ_q / (NOISE_SHARE · A_j)), at least
-    MIN_DESIGN_DELAY, with M_jj the largest diagonal inertia over sampled configurations.
+    D = max_j √(M_jj · EXTRACTION_NOISE_GAIN · σ_q / (NOISE_SHARE · A_j)), within
+    [MIN_DESIGN_DELAY, MAX_DESIGN_DELAY], with M_jj the largest diagonal inertia over
+    sampled configurations and A_j at least MIN_BOUND_SHARE of the largest A_j.
     """
     if sigma_q <= 0.0:
         return None
@@ -393,11 +398,13 @@ def _noise_delay(
         elif isinstance(st, Polytope):
             a += np.abs(np.asarray(st.vertices)).max(axis=0)
     a += jac_max
-    use = a > 0.0
-    if not use.any():
+    if not a.max() > 0.0:
         return None
-    need = m_diag[use] * EXTRACTION_NOISE_GAIN * sigma_q / (NOISE_SHARE * a[use])
-    return max(MIN_DESIGN_DELAY, float(np.sqrt(need.max())))
+    # A joint the set barely loads (a force along its axis) is held to a share of the
+    # largest joint bound instead, so that it does not ask for an endless delay.
+    a = np.maximum(a, MIN_BOUND_SHARE * a.max())
+    need = m_diag * EXTRACTION_NOISE_GAIN * sigma_q / (NOISE_SHARE * a)
+    return min(MAX_DESIGN_DELAY, max(MIN_DESIGN_DELAY, float(np.sqrt(need.max()))))
 
 
 def _positive(name: str, value: Any) -> float:
