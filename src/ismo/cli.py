@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
 import warnings
 from collections.abc import Sequence
@@ -34,7 +35,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ismo.errors import InvalidParameterError, IsmoError, MissingDependencyError
+from ismo.errors import (
+    InvalidParameterError,
+    IsmoError,
+    LogFormatError,
+    MissingDependencyError,
+)
 from ismo.observers.ismo import DEFAULT_EXTRACTION_FILTER, DEFAULT_FILTER_TIME_CONSTANT
 
 if TYPE_CHECKING:
@@ -310,9 +316,12 @@ def add_log_options(p: argparse.ArgumentParser) -> None:
     t.add_argument(
         "--gap-threshold",
         type=float,
-        default=DEFAULT_GAP_THRESHOLD,
+        default=None,
         metavar="X",
-        help="largest accepted interval between samples, in multiples of the tick [-]",
+        help="largest accepted interval between samples, in multiples of the tick [-] "
+        "(default: the observer's max_gap, 50 ms: a gap it integrates across is accepted "
+        "and flagged, a longer one would reset it and is refused; with resampling "
+        f"{DEFAULT_GAP_THRESHOLD:g})",
     )
     t.add_argument(
         "--topic",
@@ -384,18 +393,32 @@ def read_log_from_args(
     By default the log keeps its own timestamps (``resample=False``), so the observer's
     gap rules decide; repairs are made with ``--repair-timestamps``.
     """
-    from ismo.io.logs import read_log
+    from ismo.io.logs import DEFAULT_GAP_THRESHOLD, read_log
+    from ismo.observers.base import FaultSettings
 
-    return read_log(
+    threshold = args.gap_threshold
+    if threshold is None and resample:
+        threshold = DEFAULT_GAP_THRESHOLD
+    log = read_log(
         args.log,
         robot,
         format=fmt,
         topic=args.topic,
-        allow_gaps=args.allow_gaps,
-        gap_threshold=args.gap_threshold,
+        allow_gaps=args.allow_gaps or threshold is None,
+        gap_threshold=math.inf if threshold is None else threshold,
         resample=resample,
         repair_timestamps=args.repair_timestamps,
     )
+    max_gap = FaultSettings().max_gap
+    if threshold is None and not args.allow_gaps and log.max_interval > max_gap:
+        k = int(np.argmax(np.diff(log.t)))
+        raise LogFormatError(
+            f"Log {log.source!r} has a gap of {log.max_interval:.6g} s after "
+            f"t = {float(log.t[k]):.6g} s, longer than the {max_gap:g} s the observer "
+            "integrates across; pass --allow-gaps to let the observer reset there, or split "
+            "the log."
+        )
+    return log
 
 
 def _add_sampling(p: argparse.ArgumentParser) -> None:

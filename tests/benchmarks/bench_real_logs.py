@@ -1,0 +1,319 @@
+"""Benchmark of issue 13: real Franka Panda logs end to end through ``ismo estimate``.
+
+Targets (each printed beside its figure, per file and per joint):
+
+1. ``ismo estimate --robot panda --locked-joint panda_finger_joint1 panda_finger_joint2
+   --remove-subtree panda_hand --preset franka --log F`` on three beam_handling logs:
+   bias of the estimate against Franka's own (sign flipped), every joint, ≤ 0.3 N m.
+2. The same log with the time column in ms, the columns named but no preset or unit:
+   refused, exit 1, nothing written.
+3. The free-motion log of Gaz et al. as logged, with ``--repair-timestamps``: residual RMS
+   (the estimate; the true external torque is zero) on joints 1–4 within 10 % of the run
+   on the rebuilt 1 kHz tick (repeated samples dropped, t_k = k · 1 ms).
+4. Invalid samples caused by the beam logs' 2–4 ms gaps: ≤ 5 per gap.
+5. Read, estimate and write a synthetic 10-minute 1 kHz Panda CSV in Franka's layout:
+   ≤ 30 s and ≤ 1 GB peak memory (the CLI in a subprocess; peak RSS from getrusage).
+
+Data (not in the repository, their licences forbid it): ``--data DIR`` is either the
+beam_handling folder ``data/param_estimation_ICRA`` or a folder holding it and/or the Gaz
+``rbt_log`` folder; by default both are looked up under /work/data. To fetch them::
+
+    git clone https://github.com/shamilmamedov/beam_handling
+    git clone https://github.com/marcocognetti/FrankaEmikaPandaDynModel
+    python tests/benchmarks/bench_real_logs.py \\
+        --data beam_handling/data/param_estimation_ICRA \\
+        --gaz FrankaEmikaPandaDynModel/matlab/data/Exciting_Traj/Trajectory_1/rbt_log
+
+Run: ``/work/venv/bin/python tests/benchmarks/bench_real_logs.py [--data DIR] [--gaz DIR]
+[--skip-long]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import ismo
+import ismo.io.formats
+import ismo.io.logs
+import ismo.io.readers
+from ismo.cli import comparison
+from ismo.io.logs import read_log
+
+BEAM_FILES = ("ocp_Xdown_15cm_0.35s_1.csv", "ocp_Z_15cm_0.42s_1.csv", "ocp_Xup_25cm_0.44s_1.csv")
+DEFAULT_BEAM = Path("/work/data/beam_handling/data/param_estimation_ICRA")
+DEFAULT_GAZ = Path("/work/data/gaz/matlab/data/Exciting_Traj/Trajectory_1/rbt_log")
+PANDA = [
+    "--robot",
+    "panda",
+    "--locked-joint",
+    "panda_finger_joint1",
+    "panda_finger_joint2",
+    "--remove-subtree",
+    "panda_hand",
+]
+BIAS_TARGET = 0.3  # [N m]
+GAP_TARGET = 5  # invalid samples per gap
+RMS_TARGET = 0.10  # relative difference
+TIME_TARGET = 30.0  # [s]
+MEMORY_TARGET = 1024.0  # [MB]
+
+
+def cli(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m ismo ARGS`` and return the completed process."""
+    return subprocess.run(
+        [sys.executable, "-m", "ismo", *map(str, args)], capture_output=True, text=True
+    )
+
+
+def mark(ok: bool) -> str:
+    """'yes' or '**NO**'."""
+    return "yes" if ok else "**NO**"
+
+
+def bare_panda() -> ismo.Robot:
+    """The robot of the issue's command: the Panda arm without its hand."""
+    robot = ismo.Robot.from_example_robot_data(
+        "panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2")
+    )
+    return robot.without_subtree("panda_hand")
+
+
+def beam(folder: Path, out: Path) -> bool:
+    """Targets 1, 2 and 4 on the beam_handling logs."""
+    robot = bare_panda()
+    all_ok = True
+    print("## 1. bias against Franka's tau_ext_hat_filtered (sign flipped) [N m]\n")
+    print("| file | " + " | ".join(f"j{i + 1}" for i in range(7)) + " | max abs | target | met |")
+    print("|---|" + "---|" * 10)
+    gap_rows = []
+    for name in BEAM_FILES:
+        log_path = folder / name
+        est = out / f"{log_path.stem}_estimates.npz"
+        r = cli("estimate", *PANDA, "--preset", "franka", "--log", log_path, "--out", est)
+        if r.returncode != 0:
+            print(f"| {name} | failed: {r.stderr.strip()} |")
+            all_ok = False
+            continue
+        log = read_log(log_path, robot, format="franka", resample=False)
+        with np.load(est) as z:
+            res = ismo.ObserverResult(
+                t=z["t"],
+                velocity=z["v"],
+                tau_ext=z["tau_ext"],
+                sliding=z["s"],
+                valid=z["valid"],
+                joint_names=tuple(str(j) for j in z["joint_names"]),
+                observer="ismo",
+                faults=z["faults"],
+            )
+        c = comparison(res, log.tau_ext)
+        worst = float(np.max(np.abs(c["bias"])))
+        ok = worst <= BIAS_TARGET
+        all_ok &= ok
+        cells = " | ".join(f"{b:+.3f}" for b in c["bias"])
+        print(f"| {name} | {cells} | {worst:.3f} | ≤ {BIAS_TARGET} | {mark(ok)} |")
+        gaps = int(np.count_nonzero(res.faults & int(ismo.Fault.GAP)))
+        resets = int(np.count_nonzero(res.faults & int(ismo.Fault.RESET)))
+        invalid = int(np.count_nonzero(~res.valid))
+        d = np.diff(log.t)
+        missing = int(np.sum(np.rint(d / log.dt) - 1))
+        gap_rows.append((name, gaps, missing, resets, invalid, c))
+    print("\nbias-free RMS [N m] and correlation [-] per joint (information):\n")
+    print("| file | " + " | ".join(f"j{i + 1} RMS / corr" for i in range(7)) + " |")
+    print("|---|" + "---|" * 7)
+    for name, *_, c in gap_rows:
+        print(
+            f"| {name} | "
+            + " | ".join(f"{r:.3f} / {k:.2f}" for r, k in zip(c["rms"], c["corr"], strict=True))
+            + " |"
+        )
+
+    print("\n## 4. invalid samples caused by the gaps\n")
+    print("| file | gaps | dropped samples | resets | invalid samples | per gap | target | met |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, gaps, missing, resets, invalid, _ in gap_rows:
+        per = invalid / gaps if gaps else 0.0
+        ok = per <= GAP_TARGET and resets == 0
+        all_ok &= ok
+        print(
+            f"| {name} | {gaps} | {missing} | {resets} | {invalid} | {per:.2f} | "
+            f"≤ {GAP_TARGET} | {mark(ok)} |"
+        )
+
+    print("\n## 2. time column in ms, columns named, no preset or unit\n")
+    log_path = folder / BEAM_FILES[0]
+    est = out / "refused.csv"
+    r = cli(
+        "estimate",
+        *PANDA,
+        "--log",
+        log_path,
+        "--out",
+        est,
+        "--time-column",
+        "duration",
+        "--q-column",
+        "q[{i}]",
+        "--tau-column",
+        "tau_J[{i}]",
+        "--reference-column",
+        "tau_ext_hat_filtered[{i}]",
+        "--reference-scale",
+        "-1",
+    )
+    written = sorted(p.name for p in out.iterdir() if p.name.startswith("refused"))
+    ok = r.returncode == 1 and not written and "--time-unit ms" in r.stderr
+    all_ok &= ok
+    print(f"exit code {r.returncode}, files written {written or 'none'}: {mark(ok)}")
+    print(f"message: {r.stderr.strip()}")
+    return all_ok
+
+
+def gaz(folder: Path, out: Path) -> bool:
+    """Target 3 on the free-motion log of Gaz et al."""
+    robot = bare_panda()
+    print("\n## 3. free-motion log: as logged with --repair-timestamps vs the rebuilt tick\n")
+    repaired = out / "gaz_repaired.npz"
+    r = cli("estimate", *PANDA, "--preset", "gaz", "--log", folder, "--out", repaired,
+            "--repair-timestamps")  # fmt: skip
+    if r.returncode != 0:
+        print(f"failed: {r.stderr.strip()}")
+        return False
+    print("\n".join("    " + line for line in r.stdout.splitlines()[:3]))
+    raw = ismo.io.readers.read_files(folder, robot.joint_names, ismo.io.formats.preset("gaz"))
+    from ismo.io.timestamps import repeated_samples
+
+    keep = ~repeated_samples(raw.q, raw.tau, raw.v)
+    n = int(keep.sum())
+    rebuilt = out / "gaz_rebuilt.csv"
+    ismo.io.logs.write_log(
+        rebuilt, 1e-3 * np.arange(n), raw.q[keep], raw.tau[keep], robot.joint_names, v=raw.v[keep]
+    )
+    ref = out / "gaz_rebuilt_estimates.npz"
+    r2 = cli("estimate", *PANDA, "--log", rebuilt, "--out", ref)
+    if r2.returncode != 0:
+        print(f"failed: {r2.stderr.strip()}")
+        return False
+    as_logged = out / "gaz_as_logged.npz"
+    r3 = cli("estimate", *PANDA, "--preset", "gaz", "--log", folder, "--out", as_logged)
+    rows = []
+    for label, path in (("repaired", repaired), ("rebuilt tick", ref), ("as logged", as_logged)):
+        if not path.exists():
+            rows.append((label, None, None, r3.stderr.strip()))
+            continue
+        with np.load(path) as z:
+            tau, valid = z["tau_ext"], z["valid"]
+        rows.append(
+            (
+                label,
+                np.sqrt(np.mean(tau**2, axis=0)),
+                np.sqrt(np.mean(tau[valid] ** 2, axis=0)),
+                f"{int((~valid).sum())} invalid of {len(valid)}",
+            )
+        )
+    print("\nresidual RMS [N m] (all samples | valid samples only):\n")
+    print("| run | " + " | ".join(f"j{i + 1}" for i in range(7)) + " | note |")
+    print("|---|" + "---|" * 8)
+    for label, rms_all, rms_valid, note in rows:
+        if rms_all is None:
+            print(f"| {label} | {note} |")
+            continue
+        cells = " | ".join(f"{a:.2f} ({b:.2f})" for a, b in zip(rms_all, rms_valid, strict=True))
+        print(f"| {label} | {cells} | {note} |")
+    rep, reb = rows[0], rows[1]
+    ok_all = True
+    print("\n| joint | repaired / rebuilt - 1 (all) | (valid) | target | met |")
+    print("|---|---|---|---|---|")
+    for j in range(4):
+        ra = rep[1][j] / reb[1][j] - 1.0
+        rv = rep[2][j] / reb[2][j] - 1.0
+        ok = abs(ra) <= RMS_TARGET and abs(rv) <= RMS_TARGET
+        ok_all &= ok
+        print(f"| j{j + 1} | {ra:+.3f} | {rv:+.3f} | within ±{RMS_TARGET:.0%} | {mark(ok)} |")
+    return ok_all
+
+
+def long_log(out: Path) -> bool:
+    """Target 5: a synthetic 10-minute 1 kHz Panda log in Franka's layout."""
+    n = 600_000
+    rng = np.random.default_rng(0)
+    t = np.arange(n) * 1e-3
+    q0 = np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8])
+    q = q0 + 0.3 * np.sin(2 * np.pi * 0.2 * t[:, None] + np.arange(7))
+    dq = 0.3 * 2 * np.pi * 0.2 * np.cos(2 * np.pi * 0.2 * t[:, None] + np.arange(7))
+    robot = bare_panda()
+    tau = np.array([robot.gravity(q[k]) for k in range(0, n, 1000)])
+    tau = np.repeat(tau, 1000, axis=0)[:n] + rng.normal(0.0, 0.05, (n, 7))
+    ms = 2069250 + np.arange(n)
+    path = out / "long.csv"
+    cols = ["duration", "success rate"]
+    for name in ("q", "q_d", "dq", "dq_d", "tau_J", "tau_ext_hat_filtered"):
+        cols += [f"{name}[{i}]" for i in range(7)]
+    table = np.column_stack([ms, np.ones(n), q, q, dq, dq, tau, rng.normal(0.0, 0.1, (n, 7))])
+    with path.open("w") as fh:
+        fh.write(", ".join(cols) + "\n")
+        for s in range(0, n, 20000):
+            fh.write(
+                "".join(",".join(f"{x:.6g}" for x in row) + "\n" for row in table[s : s + 20000])
+            )
+    size = path.stat().st_size / 1e6
+    est = out / "long_estimates.csv"
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    t0 = time.perf_counter()
+    r = cli("estimate", *PANDA, "--preset", "franka", "--log", path, "--out", est)
+    wall = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0  # kB -> MB
+    print("\n## 5. 10-minute 1 kHz Panda CSV (Franka layout, 44 columns)\n")
+    if r.returncode != 0:
+        print(f"failed: {r.stderr.strip()}")
+        return False
+    ok_t, ok_m = wall <= TIME_TARGET, peak <= MEMORY_TARGET
+    print(f"log {size:.0f} MB, {n} rows; output {est.stat().st_size / 1e6:.0f} MB")
+    print(f"read + estimate + write wall time: {wall:.1f} s (target ≤ {TIME_TARGET:.0f} s): "
+          f"{mark(ok_t)}")  # fmt: skip
+    print(f"peak memory (max RSS of the CLI process): {peak:.0f} MB (target ≤ "
+          f"{MEMORY_TARGET:.0f} MB): {mark(ok_m)}"
+          + ("" if before == 0 else f" (earlier children: {before / 1024:.0f} MB)"))  # fmt: skip
+    return ok_t and ok_m
+
+
+def main() -> None:
+    """Measure and print each figure beside its target."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=DEFAULT_BEAM, help="beam_handling folder")
+    ap.add_argument("--gaz", type=Path, default=DEFAULT_GAZ, help="Gaz rbt_log folder")
+    ap.add_argument("--skip-long", action="store_true", help="skip the 10-minute log")
+    args = ap.parse_args()
+    beam_dir = args.data
+    if beam_dir.is_dir() and not (beam_dir / BEAM_FILES[0]).exists():
+        found = sorted(beam_dir.rglob(BEAM_FILES[0]))
+        beam_dir = found[0].parent if found else beam_dir
+    print("machine: 2 cores shared with other jobs; " + sys.version.split()[0])
+    ok = True
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d)
+        if (beam_dir / BEAM_FILES[0]).exists():
+            ok &= beam(beam_dir, out)
+        else:
+            print(f"beam_handling logs not found in {beam_dir}; see the module docstring.")
+            ok = False
+        if (args.gaz / "exciting_traj_time.txt").exists():
+            ok &= gaz(args.gaz, out)
+        else:
+            print(f"Gaz rbt_log not found in {args.gaz}; see the module docstring.")
+            ok = False
+        if not args.skip_long:
+            ok &= long_log(out)
+    print(f"\nall targets met: {mark(ok)}")
+
+
+if __name__ == "__main__":
+    main()
