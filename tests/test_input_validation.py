@@ -351,3 +351,14 @@ def test_update_names_the_sample_of_a_non_finite_list(observer, sim):
     observer.update(list(sim.q[0]), list(sim.tau[0]))
     with pytest.raises(ismo.NonFiniteError, match=r"sample 1 \(joint column 1\)"):
         observer.update([0.1, math.inf, 0.3], [0.0, 0.0, 0.0])
+
+
+def test_degrees_hint_only_when_the_values_look_like_degrees(paper_arm, sim):
+    # a joint a little past its limit, or columns in the wrong order: radians, not degrees
+    q = sim.q.copy()
+    lo, hi = paper_arm.position_limits
+    q[7, 1] = hi[1] + 0.3 * (hi[1] - lo[1])  # beyond the margin but below 2π
+    assert abs(q[7, 1]) < 2 * math.pi
+    with pytest.raises(ImplausibleInputError) as info:
+        check_positions_plausible(paper_arm, q)
+    assert "degrees" not in str(info.value) and "joint order" in str(info.value)

@@ -3,23 +3,37 @@
 Commands::
 
     ismo reproduce paper [--out DIR]
-    ismo estimate --urdf FILE --log FILE [--out FILE] [--plot FIGURE] [--gains FILE.toml]
-                  [--observer NAME] [--locked-joint NAME ...] [--topic TOPIC] [--allow-gaps]
+    ismo estimate ROBOT --log FILE [LOG LAYOUT] [--out FILE] [--plot FIGURE]
+                  [--observer NAME] [--gains FILE.toml] [--repair-timestamps] [--allow-gaps]
                   [--no-unit-check]
-    ismo design-gains --urdf FILE --disturbance-bound NM --dt S [--out FILE.toml]
-    ismo bounds --urdf FILE
+    ismo design-gains ROBOT (--disturbance-bound NM | --box NM ... | --polytope FILE)
+                  [--contact-force-bound N --contact-frame FRAME] --dt S [--out FILE.toml]
+    ismo bounds ROBOT
     ismo identify --robot NAME | --urdf FILE [--remove-subtree LINK] --log FILE
                   [log-format options] --out model.urdf [--friction-out friction.toml]
                   [--report report.md] [--plot fig.png] [--validation time|T0,T1|none]
     ismo excite --robot NAME | --urdf FILE --out trajectory.csv [--duration S]
+
+    ROBOT:      (--urdf FILE | --robot NAME) [--locked-joint NAME ...]
+                [--remove-subtree LINK ...] [--payload MASS --payload-frame FRAME
+                [--payload-com X Y Z] [--payload-inertia I ...]]
+    LOG LAYOUT: [--preset franka|gaz | --log-format FILE.toml] [--time-column NAME]
+                [--time-unit s|ms|us|ns] [--q-column P] [--tau-column P] [--v-column P]
+                [--reference-column P] [--q-scale X] ... [--delimiter D]
+
+The option groups ROBOT and LOG LAYOUT are built by :func:`add_robot_options` and
+:func:`add_log_options` and read back by :func:`robot_from_args`,
+:func:`log_format_from_args` and :func:`read_log_from_args`, for other commands to reuse.
 
 Every command that takes a robot takes ``--friction friction.toml`` (written by
 ``ismo identify --friction-out``) to give the model that friction.
 
 Exit codes: 0 on success, 2 on bad usage (argparse), 1 on a failure, with a one-line reason
 on stderr and no traceback for an error of the user's (any :class:`ismo.IsmoError` or
-``OSError``). Output paths are checked before any work is done, so a bad ``--out`` or
-``--plot`` suffix writes nothing. Run it as ``ismo ...`` or ``python -m ismo ...``.
+``OSError``). Cheap arguments (output paths, the observer and its options, the gains
+file, the robot options, the log layout) are checked before the log is read, so a typo
+writes nothing and costs nothing; an output equal to the log is refused. Run it as
+``ismo ...`` or ``python -m ismo ...``.
 """
 
 from __future__ import annotations

@@ -262,7 +262,7 @@ def long_log(out: Path) -> bool:
         fh.write(", ".join(cols) + "\n")
         for s in range(0, n, 20000):
             fh.write(
-                "".join(",".join(f"{x:.6g}" for x in row) + "\n" for row in table[s : s + 20000])
+                "".join(",".join(f"{x:.9g}" for x in row) + "\n" for row in table[s : s + 20000])
             )
     size = path.stat().st_size / 1e6
     est = out / "long_estimates.csv"

@@ -157,6 +157,8 @@ MIN_MARGIN_REVOLUTE = 0.2
 MIN_MARGIN_PRISMATIC = 0.02
 #: |q| beyond this [rad] is implausible for a revolute joint without limits (two turns).
 UNBOUNDED_REVOLUTE_MAX = 4.0 * math.pi
+#: The degrees (millimetres) hint needs a value beyond 2π rad (this many metres) [m].
+UNIT_HINT_MIN_PRISMATIC = 1.0
 _DEG = 180.0 / math.pi
 
 
@@ -184,7 +186,8 @@ def check_positions_plausible(robot: Robot, q: Any, *, name: str = "q") -> None:
     Raises:
         ImplausibleInputError: a value is far outside its joint's limits; the message names
             the joint, the sample and the value, and says whether the values would fit in
-            the limits after a conversion from degrees (or millimetres).
+            the limits after a conversion from degrees (or millimetres): only when some
+            value is beyond 2π rad (1 m), which no radian (metre) log reaches.
         ShapeError: ``q`` is not of shape (N, nv) or (nv,).
         NonFiniteError: ``q`` contains NaN or infinity.
     """
@@ -227,7 +230,13 @@ def check_samples_plausible(robot: Robot, arr: FloatArray, *, name: str = "q") -
             else (_DEG, "degrees", "convert with numpy.deg2rad")
         )
         scaled = col / factor
-        fits = bool(np.all((scaled >= lo - margin) & (scaled <= hi + margin)))
+        # Only values no joint reaches in the SI unit look like the other unit: a joint a
+        # little past its limit (talos at 0.79 rad against 0.52) or columns in the wrong
+        # order also fit after dividing, but they are radians.
+        beyond = float(np.max(np.abs(col))) > (
+            UNIT_HINT_MIN_PRISMATIC if prismatic else 2 * math.pi
+        )
+        fits = beyond and bool(np.all((scaled >= lo - margin) & (scaled <= hi + margin)))
         hint = (
             f"The values fit the limits after dividing by {factor:.4g}: they look like "
             f"{unit}; {fix}."
