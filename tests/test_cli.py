@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import ast
 import csv
+import dataclasses
 import os
 import re
 import subprocess
@@ -361,6 +362,19 @@ def test_progress_path_gives_the_same_numbers(paper_arm, logs):
     np.testing.assert_array_equal(streamed.t, batch.t)
     np.testing.assert_array_equal(streamed.faults, batch.faults)
     np.testing.assert_array_equal(streamed.valid, batch.valid)
+
+
+def test_progress_path_keeps_the_faults(paper_arm, logs):
+    log = read_log(logs["csv"], paper_arm)
+    q = log.q.copy()
+    q[150, 1] += 0.05  # a position spike at sample 150
+    log = dataclasses.replace(log, q=q)
+    for progress in (False, True):
+        obs = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=log.dt)
+        res = run_observer(obs, log, progress=progress)
+        assert res.faults[150] & int(ismo.Fault.GLITCH), progress
+        assert not res.valid[150]
+        np.testing.assert_array_equal(res.valid, res.faults == 0)
 
 
 def test_no_progress_bar_when_not_a_terminal(logs, tmp_path):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import ismo
-from ismo import InvalidParameterError, NonFiniteError, Robot, ShapeError
+from ismo import FaultSettings, InvalidParameterError, NonFiniteError, Robot, ShapeError
 from ismo.errors import UnknownObserverError
 from ismo.observers.registry import available_observers, make_observer
 from ismo.sim.scenarios import paper_scenario
@@ -196,3 +196,101 @@ def test_result_repr_shows_shapes_and_a_summary_not_the_arrays(
     peak = np.abs(res.tau_ext).max(axis=0)
     assert f"{arm.joint_names[0]} {peak[0]:.3g}" in text
     assert "array(" not in text and len(text) < 300
+
+
+def _faulty_stream(run: SimulationResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """300 samples with a spike, a short gap (integrated across) and a long one (reset)."""
+    q, tau, t = run.q[:330].copy(), run.tau[:330].copy(), run.t[:330].copy()
+    q[60, 0] += 0.05
+    keep = np.ones(330, dtype=bool)
+    keep[120:122] = False  # 3 ms: integrated across
+    keep[200:228] = False  # 29 ms, still within max_gap: integrated across
+    keep[250:310] = False  # 61 ms: a reset
+    return q[keep], tau[keep], t[keep]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_observe_then_command_equals_update(
+    arm: Robot, quiet_run: SimulationResult, name: str
+) -> None:
+    """The closed-loop split gives the same numbers as update(), faults included."""
+    q, tau, t = _faulty_stream(quiet_run)
+    init = {"v0_hat": quiet_run.velocity[0] * 0.5}
+    joined = make_observer(name, arm, dt=quiet_run.dt)
+    split = make_observer(name, arm, dt=quiet_run.dt)
+    joined.reset(q[0], t0=t[0], **init)
+    split.reset(q[0], t0=t[0], **init)
+    bits = []
+    for k in range(len(q)):
+        a = joined.update(q[k], tau[k], t=t[k])
+        b = split.observe(q[k], t=t[k])
+        faults = b.faults | split.command(tau[k])
+        assert (a.k, a.t) == (b.k, b.t)
+        np.testing.assert_array_equal(b.velocity, a.velocity)
+        np.testing.assert_array_equal(b.tau_ext, a.tau_ext)
+        np.testing.assert_array_equal(b.sliding, a.sliding)
+        assert faults == a.faults
+        bits.append(faults)
+    seen = int(np.bitwise_or.reduce(bits))
+    assert seen & int(ismo.Fault.GLITCH) and seen & int(ismo.Fault.GAP)
+    assert seen & int(ismo.Fault.RESET)
+    # And the batch path agrees with both.
+    res = make_observer(name, arm, dt=quiet_run.dt).estimate(q, tau, t=t, **init)
+    np.testing.assert_array_equal(res.faults, np.array(bits, dtype=np.uint8))
+    np.testing.assert_array_equal(res.valid, res.faults == 0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_observe_and_command_alternate(arm: Robot, quiet_run: SimulationResult, name: str) -> None:
+    obs = make_observer(name, arm, dt=quiet_run.dt)
+    q, tau = quiet_run.q, quiet_run.tau
+    with pytest.raises(ismo.ObserverStateError, match="reset"):
+        obs.observe(q[0])
+    obs.reset(q[0])
+    with pytest.raises(ismo.ObserverStateError, match="observe"):
+        obs.command(tau[0])
+    obs.observe(q[0])
+    with pytest.raises(ismo.ObserverStateError, match="command"):
+        obs.observe(q[1])
+    with pytest.raises(ismo.ObserverStateError, match="command"):
+        obs.update(q[1], tau[1])
+    assert obs.command(tau[0]) == 0
+    assert obs.observe(q[1]).k == 1
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_divergence_reports_the_stream_index_after_a_reset(
+    arm: Robot, quiet_run: SimulationResult, name: str
+) -> None:
+    """A timestamp gap resets the observer at sample 200; the error names the stream index."""
+    n = 260
+    q, tau = quiet_run.q[:n].copy(), quiet_run.tau[:n]
+    t = quiet_run.t[:n].copy()
+    t[200:] += 0.2  # a 200 ms gap before sample 200: the observer is re-initialised there
+    faults = FaultSettings(check_units=False)
+    options: dict = {}
+    v = None
+    if name == "momentum":
+        # The momentum observer diverges when its residual is no longer finite.
+        v = quiet_run.velocity[:n].copy()
+        v[203] = 1e200
+        first = 203
+    else:
+        # After the reset, move three times as fast: x̂2 re-converges past the threshold.
+        q[200:] = q[200] + 3.0 * (q[200:] - q[200])
+        free = make_observer(name, arm, dt=1e-3, faults=faults).estimate(q, tau, t=t)
+        speed = np.linalg.norm(free.velocity, axis=1)
+        threshold = 1.2 * speed[:200].max()
+        first = int(np.argmax(speed >= threshold))
+        options["divergence_threshold"] = threshold
+    assert first > 200
+    obs = make_observer(name, arm, dt=1e-3, faults=faults, **options)
+    with np.errstate(over="ignore", invalid="ignore"):
+        with pytest.raises(ismo.ObserverDivergedError, match=f"sample {first}") as info:
+            obs.estimate(q, tau, t=t, v=v)
+        assert info.value.step == first
+        obs.reset(q[0], t0=t[0])
+        with pytest.raises(ismo.ObserverDivergedError) as info:
+            for k in range(n):
+                obs.update(q[k], tau[k], t=t[k], **({} if v is None else {"v": v[k]}))
+    assert info.value.step == first

@@ -119,11 +119,9 @@ def test_python_backend_runs_the_step_source(paper_arm):
         assert compiled.py_func.__code__ is step.ismo_sample.__code__
 
 
-def _screen(q_in, history=2.0, tau=(0.0, 0.0), threshold=0.01, sat=True):
+def _screen(q_in, history=2.0, threshold=0.01):
     q_out = [9.0, 9.0]
-    faults = step.screen(
-        list(q_in), list(tau), [1.0, 2.0], [0.9, 1.9], [0.1, 0.0], history, threshold, sat, q_out
-    )
+    faults = step.screen(list(q_in), [1.0, 2.0], [0.9, 1.9], history, threshold, q_out)
     return faults, q_out
 
 
@@ -140,16 +138,28 @@ def test_screen_replaces_a_spike_by_the_extrapolation():
     assert _screen([1.5, 2.1], threshold=math.inf) == (0, [1.5, 2.1])
 
 
-def test_screen_flags_saturation_only_with_a_limit():
-    assert _screen([1.1, 2.1], tau=(10.0, 0.0))[0] == step.SATURATION
-    assert _screen([1.1, 2.1], tau=(9.99, 0.0))[0] == 0
-    assert _screen([1.1, 2.1], tau=(0.0, 1e9))[0] == 0  # joint 2 has no limit
-    assert _screen([1.1, 2.1], tau=(10.0, 0.0), sat=False)[0] == 0
+def test_saturation_is_flagged_only_with_a_limit():
+    inv = [0.1, 0.0]
+    assert step.saturation([10.0, 0.0], inv) == step.SATURATION
+    assert step.saturation([-10.0, 0.0], inv) == step.SATURATION
+    assert step.saturation([9.99, 0.0], inv) == 0
+    assert step.saturation([0.0, 1e9], inv) == 0  # joint 2 has no limit
 
 
-def test_screen_refuses_non_finite_input_without_writing():
-    assert _screen([math.nan, 2.1]) == (-1, [9.0, 9.0])
-    assert _screen([1.1, 2.1], tau=(0.0, math.inf)) == (-1, [9.0, 9.0])
+def test_compiled_screen_and_saturation_agree_with_python():
+    pytest.importorskip("numba", reason="the compiled backend needs numba (ismo[fast])")
+    fast = step.compiled()
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        q = rng.normal(size=3) * 0.01
+        p1, p2 = rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.01
+        out_a, out_b = np.zeros(3), np.zeros(3)
+        a = step.screen(q, p1, p2, 2.0, 0.02, out_a)
+        b = fast["screen"](q, p1, p2, 2.0, 0.02, out_b)
+        assert a == b
+        np.testing.assert_array_equal(out_a, out_b)
+        tau, inv = rng.normal(size=3) * 10, np.abs(rng.normal(size=3)) * 0.1
+        assert step.saturation(tau, inv) == fast["saturation"](tau, inv)
 
 
 def test_base_screen_is_the_step_screen(paper_arm, run):

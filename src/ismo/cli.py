@@ -931,7 +931,6 @@ def run_observer(
         velocity=vel,
         tau_ext=text,
         sliding=sl,
-        valid=faults == 0,
         joint_names=tuple(observer.robot.joint_names),
         observer=observer.name or type(observer).__name__,
         faults=faults,

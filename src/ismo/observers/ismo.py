@@ -66,7 +66,7 @@ MAX_AUTO_SUBSTEPS = 10
 _ROW = {name: i for i, name in enumerate(step.ROWS)}
 _X2, _S, _E1, _HACC, _DH = _ROW["x2"], _ROW["s"], _ROW["e1"], _ROW["hacc"], _ROW["dh"]
 _QP, _QU, _X10 = _ROW["q_prev"], _ROW["q_used"], _ROW["x1_0"]
-_CONSTANT_ROWS = ("c1", "g1", "g2", "inv_effort")
+_CONSTANT_ROWS = ("c1", "g1", "g2")
 _P_FAULTS = step.PARAMS.index("faults_out")
 _P_U1 = step.PARAMS.index("u1_norm")
 _OUT_OF_BOUNDS = int(Fault.OUT_OF_BOUNDS)
@@ -363,7 +363,6 @@ class IntegralSlidingModeObserver(Observer):
         rows[_ROW["c1"]] = 1.0 - h * g1  # e1 decay by Γ1 over one (sub)step
         rows[_ROW["g1"]] = g1
         rows[_ROW["g2"]] = g2
-        rows[_ROW["inv_effort"]] = self._inv_effort
         params = {
             "h": h,
             "rho_s": gains.rho_s,
@@ -374,7 +373,6 @@ class IntegralSlidingModeObserver(Observer):
             "delta_u": gains.delta_u,
             "substeps": 1 if euler else m,
             "glitch_threshold": self._glitch,
-            "check_saturation": 1.0 if self._check_saturation else 0.0,
             "faults_out": 0.0,
             "history": 0.0,
             "phi00": phi[0, 0],
@@ -458,12 +456,11 @@ class IntegralSlidingModeObserver(Observer):
         return self._row(_QP) + self._row(_E1)
 
     # -- one sample ----------------------------------------------------------------------
-    def _step(
+    def _observe(
         self,
         index: int,
         first: bool,
         q: FloatArray,
-        tau: FloatArray,
         v: FloatArray | None,
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
@@ -471,32 +468,24 @@ class IntegralSlidingModeObserver(Observer):
     ) -> int:
         P = self._params
         if self._compiled:
-            nx2 = self._sample(self._state, P, q, tau, first)
-            faults = int(P[_P_FAULTS])
-            if faults < 0:
-                self._check_finite(index, q=q, tau=tau)
-            q_used, x2, dh, hacc = self._views
+            nx2 = self._sample(self._state, P, q, first)
+            q_used, x2, dh, _ = self._views
             out_sliding[:] = self._s_view
         else:
             S = self._state
-            nx2 = self._sample(S, P, q.tolist(), tau.tolist(), first)
-            faults = int(P[_P_FAULTS])
-            if faults < 0:
-                self._check_finite(index, q=q, tau=tau)
-            q_used, x2, dh, hacc = self._row(_QU), self._row(_X2), self._row(_DH), self._hacc
+            nx2 = self._sample(S, P, q.tolist(), first)
+            q_used, x2, dh = self._row(_QU), self._row(_X2), self._row(_DH)
+            self._views = (q_used, x2, dh, self._hacc)
             out_sliding[:] = S[_S]
-        # Step 7: d̂_ext = M̂(q) d̂ (24) and the model acceleration a for the next
-        # interval, with τ_k held until t_{k+1}; the state keeps h·a.
+        # Step 7: d̂_ext = M̂(q_k) d̂ (24), through the output low-pass when there is one.
         d_out = dh
         if self._out_a > 0.0:
             # Output low-pass on d̂, exact for a held input: d̂_o ← a·d̂_o + (1 − a)·d̂.
             d_out = self._dh_out
             d_out *= self._out_a
             d_out += (1.0 - self._out_a) * np.asarray(dh)
-        self._finish(index, q_used, x2, d_out, tau, out_velocity, out_tau_ext, hacc, nx2)
-        hacc *= self._h
-        if not self._compiled:
-            self._state[_HACC] = hacc.tolist()
+        self._finish(index, q_used, x2, d_out, out_velocity, out_tau_ext, nx2)
+        faults = int(P[_P_FAULTS])
         # Fault.OUT_OF_BOUNDS: the injection saturated (‖u1‖ well beyond δ_u) or the
         # disturbance exceeds what it balances inside its layer, for OUT_OF_BOUNDS_TIME.
         if P[_P_U1] > self._oob_u1 or math.sqrt(float(np.dot(dh, dh))) > self.injection_capacity:
@@ -508,6 +497,15 @@ class IntegralSlidingModeObserver(Observer):
         else:
             self._oob_run = min(self._oob_run + 1, 0)
         return faults
+
+    def _command(self, tau: FloatArray) -> None:
+        # Step 7: the model acceleration a for the next interval, with τ_k held until
+        # t_{k+1}; the state keeps h·a.
+        q_used, x2, _, hacc = self._views
+        self._dyn.forward_dynamics(q_used, x2, tau, hacc)
+        hacc *= self._h
+        if not self._compiled:
+            self._state[_HACC] = hacc.tolist()
 
     # -- bandwidth -----------------------------------------------------------------------
     def _resolve_bandwidth(self, settings: ISMOSettings, gains: ISMOGains) -> ISMOSettings:

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from ismo._validation import nonnegative_scalar, positive_scalar
-from ismo.errors import InvalidParameterError, ObserverDivergedError, ShapeError
+from ismo.errors import InvalidParameterError, ShapeError
 from ismo.observers.base import FaultSettings, FloatArray, Observer
 
 if TYPE_CHECKING:
@@ -163,6 +163,8 @@ class KalmanObserver(Observer):
     """
 
     name = "kalman"
+    _label = "Kalman observer"
+    _divergence_hint = "Check the noise settings and that q is in radians."
 
     def __init__(
         self,
@@ -205,6 +207,7 @@ class KalmanObserver(Observer):
         self._phi[:n, 2 * n :] = 0.5 * h * h * eye
         self._phi[n : 2 * n, 2 * n :] = h * eye
         self._acc = np.zeros(n)
+        self._q = np.zeros(n)
 
     def _noise_for_delay(self, settings: KalmanSettings, delay: float) -> float:
         """σ_d [rad/s²/√s] whose estimate reaches ½ of a step after ``delay`` [s]."""
@@ -277,12 +280,11 @@ class KalmanObserver(Observer):
         phi[n : 2 * n, :n] = h * da_dq
         phi[n : 2 * n, n : 2 * n] = np.eye(n) + h * da_dv
 
-    def _step(
+    def _observe(
         self,
         index: int,
         first: bool,
         q: FloatArray,
-        tau: FloatArray,
         v: FloatArray | None,
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
@@ -307,17 +309,11 @@ class KalmanObserver(Observer):
             self._p[:] = 0.5 * (p + p.T)
             self.gain[:] = gain
         vel = x[n : 2 * n]
-        nx2 = math.sqrt(float(vel @ vel))
-        if not nx2 < self.divergence_threshold:
-            raise ObserverDivergedError(
-                f"Kalman observer diverged at sample {index}: ‖q̇̂‖ = {nx2!r} rad/s exceeds "
-                f"divergence_threshold = {self.divergence_threshold} rad/s; check the noise "
-                "settings and that q is in radians.",
-                step=index,
-            )
-        out_velocity[:] = vel
         out_sliding[:] = 0.0
         # The model is linearised at the measured q (the estimate is within σ_q of it).
-        out_tau_ext[:] = self._dyn.mass_times(q, x[2 * n :])
-        self._predict_terms(self._dyn.configuration(q), tau)
+        self._q[:] = q
+        self._finish(index, q, vel, x[2 * n :], out_velocity, out_tau_ext)
         return 0
+
+    def _command(self, tau: FloatArray) -> None:
+        self._predict_terms(self._dyn.configuration(self._q), tau)

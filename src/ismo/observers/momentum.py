@@ -185,12 +185,11 @@ class MomentumObserver(Observer):
             h -= dyn.friction(v)
         return p, h
 
-    def _step(
+    def _observe(
         self,
         index: int,
         first: bool,
         q: FloatArray,
-        tau: FloatArray,
         v: FloatArray | None,
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
@@ -213,7 +212,6 @@ class MomentumObserver(Observer):
             r += self._b * w
         self._p_prev[:] = p
         self._h_prev[:] = h
-        self._tau_prev[:] = tau
         out_velocity[:] = vel
         out_tau_ext[:] = self._r
         out_sliding[:] = 0.0
@@ -224,3 +222,7 @@ class MomentumObserver(Observer):
                 step=index,
             )
         return 0
+
+    def _command(self, tau: FloatArray) -> None:
+        # τ_k, held over the next interval, enters w_{k+1}.
+        self._tau_prev[:] = tau

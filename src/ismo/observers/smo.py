@@ -184,12 +184,11 @@ class SlidingModeObserver(Observer):
         self._dh[:] = 0.0
         self._acc[:] = 0.0
 
-    def _step(
+    def _observe(
         self,
         index: int,
         first: bool,
         q: FloatArray,
-        tau: FloatArray,
         v: FloatArray | None,
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
@@ -205,8 +204,12 @@ class SlidingModeObserver(Observer):
                 self._substep(dq)
         self._q_prev[:] = q
         out_sliding[:] = self._e1
-        self._finish(index, q, self._x2, self._dh, tau, out_velocity, out_tau_ext, self._acc)
+        self._finish(index, q, self._x2, self._dh, out_velocity, out_tau_ext)
         return 0
+
+    def _command(self, tau: FloatArray) -> None:
+        # The model acceleration for the next interval, τ_k held.
+        self._dyn.forward_dynamics(self._q_prev, self._x2, tau, self._acc)
 
     def _substep(self, dq: FloatArray) -> None:
         """One (sub)step: explicit prediction, then the implicit unit-vector term."""

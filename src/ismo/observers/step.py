@@ -17,8 +17,6 @@ import math
 import types
 from typing import Any
 
-import numpy as np
-
 __all__ = [
     "DEFAULT_FILTER_TIME_CONSTANT",
     "GLITCH",
@@ -29,11 +27,12 @@ __all__ = [
     "extraction_filter",
     "have_numba",
     "ismo_sample",
+    "saturation",
     "screen",
     "shrink_factor",
 ]
 
-#: Rows of the state array ``S``; ``c1``, ``g1``, ``g2`` and ``inv_effort`` are constant.
+#: Rows of the state array ``S``; ``c1``, ``g1`` and ``g2`` are constant.
 ROWS = (
     "x2",  # x̂2, velocity estimate [rad/s]
     "s",  # s, integral switching function (18) [rad]
@@ -48,7 +47,6 @@ ROWS = (
     "c1",  # 1 − hΓ1 per joint
     "g1",  # Γ1 per joint [1/s]
     "g2",  # Γ2 per joint [1/s]
-    "inv_effort",  # 1/effort limit per joint, 0 without a limit [1/(N m)]
     "sm",  # scratch: s⁻, then (s − s⁻)/h
     "w",  # scratch: e1 prediction w
     "u1",  # u1 of (50) [rad/s]
@@ -67,8 +65,7 @@ PARAMS = (
     "delta_u",
     "substeps",
     "glitch_threshold",  # [rad]; inf disables the spike test
-    "check_saturation",  # 1.0 or 0.0
-    "faults_out",  # output: fault bits, −1 for a non-finite input
+    "faults_out",  # output: the screen's fault bits
     "history",  # samples screened since the last (re)set
     "phi00",
     "phi01",
@@ -85,12 +82,12 @@ PARAMS = (
 _R = {name: i for i, name in enumerate(ROWS)}
 _X2, _S, _E1, _HACC, _DH, _DH2 = _R["x2"], _R["s"], _R["e1"], _R["hacc"], _R["dh"], _R["dh2"]
 _QP, _QP2, _QU, _X10 = _R["q_prev"], _R["q_prev2"], _R["q_used"], _R["x1_0"]
-_C1, _G1, _G2, _INV = _R["c1"], _R["g1"], _R["g2"], _R["inv_effort"]
+_C1, _G1, _G2 = _R["c1"], _R["g1"], _R["g2"]
 _SM, _W, _U1, _B, _EXT, _Y = _R["sm"], _R["w"], _R["u1"], _R["b"], _R["ext"], _R["y"]
 _P = {name: i for i, name in enumerate(PARAMS)}
 _H, _RHO, _ALPHA, _EPS = _P["h"], _P["rho_s"], _P["alpha_s"], _P["eps_s"]
 _DE, _DS, _DU, _M = _P["delta_e"], _P["delta_s"], _P["delta_u"], _P["substeps"]
-_GLITCH_THR, _CHECK_SAT = _P["glitch_threshold"], _P["check_saturation"]
+_GLITCH_THR = _P["glitch_threshold"]
 _FAULTS, _HISTORY = _P["faults_out"], _P["history"]
 _PHI00, _PHI01, _PHI10, _PHI11 = _P["phi00"], _P["phi01"], _P["phi10"], _P["phi11"]
 _GAM0, _GAM1, _U2_ONLY, _EULER = _P["gam0"], _P["gam1"], _P["u2_only"], _P["euler"]
@@ -98,7 +95,7 @@ _FEEDBACK, _Y_MAX, _U1_NORM = _P["feedback"], _P["y_max"], _P["u1_norm"]
 #: Default τ of the sliding-mode observers' extraction filter [s] (docs/theory.md,
 #: "Extraction filter").
 DEFAULT_FILTER_TIME_CONSTANT = 2.5e-3
-#: Fault bits set by :func:`screen`, as in :class:`ismo.observers.faults.Fault`.
+#: Fault bits set by :func:`screen` and :func:`saturation` (:class:`ismo.Fault`).
 GLITCH = 4
 SATURATION = 8
 
@@ -132,46 +129,31 @@ def shrink_factor(p: float, g: float, delta: float) -> float:
 
 def screen(
     q_in: Any,
-    tau: Any,
     q_prev: Any,
     q_prev2: Any,
-    inv_effort: Any,
     history: float,
     glitch_threshold: float,
-    check_saturation: bool,
     q_out: Any,
 ) -> int:
-    """Screen one sample (docs/theory.md, "Input screening and faults"; docs/reliability.md).
+    """Reject a position spike (docs/theory.md, "Input screening and faults").
 
-    Flags saturation (|τ_i|·inv_effort_i ≥ 1) and rejects a position spike: with two
-    samples of history, a q_k whose second difference |q_k − 2q_{k−1} + q_{k−2}| exceeds
-    ``glitch_threshold`` [rad] on any joint is replaced by the linear extrapolation.
+    With two samples of history, a q_k whose second difference
+    |q_k − 2q_{k−1} + q_{k−2}| exceeds ``glitch_threshold`` [rad] on any joint is replaced
+    by the linear extrapolation 2q_{k−1} − q_{k−2} (docs/reliability.md). The input must be
+    finite (the observer checks it first).
 
     Args:
         q_in: measured q_k [rad], shape (nv,).
-        tau: τ_k [N m], shape (nv,).
         q_prev: q_{k−1} as used [rad].
         q_prev2: q_{k−2} as used [rad].
-        inv_effort: 1/effort limit per joint [1/(N m)], 0 where a joint has none.
         history: samples screened since the last (re)set.
         glitch_threshold: spike threshold [rad]; ``inf`` disables the test.
-        check_saturation: whether to flag saturation.
         q_out: receives the q_k to use [rad].
 
     Returns:
-        The fault bits (:data:`GLITCH`, :data:`SATURATION`), or −1 for a non-finite q or τ,
-        in which case ``q_out`` is untouched.
+        :data:`GLITCH` when q_k was replaced, else 0.
     """
     n = len(q_in)
-    for i in range(n):
-        if not (math.isfinite(q_in[i]) and math.isfinite(tau[i])):
-            return -1
-    faults = 0
-    if check_saturation:
-        for i in range(n):
-            if abs(tau[i]) * inv_effort[i] >= 1.0:
-                faults |= SATURATION
-                break
     glitch = False
     if history >= 2.0:
         for i in range(n):
@@ -180,9 +162,23 @@ def screen(
                 break
     for i in range(n):
         q_out[i] = 2.0 * q_prev[i] - q_prev2[i] if glitch else q_in[i]
-    if glitch:
-        faults |= GLITCH
-    return faults
+    return GLITCH if glitch else 0
+
+
+def saturation(tau: Any, inv_effort: Any) -> int:
+    """Flag a saturated torque command (docs/theory.md, "Input screening and faults").
+
+    Args:
+        tau: τ_k [N m], shape (nv,).
+        inv_effort: 1/effort limit per joint [1/(N m)], 0 where a joint has none.
+
+    Returns:
+        :data:`SATURATION` when some |τ_i|·inv_effort_i ≥ 1, else 0.
+    """
+    for i in range(len(tau)):
+        if abs(tau[i]) * inv_effort[i] >= 1.0:
+            return SATURATION
+    return 0
 
 
 def extraction_filter(dh: Any, dh2: Any, ext: Any, P: Any) -> None:
@@ -369,33 +365,20 @@ def euler_interval(S: Any, P: Any) -> None:
     euler_inputs(S, P)
 
 
-def ismo_sample(S: Any, P: Any, q_in: Any, tau: Any, first: bool) -> float:
-    """The ISMO's sample update: screen q_k and τ_k, then advance the state to t_k.
+def ismo_sample(S: Any, P: Any, q_in: Any, first: bool) -> float:
+    """The ISMO's sample update: screen q_k, then advance the state to t_k.
 
     ``first`` marks the first sample after a (re)set: there s(0) = 0 by construction of
-    (18) (no reaching phase) and e1(0) = x̂1(0) − q_0. Steps 7 (d̂_ext = M̂ d̂ and the model
-    acceleration for the next interval) need Pinocchio and are done by the caller, which
-    writes h·a to row ``hacc``.
+    (18) (no reaching phase) and e1(0) = x̂1(0) − q_0. Step 7 (d̂_ext = M̂ d̂, and the model
+    acceleration for the next interval once τ_k is known) needs Pinocchio and is done by
+    the caller, which writes h·a to row ``hacc``.
 
     Returns:
-        ‖x̂2‖ at t_k [rad/s]. ``P[faults_out]`` receives the screen's fault bits, −1 for a
-        non-finite q or τ (then nothing else was changed); row ``q_used`` the q_k used.
+        ‖x̂2‖ at t_k [rad/s]. ``P[faults_out]`` receives the screen's fault bits and row
+        ``q_used`` the q_k used.
     """
     history = P[_HISTORY]
-    faults = screen(
-        q_in,
-        tau,
-        S[_QP],
-        S[_QP2],
-        S[_INV],
-        history,
-        P[_GLITCH_THR],
-        P[_CHECK_SAT] > 0.0,
-        S[_QU],
-    )
-    if faults < 0:
-        P[_FAULTS] = -1.0
-        return 0.0
+    faults = screen(q_in, S[_QP], S[_QP2], history, P[_GLITCH_THR], S[_QU])
     x2 = S[_X2]
     q = S[_QU]
     q_prev = S[_QP]
@@ -429,6 +412,7 @@ def ismo_sample(S: Any, P: Any, q_in: Any, tau: Any, first: bool) -> float:
 _FUNCTIONS = (
     "shrink_factor",
     "screen",
+    "saturation",
     "extraction_filter",
     "feedback_input",
     "implicit_interval",
@@ -470,8 +454,3 @@ def compiled() -> dict[str, Any]:
             namespace[name] = numba.njit(cache=True, nogil=True)(clone)
         _COMPILED = {name: namespace[name] for name in _FUNCTIONS}
     return _COMPILED
-
-
-def as_state(rows: np.ndarray, backend: str) -> Any:
-    """The state/parameter container of a backend: the array itself, or nested lists."""
-    return rows if backend == "numba" else rows.tolist()

@@ -132,6 +132,7 @@ class SuperTwistingObserver(Observer):
         self._dh = np.zeros(n)
         self._e = np.zeros(n)
         self._xi = np.zeros(n)
+        self._q = np.zeros(n)
 
     def _time_constant_for_delay(self, gains: SuperTwistingGains, delay: float) -> float:
         """τ_f [s] whose estimate reaches ½ of a step after ``delay`` [s]."""
@@ -156,12 +157,11 @@ class SuperTwistingObserver(Observer):
         self._acc[:] = 0.0
         self._xi[:] = 0.0
 
-    def _step(
+    def _observe(
         self,
         index: int,
         first: bool,
         q: FloatArray,
-        tau: FloatArray,
         v: FloatArray | None,
         out_velocity: FloatArray,
         out_tau_ext: FloatArray,
@@ -189,5 +189,10 @@ class SuperTwistingObserver(Observer):
             dh = self._dh
             dh += self._beta * (self.gains.alpha * xi - dh)
         out_sliding[:] = self._e
-        self._finish(index, q, x2, self._dh, tau, out_velocity, out_tau_ext, self._acc)
+        self._q[:] = q
+        self._finish(index, q, x2, self._dh, out_velocity, out_tau_ext)
         return 0
+
+    def _command(self, tau: FloatArray) -> None:
+        # The model acceleration for the next interval, τ_k held.
+        self._dyn.forward_dynamics(self._q, self._x2, tau, self._acc)

@@ -1,0 +1,325 @@
+"""Fault handling shared by every observer: the fault bits, their settings, and the rules.
+
+Every estimate carries fault bits (:class:`Fault`) and a validity flag,
+``valid = (faults == 0)`` (docs/reliability.md). Gaps in explicit timestamps are
+integrated across or reset, isolated position spikes are rejected, saturated torque
+commands are flagged. :class:`FaultStateMachine` runs these rules on every sample, around
+the observer's own ``_observe``/``_command``; :class:`~ismo.observers.base.Observer`
+inherits it. The spike and saturation tests themselves are
+:func:`ismo.observers.step.screen` and :func:`ismo.observers.step.saturation`, the same
+functions the ISMO's compiled update runs.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ismo._validation import positive_scalar, whole_number
+from ismo.errors import InvalidParameterError, ObserverDivergedError
+from ismo.observers import step as _step
+
+if TYPE_CHECKING:
+    from ismo.model.robot import Robot
+
+__all__ = ["UNLIMITED_SPEED", "Fault", "FaultSettings", "FaultStateMachine"]
+
+FloatArray = NDArray[np.float64]
+
+
+class Fault(enum.IntFlag):
+    """Why an estimate is not clean; bits of ``ObserverResult.faults``."""
+
+    NONE = 0
+    #: Samples were missing before this one; the observer integrated across the gap.
+    GAP = 1
+    #: The observer was re-initialised here (a gap longer than ``max_gap``, or a jump).
+    RESET = 2
+    #: This position sample was rejected as a spike and replaced by an extrapolation.
+    GLITCH = 4
+    #: A commanded torque was at or beyond the joint's effort limit.
+    SATURATION = 8
+    #: Within ``recovery_time`` after a RESET, or as many samples as were missing after
+    #: a GAP: the estimate is still settling.
+    RECOVERING = 16
+    #: The disturbance left the observer's design set: its injection saturated for longer
+    #: than a set time (ISMO: ``ismo.observers.ismo.OUT_OF_BOUNDS_TIME``).
+    OUT_OF_BOUNDS = 32
+
+
+_GLITCH = int(Fault.GLITCH)
+_SATURATION = int(Fault.SATURATION)
+_RECOVERING = int(Fault.RECOVERING)
+_RESTARTED = int(Fault.GAP | Fault.RESET)
+_RESET = int(Fault.RESET)
+#: Speed assumed for the first-difference test of a joint without a velocity limit
+#: [rad/s or m/s] (:class:`FaultSettings`).
+UNLIMITED_SPEED = 20.0
+
+
+@dataclass(frozen=True)
+class FaultSettings:
+    """How an observer treats faults in its input (settings; validated on construction).
+
+    Attributes:
+        max_gap: longest gap in the timestamps that is integrated across [s]; a longer
+            one re-initialises the observer at the next sample.
+        recovery_time: how long estimates stay flagged after a reset [s]; after a gap
+            that is integrated across, as many samples as were missing, at most this.
+        glitch_threshold: largest plausible |q_k − 2q_{k−1} + q_{k−2}| per joint
+            [rad or m]; this second difference is dt²·q̈, so the default 1e-2 rad is an
+            acceleration of 10⁴ rad/s² at 1 kHz. A sample beyond it is rejected and
+            replaced by the linear extrapolation. ``None`` disables the check.
+            The second sample after a (re)set has no second difference yet; there the
+            first difference |q_1 − q_0| is bounded by ``glitch_threshold`` + 2·dt·v_max
+            (v_max: the joint's velocity limit, or ``UNLIMITED_SPEED``), and beyond it
+            the observer is re-initialised at q_1, because either sample may be the bad one.
+        glitch_max_samples: more consecutive rejections than this are taken as a real
+            jump of the position: the observer is re-initialised there.
+        flag_saturation: flag samples whose |τ_i| reaches the effort limit of joint i.
+        check_units: refuse positions far outside the joint limits, the mark of a log in
+            degrees or millimetres (:func:`ismo.check_positions_plausible`), in
+            :meth:`Observer.reset` and on every sample of :meth:`Observer.estimate`.
+    """
+
+    max_gap: float = 0.05
+    recovery_time: float = 0.05
+    glitch_threshold: float | None = 1e-2
+    glitch_max_samples: int = 3
+    flag_saturation: bool = True
+    check_units: bool = True
+
+    def __post_init__(self) -> None:
+        """Validate every field."""
+        positive_scalar("max_gap", self.max_gap)
+        if not (math.isfinite(self.recovery_time) and self.recovery_time >= 0.0):
+            raise InvalidParameterError(
+                f"recovery_time must be finite and >= 0 [s], but got {self.recovery_time!r}."
+            )
+        if self.glitch_threshold is not None:
+            positive_scalar("glitch_threshold", self.glitch_threshold)
+        object.__setattr__(
+            self,
+            "glitch_max_samples",
+            whole_number("glitch_max_samples", self.glitch_max_samples, minimum=0),
+        )
+        for name in ("flag_saturation", "check_units"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidParameterError(
+                    f"{name} must be True or False, but got {getattr(self, name)!r}."
+                )
+
+
+class FaultStateMachine:
+    """The fault rules of :class:`FaultSettings`, run on every sample (a mixin).
+
+    The class using it provides ``nv``, ``dt``, ``fault_settings``, ``_screens_inside``
+    (True when its ``_observe`` screens q for spikes itself), ``_reset(q, **initial)``,
+    ``_observe(index, first, q, v, out_velocity, out_tau_ext, out_sliding) -> faults``,
+    ``_command(tau)`` and ``_initial_for_restart()``, and calls :meth:`_init_fault_state`
+    once and :meth:`_clear_fault_state` on every reset.
+    """
+
+    nv: int
+    dt: float
+    fault_settings: FaultSettings
+    _screens_inside: bool
+    _k: int
+
+    def _init_fault_state(self, robot: Robot) -> None:
+        """Precompute the limits the rules use and allocate their buffers."""
+        faults = self.fault_settings
+        lim = np.asarray(robot.effort_limits, dtype=float)
+        usable = np.isfinite(lim) & (lim > 0.0)
+        # 1/limit, 0 where a joint has no limit: |τ|·inv ≥ 1 means saturated.
+        self._inv_effort = np.where(usable, 1.0 / np.where(usable, lim, 1.0), 0.0)
+        self._check_saturation = bool(faults.flag_saturation and usable.any())
+        self._glitch = (
+            math.inf if faults.glitch_threshold is None else float(faults.glitch_threshold)
+        )
+        # Bound of |q_1 − q_0| for the second sample after a (re)set, which has no second
+        # difference to test: the spike threshold plus twice the joint's speed limit.
+        vlim = np.asarray(robot.velocity_limits, dtype=float)
+        speed = np.where(np.isfinite(vlim) & (vlim > 0.0), vlim, UNLIMITED_SPEED)
+        self._first_max = self._glitch + 2.0 * self.dt * speed
+        self._check_first = faults.glitch_threshold is not None
+        n = self.nv
+        self._q_first = np.zeros(n)
+        self._q_screened = np.zeros(n)
+        self._q1 = np.zeros(n)
+        self._q2 = np.zeros(n)
+        self._q_last = np.zeros(n)
+        self._tau_last = np.zeros(n)
+        self._scratch = np.zeros((3, n))
+        # The screen, compiled when numba is installed (the same source either way).
+        fns = _step.compiled() if _step.have_numba() else vars(_step)
+        self._screen_fn = fns["screen"]
+        self._saturation_fn = fns["saturation"]
+        self._index = 0
+        self._clear_fault_state(0.0)
+
+    def _clear_fault_state(self, t0: float) -> None:
+        """Forget the history: the next sample is the first of a run starting at ``t0``."""
+        self._t_last = t0 - self.dt
+        self._kl = 0
+        self._recover_until = -math.inf
+        self._glitch_run = 0
+        self._early_restarts = 0
+        self._n_hist = 0
+
+    def _observe_sample(
+        self,
+        k: int,
+        tk: float,
+        gap: int,
+        q: FloatArray,
+        v: FloatArray | None,
+        out_v: FloatArray,
+        out_tau: FloatArray,
+        out_s: FloatArray,
+    ) -> int:
+        """Run q_k through the fault rules and the observer's ``_observe``; return its bits."""
+        # Plain ints, not Fault members: IntFlag arithmetic costs microseconds per sample.
+        self._index = k
+        faults = 0
+        try:
+            if gap > 1:
+                faults = self._bridge(k, tk, gap, q)
+            kl = self._kl
+            if (
+                kl == 1
+                and self._check_first
+                and self._early_restarts < self.fault_settings.glitch_max_samples
+                and float(np.max(np.abs(q - self._q_first) - self._first_max)) > 0.0
+            ):
+                # No second difference yet: q_0 or q_1 is a spike, or q jumped. Start again
+                # from the newer sample, so that no estimate builds on the bad one; after
+                # glitch_max_samples such restarts in a row the motion is taken as real.
+                self._early_restarts += 1
+                faults |= self._restart(k, q, v, out_v, out_tau, out_s)
+            else:
+                if kl == 0:
+                    self._q_first[:] = q
+                elif kl == 1:
+                    self._early_restarts = 0
+                if self._screens_inside:
+                    faults |= self._observe(k, kl == 0, q, v, out_v, out_tau, out_s)
+                else:
+                    q_use, faults_in = self._screen(q)
+                    faults |= faults_in | self._observe(k, kl == 0, q_use, v, out_v, out_tau, out_s)
+                self._kl = kl + 1
+                if faults & _GLITCH:
+                    self._glitch_run += 1
+                    if self._glitch_run > self.fault_settings.glitch_max_samples:
+                        # Too many in a row for a spike: the position really jumped.
+                        faults = (faults & ~_GLITCH) | self._restart(k, q, v, out_v, out_tau, out_s)
+                elif self._glitch_run:
+                    self._glitch_run = 0
+        except ObserverDivergedError:
+            self._k = -1  # the state is unusable until reset()
+            raise
+        if faults & _RESTARTED:
+            self._recover_until = max(self._recover_until, tk + self._recovery(faults, gap))
+        elif tk < self._recover_until:
+            faults |= _RECOVERING
+        self._t_last = tk
+        self._q_last[:] = q
+        return faults
+
+    def _recovery(self, faults: int, gap: int) -> float:
+        """How long estimates stay flagged RECOVERING after a RESET or a bridged GAP [s].
+
+        After a reset, ``recovery_time``. After a gap of ``gap − 1`` missing samples that
+        was integrated across, as many samples as were missing (at most
+        ``recovery_time``): the bridge's error in q is second order in the gap and decays
+        within a few samples, so one dropped sample costs two flagged samples (the GAP
+        sample and one RECOVERING), not ``recovery_time``.
+        """
+        settings = self.fault_settings
+        if faults & _RESET:
+            return settings.recovery_time
+        return min(settings.recovery_time, (gap - 1 + 0.5) * self.dt)
+
+    def _command_sample(self, tau: FloatArray) -> int:
+        """Flag a saturated τ_k and hand it to the observer's ``_command``; return the bits."""
+        faults = self._saturation_fn(tau, self._inv_effort) if self._check_saturation else 0
+        self._command(tau)
+        self._tau_last[:] = tau
+        return int(faults)
+
+    def _bridge(self, k: int, tk: float, gap: int, q: FloatArray) -> int:
+        """Integrate across ``gap − 1`` missing samples, or reset after a long gap."""
+        if tk - self._t_last > self.fault_settings.max_gap:
+            self._kl = 0
+            self._n_hist = 0
+            self._reset(q, **self._initial_for_restart())
+            return int(Fault.RESET)
+        # q linear between the samples, τ held: the best guess for what was not logged.
+        buf = self._scratch
+        q0 = self._q_last.copy()
+        for j in range(1, gap):
+            qj = q0 + (j / gap) * (q - q0)
+            if not self._screens_inside:
+                qj = self._screen(qj)[0]
+            self._observe(k, self._kl == 0, qj, None, buf[0], buf[1], buf[2])
+            self._command(self._tau_last)
+            self._kl += 1
+        return int(Fault.GAP)
+
+    def _restart(
+        self,
+        k: int,
+        q: FloatArray,
+        v: FloatArray | None,
+        out_v: FloatArray,
+        out_tau: FloatArray,
+        out_s: FloatArray,
+    ) -> int:
+        """Re-initialise at the measured ``q`` and process it as a first sample."""
+        self._kl = 0
+        self._n_hist = 0
+        self._glitch_run = 0
+        self._reset(q, **self._initial_for_restart())
+        if not self._screens_inside:
+            self._screen(q)
+        self._q_first[:] = q
+        faults = self._observe(k, True, q, v, out_v, out_tau, out_s)
+        self._kl = 1
+        return int(faults & ~Fault.GLITCH) | int(Fault.RESET)
+
+    def _screen(self, q: FloatArray) -> tuple[FloatArray, int]:
+        """Reject a position spike (:func:`ismo.observers.step.screen`); (q to use, bits)."""
+        q_use = self._q_screened
+        faults = self._screen_fn(q, self._q1, self._q2, float(self._n_hist), self._glitch, q_use)
+        self._q2[:] = self._q1
+        self._q1[:] = q_use
+        self._n_hist += 1
+        return q_use, int(faults)
+
+    # -- provided by the observer ----------------------------------------------------------
+    def _reset(self, q0: FloatArray, **initial: Any) -> None:
+        raise NotImplementedError
+
+    def _observe(
+        self,
+        index: int,
+        first: bool,
+        q: FloatArray,
+        v: FloatArray | None,
+        out_velocity: FloatArray,
+        out_tau_ext: FloatArray,
+        out_sliding: FloatArray,
+    ) -> int:
+        raise NotImplementedError
+
+    def _command(self, tau: FloatArray) -> None:
+        raise NotImplementedError
+
+    def _initial_for_restart(self) -> dict[str, Any]:
+        """Initial state for a fault-induced re-initialisation: the defaults."""
+        return {}
