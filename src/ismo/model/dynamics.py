@@ -171,16 +171,19 @@ class Dynamics:
             ``M(q) x`` [N m or N], shape (nv,).
         """
         if self._model0 is None:
-            # A copy: the robot's model is never mutated.
-            model0 = pin.Model(self.model)
-            model0.gravity = pin.Motion.Zero()
-            self._model0 = model0
-            self._data0 = model0.createData()
+            self._gravity_free()
         mx = pin.rnea(self._model0, self._data0, self.configuration(q), self._zero, x)
         if out is None:
             return np.array(mx)
         out[:] = mx
         return out
+
+    def _gravity_free(self) -> None:
+        """Build the gravity-free copy of the model that M·x uses (the model is not mutated)."""
+        model0 = pin.Model(self.model)
+        model0.gravity = pin.Motion.Zero()
+        self._model0 = model0
+        self._data0 = model0.createData()
 
     def frame_jacobian(self, q: FloatArray, frame_id: int, reference: str = "world") -> FloatArray:
         """Jacobian of a frame, shape (6, nv): linear rows [m/rad] first, angular [1] last.

@@ -110,7 +110,7 @@ class Observer(FaultStateMachine, abc.ABC):
         self._s = np.zeros(self.nv)
         # Between observe() and command(): the time and fault bits of the open sample.
         self._open = False
-        self._open_t = 0.0
+        self._open_timed = False
         self._initial: dict[str, Any] = {}
 
     # -- streaming -----------------------------------------------------------------------
@@ -176,6 +176,9 @@ class Observer(FaultStateMachine, abc.ABC):
         tk, gap = self._time(t, k)
         faults = self._observe_sample(k, tk, gap, q, v, self._v, self._tau, self._s)
         faults |= self._command_sample(tau)
+        if t is not None:  # what a gap before the next sample bridges from
+            self._q_last[:] = q
+            self._tau_last[:] = tau
         self._k = k + 1
         return ObserverStep(k, tk, self._v.copy(), self._tau.copy(), self._s.copy(), faults)
 
@@ -206,7 +209,9 @@ class Observer(FaultStateMachine, abc.ABC):
         tk, gap = self._time(t, k)
         faults = self._observe_sample(k, tk, gap, q, v, self._v, self._tau, self._s)
         self._open = True
-        self._open_t = tk
+        self._open_timed = t is not None
+        if t is not None:  # what a gap before the next sample bridges from
+            self._q_last[:] = q
         return ObserverStep(k, tk, self._v.copy(), self._tau.copy(), self._s.copy(), faults)
 
     def command(self, tau: Any) -> int:
@@ -232,6 +237,8 @@ class Observer(FaultStateMachine, abc.ABC):
             )
         tau = self._checked_tau(tau, k)
         faults = self._command_sample(tau)
+        if self._open_timed:
+            self._tau_last[:] = tau
         self._open = False
         self._k = k + 1
         return faults
@@ -443,6 +450,9 @@ class Observer(FaultStateMachine, abc.ABC):
         command = self._command_sample
         for k in range(n):
             gap = 1 if gaps is None else int(gaps[k])
+            if gap > 1:
+                self._q_last[:] = q[k - 1]
+                self._tau_last[:] = tau[k - 1]
             faults[k] = observe(
                 k,
                 float(times[k]),

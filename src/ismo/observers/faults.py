@@ -228,7 +228,6 @@ class FaultStateMachine:
         elif tk < self._recover_until:
             faults |= _RECOVERING
         self._t_last = tk
-        self._q_last[:] = q
         return faults
 
     def _recovery(self, faults: int, gap: int) -> float:
@@ -249,11 +248,13 @@ class FaultStateMachine:
         """Flag a saturated τ_k and hand it to the observer's ``_command``; return the bits."""
         faults = self._saturation_fn(tau, self._inv_effort) if self._check_saturation else 0
         self._command(tau)
-        self._tau_last[:] = tau
         return int(faults)
 
     def _bridge(self, k: int, tk: float, gap: int, q: FloatArray) -> int:
-        """Integrate across ``gap − 1`` missing samples, or reset after a long gap."""
+        """Integrate across ``gap − 1`` missing samples, or reset after a long gap.
+
+        The caller has stored the last sample's q and τ in ``_q_last``/``_tau_last``.
+        """
         if tk - self._t_last > self.fault_settings.max_gap:
             self._kl = 0
             self._n_hist = 0

@@ -64,7 +64,7 @@ _MAX_SUBSTEPS = 1000
 #: ``substeps=`` is given.
 MAX_AUTO_SUBSTEPS = 10
 _ROW = {name: i for i, name in enumerate(step.ROWS)}
-_X2, _S, _E1, _HACC, _DH = _ROW["x2"], _ROW["s"], _ROW["e1"], _ROW["hacc"], _ROW["dh"]
+_X2, _S, _E1, _ACC, _DH = _ROW["x2"], _ROW["s"], _ROW["e1"], _ROW["acc"], _ROW["dh"]
 _QP, _QU, _X10 = _ROW["q_prev"], _ROW["q_used"], _ROW["x1_0"]
 _CONSTANT_ROWS = ("c1", "g1", "g2")
 _P_FAULTS = step.PARAMS.index("faults_out")
@@ -410,10 +410,10 @@ class IntegralSlidingModeObserver(Observer):
         self._sample = step.compiled()["ismo_sample"] if compiled else step.ismo_sample
         self._compiled = compiled
         # Row views the tail reads and writes (numba: into the state; numpy: a buffer).
-        self._views = (rows[_QU], rows[_X2], rows[_DH], rows[_HACC])
+        self._views = (rows[_QU], rows[_X2], rows[_DH], rows[_ACC])
         self._dh_out = np.zeros(n)
         self._s_view = rows[_S]
-        self._hacc = np.zeros(n)
+        self._acc = np.zeros(n)
         self._state_rows = [i for i, r in enumerate(step.ROWS) if r not in _CONSTANT_ROWS]
         self._screens_inside = True
 
@@ -475,7 +475,7 @@ class IntegralSlidingModeObserver(Observer):
             S = self._state
             nx2 = self._sample(S, P, q.tolist(), first)
             q_used, x2, dh = self._row(_QU), self._row(_X2), self._row(_DH)
-            self._views = (q_used, x2, dh, self._hacc)
+            self._views = (q_used, x2, dh, self._acc)
             out_sliding[:] = S[_S]
         # Step 7: d̂_ext = M̂(q_k) d̂ (24), through the output low-pass when there is one.
         d_out = dh
@@ -500,12 +500,11 @@ class IntegralSlidingModeObserver(Observer):
 
     def _command(self, tau: FloatArray) -> None:
         # Step 7: the model acceleration a for the next interval, with τ_k held until
-        # t_{k+1}; the state keeps h·a.
-        q_used, x2, _, hacc = self._views
-        self._dyn.forward_dynamics(q_used, x2, tau, hacc)
-        hacc *= self._h
+        # t_{k+1}.
+        q_used, x2, _, acc = self._views
+        self._dyn.forward_dynamics(q_used, x2, tau, acc)
         if not self._compiled:
-            self._state[_HACC] = hacc.tolist()
+            self._state[_ACC] = acc.tolist()
 
     # -- bandwidth -----------------------------------------------------------------------
     def _resolve_bandwidth(self, settings: ISMOSettings, gains: ISMOGains) -> ISMOSettings:
@@ -613,7 +612,7 @@ def feedback_stability_limit(
         def sample(x: FloatArray) -> FloatArray:
             for r, v in zip(used, x, strict=True):
                 obs._state[r] = [float(v)]
-            obs._state[_HACC] = [0.0]
+            obs._state[_ACC] = [0.0]
             obs._sample(obs._state, obs._params, [0.0], [0.0], False)
             return np.array([obs._state[r][0] for r in used])
 

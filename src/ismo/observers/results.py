@@ -97,8 +97,6 @@ class ObserverStep:
         tau_ext: estimated external joint torque d̂_ext [N m].
         sliding: switching function s [rad].
         faults: the :class:`~ismo.observers.faults.Fault` bits of this sample.
-        valid: ``faults == 0``, derived (not a constructor argument): False when the
-            estimate is known to be affected by a fault.
     """
 
     k: int
@@ -107,8 +105,8 @@ class ObserverStep:
     tau_ext: FloatArray
     sliding: FloatArray
     faults: int = 0
-    valid: bool = field(init=False)
 
-    def __post_init__(self) -> None:
-        """Derive ``valid`` from ``faults``."""
-        object.__setattr__(self, "valid", self.faults == 0)
+    @property
+    def valid(self) -> bool:
+        """``faults == 0``: False when the estimate is known to be affected by a fault."""
+        return self.faults == 0

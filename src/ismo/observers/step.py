@@ -37,7 +37,7 @@ ROWS = (
     "x2",  # x̂2, velocity estimate [rad/s]
     "s",  # s, integral switching function (18) [rad]
     "e1",  # e1 = x̂1 − x1 [rad]
-    "hacc",  # h·a, model acceleration a = M̂⁻¹(τ − Ĉx̂2 − Ĝ − F̂) times the (sub)step [rad/s]
+    "acc",  # model acceleration a = ABA(q, x̂2, τ − F̂(x̂2)) of the interval [rad/s²]
     "dh",  # d̂, first state of the extraction filter [rad/s²]
     "dh2",  # second state of the extraction filter
     "q_prev",  # q_{k−1} as used [rad]
@@ -80,7 +80,7 @@ PARAMS = (
     "u1_norm",  # output: largest ‖u1‖ over the sample's (sub)steps [rad/s]
 )
 _R = {name: i for i, name in enumerate(ROWS)}
-_X2, _S, _E1, _HACC, _DH, _DH2 = _R["x2"], _R["s"], _R["e1"], _R["hacc"], _R["dh"], _R["dh2"]
+_X2, _S, _E1, _ACC, _DH, _DH2 = _R["x2"], _R["s"], _R["e1"], _R["acc"], _R["dh"], _R["dh2"]
 _QP, _QP2, _QU, _X10 = _R["q_prev"], _R["q_prev2"], _R["q_used"], _R["x1_0"]
 _C1, _G1, _G2 = _R["c1"], _R["g1"], _R["g2"]
 _SM, _W, _U1, _B, _EXT, _Y = _R["sm"], _R["w"], _R["u1"], _R["b"], _R["ext"], _R["y"]
@@ -138,7 +138,7 @@ def screen(
     """Reject a position spike (docs/theory.md, "Input screening and faults").
 
     With two samples of history, a q_k whose second difference
-    |q_k − 2q_{k−1} + q_{k−2}| exceeds ``glitch_threshold`` [rad] on any joint is replaced
+    ``|q_k − 2 q_{k−1} + q_{k−2}|`` exceeds ``glitch_threshold`` [rad] on any joint is replaced
     by the linear extrapolation 2q_{k−1} − q_{k−2} (docs/reliability.md). The input must be
     finite (the observer checks it first).
 
@@ -222,7 +222,7 @@ def implicit_interval(S: Any, P: Any) -> None:
     x2 = S[_X2]
     s = S[_S]
     e1 = S[_E1]
-    hacc = S[_HACC]
+    acc = S[_ACC]
     q = S[_QU]
     q_prev = S[_QP]
     c1 = S[_C1]
@@ -250,7 +250,7 @@ def implicit_interval(S: Any, P: Any) -> None:
             sm[i] = v
             nsm2 += v * v
             # Step 2: x̂2⁻ = x̂2 + h·a, plus h·d̂ with disturbance feedback.
-            x2[i] += hacc[i]
+            x2[i] += h * acc[i]
             if feedback:
                 x2[i] += h * dh[i]
             nx2 += x2[i] * x2[i]
@@ -344,7 +344,7 @@ def euler_interval(S: Any, P: Any) -> None:
     x2 = S[_X2]
     s = S[_S]
     e1 = S[_E1]
-    hacc = S[_HACC]
+    acc = S[_ACC]
     q = S[_QU]
     q_prev = S[_QP]
     g1 = S[_G1]
@@ -359,7 +359,7 @@ def euler_interval(S: Any, P: Any) -> None:
         # ṡ = e2 − k_s s/(‖s‖+δ_s) and ė1 = x̂2 − ẋ1 − Γ1 e1 + u1, both at t_{k−1}.
         s[i] += h * x2[i] + h * b[i] - dq
         e1[i] += h * (x2[i] - g1[i] * e1[i] + u1[i]) - dq
-        x2[i] += hacc[i] + h * y[i]
+        x2[i] += h * acc[i] + h * y[i]
         if feedback:
             x2[i] += h * dh[i]
     euler_inputs(S, P)
@@ -371,7 +371,7 @@ def ismo_sample(S: Any, P: Any, q_in: Any, first: bool) -> float:
     ``first`` marks the first sample after a (re)set: there s(0) = 0 by construction of
     (18) (no reaching phase) and e1(0) = x̂1(0) − q_0. Step 7 (d̂_ext = M̂ d̂, and the model
     acceleration for the next interval once τ_k is known) needs Pinocchio and is done by
-    the caller, which writes h·a to row ``hacc``.
+    the caller, which writes a to row ``acc``.
 
     Returns:
         ‖x̂2‖ at t_k [rad/s]. ``P[faults_out]`` receives the screen's fault bits and row

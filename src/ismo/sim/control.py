@@ -246,10 +246,10 @@ def simulate_admittance(
     """Simulate plant, observer and admittance controller together, sample by sample.
 
     The plant is :func:`ismo.sim.simulation.simulate` (RK4, ZOH torque). At each sample t_k
-    the controller uses the observer's estimates of sample k−1 (x̂2 = 0 and d̂_ext = 0 at
-    k = 0), then the observer processes (q_k, τ_k): the observer API needs τ_k, which
-    holds over [t_k, t_{k+1}), in the same call that returns its estimate of sample k, so
-    the loop carries one sample of delay. The controller never sees the true velocity.
+    the observer first processes q_k (:meth:`~ismo.Observer.observe`, which needs only
+    τ_0..τ_{k−1}), the controller computes τ_k from that estimate of sample k, and the
+    observer takes τ_k (:meth:`~ismo.Observer.command`), held over [t_k, t_{k+1}): the
+    loop has no one-sample delay. The controller never sees the true velocity.
 
     Args:
         robot: the controller's model.
@@ -283,8 +283,6 @@ def simulate_admittance(
     q_start = as_vector("q0", qd0 if q0 is None else q0, nv, nq=robot.nq)
     v_start = as_vector("v0", vd0 if v0 is None else v0, nv)
     observer.reset(q_start)
-    est_v = np.zeros(nv)
-    est_d = np.zeros(nv)
     log_qd: list[FloatArray] = []
     log_qr: list[FloatArray] = []
     log_v: list[FloatArray] = []
@@ -292,15 +290,14 @@ def simulate_admittance(
 
     def control(t: float, q: FloatArray, v: FloatArray) -> FloatArray:
         # v (the true velocity) is deliberately unused: the loop is velocity-sensorless.
-        nonlocal est_v, est_d
+        est = observer.observe(q)
         ref = reference(t)
-        tau = ctrl.step(t, q, est_v, est_d, ref)
+        tau = ctrl.step(t, q, est.velocity, est.tau_ext, ref)
+        observer.command(tau)
         log_qd.append(np.asarray(ref[0], dtype=np.float64))
         log_qr.append(ctrl.q_r)
-        log_v.append(est_v)
-        log_d.append(est_d)
-        out = observer.update(q, tau)
-        est_v, est_d = out.velocity, out.tau_ext
+        log_v.append(est.velocity)
+        log_d.append(est.tau_ext)
         return tau
 
     try:
