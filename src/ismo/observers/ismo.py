@@ -607,13 +607,14 @@ def feedback_stability_limit(
             ),
         )
         obs.reset(np.zeros(1))
-        obs._step(0, True, np.zeros(1), np.zeros(1), None, *np.zeros((3, 1)))
+        obs._observe(0, True, np.zeros(1), None, *np.zeros((3, 1)))
+        obs._command(np.zeros(1))
 
         def sample(x: FloatArray) -> FloatArray:
             for r, v in zip(used, x, strict=True):
                 obs._state[r] = [float(v)]
             obs._state[_ACC] = [0.0]
-            obs._sample(obs._state, obs._params, [0.0], [0.0], False)
+            obs._sample(obs._state, obs._params, [0.0], False)
             return np.array([obs._state[r][0] for r in used])
 
         eps = 1e-9
