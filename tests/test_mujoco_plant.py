@@ -281,3 +281,25 @@ def test_mujoco_run_velocity_with_v_as_deprecated_alias() -> None:
     run = MujocoRun(**{n: np.zeros(2) for n in names})
     with pytest.warns(DeprecationWarning, match=r"MujocoRun\.v "):
         assert run.v is run.velocity
+
+
+def test_torques_beyond_the_effort_limits_are_reported_once_as_by_simulate() -> None:
+    _mujoco()
+    import warnings
+
+    from ismo.sim.mujoco_plant import MujocoPlant
+    from ismo.sim.simulation import EffortLimitWarning
+
+    robot = Robot.paper_arm()  # 60 N m per joint
+    plant = MujocoPlant(robot, timestep=1e-3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        plant.simulate(
+            lambda t, q, v: np.array([90.0 if t < 0.01 else 0.0, 0.0, 0.0]),
+            q0=np.zeros(3),
+            v0=np.zeros(3),
+            duration=0.05,
+            dt=1e-3,
+        )
+    (w,) = [w for w in caught if issubclass(w.category, EffortLimitWarning)]
+    assert "joint1, 1.5× its limit of 60" in str(w.message)

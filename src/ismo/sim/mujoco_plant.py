@@ -35,6 +35,7 @@ from ismo.errors import (
     UnsupportedModelError,
     URDFError,
 )
+from ismo.sim.simulation import warn_effort_limits
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -552,6 +553,10 @@ class MujocoPlant:
         Returns:
             The run with its ground truth.
 
+        Warns:
+            EffortLimitWarning: once per run, if the controller commanded torques beyond
+                the robot's effort limits, as :func:`ismo.simulate` does.
+
         Raises:
             InvalidParameterError: dt is not a multiple of the timestep.
             ObserverDivergedError: the plant state became non-finite.
@@ -652,6 +657,7 @@ class MujocoPlant:
                     "check the controller gains and the timestep.",
                     step=k,
                 )
+        warn_effort_limits(robot, out["tau"])
         q_true = out["q"]
         q_meas = q_true.copy() if quantization is None else _measure(q_true, quantization)
         return MujocoRun(

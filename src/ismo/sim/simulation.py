@@ -157,7 +157,7 @@ def simulate(
                 "check the controller gains.",
                 step=k,
             )
-    _warn_effort(robot, out_tau)
+    warn_effort_limits(robot, out_tau)
     return SimulationResult(
         t=np.arange(n, dtype=np.float64) * dt,
         q=out_q,
@@ -172,8 +172,13 @@ class EffortLimitWarning(UserWarning):
     """A simulated controller commanded torques beyond the robot's effort limits."""
 
 
-def _warn_effort(robot: Robot, tau: FloatArray) -> None:
-    """Warn once if any commanded torque exceeds a finite, positive effort limit."""
+def warn_effort_limits(robot: Robot, tau: FloatArray) -> None:
+    """Warn once (:class:`EffortLimitWarning`) if a commanded torque exceeds its limit.
+
+    Args:
+        robot: the robot; joints without a finite, positive effort limit are skipped.
+        tau: the commanded torques of a run, shape (N, nv) [N m or N].
+    """
     limit = np.asarray(robot.effort_limits, dtype=np.float64)
     known = np.isfinite(limit) & (limit > 0.0)
     if not known.any():
