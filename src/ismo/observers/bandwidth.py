@@ -87,7 +87,7 @@ def half_step_delay(observer: Observer, *, duration: float) -> float:
 
 def solve_for_delay(
     delay: float,
-    build: Callable[[float], Observer],
+    build: Callable[[Robot, float], Observer],
     *,
     lower: float,
     upper: float,
@@ -98,7 +98,8 @@ def solve_for_delay(
 
     Args:
         delay: the requested delay [s].
-        build: p ↦ an observer for :func:`calibration_joint` with parameter p.
+        build: (joint, p) ↦ an observer for ``joint`` (the :func:`calibration_joint`,
+            built once here) with parameter p.
         lower: smallest p searched (same unit as p).
         upper: largest p searched.
         increasing: True when the delay grows with p (a filter time constant), False
@@ -114,9 +115,10 @@ def solve_for_delay(
     """
     delay = positive_scalar("delay", delay)
     span = 4.0 * delay + 0.02
+    joint = calibration_joint()
 
     def measured(p: float) -> float:
-        return half_step_delay(build(p), duration=span)
+        return half_step_delay(build(joint, p), duration=span)
 
     lo, hi = math.log(lower), math.log(upper)
     d_lo, d_hi = measured(lower), measured(upper)

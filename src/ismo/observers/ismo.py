@@ -527,15 +527,14 @@ class IntegralSlidingModeObserver(Observer):
         tau_o = settings.output_filter_time_constant
         if tau_o is None:
             tau_o = OUTPUT_FILTER_SHARE * delay if delay >= OUTPUT_FILTER_FROM_DELAY else 0.0
-        from ismo.observers.bandwidth import calibration_joint, solve_for_delay
+        from ismo.observers.bandwidth import solve_for_delay
 
-        joint = calibration_joint()
         one = _one_joint_gains(gains)
         base = dataclasses.replace(
             settings, extraction_filter=kind, delay=None, output_filter_time_constant=tau_o
         )
 
-        def build(tc: float) -> IntegralSlidingModeObserver:
+        def build(joint: Robot, tc: float) -> IntegralSlidingModeObserver:
             return IntegralSlidingModeObserver(
                 joint,
                 one,

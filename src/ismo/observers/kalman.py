@@ -211,12 +211,11 @@ class KalmanObserver(Observer):
 
     def _noise_for_delay(self, settings: KalmanSettings, delay: float) -> float:
         """σ_d [rad/s²/√s] whose estimate reaches ½ of a step after ``delay`` [s]."""
-        from ismo.observers.bandwidth import calibration_joint, solve_for_delay
+        from ismo.observers.bandwidth import solve_for_delay
 
-        joint = calibration_joint()
         return solve_for_delay(
             delay,
-            lambda sd: KalmanObserver(
+            lambda joint, sd: KalmanObserver(
                 joint, self.dt, settings=settings.replace(disturbance_noise=sd)
             ),
             lower=1e-3,

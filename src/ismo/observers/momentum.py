@@ -150,12 +150,13 @@ class MomentumObserver(Observer):
 
     def _gain_for_delay(self, delay: float) -> float:
         """K_O [1/s] whose estimate reaches ½ of a step after ``delay`` [s]."""
-        from ismo.observers.bandwidth import calibration_joint, solve_for_delay
+        from ismo.observers.bandwidth import solve_for_delay
 
-        joint = calibration_joint()
         return solve_for_delay(
             delay,
-            lambda k: MomentumObserver(joint, self.dt, gains=k, differentiator=self.differentiator),
+            lambda joint, k: MomentumObserver(
+                joint, self.dt, gains=k, differentiator=self.differentiator
+            ),
             lower=0.1,
             upper=20.0 / self.dt,
             increasing=False,

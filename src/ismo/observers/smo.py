@@ -164,12 +164,13 @@ class SlidingModeObserver(Observer):
 
     def _time_constant_for_delay(self, gains: SMOGains, delay: float) -> float:
         """τ_f [s] whose estimate reaches ½ of a step after ``delay`` [s]."""
-        from ismo.observers.bandwidth import calibration_joint, solve_for_delay
+        from ismo.observers.bandwidth import solve_for_delay
 
-        joint = calibration_joint()
         return solve_for_delay(
             delay,
-            lambda tf: SlidingModeObserver(joint, self.dt, gains=gains, filter_time_constant=tf),
+            lambda joint, tf: SlidingModeObserver(
+                joint, self.dt, gains=gains, filter_time_constant=tf
+            ),
             lower=1e-2 * self.dt,
             upper=1.0,
             increasing=True,
