@@ -42,6 +42,7 @@ BRANCHES = {
     "first order": {"extraction_filter": "first_order"},
     "butterworth": {"extraction_filter": "butterworth"},
     "no feedback": {"disturbance_feedback": False},
+    "output low-pass": {"output_filter_time_constant": 5e-3},
     "substeps": {"substeps": 3},
     "euler": {"discretization": "euler", "extraction_filter": "first_order"},
     "euler u2": {"discretization": "euler", "extraction": "u2"},
@@ -203,3 +204,50 @@ def test_faults_settings_reach_the_step(paper_arm, run):
         paper_arm, ISMOGains.paper(), 1e-3, faults=FaultSettings(glitch_threshold=None)
     )
     assert not np.any(obs.estimate(q, run.tau[:200]).faults)
+
+
+def test_fault_bits_of_the_step_are_the_fault_flags() -> None:
+    assert step.GLITCH == ismo.Fault.GLITCH
+    assert step.SATURATION == ismo.Fault.SATURATION
+    assert step.OUT_OF_BOUNDS == ismo.Fault.OUT_OF_BOUNDS
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_saturation_and_finite_flag_every_non_finite_entry(backend: str) -> None:
+    if backend == "numba":
+        pytest.importorskip("numba")
+    fns = step.compiled() if backend == "numba" else vars(step)
+    inv = np.array([0.0, 0.1, 0.5])
+    assert fns["saturation"](np.array([100.0, 1.0, 1.0]), inv) == 0  # joint 0 has no limit
+    assert fns["saturation"](np.array([0.0, 10.0, 0.0]), inv) == step.SATURATION
+    for bad in (math.nan, math.inf, -math.inf):
+        for i in range(3):
+            tau = np.array([1.0, 12.0, 0.0])  # saturated too: NOT_FINITE wins
+            tau[i] = bad
+            assert fns["saturation"](tau, inv) == step.NOT_FINITE
+            assert fns["finite"](tau) is False
+    assert fns["finite"](np.array([1e308, -1e308, 0.0])) is True
+
+
+def test_output_low_pass_in_the_step_is_exact_for_a_held_input() -> None:
+    """step.output: d̂_o ← a·d̂_o + (1 − a)·d̂ with a = exp(−dt/τ_o), computed by hand."""
+    robot = ismo.Robot.paper_arm()
+    tau_o = 5e-3
+    obs = IntegralSlidingModeObserver(
+        robot, ISMOGains.paper(), 1e-3, output_filter_time_constant=tau_o, backend="numpy"
+    )
+    ref = IntegralSlidingModeObserver(robot, ISMOGains.paper(), 1e-3, backend="numpy")
+    rng = np.random.default_rng(3)
+    q = np.cumsum(rng.normal(scale=1e-4, size=(200, 3)), axis=0)
+    tau = rng.normal(scale=1.0, size=(200, 3))
+    a = math.exp(-1e-3 / tau_o)
+    obs.reset(q[0])
+    ref.reset(q[0])
+    d_o = np.zeros(3)
+    for k in range(200):
+        got = obs.update(q[k], tau[k])
+        raw = ref.update(q[k], tau[k])
+        # d̂_ext = M̂(q) d̂, linear in d̂: the filtered output is M̂(q)·(filtered d̂).
+        d_raw = np.linalg.solve(robot.mass_matrix(q[k]), raw.tau_ext)
+        d_o = a * d_o + (1.0 - a) * d_raw
+        np.testing.assert_allclose(got.tau_ext, robot.mass_matrix(q[k]) @ d_o, atol=1e-9)

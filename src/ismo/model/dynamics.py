@@ -153,7 +153,8 @@ class Dynamics:
         """
         if self.friction is not None:
             tau = tau - self.friction(v)
-        acc = pin.aba(self.model, self.data, self.configuration(q), v, tau)
+        q_pin = q if self._maps is None else self.configuration(q)
+        acc = pin.aba(self.model, self.data, q_pin, v, tau)
         if out is None:
             return np.array(acc)
         out[:] = acc
@@ -172,7 +173,8 @@ class Dynamics:
         """
         if self._model0 is None:
             self._gravity_free()
-        mx = pin.rnea(self._model0, self._data0, self.configuration(q), self._zero, x)
+        q_pin = q if self._maps is None else self.configuration(q)
+        mx = pin.rnea(self._model0, self._data0, q_pin, self._zero, x)
         if out is None:
             return np.array(mx)
         out[:] = mx

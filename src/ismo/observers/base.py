@@ -164,18 +164,24 @@ class Observer(FaultStateMachine, abc.ABC):
             ObserverStateError: not reset, or :meth:`observe` is waiting for its
                 :meth:`command`.
         """
-        k = self._sample_index("update")
+        k = self._k
+        if k < 0 or self._open:
+            self._sample_index("update")  # raises
         v = None
         if measurements:
             v = measurements.pop("v", None)
             if measurements:
                 check_keywords(f"{type(self).__name__}.update", measurements, ("t", "v"))
+            v = self._checked_v(v, k)
         q = self._checked_q(q, k)
-        tau = self._checked_tau(tau, k)
-        v = self._checked_v(v, k)
-        tk, gap = self._time(t, k)
+        tau, saturated = self._checked_tau(tau, k)
+        if t is None:
+            tk, gap = self._t0 + k * self.dt, 1
+        else:
+            tk, gap = self._time(t, k)
         faults = self._observe_sample(k, tk, gap, q, v, self._v, self._tau, self._s)
-        faults |= self._command_sample(tau)
+        self._command(tau)
+        faults |= saturated
         if t is not None:  # what a gap before the next sample bridges from
             self._q_last[:] = q
             self._tau_last[:] = tau
@@ -235,8 +241,8 @@ class Observer(FaultStateMachine, abc.ABC):
                 f"{type(self).__name__}.command() closes the sample that observe(q) opened; "
                 f"call observe(q) for sample {k} first."
             )
-        tau = self._checked_tau(tau, k)
-        faults = self._command_sample(tau)
+        tau, faults = self._checked_tau(tau, k)
+        self._command(tau)
         if self._open_timed:
             self._tau_last[:] = tau
         self._open = False
@@ -263,8 +269,7 @@ class Observer(FaultStateMachine, abc.ABC):
                 q = as_vector("q", q, self.nv)
         except NonFiniteError as exc:
             raise _at_sample(exc, k) from exc
-        # A NaN or inf makes the sum of squares non-finite (with no floating-point warning).
-        if not math.isfinite(float(q @ q)):
+        if not self._finite_fn(q):
             self._check_finite(k, q=q)
         if self._continuous.size:
             c = self._continuous
@@ -274,16 +279,17 @@ class Observer(FaultStateMachine, abc.ABC):
             last[:] = q
         return q
 
-    def _checked_tau(self, tau: Any, k: int) -> FloatArray:
-        """τ_k as a finite float64 vector."""
+    def _checked_tau(self, tau: Any, k: int) -> tuple[FloatArray, int]:
+        """(τ_k as a finite float64 vector, its ``Fault.SATURATION`` bit or 0)."""
         try:
             if type(tau) is not np.ndarray or tau.dtype != np.float64 or tau.shape != self._shape:
                 tau = as_vector("tau", tau, self.nv)
         except NonFiniteError as exc:
             raise _at_sample(exc, k) from exc
-        if not math.isfinite(float(tau @ tau)):
+        faults = self._saturation_fn(tau, self._inv_saturation)
+        if faults < 0:  # step.NOT_FINITE
             self._check_finite(k, tau=tau)
-        return tau
+        return tau, faults
 
     def _checked_v(self, v: Any, k: int) -> FloatArray | None:
         """A measured velocity, refused by observers that do not use one."""

@@ -138,7 +138,10 @@ class FaultStateMachine:
         usable = np.isfinite(lim) & (lim > 0.0)
         # 1/limit, 0 where a joint has no limit: |τ|·inv ≥ 1 means saturated.
         self._inv_effort = np.where(usable, 1.0 / np.where(usable, lim, 1.0), 0.0)
-        self._check_saturation = bool(faults.flag_saturation and usable.any())
+        # What the saturation test multiplies |τ| by: zeros when it is off (the same call
+        # then only tests that τ is finite).
+        check = bool(faults.flag_saturation and usable.any())
+        self._inv_saturation = self._inv_effort if check else np.zeros(self.nv)
         self._glitch = (
             math.inf if faults.glitch_threshold is None else float(faults.glitch_threshold)
         )
@@ -160,6 +163,7 @@ class FaultStateMachine:
         fns = _step.compiled() if _step.have_numba() else vars(_step)
         self._screen_fn = fns["screen"]
         self._saturation_fn = fns["saturation"]
+        self._finite_fn = fns["finite"]
         self._index = 0
         self._clear_fault_state(0.0)
 
@@ -245,8 +249,8 @@ class FaultStateMachine:
         return min(settings.recovery_time, (gap - 1 + 0.5) * self.dt)
 
     def _command_sample(self, tau: FloatArray) -> int:
-        """Flag a saturated τ_k and hand it to the observer's ``_command``; return the bits."""
-        faults = self._saturation_fn(tau, self._inv_effort) if self._check_saturation else 0
+        """Flag a saturated (finite) τ_k and hand it to the observer's ``_command``; its bits."""
+        faults = self._saturation_fn(tau, self._inv_saturation)
         self._command(tau)
         return int(faults)
 

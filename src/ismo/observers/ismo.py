@@ -18,7 +18,7 @@ import numpy as np
 from ismo._validation import nonnegative_scalar, positive_scalar, whole_number
 from ismo.errors import InvalidParameterError, MissingDependencyError
 from ismo.observers import step
-from ismo.observers.base import Fault, FaultSettings, FloatArray, Observer
+from ismo.observers.base import FaultSettings, FloatArray, Observer
 from ismo.observers.filters import FirstOrderLowPass, SecondOrderLowPass
 from ismo.observers.gains import ISMOGains
 from ismo.observers.step import shrink_factor
@@ -65,11 +65,10 @@ _MAX_SUBSTEPS = 1000
 MAX_AUTO_SUBSTEPS = 10
 _ROW = {name: i for i, name in enumerate(step.ROWS)}
 _X2, _S, _E1, _ACC, _DH = _ROW["x2"], _ROW["s"], _ROW["e1"], _ROW["acc"], _ROW["dh"]
-_QP, _QU, _X10 = _ROW["q_prev"], _ROW["q_used"], _ROW["x1_0"]
+_QP, _QU, _X10, _DHO = _ROW["q_prev"], _ROW["q_used"], _ROW["x1_0"], _ROW["dh_out"]
 _CONSTANT_ROWS = ("c1", "g1", "g2")
 _P_FAULTS = step.PARAMS.index("faults_out")
-_P_U1 = step.PARAMS.index("u1_norm")
-_OUT_OF_BOUNDS = int(Fault.OUT_OF_BOUNDS)
+_P_OOB_RUN = step.PARAMS.index("oob_run")
 _P_HISTORY = step.PARAMS.index("history")
 
 
@@ -356,6 +355,11 @@ class IntegralSlidingModeObserver(Observer):
         # The Euler scheme steps over the whole sample; the implicit one over substeps.
         h = self.dt if euler else self.dt / m
         self._h = h
+        #: ε_s/2 + min Γ2·δ_u [rad/s²]: the largest ‖d‖ the injection balances with ‖u1‖ ≤ δ_u.
+        self.injection_capacity = 0.5 * gains.eps_s + float(g2.min()) * gains.delta_u
+        # OUT_OF_BOUNDS is not tested for recovery_time after a (re)set: x̂2 converges from
+        # its initial value there, which saturates the injection without any disturbance.
+        self._oob_skip = round(self.fault_settings.recovery_time / self.dt)
         phi, gam = _extraction_filter(
             self.extraction_filter, self.filter_time_constant, h, n
         ).transition
@@ -386,16 +390,13 @@ class IntegralSlidingModeObserver(Observer):
             "feedback": 1.0 if settings.disturbance_feedback else 0.0,
             "y_max": gains.eps_s + float(g2.max()) * gains.delta_u,
             "u1_norm": 0.0,
+            "out_a": self._out_a,
+            # Fault.OUT_OF_BOUNDS (see OUT_OF_BOUNDS_LAYERS): the two thresholds and the run.
+            "oob_u1": OUT_OF_BOUNDS_LAYERS * gains.delta_u,
+            "oob_capacity": self.injection_capacity,
+            "oob_samples": max(1, round(OUT_OF_BOUNDS_TIME / self.dt)),
+            "oob_run": -self._oob_skip,
         }
-        # Fault.OUT_OF_BOUNDS (see OUT_OF_BOUNDS_LAYERS): the two thresholds and the run.
-        self._oob_u1 = OUT_OF_BOUNDS_LAYERS * gains.delta_u
-        #: ε_s/2 + min Γ2·δ_u [rad/s²]: the largest ‖d‖ the injection balances with ‖u1‖ ≤ δ_u.
-        self.injection_capacity = 0.5 * gains.eps_s + float(g2.min()) * gains.delta_u
-        self._oob_samples = max(1, round(OUT_OF_BOUNDS_TIME / self.dt))
-        # Not checked for recovery_time after a (re)set: x̂2 converges from its initial
-        # value there, which saturates the injection without any disturbance.
-        self._oob_skip = round(self.fault_settings.recovery_time / self.dt)
-        self._oob_run = -self._oob_skip
         if settings.backend == "numba" and not step.have_numba():
             raise MissingDependencyError(
                 "backend='numba' needs numba; install it with: pip install 'ismo[fast]'."
@@ -410,9 +411,7 @@ class IntegralSlidingModeObserver(Observer):
         self._sample = step.compiled()["ismo_sample"] if compiled else step.ismo_sample
         self._compiled = compiled
         # Row views the tail reads and writes (numba: into the state; numpy: a buffer).
-        self._views = (rows[_QU], rows[_X2], rows[_DH], rows[_ACC])
-        self._dh_out = np.zeros(n)
-        self._s_view = rows[_S]
+        self._views = (rows[_QU], rows[_X2], rows[_DHO], rows[_S], rows[_ACC])
         self._acc = np.zeros(n)
         self._state_rows = [i for i, r in enumerate(step.ROWS) if r not in _CONSTANT_ROWS]
         self._screens_inside = True
@@ -442,8 +441,7 @@ class IntegralSlidingModeObserver(Observer):
         self._set_row(_X2, v0)
         self._params[_P_FAULTS] = 0.0
         self._params[_P_HISTORY] = 0.0
-        self._oob_run = -self._oob_skip
-        self._dh_out[:] = 0.0
+        self._params[_P_OOB_RUN] = float(-self._oob_skip)
 
     @property
     def position_error(self) -> FloatArray:
@@ -469,39 +467,22 @@ class IntegralSlidingModeObserver(Observer):
         P = self._params
         if self._compiled:
             nx2 = self._sample(self._state, P, q, first)
-            q_used, x2, dh, _ = self._views
-            out_sliding[:] = self._s_view
+            q_used, x2, d_out, s, _ = self._views
         else:
             S = self._state
             nx2 = self._sample(S, P, q.tolist(), first)
-            q_used, x2, dh = self._row(_QU), self._row(_X2), self._row(_DH)
-            self._views = (q_used, x2, dh, self._acc)
-            out_sliding[:] = S[_S]
-        # Step 7: d̂_ext = M̂(q_k) d̂ (24), through the output low-pass when there is one.
-        d_out = dh
-        if self._out_a > 0.0:
-            # Output low-pass on d̂, exact for a held input: d̂_o ← a·d̂_o + (1 − a)·d̂.
-            d_out = self._dh_out
-            d_out *= self._out_a
-            d_out += (1.0 - self._out_a) * np.asarray(dh)
+            q_used, x2, d_out, s = self._row(_QU), self._row(_X2), self._row(_DHO), self._row(_S)
+            self._views = (q_used, x2, d_out, s, self._acc)
+        # Step 7: d̂_ext = M̂(q_k) d̂ (24), d̂ through the output low-pass when there is one
+        # (step.output, which also sets Fault.OUT_OF_BOUNDS).
+        out_sliding[:] = s
         self._finish(index, q_used, x2, d_out, out_velocity, out_tau_ext, nx2)
-        faults = int(P[_P_FAULTS])
-        # Fault.OUT_OF_BOUNDS: the injection saturated (‖u1‖ well beyond δ_u) or the
-        # disturbance exceeds what it balances inside its layer, for OUT_OF_BOUNDS_TIME.
-        if P[_P_U1] > self._oob_u1 or math.sqrt(float(np.dot(dh, dh))) > self.injection_capacity:
-            self._oob_run += 1
-            if self._oob_run >= self._oob_samples:
-                faults |= _OUT_OF_BOUNDS
-        elif self._oob_run > 0:
-            self._oob_run = 0
-        else:
-            self._oob_run = min(self._oob_run + 1, 0)
-        return faults
+        return int(P[_P_FAULTS])
 
     def _command(self, tau: FloatArray) -> None:
         # Step 7: the model acceleration a for the next interval, with τ_k held until
         # t_{k+1}.
-        q_used, x2, _, acc = self._views
+        q_used, x2, _, _, acc = self._views
         self._dyn.forward_dynamics(q_used, x2, tau, acc)
         if not self._compiled:
             self._state[_ACC] = acc.tolist()

@@ -7,6 +7,7 @@ themselves, so the two can never disagree.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -86,9 +87,12 @@ class ObserverResult:
         )
 
 
-@dataclass(frozen=True, slots=True)
-class ObserverStep:
+class ObserverStep(NamedTuple):
     """Estimates at one sample. Per-joint arrays have shape (nv,) and are copies.
+
+    Immutable, like every result; a named tuple rather than a frozen dataclass because
+    :meth:`~ismo.Observer.update` builds one per sample, and a frozen dataclass costs
+    about 1.5 µs more to construct (about 10 % of a Panda update).
 
     Attributes:
         k: sample index since the last :meth:`~ismo.Observer.reset`.

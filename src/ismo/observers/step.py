@@ -22,11 +22,15 @@ __all__ = [
     "GLITCH",
     "PARAMS",
     "ROWS",
+    "NOT_FINITE",
+    "OUT_OF_BOUNDS",
     "SATURATION",
     "compiled",
     "extraction_filter",
+    "finite",
     "have_numba",
     "ismo_sample",
+    "output",
     "saturation",
     "screen",
     "shrink_factor",
@@ -53,6 +57,7 @@ ROWS = (
     "b",  # s term of u1 (Euler scheme) [rad/s]
     "y",  # whole injection Γ2 u1 + u2 (Euler scheme) [rad/s²]
     "ext",  # input of the extraction filter [rad/s²]
+    "dh_out",  # d̂ after the output low-pass (d̂ itself without one) [rad/s²]
 )
 #: Entries of the parameter vector ``P``.
 PARAMS = (
@@ -78,6 +83,11 @@ PARAMS = (
     "feedback",  # 1.0: d̂ is fed back into the x̂2 dynamics (disturbance feedback)
     "y_max",  # [rad/s²] with feedback: largest ‖Γ2 u1 + u2‖ the extraction integrates
     "u1_norm",  # output: largest ‖u1‖ over the sample's (sub)steps [rad/s]
+    "out_a",  # pole a = exp(−dt/τ_o) of the output low-pass on d̂; 0 for none
+    "oob_u1",  # [rad/s] OUT_OF_BOUNDS: ‖u1‖ beyond this saturates the injection
+    "oob_capacity",  # [rad/s²] OUT_OF_BOUNDS: ‖d̂‖ beyond this leaves the design set
+    "oob_samples",  # OUT_OF_BOUNDS after this many such samples in a row
+    "oob_run",  # state: such samples in a row; negative while the start is not checked
 )
 _R = {name: i for i, name in enumerate(ROWS)}
 _X2, _S, _E1, _ACC, _DH, _DH2 = _R["x2"], _R["s"], _R["e1"], _R["acc"], _R["dh"], _R["dh2"]
@@ -92,12 +102,18 @@ _FAULTS, _HISTORY = _P["faults_out"], _P["history"]
 _PHI00, _PHI01, _PHI10, _PHI11 = _P["phi00"], _P["phi01"], _P["phi10"], _P["phi11"]
 _GAM0, _GAM1, _U2_ONLY, _EULER = _P["gam0"], _P["gam1"], _P["u2_only"], _P["euler"]
 _FEEDBACK, _Y_MAX, _U1_NORM = _P["feedback"], _P["y_max"], _P["u1_norm"]
+_OUT_A, _OOB_U1, _OOB_CAP = _P["out_a"], _P["oob_u1"], _P["oob_capacity"]
+_OOB_SAMPLES, _OOB_RUN = _P["oob_samples"], _P["oob_run"]
+_DHO = _R["dh_out"]
 #: Default τ of the sliding-mode observers' extraction filter [s] (docs/theory.md,
 #: "Extraction filter").
 DEFAULT_FILTER_TIME_CONSTANT = 2.5e-3
 #: Fault bits set by :func:`screen` and :func:`saturation` (:class:`ismo.Fault`).
 GLITCH = 4
 SATURATION = 8
+OUT_OF_BOUNDS = 32
+#: Returned by :func:`saturation` for a torque with a NaN or infinite entry.
+NOT_FINITE = -1
 
 
 def shrink_factor(p: float, g: float, delta: float) -> float:
@@ -173,12 +189,25 @@ def saturation(tau: Any, inv_effort: Any) -> int:
         inv_effort: 1/effort limit per joint [1/(N m)], 0 where a joint has none.
 
     Returns:
-        :data:`SATURATION` when some |τ_i|·inv_effort_i ≥ 1, else 0.
+        :data:`NOT_FINITE` when some τ_i is NaN or infinite; else :data:`SATURATION`
+        when some |τ_i|·inv_effort_i ≥ 1, else 0.
     """
+    bits = 0
     for i in range(len(tau)):
-        if abs(tau[i]) * inv_effort[i] >= 1.0:
-            return SATURATION
-    return 0
+        a = abs(tau[i])
+        if not a < math.inf:
+            return NOT_FINITE
+        if a * inv_effort[i] >= 1.0:
+            bits = SATURATION
+    return bits
+
+
+def finite(x: Any) -> bool:
+    """Whether every entry of ``x`` is finite (neither NaN nor ±inf)."""
+    for i in range(len(x)):
+        if not abs(x[i]) < math.inf:
+            return False
+    return True
 
 
 def extraction_filter(dh: Any, dh2: Any, ext: Any, P: Any) -> None:
@@ -402,9 +431,40 @@ def ismo_sample(S: Any, P: Any, q_in: Any, first: bool) -> float:
         q_prev2[i] = q_prev[i]
         q_prev[i] = q[i]
         nx2 += x2[i] * x2[i]
-    P[_FAULTS] = faults
+    P[_FAULTS] = faults | output(S, P)
     P[_HISTORY] = history + 1.0
     return math.sqrt(nx2)
+
+
+def output(S: Any, P: Any) -> int:
+    """Step 7's output d̂ (row ``dh_out``) and the OUT_OF_BOUNDS test; return its bit.
+
+    With an output low-pass (``out_a`` > 0), d̂_o ← a·d̂_o + (1 − a)·d̂, exact for a held
+    input; without one d̂_o = d̂. The sample counts as out of bounds when ‖u1‖ exceeds
+    ``oob_u1`` (the injection saturated) or ‖d̂‖ exceeds ``oob_capacity`` (more than it
+    balances inside its layer); :data:`OUT_OF_BOUNDS` is set after ``oob_samples`` such
+    samples in a row. ``oob_run`` < 0 counts down the samples after a (re)set that are
+    not tested, because x̂2 converging from its initial value saturates the injection.
+    """
+    dh = S[_DH]
+    d_out = S[_DHO]
+    a = P[_OUT_A]
+    nd = 0.0
+    for i in range(len(dh)):
+        d_out[i] = a * d_out[i] + (1.0 - a) * dh[i] if a > 0.0 else dh[i]
+        nd += dh[i] * dh[i]
+    run = P[_OOB_RUN]
+    bits = 0
+    if P[_U1_NORM] > P[_OOB_U1] or math.sqrt(nd) > P[_OOB_CAP]:
+        run += 1.0
+        if run >= P[_OOB_SAMPLES]:
+            bits = OUT_OF_BOUNDS
+    elif run > 0.0:
+        run = 0.0
+    else:
+        run = min(run + 1.0, 0.0)
+    P[_OOB_RUN] = run
+    return bits
 
 
 # -- compilation -----------------------------------------------------------------------------
@@ -413,11 +473,13 @@ _FUNCTIONS = (
     "shrink_factor",
     "screen",
     "saturation",
+    "finite",
     "extraction_filter",
     "feedback_input",
     "implicit_interval",
     "euler_inputs",
     "euler_interval",
+    "output",
     "ismo_sample",
 )
 _COMPILED: dict[str, Any] | None = None
