@@ -69,6 +69,7 @@ _QP, _QU, _X10, _DHO = _ROW["q_prev"], _ROW["q_used"], _ROW["x1_0"], _ROW["dh_ou
 _CONSTANT_ROWS = ("c1", "g1", "g2")
 _P_FAULTS = step.PARAMS.index("faults_out")
 _P_OOB_RUN = step.PARAMS.index("oob_run")
+_GLITCH = step.GLITCH
 _P_HISTORY = step.PARAMS.index("history")
 
 
@@ -471,7 +472,9 @@ class IntegralSlidingModeObserver(Observer):
         else:
             S = self._state
             nx2 = self._sample(S, P, q.tolist(), first)
-            q_used, x2, d_out, s = self._row(_QU), self._row(_X2), self._row(_DHO), self._row(_S)
+            # The screen passed q through unless it flagged a spike.
+            q_used = self._row(_QU) if int(P[_P_FAULTS]) & _GLITCH else q
+            x2, d_out, s = self._row(_X2), self._row(_DHO), S[_S]
             self._views = (q_used, x2, d_out, s, self._acc)
         # Step 7: d̂_ext = M̂(q_k) d̂ (24), d̂ through the output low-pass when there is one
         # (step.output, which also sets Fault.OUT_OF_BOUNDS).

@@ -176,9 +176,12 @@ def screen(
             if abs(q_in[i] - (2.0 * q_prev[i] - q_prev2[i])) > glitch_threshold:
                 glitch = True
                 break
+    if not glitch:
+        q_out[:] = q_in
+        return 0
     for i in range(n):
-        q_out[i] = 2.0 * q_prev[i] - q_prev2[i] if glitch else q_in[i]
-    return GLITCH if glitch else 0
+        q_out[i] = 2.0 * q_prev[i] - q_prev2[i]
+    return GLITCH
 
 
 def saturation(tau: Any, inv_effort: Any) -> int:
@@ -210,11 +213,18 @@ def finite(x: Any) -> bool:
     return True
 
 
-def extraction_filter(dh: Any, dh2: Any, ext: Any, P: Any) -> None:
+def extraction_filter(dh: Any, dh2: Any, ext: Any, P: Any, norm: float) -> None:
     """Step 6: the extraction filter x ← Φx + Γ·ext on (d̂, its second state), in place.
 
     Exact for an input held over the (sub)step (first order (25): Φ01 = Φ10 = Φ11 = 0 and
     Γ1 = 0; docs/theory.md, "Extraction filter").
+
+    With disturbance feedback (``P[feedback]``) the input is first replaced, in ``ext``,
+    by the whole estimate y + d̂: the injection y then balances only d − d̂, and the filter
+    F extracts d̂ = F·(y + d̂), i.e. d̂ = F/(1 − F)·y (docs/theory.md, "Disturbance
+    feedback"). y is scaled down to ‖y‖ ≤ ``y_max`` [rad/s²] (``norm`` = ‖y‖), the
+    injection's capacity, so that the velocity correction of a reaching phase does not
+    wind d̂ up.
     """
     phi00 = P[_PHI00]
     phi01 = P[_PHI01]
@@ -222,24 +232,18 @@ def extraction_filter(dh: Any, dh2: Any, ext: Any, P: Any) -> None:
     phi11 = P[_PHI11]
     gam0 = P[_GAM0]
     gam1 = P[_GAM1]
+    feedback = P[_FEEDBACK] > 0.0
+    y_max = P[_Y_MAX]
+    scale = y_max / norm if norm > y_max else 1.0
     for i in range(len(dh)):
         z1 = dh[i]
         z2 = dh2[i]
-        dh[i] = phi00 * z1 + phi01 * z2 + gam0 * ext[i]
-        dh2[i] = phi10 * z1 + phi11 * z2 + gam1 * ext[i]
-
-
-def feedback_input(ext: Any, dh: Any, norm: float, y_max: float) -> None:
-    """Step 6 input with disturbance feedback: the whole estimate y + d̂, in place.
-
-    The injection y then balances only d − d̂, and the filter F extracts d̂ = F·(y + d̂),
-    i.e. d̂ = F/(1 − F)·y (docs/theory.md, "Disturbance feedback"). y is first scaled
-    down to ‖y‖ ≤ ``y_max`` [rad/s²], the injection's capacity, so that the velocity
-    correction of a reaching phase does not wind d̂ up.
-    """
-    scale = y_max / norm if norm > y_max else 1.0
-    for i in range(len(ext)):
-        ext[i] = scale * ext[i] + dh[i]
+        e = ext[i]
+        if feedback:
+            e = scale * e + z1
+            ext[i] = e
+        dh[i] = phi00 * z1 + phi01 * z2 + gam0 * e
+        dh2[i] = phi10 * z1 + phi11 * z2 + gam1 * e
 
 
 def implicit_interval(S: Any, P: Any) -> None:
@@ -274,15 +278,17 @@ def implicit_interval(S: Any, P: Any) -> None:
             dq = q[i] - q_prev[i]
             if m > 1:
                 dq = dq / m
+            xi = x2[i]
             # Step 1: s⁻ = s_{k−1} + h·x̂2 − Δq (the Γ1 terms of ṡ cancel).
-            v = h * x2[i] + s[i] - dq
+            v = h * xi + s[i] - dq
             sm[i] = v
             nsm2 += v * v
             # Step 2: x̂2⁻ = x̂2 + h·a, plus h·d̂ with disturbance feedback.
-            x2[i] += h * acc[i]
+            xi += h * acc[i]
             if feedback:
-                x2[i] += h * dh[i]
-            nx2 += x2[i] * x2[i]
+                xi += h * dh[i]
+            x2[i] = xi
+            nx2 += xi * xi
         # Step 3: s = f·s⁻, backward Euler on the s unit vector, k_s = ϱ_s + ‖x̂2‖.
         ks = P[_RHO] + math.sqrt(nx2)
         f = shrink_factor(math.sqrt(nsm2), h * ks, P[_DS])
@@ -301,9 +307,10 @@ def implicit_interval(S: Any, P: Any) -> None:
         nu2 = 0.0
         for i in range(n):
             # Step 5: u1 = a + b, a = (e1 − w)/h, b = (s − s⁻)/h.
-            ui = w[i] * ca + sm[i] * cb
+            wi = w[i]
+            ui = wi * ca + sm[i] * cb
             u1[i] = ui
-            e1[i] = w[i] * fe
+            e1[i] = wi * fe
             nu2 += ui * ui
         # Step 5: u2 = ε_s u1/(‖u1‖ + δ_u) (50).
         nu1 = math.sqrt(nu2)
@@ -314,14 +321,14 @@ def implicit_interval(S: Any, P: Any) -> None:
         ny2 = 0.0
         for i in range(n):
             # Step 5: y = Γ2 u1 + u2; x̂2 = x̂2⁻ + h·y.
-            y = u1[i] * (g2[i] + u2g)
+            ui = u1[i]
+            y = ui * (g2[i] + u2g)
             x2[i] += y * h
             # Step 6 input: the whole injection (24), or u2 alone (23).
-            ext[i] = u1[i] * u2g if u2_only else y
-            ny2 += ext[i] * ext[i]
-        if feedback:
-            feedback_input(ext, dh, math.sqrt(ny2), P[_Y_MAX])
-        extraction_filter(S[_DH], S[_DH2], ext, P)
+            e = ui * u2g if u2_only else y
+            ext[i] = e
+            ny2 += e * e
+        extraction_filter(dh, S[_DH2], ext, P, math.sqrt(ny2))
     P[_U1_NORM] = nu1_max
 
 
@@ -363,9 +370,7 @@ def euler_inputs(S: Any, P: Any) -> None:
         y[i] = (g2[i] + u2g) * u1[i]
         ext[i] = u2g * u1[i] if u2_only else y[i]
         ny2 += ext[i] * ext[i]
-    if P[_FEEDBACK] > 0.0:
-        feedback_input(ext, S[_DH], math.sqrt(ny2), P[_Y_MAX])
-    extraction_filter(S[_DH], S[_DH2], ext, P)
+    extraction_filter(S[_DH], S[_DH2], ext, P, math.sqrt(ny2))
 
 
 def euler_interval(S: Any, P: Any) -> None:
@@ -426,10 +431,10 @@ def ismo_sample(S: Any, P: Any, q_in: Any, first: bool) -> float:
         euler_interval(S, P)
     else:
         implicit_interval(S, P)
+    q_prev2[:] = q_prev
+    q_prev[:] = q
     nx2 = 0.0
     for i in range(len(x2)):
-        q_prev2[i] = q_prev[i]
-        q_prev[i] = q[i]
         nx2 += x2[i] * x2[i]
     P[_FAULTS] = faults | output(S, P)
     P[_HISTORY] = history + 1.0
@@ -475,7 +480,6 @@ _FUNCTIONS = (
     "saturation",
     "finite",
     "extraction_filter",
-    "feedback_input",
     "implicit_interval",
     "euler_inputs",
     "euler_interval",
