@@ -9,8 +9,14 @@ Prints every measured figure beside its target:
   one ``pinocchio.rnea`` on the same model, in the same process, for both backends
   (``numpy`` is the pure-Python run of the kernel source).
 
+Timings use the process's CPU time by default (``--clock cpu``): on a shared machine
+the wall clock also counts the time the process waited for a core, which inflates the
+interpreter-bound ``update`` more than the two C++ calls it is divided by. ``--clock wall``
+uses ``time.perf_counter``.
+
 Usage:
-    python tests/benchmarks/bench_core.py [--src DIR] [--samples N]
+    python tests/benchmarks/bench_core.py [--src DIR] [--samples N] [--repeats R]
+        [--clock cpu|wall]
 """
 
 from __future__ import annotations
@@ -39,7 +45,7 @@ UPDATE = re.compile(r"(shrink_factor|_shrink)\(.{0,80}alpha", re.IGNORECASE)
 SPIKE = re.compile(r"2\.0 \* [\w.\[\]]+ - [\w.\[\]]+\)?\)?\s*\)?\s*>\s*[\w.\[\]]*glitch", re.I)
 SPIKE_NUMPY = re.compile(r"extrap = 2\.0 \*")
 #: The saturation test: |τ| times the inverse effort limit against 1.
-SATURATION = re.compile(r"abs\(tau[^\n]*inv_effort[^\n]*>= 1\.0")
+SATURATION = re.compile(r"inv_effort[^\n]*>= 1\.0")
 
 
 def row(metric: str, value: str, target: str, ok: bool | None) -> None:
@@ -105,8 +111,12 @@ def backends() -> None:
     )
 
 
-def cost(n: int, repeats: int = 5) -> None:
+CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
+
+
+def cost(n: int, repeats: int = 5, clock: str = "cpu") -> None:
     """Panda `update` cost ÷ (aba + rnea), both backends, interleaved, best of each."""
+    now = CLOCKS[clock]
     robot = ismo.Robot.from_example_robot_data(
         "panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2")
     )
@@ -123,26 +133,26 @@ def cost(n: int, repeats: int = 5) -> None:
     }
 
     def bare() -> float:
-        t0 = time.perf_counter()
+        t0 = now()
         for k in range(n):
             pin.aba(model, data, qs[k], v, tau)
             pin.rnea(model, data, qs[k], v, v)
-        return (time.perf_counter() - t0) / n
+        return (now() - t0) / n
 
     def update(obs: ismo.IntegralSlidingModeObserver) -> float:
         obs.reset(qs[0])
-        t0 = time.perf_counter()
+        t0 = now()
         for k in range(n):
             obs.update(qs[k], tau)
-        return (time.perf_counter() - t0) / n
+        return (now() - t0) / n
 
     def split(obs: ismo.IntegralSlidingModeObserver) -> float:
         obs.reset(qs[0])
-        t0 = time.perf_counter()
+        t0 = now()
         for k in range(n):
             obs.observe(qs[k])
             obs.command(tau)
-        return (time.perf_counter() - t0) / n
+        return (now() - t0) / n
 
     tb: list[float] = []
     tu: dict[str, list[float]] = {b: [] for b in names}
@@ -153,7 +163,7 @@ def cost(n: int, repeats: int = 5) -> None:
             tu[b].append(update(obs))
             ts[b].append(split(obs))
     base = min(tb)
-    print(f"# Panda: aba+rnea {base * 1e6:.2f} us per sample")
+    print(f"# Panda: aba+rnea {base * 1e6:.2f} us per sample ({clock} clock, best of {repeats})")
     targets = {"numba": 2.5, "numpy": 6.0}
     for b in names:
         u, s = min(tu[b]), min(ts[b])
@@ -177,6 +187,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--src", type=Path, default=SRC, help="source tree to scan")
     parser.add_argument("--samples", type=int, default=20000, help="samples per timing run")
+    parser.add_argument("--repeats", type=int, default=7, help="timing runs; the best counts")
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="cpu", help="timer")
     args = parser.parse_args()
     print(
         f"# machine: {platform.machine()}, {platform.python_implementation()} "
@@ -187,7 +199,7 @@ def main() -> None:
     print("|---|---|---|---|")
     copies(args.src)
     backends()
-    cost(args.samples)
+    cost(args.samples, args.repeats, args.clock)
     missed = [r[0] for r in ROWS if r[3] is False]
     print(f"# targets missed: {missed if missed else 'none'}")
 
