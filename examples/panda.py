@@ -171,7 +171,7 @@ def run(
     detector = ContactDetector.from_contact_free_run(
         est.tau_ext[:n_cal], DT, k=5.0, skip=c0, floor=0.05
     )
-    report = detector.detect(est.t, est.tau_ext)
+    report = detector.detect(est.t, est.tau_ext, valid=est.valid)
     return {
         "robot": robot,
         "gains": gains,

@@ -347,7 +347,10 @@ def test_gap_allowed_is_left_to_the_observer_gap_rules(paper_arm, sim, tmp_path,
     valid = data[:, header.index("valid")]
     assert faults[200] & int(ismo.Fault.RESET)
     np.testing.assert_array_equal(valid, faults == 0)
-    assert valid[:200].all() and not valid[200]
+    # before the gap only the start-up window is flagged (RECOVERING from sample 0)
+    start = int(np.argmax(valid[:200]))
+    assert (faults[:start] == int(ismo.Fault.RECOVERING)).all() and 0 < start < 150
+    assert valid[start:200].all() and not valid[200]
     assert "RESET 1" in cap.out
 
 

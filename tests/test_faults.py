@@ -18,7 +18,13 @@ def run() -> ismo.SimulationResult:
     return paper_scenario("sin", dt=1e-3, duration=3.0).run(substeps=4)
 
 
+#: The tests of the other rules isolate them from the start-up rule (which flags the
+#: first samples of a run RECOVERING); the start-up rule has its own tests below.
+NO_STARTUP = FaultSettings(startup_tolerance=None)
+
+
 def _obs(robot: ismo.Robot, backend: str = "auto", **kw: object) -> IntegralSlidingModeObserver:
+    kw.setdefault("faults", NO_STARTUP)
     return IntegralSlidingModeObserver(robot, ISMOGains.paper(), 1e-3, backend=backend, **kw)
 
 
@@ -65,7 +71,9 @@ def test_position_spike_is_rejected(paper_arm, run, backend):
     assert res.valid[np.arange(len(q)) != 1000].all()
     # One bad sample must not produce a contact-sized torque estimate.
     assert np.abs(res.tau_ext - clean.tau_ext).max() < 0.5
-    unguarded = _obs(paper_arm, backend, faults=FaultSettings(glitch_threshold=None))
+    unguarded = _obs(
+        paper_arm, backend, faults=FaultSettings(glitch_threshold=None, startup_tolerance=None)
+    )
     spiky = unguarded.estimate(q, run.tau)
     assert np.abs(spiky.tau_ext - clean.tau_ext).max() > 20.0  # what the check prevents
 
@@ -122,7 +130,7 @@ def test_positions_in_degrees_are_refused(paper_arm, run):
     with pytest.raises(ismo.ImplausibleInputError, match="q0"):
         obs.reset(deg[-1])
     # The check can be turned off, for a model whose limits are known to be wrong.
-    off = _obs(paper_arm, faults=FaultSettings(check_units=False))
+    off = _obs(paper_arm, faults=FaultSettings(check_units=False, startup_tolerance=None))
     assert off.estimate(deg[:10], run.tau[:10]).tau_ext.shape == (10, 3)
 
 
@@ -270,3 +278,105 @@ def test_wrapped_continuous_joint_is_unwrapped(backend):
     obs.reset(wrapped[0])
     steps = np.array([obs.update(wrapped[k], tau[k]).tau_ext for k in range(n)])
     np.testing.assert_allclose(steps, res.tau_ext, atol=1e-9)
+
+
+# -- the start-up rule (FaultSettings.startup_tolerance) -----------------------------------
+START_OBSERVERS = ["ismo", "momentum", "smo", "super_twisting", "kalman"]
+
+
+def _started(name: str, robot: ismo.Robot, **faults: object) -> ismo.Observer:
+    kw: dict[str, object] = {"gains": ISMOGains.paper()} if name == "ismo" else {}
+    return ismo.make_observer(name, robot, dt=1e-3, faults=FaultSettings(**faults), **kw)
+
+
+@pytest.mark.parametrize("name", START_OBSERVERS)
+def test_start_on_a_moving_arm_is_recovering_until_the_transient_is_below_tolerance(
+    paper_arm, run, name
+):
+    """The paper run starts at |q̇| = 0.88 rad/s with x̂2(0) = 0: a transient of 10²–10³ N m."""
+    tol = 1e-2
+    res = _started(name, paper_arm, startup_tolerance=tol).estimate(run.q[:1000], run.tau[:1000])
+    err = np.linalg.norm(res.tau_ext - run.tau_ext[:1000], axis=1)
+    flagged = np.flatnonzero(res.faults)
+    n = flagged.size
+    assert n > 10
+    np.testing.assert_array_equal(flagged, np.arange(n))  # one window from sample 0
+    assert (res.faults[:n] == Fault.RECOVERING).all()
+    assert err[:n].max() > 50.0  # the window covers a real transient
+    # After the window the transient is below the tolerance, above the observer's own
+    # steady error (its largest value from 0.25 s to the first pulse at 0.5 s).
+    assert n < 250
+    assert err[n:250].max() <= tol + err[250:495].max()
+    # Streaming gives the same flags as the batch run.
+    obs = _started(name, paper_arm, startup_tolerance=tol)
+    obs.reset(run.q[0])
+    bits = [obs.update(run.q[k], run.tau[k]).faults for k in range(n + 5)]
+    np.testing.assert_array_equal(bits, res.faults[: n + 5])
+
+
+def test_a_looser_tolerance_ends_the_window_earlier_and_none_turns_it_off(paper_arm, run):
+    q, tau = run.q[:600], run.tau[:600]
+    counts = [
+        int(
+            np.count_nonzero(
+                _started("ismo", paper_arm, startup_tolerance=t).estimate(q, tau).faults
+            )
+        )
+        for t in (1e-3, 1e-2, 1.0)
+    ]
+    assert counts[0] > counts[1] > counts[2] > 0
+    off = _started("ismo", paper_arm, startup_tolerance=None).estimate(q, tau)
+    assert not off.faults.any()
+
+
+def test_a_start_at_rest_is_flagged_briefly(paper_arm):
+    """No initial velocity error: no transient, so only the first samples are flagged."""
+    q0 = np.array([0.25, 0.4, 0.1])
+    q = np.tile(q0, (300, 1))
+    tau = np.tile(paper_arm.gravity(q0), (300, 1))
+    res = _started("ismo", paper_arm).estimate(q, tau)
+    assert 0 < np.count_nonzero(res.faults) <= 3
+
+
+def test_detector_fed_valid_samples_does_not_fire_on_the_start_up(paper_arm, run):
+    """Thresholds from the quiet part of a contact-free run; started on the moving arm."""
+    res = _started("ismo", paper_arm).estimate(run.q[:480], run.tau[:480])  # pulse at 0.5 s
+    quiet = res.tau_ext[200:480]
+    detector = ismo.ContactDetector.from_contact_free_run(quiet, 1e-3, k=5.0, floor=0.02)
+    t, est = res.t[:480], res.tau_ext[:480]
+    assert detector.detect(t, est).intervals  # without the flags the transient fires
+    assert not detector.detect(t, est, valid=res.valid[:480]).intervals
+
+
+def test_a_reset_after_a_long_gap_is_recovering_until_converged(paper_arm, run):
+    keep = np.ones(495, dtype=bool)  # before the first pulse at 0.5 s
+    keep[100:200] = False  # 100 ms: longer than max_gap, so a RESET on the moving arm
+    t, q, tau = run.t[:495][keep], run.q[:495][keep], run.tau[:495][keep]
+    res = _started("ismo", paper_arm).estimate(q, tau, t=t)
+    k = 100  # the first sample after the gap
+    assert res.faults[k] & Fault.RESET
+    after = res.faults[k + 1 :]
+    n = int(np.argmax(after == 0))
+    assert (after[:n] == Fault.RECOVERING).all()
+    assert n * 1e-3 >= FaultSettings().recovery_time  # at least recovery_time
+    assert not after[n:].any()
+    err = np.linalg.norm(res.tau_ext - run.tau_ext[:495][keep], axis=1)
+    assert err[k : k + n].max() > 50.0  # the restart had a transient
+    # Left after the window: below the tolerance above a clean run's error there.
+    clean = _started("ismo", paper_arm, startup_tolerance=None).estimate(run.q[:495], run.tau[:495])
+    floor = np.linalg.norm(clean.tau_ext - run.tau_ext[:495], axis=1)[300:].max()
+    assert err[k + 1 + n :].max() <= 1e-2 + floor
+
+
+def test_startup_tolerance_is_validated():
+    for bad in (0.0, -1.0, float("nan"), True):
+        with pytest.raises(ismo.InvalidParameterError, match="startup_tolerance"):
+            FaultSettings(startup_tolerance=bad)
+
+
+def test_detector_refuses_fault_bits_for_valid(paper_arm):
+    det = ismo.ContactDetector(ismo.DetectorSettings(thresholds=np.ones(3)), 1e-3)
+    with pytest.raises(ismo.InvalidParameterError, match="faults == 0"):
+        det.detect(np.arange(4) * 1e-3, np.zeros((4, 3)), valid=np.zeros(4, dtype=np.uint8))
+    with pytest.raises(ismo.ShapeError, match="valid"):
+        det.detect(np.arange(4) * 1e-3, np.zeros((4, 3)), valid=np.ones(3, dtype=bool))

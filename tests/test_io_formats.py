@@ -127,8 +127,11 @@ def test_messy_franka_log_repaired_gives_the_clean_numbers(bare, panda_run, tmp_
     b = obs.estimate(clean.q, clean.tau, t=clean.t)
     np.testing.assert_allclose(a.tau_ext, b.tau_ext, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(a.faults, b.faults)
-    # each gap of m missing samples costs m + 1 invalid samples (<= 5 per gap)
-    assert int((~a.valid).sum()) == (1 + 1) + (1 + 2) + (1 + 3)
+    # each gap of m missing samples costs m + 1 invalid samples (<= 5 per gap), after the
+    # start-up window (RECOVERING from sample 0; this log starts nearly at rest)
+    start = int(np.argmax(a.valid))
+    assert 0 < start <= 5 and (a.faults[:start] == int(ismo.Fault.RECOVERING)).all()
+    assert int((~a.valid[start:]).sum()) == (1 + 1) + (1 + 2) + (1 + 3)
 
 
 def test_time_in_ms_without_a_unit_is_refused_with_the_hint(bare, panda_run, tmp_path):

@@ -192,7 +192,7 @@ def test_result_repr_shows_shapes_and_a_summary_not_the_arrays(
     text = repr(res)
     n = len(res)
     assert text.startswith(f"ObserverResult(observer='ismo', N={n}, nv=3, t = 0..")
-    assert f"{n}×3" in text and "invalid samples: 0" in text
+    assert f"{n}×3" in text and f"invalid samples: {int(np.count_nonzero(~res.valid))}" in text
     peak = np.abs(res.tau_ext).max(axis=0)
     assert f"{arm.joint_names[0]} {peak[0]:.3g}" in text
     assert "array(" not in text and len(text) < 300

@@ -167,7 +167,10 @@ def test_base_screen_is_the_step_screen(paper_arm, run):
     """SMO and the others screen with the same rules: a spike is replaced identically."""
     q = run.q[:200].copy()
     q[100, 0] += 0.05
-    res = ismo.make_observer("smo", paper_arm, dt=1e-3).estimate(q, run.tau[:200])
+    smo = ismo.make_observer(
+        "smo", paper_arm, dt=1e-3, faults=FaultSettings(startup_tolerance=None)
+    )
+    res = smo.estimate(q, run.tau[:200])
     assert res.faults[100] & int(ismo.Fault.GLITCH)
     assert not np.any(res.faults[:100])
 
@@ -201,7 +204,10 @@ def test_faults_settings_reach_the_step(paper_arm, run):
     q = run.q[:200].copy()
     q[100, 0] += 0.05
     obs = IntegralSlidingModeObserver(
-        paper_arm, ISMOGains.paper(), 1e-3, faults=FaultSettings(glitch_threshold=None)
+        paper_arm,
+        ISMOGains.paper(),
+        1e-3,
+        faults=FaultSettings(glitch_threshold=None, startup_tolerance=None),
     )
     assert not np.any(obs.estimate(q, run.tau[:200]).faults)
 

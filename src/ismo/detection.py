@@ -266,25 +266,39 @@ class ContactDetector:
                 self._run_off = 0
         return self._active
 
-    def update(self, tau_ext: Any) -> bool:
+    def update(self, tau_ext: Any, *, valid: bool = True) -> bool:
         """Process one sample of estimated external torque and return the contact flag.
 
         Args:
             tau_ext: d̂_ext at this sample, shape (nv,) [N m].
+            valid: the observer's validity flag of the sample (``ObserverStep.valid``).
+                An invalid sample (a fault, or the start-up transient flagged
+                ``RECOVERING``) changes nothing but the runs: it neither confirms nor
+                releases a contact, and a run towards either starts again after it.
 
         Returns:
             True while in contact.
         """
         a = np.abs(as_vector("tau_ext", tau_ext, self.nv))
+        if not valid:
+            return self._hold()
         return self._advance(bool((a > self._on).any()), bool((a < self._off).all()))
 
+    def _hold(self) -> bool:
+        # An invalid sample: keep the flag, restart both runs.
+        self._run_on = 0
+        self._run_off = 0
+        return self._active
+
     # -- batch ---------------------------------------------------------------------------
-    def detect(self, t: Any, tau_ext: Any) -> ContactReport:
+    def detect(self, t: Any, tau_ext: Any, *, valid: Any = None) -> ContactReport:
         """Run the detector over a record, from a reset state.
 
         Args:
             t: sample times, shape (N,) [s], spaced by ``dt``.
             tau_ext: estimated external torques, shape (N, nv) [N m].
+            valid: per-sample validity, shape (N,) (``ObserverResult.valid``); invalid
+                samples are treated as in :meth:`update`. ``None``: all valid.
 
         Returns:
             The per-sample flags and the contact intervals. The streaming state is left as
@@ -295,6 +309,18 @@ class ContactDetector:
         times = as_samples("t", np.asarray(t, dtype=np.float64).reshape(-1, 1), 1)[:, 0]
         if times.shape[0] != n:
             raise ShapeError("t", (n,), times.shape, hint="t needs one time per tau_ext row.")
+        ok = np.ones(n, dtype=bool)
+        if valid is not None:
+            ok = np.asarray(valid)
+            if ok.dtype != np.bool_:
+                raise InvalidParameterError(
+                    f"valid must be booleans, one per sample (ObserverResult.valid), but got "
+                    f"dtype {ok.dtype}; for fault bits pass faults == 0.",
+                    name="valid",
+                    value=ok.dtype,
+                )
+            if ok.shape != (n,):
+                raise ShapeError("valid", (n,), ok.shape, hint="valid is one bool per tau_ext row.")
         a = np.abs(tau)
         exceed = a > self._on
         above: NDArray[np.bool_] = np.asarray(exceed.any(axis=1))
@@ -302,8 +328,9 @@ class ContactDetector:
         self.reset()
         active = np.empty(n, dtype=bool)
         step = self._advance
+        hold = self._hold
         for i in range(n):
-            active[i] = step(bool(above[i]), bool(below[i]))
+            active[i] = step(bool(above[i]), bool(below[i])) if ok[i] else hold()
         edges = np.diff(active.astype(np.int8), prepend=np.int8(0), append=np.int8(0))
         starts = np.flatnonzero(edges == 1)
         ends = np.flatnonzero(edges == -1)

@@ -20,25 +20,47 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
+from ismo._types import FloatArray
 from ismo._validation import positive_scalar
-from ismo.errors import InvalidParameterError
+from ismo.errors import InvalidParameterError, ObserverDivergedError
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
     from ismo.observers.base import Observer
 
-__all__ = ["CALIBRATION_STEP", "calibration_joint", "half_step_delay", "solve_for_delay"]
+__all__ = [
+    "CALIBRATION_STEP",
+    "STARTUP_MARGIN",
+    "STARTUP_SPAN",
+    "STARTUP_SPEED",
+    "calibration_joint",
+    "half_step_delay",
+    "solve_for_delay",
+    "startup_envelope",
+]
 
 #: Height of the calibration step d [rad/s²], small enough for every boundary layer.
 CALIBRATION_STEP = 1.0
 #: Relative tolerance of :func:`solve_for_delay` on the delay [-].
 DELAY_TOLERANCE = 1e-3
+#: Speed of the calibration joint in :func:`startup_envelope` [rad/s]; the envelope is
+#: per unit of it. The sliding-mode observers' transients are not linear in the speed
+#: (k_s = ϱ_s + ‖x̂2‖): calibrated at 0.1 rad/s the rule left up to 3.4× its tolerance
+#: after a start at 0.9 rad/s on the paper arm, at 1 rad/s at most 1.14× (starts at
+#: 0–1.5 rad/s, paper arm and Panda, all five observers; docs/reliability.md).
+STARTUP_SPEED = 1.0
+#: Margin of the start-up rule: RECOVERING until STARTUP_MARGIN × the bound is below
+#: ``startup_tolerance`` [-], for the 1.14× above.
+STARTUP_MARGIN = 2.0
+#: Length of the run of :func:`startup_envelope` [s]; beyond it the envelope is 0, so no
+#: start-up is flagged for longer.
+STARTUP_SPAN = 1.0
 
 
 @functools.lru_cache(maxsize=1)
@@ -83,6 +105,46 @@ def half_step_delay(observer: Observer, *, duration: float) -> float:
         return 0.0
     y0, y1 = float(y[k - 1]), float(y[k])
     return dt * (k - 1 + (0.5 - y0) / (y1 - y0))
+
+
+def startup_envelope(observers: Sequence[Observer], *, span: float = STARTUP_SPAN) -> FloatArray:
+    """The start-up envelope G of the start-up rule (:class:`~ismo.FaultSettings`).
+
+    Each observer, built for :func:`calibration_joint`, is reset at q = 0 with its
+    default initial state (x̂2(0) = 0) while the joint already turns at
+    :data:`STARTUP_SPEED`, with no torque: the true d_ext is 0, so all of d̂_ext is the
+    start-up transient of an initial velocity error. Its size per unit of that error,
+    on a unit inertia, is g_k = |d̂_ext,k| / STARTUP_SPEED; G_k = max over the observers
+    and over k' ≥ k of g_k', so G falls monotonically and bounds the rest of the
+    transient. In the linear regime (inside every boundary layer, as at
+    STARTUP_SPEED) the transient scales with the velocity error and, in acceleration
+    units, does not depend on M, which the rule multiplies back in as ‖M(q_0)‖₂.
+
+    Args:
+        observers: one-joint versions of an observer (one per distinct joint's gains);
+            they are reset and run.
+        span: run length [s].
+
+    Returns:
+        G, shape (n,) with n = span/dt + 1 samples [N m per (rad/s) per kg m², i.e. 1/s];
+        empty without observers; ``inf`` throughout when one of them diverges.
+    """
+    if not observers:
+        return np.zeros(0)
+    envelopes = []
+    for obs in observers:
+        n = int(math.ceil(span / obs.dt)) + 1
+        q = (STARTUP_SPEED * obs.dt * np.arange(n))[:, None]
+        try:
+            res = obs.estimate(q, np.zeros((n, 1)))
+        except ObserverDivergedError:
+            # Its start-up transient does not decay: flag the whole span.
+            envelopes.append(np.full(n, math.inf))
+            continue
+        g = np.abs(res.tau_ext[:, 0]) / STARTUP_SPEED
+        envelopes.append(np.maximum.accumulate(g[::-1])[::-1])
+    size = min(e.shape[0] for e in envelopes)
+    return np.max([e[:size] for e in envelopes], axis=0)
 
 
 def solve_for_delay(

@@ -22,6 +22,7 @@ from __future__ import annotations
 import abc
 import inspect
 import math
+from collections.abc import Hashable
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -55,6 +56,12 @@ FloatArray = NDArray[np.float64]
 #: Largest relative difference between the median interval of explicit times ``t`` and
 #: dt accepted by :meth:`Observer.estimate` [-].
 T_DT_RTOL = 0.25
+
+
+#: Start-up envelopes by (class, dt, :meth:`Observer._startup_key`), shared by observers
+#: built alike (read-only arrays); the oldest is dropped beyond _MAX_ENVELOPES.
+_ENVELOPES: dict[Hashable, FloatArray] = {}
+_MAX_ENVELOPES = 256
 
 
 class Observer(FaultStateMachine, abc.ABC):
@@ -513,6 +520,47 @@ class Observer(FaultStateMachine, abc.ABC):
 
     # -- to implement --------------------------------------------------------------------
     @abc.abstractmethod
+    # -- the start-up rule (FaultSettings.startup_tolerance) ------------------------------
+    def _joint_copies(self, joint: Robot, faults: FaultSettings) -> list[Observer]:
+        """One-joint versions of this observer, for the start-up envelope.
+
+        :func:`~ismo.observers.bandwidth.startup_envelope` runs them. One per distinct set
+        of joint gains, each built for ``joint`` with ``faults`` and
+        the bandwidth this observer resolved (no new calibration). An observer without
+        them returns ``[]``: its start-up is then flagged for its first sample only.
+        """
+        return []
+
+    def _startup_envelope(self) -> FloatArray:
+        """G of the start-up rule with its margin, from this observer's one-joint versions."""
+        from ismo.observers.bandwidth import STARTUP_MARGIN, calibration_joint, startup_envelope
+
+        key = self._startup_key()
+        if key is not None:
+            key = (type(self).__qualname__, self.dt, key)
+            cached = _ENVELOPES.get(key)
+            if cached is not None:
+                return cached
+        quiet = FaultSettings(startup_tolerance=None, check_units=False)
+        env = STARTUP_MARGIN * startup_envelope(self._joint_copies(calibration_joint(), quiet))
+        env.flags.writeable = False
+        if key is not None:
+            if len(_ENVELOPES) >= _MAX_ENVELOPES:
+                _ENVELOPES.pop(next(iter(_ENVELOPES)))
+            _ENVELOPES[key] = env
+        return env
+
+    def _startup_key(self) -> Hashable | None:
+        """What decides :meth:`_joint_copies` besides the class and dt (hashable).
+
+        Observers built alike then share one start-up envelope; ``None``: not shared.
+        """
+        return None
+
+    def _mass_norm(self, q: FloatArray) -> float:
+        """‖M(q)‖₂, the largest eigenvalue of the model's mass matrix [kg m² or kg]."""
+        return float(np.linalg.eigvalsh(self._dyn.mass_matrix(q))[-1])
+
     def _reset(self, q0: FloatArray, **initial: Any) -> None:
         """Reset internal state for a run whose first measurement is ``q0``."""
 

@@ -44,8 +44,9 @@ class Fault(enum.IntFlag):
     GLITCH = 4
     #: A commanded torque was at or beyond the joint's effort limit.
     SATURATION = 8
-    #: Within ``recovery_time`` after a RESET, or as many samples as were missing after
-    #: a GAP: the estimate is still settling.
+    #: The estimate is still settling: from a (re)set until the start-up transient has
+    #: decayed below ``startup_tolerance`` (and for at least ``recovery_time`` after a
+    #: RESET), or for as many samples as were missing after a GAP.
     RECOVERING = 16
     #: The disturbance left the observer's design set: its injection saturated for longer
     #: than a set time (ISMO: ``ismo.observers.ismo.OUT_OF_BOUNDS_TIME``).
@@ -85,6 +86,15 @@ class FaultSettings:
         check_units: refuse positions far outside the joint limits, the mark of a log in
             degrees or millimetres (:func:`ismo.check_positions_plausible`), in
             :meth:`Observer.reset` and on every sample of :meth:`Observer.estimate`.
+        startup_tolerance: the start-up rule [N m or N]: after every (re)set, including
+            the first :meth:`Observer.reset`, estimates are flagged ``RECOVERING`` until
+            the bound of the start-up transient, ‖M(q_0)‖₂ · Δv · G(t − t_0), has fallen
+            below this, where Δv [rad/s] is the largest initial velocity error seen so
+            far and G the observer's own start-up envelope
+            (:func:`ismo.observers.bandwidth.startup_envelope`; docs/reliability.md,
+            "The start-up transient"). A detector fed only valid samples then does not
+            fire on the transient of an observer started on a moving arm. ``None`` turns
+            the rule off.
     """
 
     max_gap: float = 0.05
@@ -93,6 +103,7 @@ class FaultSettings:
     glitch_max_samples: int = 3
     flag_saturation: bool = True
     check_units: bool = True
+    startup_tolerance: float | None = 1e-2
 
     def __post_init__(self) -> None:
         """Validate every field."""
@@ -108,6 +119,8 @@ class FaultSettings:
             "glitch_max_samples",
             whole_number("glitch_max_samples", self.glitch_max_samples, minimum=0),
         )
+        if self.startup_tolerance is not None:
+            positive_scalar("startup_tolerance", self.startup_tolerance)
         for name in ("flag_saturation", "check_units"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidParameterError(
@@ -121,8 +134,9 @@ class FaultStateMachine:
     The class using it provides ``nv``, ``dt``, ``fault_settings``, ``_screens_inside``
     (True when its ``_observe`` screens q for spikes itself), ``_reset(q, **initial)``,
     ``_observe(index, first, q, v, out_velocity, out_tau_ext, out_sliding) -> faults``,
-    ``_command(tau)`` and ``_initial_for_restart()``, and calls :meth:`_init_fault_state`
-    once and :meth:`_clear_fault_state` on every reset.
+    ``_command(tau)``, ``_initial_for_restart()`` and, for the start-up rule,
+    ``_startup_envelope() -> G`` and ``_mass_norm(q) -> ‖M(q)‖₂``, and calls
+    :meth:`_init_fault_state` once and :meth:`_clear_fault_state` on every reset.
     """
 
     nv: int
@@ -165,6 +179,12 @@ class FaultStateMachine:
         self._saturation_fn = fns["saturation"]
         self._finite_fn = fns["finite"]
         self._index = 0
+        self._envelope: FloatArray | None = None  # G of the start-up rule, built when needed
+        self._settle_q = np.zeros(n)  # the last sample's q and t in the start-up window
+        self._settle_t = 0.0
+        self._settle_v0 = np.zeros(n)  # x̂2 at the (re)set
+        self._settle_m = 0.0  # ‖M(q_0)‖₂
+        self._settle_dv = 0.0  # Δv so far
         self._clear_fault_state(0.0)
 
     def _clear_fault_state(self, t0: float) -> None:
@@ -175,6 +195,45 @@ class FaultStateMachine:
         self._glitch_run = 0
         self._early_restarts = 0
         self._n_hist = 0
+        self._arm_startup()
+
+    # -- the start-up rule ---------------------------------------------------------------
+    def _arm_startup(self) -> None:
+        """A (re)set: flag RECOVERING from the next sample until the transient has decayed."""
+        self._settling = self.fault_settings.startup_tolerance is not None
+        self._settle_t0: float | None = None
+
+    def _startup(self, tk: float, q: FloatArray, x2: FloatArray) -> int:
+        """``RECOVERING`` while the start-up transient may exceed ``startup_tolerance``.
+
+        The bound at t_k is ‖M(q_0)‖₂ · Δv · G(t_k − t_0) [N m]: G is the observer's
+        start-up envelope per unit initial velocity error on a unit inertia
+        (:func:`ismo.observers.bandwidth.startup_envelope`), Δv [rad/s] the largest
+        initial velocity error seen since the (re)set, from both the estimate,
+        ‖x̂2_k − x̂2_0‖, and the positions, ‖(q_k − q_{k−1})/(t_k − t_{k−1}) − x̂2_0‖.
+        Once the bound is below the tolerance the rule is off until the next (re)set.
+        """
+        if self._settle_t0 is None:
+            if self._envelope is None:
+                self._envelope = self._startup_envelope()
+            self._settle_t0 = tk
+            self._settle_v0[:] = x2
+            self._settle_m = self._mass_norm(q)
+            self._settle_dv = 0.0
+        else:
+            fd = (q - self._settle_q) / (tk - self._settle_t) - self._settle_v0
+            dv = max(float(np.linalg.norm(x2 - self._settle_v0)), float(np.linalg.norm(fd)))
+            self._settle_dv = max(self._settle_dv, dv)
+            i = round((tk - self._settle_t0) / self.dt)
+            env = self._envelope
+            g = float(env[i]) if env is not None and i < env.shape[0] else 0.0
+            tol = self.fault_settings.startup_tolerance
+            if tol is not None and self._settle_m * self._settle_dv * g <= tol:
+                self._settling = False
+                return 0
+        self._settle_q[:] = q
+        self._settle_t = tk
+        return _RECOVERING
 
     def _observe_sample(
         self,
@@ -231,6 +290,8 @@ class FaultStateMachine:
             self._recover_until = max(self._recover_until, tk + self._recovery(faults, gap))
         elif tk < self._recover_until:
             faults |= _RECOVERING
+        if self._settling:
+            faults |= self._startup(tk, q, out_v)
         self._t_last = tk
         return faults
 
@@ -263,6 +324,7 @@ class FaultStateMachine:
             self._kl = 0
             self._n_hist = 0
             self._reset(q, **self._initial_for_restart())
+            self._arm_startup()
             return int(Fault.RESET)
         # q linear between the samples, τ held: the best guess for what was not logged.
         buf = self._scratch
@@ -290,6 +352,7 @@ class FaultStateMachine:
         self._n_hist = 0
         self._glitch_run = 0
         self._reset(q, **self._initial_for_restart())
+        self._arm_startup()
         if not self._screens_inside:
             self._screen(q)
         self._q_first[:] = q
@@ -328,3 +391,11 @@ class FaultStateMachine:
     def _initial_for_restart(self) -> dict[str, Any]:
         """Initial state for a fault-induced re-initialisation: the defaults."""
         return {}
+
+    def _startup_envelope(self) -> FloatArray:
+        """G of the start-up rule, per sample from the (re)set [N m per (rad/s) per kg m²]."""
+        raise NotImplementedError
+
+    def _mass_norm(self, q: FloatArray) -> float:
+        """‖M(q)‖₂, the largest eigenvalue of the mass matrix [kg m² or kg]."""
+        raise NotImplementedError

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Final, Literal
 
@@ -320,6 +321,7 @@ class IntegralSlidingModeObserver(Observer):
         #: ``extraction_filter`` below are the values in use).
         self.settings = settings
         settings = self._resolve_bandwidth(settings, gains)
+        self._resolved = settings  # with the bandwidth resolved (delay → filter)
         self.discretization = settings.discretization
         self.extraction = settings.extraction
         self.filter_time_constant = float(settings.filter_time_constant)  # type: ignore[arg-type]
@@ -481,6 +483,33 @@ class IntegralSlidingModeObserver(Observer):
         out_sliding[:] = s
         self._finish(index, q_used, x2, d_out, out_velocity, out_tau_ext, nx2)
         return int(P[_P_FAULTS])
+
+    def _startup_key(self) -> Hashable:
+        """Gains and resolved settings decide the start-up envelope."""
+        return (self.gains, dataclasses.replace(self._resolved, backend="auto"))
+
+    def _joint_copies(self, joint: Robot, faults: FaultSettings) -> list[Observer]:
+        """One-joint versions for the start-up envelope (:meth:`Observer._joint_copies`)."""
+        # The default divergence threshold: the calibration turns at STARTUP_SPEED.
+        settings = dataclasses.replace(
+            self._resolved,
+            delay=None,
+            backend=self.settings.backend,
+            divergence_threshold=ISMOSettings().divergence_threshold,
+        )
+        g1 = self.gains.gamma1_vector(self.nv)
+        g2 = self.gains.gamma2_vector(self.nv)
+        pairs = sorted({(float(a), float(b)) for a, b in zip(g1, g2, strict=True)})
+        return [
+            IntegralSlidingModeObserver(
+                joint,
+                self.gains.replace(gamma1=a, gamma2=b, delay=None),
+                self.dt,
+                settings=settings,
+                faults=faults,
+            )
+            for a, b in pairs
+        ]
 
     def _command(self, tau: FloatArray) -> None:
         # Step 7: the model acceleration a for the next interval, with τ_k held until

@@ -9,6 +9,7 @@ is from the best one can do with a model (docs/comparison.md).
 from __future__ import annotations
 
 import math
+from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -313,6 +314,21 @@ class KalmanObserver(Observer):
         self._q[:] = q
         self._finish(index, q, vel, x[2 * n :], out_velocity, out_tau_ext)
         return 0
+
+    def _startup_key(self) -> Hashable:
+        """Gains and resolved settings decide the start-up envelope."""
+        return self.settings
+
+    def _joint_copies(self, joint: Robot, faults: FaultSettings) -> list[Observer]:
+        """One-joint versions for the start-up envelope (:meth:`Observer._joint_copies`)."""
+        return [
+            KalmanObserver(
+                joint,
+                self.dt,
+                settings=self.settings,
+                faults=faults,
+            )
+        ]
 
     def _command(self, tau: FloatArray) -> None:
         self._predict_terms(self._dyn.configuration(self._q), tau)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Hashable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -223,6 +224,19 @@ class MomentumObserver(Observer):
                 step=index,
             )
         return 0
+
+    def _startup_key(self) -> Hashable:
+        """Gains and resolved settings decide the start-up envelope."""
+        return (tuple(sorted({float(k) for k in self.gains})), self.differentiator)
+
+    def _joint_copies(self, joint: Robot, faults: FaultSettings) -> list[Observer]:
+        """One-joint versions for the start-up envelope (:meth:`Observer._joint_copies`)."""
+        return [
+            MomentumObserver(
+                joint, self.dt, gains=k, differentiator=self.differentiator, faults=faults
+            )
+            for k in sorted({float(k) for k in self.gains})
+        ]
 
     def _command(self, tau: FloatArray) -> None:
         # τ_k, held over the next interval, enters w_{k+1}.

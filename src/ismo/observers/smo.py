@@ -8,6 +8,7 @@ s(0) = e1(0) ≠ 0 after a wrong initial state, and the observer has a reaching 
 from __future__ import annotations
 
 import math
+from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -207,6 +208,22 @@ class SlidingModeObserver(Observer):
         out_sliding[:] = self._e1
         self._finish(index, q, self._x2, self._dh, out_velocity, out_tau_ext)
         return 0
+
+    def _startup_key(self) -> Hashable:
+        """Gains and resolved settings decide the start-up envelope."""
+        return (self.gains, self.filter_time_constant)
+
+    def _joint_copies(self, joint: Robot, faults: FaultSettings) -> list[Observer]:
+        """One-joint versions for the start-up envelope (:meth:`Observer._joint_copies`)."""
+        return [
+            SlidingModeObserver(
+                joint,
+                self.dt,
+                gains=self.gains,
+                filter_time_constant=self.filter_time_constant,
+                faults=faults,
+            )
+        ]
 
     def _command(self, tau: FloatArray) -> None:
         # The model acceleration for the next interval, τ_k held.

@@ -7,6 +7,7 @@ mode on the position error, per joint.
 from __future__ import annotations
 
 import math
+from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -193,6 +194,22 @@ class SuperTwistingObserver(Observer):
         self._q[:] = q
         self._finish(index, q, x2, self._dh, out_velocity, out_tau_ext)
         return 0
+
+    def _startup_key(self) -> Hashable:
+        """Gains and resolved settings decide the start-up envelope."""
+        return (self.gains, self.filter_time_constant)
+
+    def _joint_copies(self, joint: Robot, faults: FaultSettings) -> list[Observer]:
+        """One-joint versions for the start-up envelope (:meth:`Observer._joint_copies`)."""
+        return [
+            SuperTwistingObserver(
+                joint,
+                self.dt,
+                gains=self.gains,
+                filter_time_constant=self.filter_time_constant,
+                faults=faults,
+            )
+        ]
 
     def _command(self, tau: FloatArray) -> None:
         # The model acceleration for the next interval, τ_k held.
