@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+import ismo
 from ismo import InvalidParameterError, Robot, ShapeError
 from ismo.observers.bandwidth import calibration_joint
 from ismo.observers.kalman import KalmanObserver, KalmanSettings, steady_state_gain
@@ -89,3 +90,16 @@ def test_settings_and_options_are_checked(paper_arm: Robot) -> None:
     with pytest.raises(InvalidParameterError, match="symmetric"):
         obs.reset(np.zeros(3), covariance0=np.triu(np.ones((9, 9))))
     assert math.isclose(KalmanSettings().position_noise * math.sqrt(12.0), 2 * math.pi / 8e5)
+
+
+def test_gains_is_the_noise_model_and_settings_its_first_name(paper_arm):
+    noise = KalmanSettings(disturbance_noise=9.0)
+    a = KalmanObserver(paper_arm, 1e-3, gains=noise)
+    b = KalmanObserver(paper_arm, 1e-3, settings=noise)
+    assert a.gains is a.settings is noise and b.gains is noise
+    with pytest.raises(ismo.InvalidParameterError, match="not both") as info:
+        KalmanObserver(paper_arm, 1e-3, gains=noise, settings=noise)
+    assert info.value.name == "gains"
+    with pytest.raises(ismo.InvalidParameterError, match="gains must be") as info:
+        KalmanObserver(paper_arm, 1e-3, gains=3.0)  # type: ignore[arg-type]
+    assert info.value.name == "gains" and info.value.value == 3.0

@@ -137,14 +137,19 @@ TUNING = {
     "momentum": lambda: 80.0,
     "smo": lambda: ismo.SMOGains(),
     "super_twisting": lambda: ismo.SuperTwistingGains(),
+    "kalman": lambda: ismo.KalmanSettings(disturbance_noise=9.0),
 }
 
 
 @pytest.mark.parametrize("name", sorted(TUNING))
 def test_robot_dt_and_gains_are_accepted_by_keyword(arm: Robot, name: str) -> None:
     cls = type(make_observer(name, arm, dt=1e-3))
-    obs = cls(robot=arm, dt=2e-3, gains=TUNING[name]())
+    gains = TUNING[name]()
+    obs = cls(robot=arm, dt=2e-3, gains=gains)
     assert obs.robot is arm and obs.dt == 2e-3
+    if name != "momentum":  # K_O becomes a per-joint vector
+        assert obs.gains == gains
+    assert sorted(TUNING) == sorted(NAMES)  # every registered observer takes gains=
 
 
 def test_momentums_old_gain_keyword_still_works_with_a_deprecation(arm: Robot) -> None:

@@ -155,7 +155,9 @@ class KalmanObserver(Observer):
     Args:
         robot: the observer's model (M̂, Ĉ, Ĝ, F̂ come from it).
         dt: sample period [s].
-        settings: the noise model; default ``KalmanSettings()``.
+        gains: the noise model, the filter's tuning; default ``KalmanSettings()``. The
+            keyword every observer takes for its tuning (``gains=``).
+        settings: the same as ``gains`` (its first name); give one of the two.
         faults: fault handling (gaps, spikes, saturation, units); default ``FaultSettings()``.
         delay: the delay [s] the estimate may have to reach ½ of a step of d_ext: sets
             ``disturbance_noise`` (:mod:`ismo.observers.bandwidth`), keeping the other
@@ -172,6 +174,7 @@ class KalmanObserver(Observer):
         robot: Robot,
         dt: float,
         *,
+        gains: KalmanSettings | None = None,
         settings: KalmanSettings | None = None,
         faults: FaultSettings | None = None,
         delay: float | None = None,
@@ -179,15 +182,28 @@ class KalmanObserver(Observer):
     ) -> None:
         """Build the filter; see the class docstring for the arguments."""
         super().__init__(robot, dt, faults=faults)
+        if gains is not None:
+            if settings is not None:
+                raise InvalidParameterError(
+                    "Give the noise model once: gains= (the keyword every observer takes) "
+                    "or settings=, not both.",
+                    name="gains",
+                    value=gains,
+                )
+            settings = gains
         if settings is None:
             settings = KalmanSettings()
         if not isinstance(settings, KalmanSettings):
+            which = "gains" if gains is not None else "settings"
             raise InvalidParameterError(
-                "settings must be an ismo.observers.kalman.KalmanSettings, but got "
-                f"{type(settings).__name__}."
+                f"{which} must be an ismo.observers.kalman.KalmanSettings, but got "
+                f"{type(settings).__name__}.",
+                name=which,
+                value=settings,
             )
         if delay is not None:
             settings = settings.replace(disturbance_noise=self._noise_for_delay(settings, delay))
+        #: The noise model in use (also :attr:`gains`).
         self.settings = settings
         self.divergence_threshold = positive_scalar("divergence_threshold", divergence_threshold)
         n = self.nv
@@ -314,6 +330,11 @@ class KalmanObserver(Observer):
         self._q[:] = q
         self._finish(index, q, vel, x[2 * n :], out_velocity, out_tau_ext)
         return 0
+
+    @property
+    def gains(self) -> KalmanSettings:
+        """The noise model in use, the filter's tuning (the same object as :attr:`settings`)."""
+        return self.settings
 
     def _startup_key(self) -> Hashable:
         """Gains and resolved settings decide the start-up envelope."""
