@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import ismo
 from ismo import ConfigError, ISMOGains, Robot
 from ismo.design.bounds import compute_bounds
 from ismo.design.rule import design_report
@@ -61,7 +62,7 @@ def test_bounds_and_report_round_trip_exactly(tmp_path: Path, paper_arm: Robot) 
     rep = design_report(
         paper_arm,
         dt=1e-3,
-        disturbance_bound=np.vstack([PAPER_K_DST, -PAPER_K_DST]),
+        disturbance_bound=ismo.Polytope(np.vstack([PAPER_K_DST, -PAPER_K_DST])),
         bounds=b,
         samples=64,
         quantization=1e-2,

@@ -26,6 +26,7 @@ from ismo.design.rule import (
 from ismo.sim.scenarios import PAPER_K_DST
 
 POLY = np.vstack([PAPER_K_DST, -PAPER_K_DST])
+POLY_SET = ismo.Polytope(POLY)  # the paper's pulses: ±k_dst, the vertices [N m]
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,7 @@ def arm_report(paper_arm: Robot, arm_bounds: DynamicsBounds) -> DesignReport:
     return design_report(
         paper_arm,
         dt=1e-3,
-        disturbance_bound=POLY,
+        disturbance_bound=POLY_SET,
         bounds=arm_bounds,
         samples=512,
         initial_error=(0.5, 1.0),
@@ -51,7 +52,7 @@ def _grid_max(robot: Robot, fun) -> float:
 
 
 def test_paper_arm_tight_d_o_is_about_62(paper_arm: Robot) -> None:
-    d = compute_disturbance_bound(paper_arm, disturbance_bound=POLY, samples=512)
+    d = compute_disturbance_bound(paper_arm, disturbance_bound=POLY_SET, samples=512)
     exact = _grid_max(paper_arm, lambda m: np.linalg.norm(np.linalg.solve(m, PAPER_K_DST)))
     assert d.d_max == pytest.approx(exact, rel=5e-3)
     assert 60.0 < d.d_max < 64.0
@@ -60,9 +61,9 @@ def test_paper_arm_tight_d_o_is_about_62(paper_arm: Robot) -> None:
 
 
 def test_box_and_ball_are_looser(paper_arm: Robot, arm_bounds: DynamicsBounds) -> None:
-    box = compute_disturbance_bound(paper_arm, disturbance_bound=PAPER_K_DST, samples=512)
+    box = compute_disturbance_bound(paper_arm, disturbance_bound=ismo.Box(PAPER_K_DST), samples=512)
     ball = compute_disturbance_bound(
-        paper_arm, disturbance_bound=float(np.linalg.norm(PAPER_K_DST)), samples=512
+        paper_arm, disturbance_bound=ismo.NormBall(float(np.linalg.norm(PAPER_K_DST))), samples=512
     )
     assert 400.0 < box.d_max < 430.0  # issue: about 415
     assert 445.0 < ball.d_max < 475.0  # issue: about 460
@@ -102,7 +103,9 @@ def test_designed_gains_satisfy_every_condition(
     rep = arm_report
     g = rep.gains
     assert rep.violated == ()
-    assert g.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, dt=1e-3, samples=512) == []
+    assert (
+        g.check(arm_bounds, disturbance_bound=POLY_SET, robot=paper_arm, dt=1e-3, samples=512) == []
+    )
     # (26) and (35) with their margins.
     assert g.rho_s > math.sqrt(arm_bounds.kinetic_max / arm_bounds.m_min)
     assert g.eps_s > rep.d_max
@@ -118,7 +121,7 @@ def test_boundary_layer_rule(paper_arm: Robot, arm_bounds: DynamicsBounds) -> No
     rep = design_report(
         paper_arm,
         dt=dt,
-        disturbance_bound=POLY,
+        disturbance_bound=POLY_SET,
         bounds=arm_bounds,
         samples=256,
         quantization=q_step,
@@ -134,7 +137,7 @@ def test_boundary_layer_rule(paper_arm: Robot, arm_bounds: DynamicsBounds) -> No
     coarse = design_report(
         paper_arm,
         dt=dt,
-        disturbance_bound=POLY,
+        disturbance_bound=POLY_SET,
         bounds=arm_bounds,
         samples=256,
         quantization=1e-2,
@@ -146,7 +149,7 @@ def test_boundary_layer_rule(paper_arm: Robot, arm_bounds: DynamicsBounds) -> No
     eul = design_report(
         paper_arm,
         dt=dt,
-        disturbance_bound=POLY,
+        disturbance_bound=POLY_SET,
         bounds=arm_bounds,
         samples=256,
         discretization="euler",
@@ -174,41 +177,49 @@ def test_check_reports_violations_and_strict_raises(
     paper_arm: Robot, arm_bounds: DynamicsBounds
 ) -> None:
     bad = ISMOGains.paper().replace(rho_s=1.0, eps_s=10.0, gamma2=0.5)
-    violated = bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=256)
+    violated = bad.check(arm_bounds, disturbance_bound=POLY_SET, robot=paper_arm, samples=256)
     eqs = sorted(i.equation for i in violated)
     assert eqs == ["(26)", "(35)", "(35)+(50)", "(47)"]
     assert all(not i.satisfied and i.margin <= 0 for i in violated)
     with pytest.raises(GainConditionError, match=r"\(26\)") as info:
-        bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=256, strict=True)
+        bad.check(
+            arm_bounds,
+            disturbance_bound=POLY_SET,
+            robot=paper_arm,
+            samples=256,
+            strict=True,
+        )
     assert info.value.violated == tuple(violated)  # the error carries the inequalities
     # A scalar ball needs no robot: d_O = r/m_o.
-    v = ISMOGains.paper().check(arm_bounds, disturbance_bound=1e4)
+    v = ISMOGains.paper().check(arm_bounds, disturbance_bound=ismo.NormBall(1e4))
     assert [i.name for i in v] == ["eps_s", "eps_s_layer"]
     with pytest.raises(InvalidParameterError, match="robot"):
-        ISMOGains.paper().check(arm_bounds, disturbance_bound=POLY)
+        ISMOGains.paper().check(arm_bounds, disturbance_bound=POLY_SET)
     # A per-joint Γ2 is checked against the printed (35), which 0.5 violates too.
     per_joint = bad.replace(gamma2=(0.5, 0.6, 0.7))
     eqs = sorted(
         i.equation
-        for i in per_joint.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=256)
+        for i in per_joint.check(
+            arm_bounds, disturbance_bound=POLY_SET, robot=paper_arm, samples=256
+        )
     )
     assert eqs == ["(26)", "(35)", "(35)", "(35)+(50)"]
     # Table V satisfies the paper's conditions on the paper arm at 1 kHz.
     assert (
         ISMOGains.paper().check(
-            arm_bounds, disturbance_bound=POLY, robot=paper_arm, dt=1e-3, samples=256
+            arm_bounds, disturbance_bound=POLY_SET, robot=paper_arm, dt=1e-3, samples=256
         )
         == []
     )
 
 
 def test_design_gains_returns_gains_and_validates(paper_arm: Robot, arm_bounds) -> None:
-    g = design_gains(paper_arm, dt=1e-3, disturbance_bound=POLY, bounds=arm_bounds, samples=128)
+    g = design_gains(paper_arm, dt=1e-3, disturbance_bound=POLY_SET, bounds=arm_bounds, samples=128)
     assert isinstance(g, ISMOGains)
     with pytest.raises(InvalidParameterError, match="disturbance"):
         design_gains(paper_arm, dt=1e-3, bounds=arm_bounds)
     with pytest.raises(InvalidParameterError, match="dt"):
-        design_gains(paper_arm, dt=0.0, disturbance_bound=1.0, bounds=arm_bounds)
+        design_gains(paper_arm, dt=0.0, disturbance_bound=ismo.NormBall(1.0), bounds=arm_bounds)
     with pytest.raises(InvalidParameterError, match="shape"):
         design_gains(paper_arm, dt=1e-3, disturbance_bound=np.ones(5), bounds=arm_bounds)
 
@@ -216,7 +227,9 @@ def test_design_gains_returns_gains_and_validates(paper_arm: Robot, arm_bounds) 
 def test_panda_design_with_tight_polytope(panda: Robot) -> None:
     b = compute_bounds(panda, samples=256)
     k = np.array([6.0, 6.0, 4.0, 4.0, 1.0, 1.0, 0.5])
-    rep = design_report(panda, dt=1e-3, disturbance_bound=np.vstack([k, -k]), bounds=b, samples=256)
+    rep = design_report(
+        panda, dt=1e-3, disturbance_bound=ismo.Polytope(np.vstack([k, -k])), bounds=b, samples=256
+    )
     naive = np.linalg.norm(k) / b.m_min
     assert rep.d_max < 0.2 * naive  # the tight d_O is far below ‖d_ext‖/m_o
     assert rep.violated == ()
@@ -298,7 +311,7 @@ def test_every_line_of_the_summary_carries_a_unit(
     rep = design_report(
         paper_arm,
         dt=0.5,
-        disturbance_bound=POLY,
+        disturbance_bound=POLY_SET,
         bounds=arm_bounds,
         samples=64,
         quantization=0.01,
@@ -326,7 +339,7 @@ def test_every_line_of_the_summary_carries_a_unit(
 def test_misspelled_option_names_design_gains_and_lists_the_keywords(paper_arm):
     # It used to surface as "design_report() got an unexpected keyword argument 'sample'".
     with pytest.raises(ismo.UnknownKeywordError) as info:
-        ismo.design_gains(paper_arm, dt=1e-3, disturbance_bound=10.0, sample=64)
+        ismo.design_gains(paper_arm, dt=1e-3, disturbance_bound=ismo.NormBall(10.0), sample=64)
     msg = str(info.value)
     assert msg.startswith("design_gains() got an unexpected keyword 'sample'")
     assert "did you mean 'samples'?" in msg and "design_report" not in msg

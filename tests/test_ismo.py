@@ -453,7 +453,7 @@ def arm_design(paper_arm):
 
     bounds = compute_bounds(paper_arm, samples=64)
     return ismo.design_report(
-        paper_arm, dt=1e-3, disturbance_bound=K_DST, bounds=bounds, samples=64
+        paper_arm, dt=1e-3, disturbance_bound=ismo.Box(K_DST), bounds=bounds, samples=64
     )
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import ismo
 from ismo import IntegralSlidingModeObserver, Robot
 from ismo.design.bounds import DynamicsBounds, compute_bounds
 from ismo.design.lyapunov import (
@@ -24,6 +25,7 @@ from ismo.sim.scenarios import PAPER_K_DST, computed_torque_pd, paper_scenario, 
 from ismo.sim.simulation import SimulationResult, simulate
 
 POLY = np.vstack([PAPER_K_DST, -PAPER_K_DST])
+POLY_SET = ismo.Polytope(POLY)  # the paper's pulses: ±k_dst, the vertices [N m]
 PANDA_K = np.array([6.0, 6.0, 4.0, 4.0, 1.0, 1.0, 0.5])
 
 
@@ -34,7 +36,9 @@ def arm_bounds(paper_arm: Robot) -> DynamicsBounds:
 
 @pytest.fixture(scope="module")
 def arm_design(paper_arm: Robot, arm_bounds: DynamicsBounds) -> DesignReport:
-    return design_report(paper_arm, dt=1e-3, disturbance_bound=POLY, bounds=arm_bounds, samples=256)
+    return design_report(
+        paper_arm, dt=1e-3, disturbance_bound=POLY_SET, bounds=arm_bounds, samples=256
+    )
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +106,11 @@ def test_table_v_passes_the_same_checks(paper_arm: Robot, arm_run, arm_design) -
 def panda_case(panda: Robot):
     b = compute_bounds(panda, samples=256)
     rep = design_report(
-        panda, dt=1e-3, disturbance_bound=np.vstack([PANDA_K, -PANDA_K]), bounds=b, samples=256
+        panda,
+        dt=1e-3,
+        disturbance_bound=ismo.Polytope(np.vstack([PANDA_K, -PANDA_K])),
+        bounds=b,
+        samples=256,
     )
     qm = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
     amp = np.array([0.3, 0.2, 0.3, 0.3, 0.4, 0.3, 0.5])
@@ -155,7 +163,7 @@ def test_breaking_35_lets_e2_leave_its_layer(
     bad = arm_design.gains.replace(eps_s=0.1 * arm_design.d_max, gamma2=1.0)
     eqs = {
         i.equation
-        for i in bad.check(arm_bounds, disturbance_bound=POLY, robot=paper_arm, samples=128)
+        for i in bad.check(arm_bounds, disturbance_bound=POLY_SET, robot=paper_arm, samples=128)
     }
     assert "(35)" in eqs
     tr = _trace(paper_arm, bad, arm_run, q0_hat=np.zeros(3))
