@@ -47,10 +47,20 @@ def _panda() -> ismo.Robot:
     return ismo.Robot.from_example_robot_data("panda").without_subtree("panda_hand")
 
 
-def _gaz(folder: Path, robot: ismo.Robot) -> Log:
+def _gaz(folder: Path, robot: ismo.Robot, *, retime: bool = True) -> Log:
+    """The Gaz log on a uniform grid; ``retime``: timestamps rebuilt from Δq and the velocity.
+
+    The log's own timestamps jitter by 0.7–1.6 ms around the robot's 1 ms tick and it
+    repeats 1131 samples; ``repair_timestamps="velocity"`` drops the repeats and counts
+    the ticks of every interval from Δq / q̇ (docs/logs.md, "Timestamps").
+    """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return ismo.read_log(folder, robot, format="gaz", resample=True)
+        if not retime:
+            return ismo.read_log(folder, robot, format="gaz", resample=True)
+        return ismo.read_log(
+            folder, robot, format="gaz", repair_timestamps="velocity", allow_gaps=True
+        )
 
 
 def _row(name: str, measured: str, target: str, ok: bool | None) -> None:
@@ -58,13 +68,54 @@ def _row(name: str, measured: str, target: str, ok: bool | None) -> None:
     print(f"| {name} | {measured} | {target} | {met} |")
 
 
-def _ismo_residual(robot: ismo.Robot, log: Log, window: tuple[float, float]) -> np.ndarray:
-    obs = ismo.IntegralSlidingModeObserver(
-        robot, ismo.ISMOGains.paper(), log.dt, filter_time_constant=0.03
-    )
-    est = obs.estimate(log.q, log.tau).tau_ext
+#: τ of the extraction filter of the issue's ISMO residual target [s].
+FILTER = 0.03
+
+
+def _panda_gains(robot: ismo.Robot, dt: float) -> ismo.ISMOGains:
+    """Gains designed for ``robot`` as docs/logs.md recommends for a robot other than the
+    paper arm: a 20 N contact force at the flange (the shipped Panda design,
+    examples/gains_panda.toml, puts it at the hand's TCP; this arm has no hand)."""
+    return ismo.design_gains(robot, dt=dt, contact_force_bound=20.0, contact_frame="panda_link8")
+
+
+def _ismo_residual(
+    robot: ismo.Robot,
+    log: Log,
+    window: tuple[float, float],
+    gains: ismo.ISMOGains,
+    **options: object,
+) -> np.ndarray:
+    """Per-joint RMS of the ISMO's d̂_ext on ``window`` (free motion: all of it is error)."""
+    obs = ismo.IntegralSlidingModeObserver(robot, gains, log.dt, **options)  # type: ignore[arg-type]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = obs.estimate(log.q, log.tau).tau_ext
     m = (log.t >= window[0]) & (log.t <= window[1])
     return np.sqrt(np.mean(est[m] ** 2, axis=0))
+
+
+def _ideal_residual(
+    robot: ismo.Robot, log: Log, window: tuple[float, float], order: int
+) -> np.ndarray:
+    """τ − inverse dynamics on the *measured* velocity (q̈ from its 20 Hz zero-phase
+    filtered derivative), through ``order`` causal first-order 30 ms stages: what the
+    model allows an observer with the same extraction filter (1: (25); 2: critically
+    damped) to reach."""
+    import scipy.signal
+
+    assert log.velocity is not None
+    sos = scipy.signal.butter(4, 20.0, fs=1.0 / log.dt, output="sos")
+    acc = np.gradient(scipy.signal.sosfiltfilt(sos, log.velocity, axis=0), log.dt, axis=0)
+    tid = np.array(
+        [robot.inverse_dynamics(q, v, a) for q, v, a in zip(log.q, log.velocity, acc, strict=True)]
+    )
+    r = log.tau - tid
+    a_f = float(np.exp(-log.dt / FILTER))
+    for _ in range(order):
+        r = scipy.signal.lfilter([1.0 - a_f], [1.0, -a_f], r, axis=0)
+    m = (log.t >= window[0]) & (log.t <= window[1])
+    return np.sqrt(np.mean(r[m] ** 2, axis=0))
 
 
 def _round_trip(robot: ismo.Robot) -> tuple[bool, float]:
@@ -189,13 +240,37 @@ def main() -> int:
          f"passes; max relative change of M(q), G(q) {worst:.2e}", "passes", ok)  # fmt: skip
     window = res.split.validation
     assert window is not None
-    r_id = _ismo_residual(res.robot, log, window)
-    r_urdf = _ismo_residual(robot, log, window)
-    _row("ISMO free-motion residual on the validation part, identified model, 30 ms",
-         ", ".join(f"{x:.3f}" for x in r_id) + f" N m; mean {r_id.mean():.4f}", "≤ 0.2 mean",
+    gains = _panda_gains(res.robot, log.dt)
+    print(f"| ISMO gains: design_gains(identified model, 20 N at panda_link8) | {gains} | — | info |")
+    per = ", ".join
+    r_id = _ismo_residual(res.robot, log, window, gains, filter_time_constant=FILTER)
+    _row("ISMO free-motion residual on the validation part, identified model, designed "
+         "gains, default (critically damped) extraction filter τ = 30 ms",
+         per(f"{x:.3f}" for x in r_id) + f" N m; mean {r_id.mean():.4f}", "≤ 0.2 mean",
          bool(r_id.mean() <= 0.2))  # fmt: skip
-    _row("same, hand-less URDF without friction", f"mean {r_urdf.mean():.4f} N m",
-         "0.45 (issue)", None)  # fmt: skip
+    r_ideal = _ideal_residual(res.robot, log, window, order=2)
+    _row("same filter, ideal (inverse dynamics on the measured velocity)",
+         per(f"{x:.3f}" for x in r_ideal) + f" N m; mean {r_ideal.mean():.4f}", "—", None)  # fmt: skip
+    for label, g, opts in (
+        ("first-order (25) τ = 30 ms", gains,
+         {"filter_time_constant": FILTER, "extraction_filter": "first_order"}),
+        ("delay = 30 ms (docs' sensor path)", gains, {"delay": FILTER}),
+        ("ISMOGains.paper() (Table V), critically damped τ = 30 ms", ismo.ISMOGains.paper(),
+         {"filter_time_constant": FILTER}),
+    ):  # fmt: skip
+        r = _ismo_residual(res.robot, log, window, g, **opts)
+        _row(f"same, {label}", per(f"{x:.3f}" for x in r) + f" N m; mean {r.mean():.4f}",
+             "—", None)  # fmt: skip
+    r_ideal1 = _ideal_residual(res.robot, log, window, order=1)
+    _row("first-order (25) τ = 30 ms, ideal", f"mean {r_ideal1.mean():.4f} N m", "—", None)
+    old = _gaz(args.data, robot, retime=False)
+    r_old = _ismo_residual(res.robot, old, window, gains, filter_time_constant=FILTER)
+    _row("same as the target row, log on its own (jittered) timestamps, resampled",
+         f"mean {r_old.mean():.4f} N m", "—", None)  # fmt: skip
+    r_urdf = _ismo_residual(robot, log, window, _panda_gains(robot, log.dt),
+                            filter_time_constant=FILTER)  # fmt: skip
+    _row("same as the target row, hand-less URDF without friction",
+         f"mean {r_urdf.mean():.4f} N m", "0.45 (issue)", None)  # fmt: skip
 
     t0 = time.perf_counter()
     traj = excite(robot, settings=ExcitationSettings(duration=20.0, period=10.0))

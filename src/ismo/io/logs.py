@@ -26,7 +26,8 @@ timestamps (each interval counted as a whole number of ticks of the median inter
 a period no robot log has (≥ 0.1 s or < 10 µs: a time column in ms, µs or ns read as
 seconds) is refused with a hint naming the unit. Exactly repeated samples are refused,
 or dropped and counted with ``repair_timestamps=True``, which also snaps jittered
-timestamps to the tick. A log whose intervals all lie within 0.1 % of dt is uniform and is
+timestamps to the tick (``repair_timestamps="velocity"``: rebuilds them from Δq and the
+measured velocity instead). A log whose intervals all lie within 0.1 % of dt is uniform and is
 used with t_k = t_0 + k·dt. Otherwise, with ``resample=True`` (the default), it is
 resampled on the grid t_0 + k·dt, k = 0 … ⌊(t_end − t_0)/dt⌋, and a
 :class:`ResampledLogWarning` names the largest interval and where it is:
@@ -50,6 +51,7 @@ Output (:func:`write_estimates`): CSV with the columns ``t``, ``v_<joint>``,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import warnings
@@ -57,7 +59,7 @@ import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,6 +75,7 @@ from ismo.io.timestamps import (
     repeated_samples,
     snap_to_tick,
     tick,
+    ticks_from_velocity,
 )
 
 if TYPE_CHECKING:
@@ -212,7 +215,7 @@ def read_log(
     allow_gaps: bool = False,
     gap_threshold: float = DEFAULT_GAP_THRESHOLD,
     resample: bool = True,
-    repair_timestamps: bool = False,
+    repair_timestamps: bool | Literal["velocity"] = False,
 ) -> Log:
     """Read a recorded log and map its columns to ``robot``'s joints.
 
@@ -232,7 +235,10 @@ def read_log(
             (``Observer.estimate(..., t=log.t)``).
         repair_timestamps: drop exactly repeated samples and snap jittered timestamps to
             the tick (:mod:`ismo.io.timestamps`); the repairs are in :attr:`Log.repairs`.
-            Without it a log with repeated samples is refused.
+            Without it a log with repeated samples is refused. ``"velocity"``: drop
+            repeated samples and rebuild the timestamps from Δq and the log's measured
+            velocity instead (:func:`ismo.io.timestamps.ticks_from_velocity`; needs a
+            velocity column), for a logger whose own clock jitters.
 
     Returns:
         The log, columns in ``robot.joint_names`` order.
@@ -250,6 +256,13 @@ def read_log(
         raise InvalidParameterError(
             f"gap_threshold must be a number > 1 (a multiple of the median interval), "
             f"but got {gap_threshold!r}."
+        )
+    if not (isinstance(repair_timestamps, bool) or repair_timestamps == "velocity"):
+        raise InvalidParameterError(
+            f"repair_timestamps must be True, False or 'velocity', but got "
+            f"{repair_timestamps!r}.",
+            name="repair_timestamps",
+            value=repair_timestamps,
         )
     fmt_given = format is not None
     if isinstance(format, str):
@@ -480,7 +493,7 @@ def _finish(
     gap_threshold: float,
     fmt: LogFormat = DEFAULT_FORMAT,
     resample: bool = True,
-    repair: bool = False,
+    repair: bool | str = False,
 ) -> Log:
     names = robot.joint_names
     arrays = {"t": raw.t.reshape(-1, 1), "q": raw.q, "tau": raw.tau}
@@ -555,14 +568,17 @@ def _finish(
         )
     check_sample_period(dt, source, fmt.time, fmt.time_unit)
     if repair:
-        t, snap = snap_to_tick(t)
-        repairs = TimestampRepairs(
-            repeated=n_same,
-            snapped=snap.snapped,
-            max_shift=snap.max_shift,
-            missing_ticks=snap.missing_ticks,
-            tick=snap.tick,
-        )
+        if repair == "velocity":
+            if v is None:
+                raise LogFormatError(
+                    f"Log {source!r} has no velocity column, so its timestamps cannot be "
+                    "rebuilt from the velocity (repair_timestamps='velocity'); use "
+                    "repair_timestamps=True to snap them to the tick instead."
+                )
+            t, snap = ticks_from_velocity(t, q, v)
+        else:
+            t, snap = snap_to_tick(t)
+        repairs = dataclasses.replace(snap, repeated=n_same)
         dt = snap.tick
         d = np.diff(t)
     kmax = int(np.argmax(d))
