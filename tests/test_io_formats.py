@@ -276,3 +276,81 @@ def test_resample_false_keeps_the_log_timestamps(bare, panda_run, tmp_path):
         log = read_log(path, bare, resample=False)
     np.testing.assert_array_equal(log.t, t)
     assert not log.resampled and math.isclose(log.dt, 1e-3, rel_tol=1e-9)
+
+
+def _jittered_motion(seed: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A 2-joint motion on a 1 ms tick with dropped ticks, logged on a jittered clock.
+
+    Returns (true t, logged t, q, v); q printed to 6 decimals like a text log.
+    """
+    rng = np.random.default_rng(seed)
+    steps = np.ones(3000, dtype=int)
+    steps[rng.choice(3000, 200, replace=False)] = 2  # a dropped sample
+    steps[rng.choice(3000, 20, replace=False)] = 5
+    t_true = 1e-3 * np.concatenate(([0], np.cumsum(steps)))
+    w = np.array([2.0, 3.1])
+    # never at rest: every interval is timed from Δq (rest: the test below)
+    q = np.round(np.sin(w * t_true[:, None]) + 4.0 * t_true[:, None], 6)
+    v = w * np.cos(w * t_true[:, None]) + 4.0
+    t_log = t_true + rng.uniform(-3e-4, 3e-4, t_true.shape)  # the logger's clock
+    t_log = np.maximum.accumulate(t_log + 1e-9 * np.arange(t_log.size))
+    return t_true, t_log, q, v
+
+
+def test_ticks_from_velocity_recovers_the_robot_clock():
+    from ismo.io.timestamps import ticks_from_velocity
+
+    t_true, t_log, q, v = _jittered_motion()
+    rebuilt, rep = ticks_from_velocity(t_log, q, v)
+    assert rep.from_velocity and rep.tick == pytest.approx(1e-3, rel=1e-4)
+    # every interval counted right: the rebuilt clock is the true one up to the tick's fit
+    assert np.max(np.abs(np.diff(rebuilt) - np.diff(t_true))) < 1e-6
+    assert rep.missing_ticks == int(round((t_true[-1] - t_true[0]) / 1e-3)) - (t_true.size - 1)
+    assert "rebuilt from the velocity" in rep.summary()
+    # snapping the jittered stamps instead misses gaps a 0.3 ms jitter hides less well
+    snapped, _ = snap_to_tick(t_log)
+    assert np.max(np.abs(snapped - t_true)) > 10 * np.max(np.abs(rebuilt - t_true))
+
+
+def test_ticks_from_velocity_keeps_the_stamps_where_the_robot_rests():
+    from ismo.io.timestamps import ticks_from_velocity
+
+    t = 1e-3 * np.arange(50.0)
+    t[20:] += 1e-3  # one dropped tick while at rest
+    q = np.zeros((50, 2))
+    v = np.zeros((50, 2))
+    rebuilt, rep = ticks_from_velocity(t, q, v)
+    np.testing.assert_allclose(rebuilt, t, atol=1e-12)
+    assert rep.missing_ticks == 1
+    # jittered stamps at rest: the run is snapped as a whole, not interval by interval
+    rng = np.random.default_rng(4)
+    jit = t + rng.uniform(-3e-4, 3e-4, t.size)
+    rebuilt, rep = ticks_from_velocity(jit, q, v)
+    assert rep.missing_ticks == 1
+    np.testing.assert_allclose(np.diff(rebuilt), np.diff(t), atol=1e-4)
+
+
+def test_read_log_rebuilds_time_from_velocity(bare, tmp_path):
+    t_true, t_log, q2, v2 = _jittered_motion(seed=2)
+    nv = bare.nv
+    q = np.tile(q2[:, :1], (1, nv)) * 0.1 + np.linspace(0.1, 0.7, nv)
+    q = np.round(q, 6)
+    v = np.tile(v2[:, :1], (1, nv)) * 0.1
+    tau = np.zeros_like(q)
+    path = write_log(tmp_path / "jitter.csv", t_log, q, tau, bare.joint_names, v=v)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        log = read_log(path, bare, repair_timestamps="velocity", allow_gaps=True)
+        plain = read_log(path, bare, allow_gaps=True)
+    assert log.repairs is not None and log.repairs.from_velocity
+    assert log.dt == pytest.approx(1e-3, rel=1e-4)
+    # on the rebuilt uniform grid q matches the true motion at the true times
+    truth = np.interp(log.t - log.t[0], t_true - t_true[0], q[:, 0])
+    err = np.max(np.abs(log.q[:, 0] - truth))
+    err_plain = np.max(np.abs(plain.q[:, 0] - np.interp(plain.t, t_true, q[:, 0])))
+    assert err < 2e-6 < err_plain
+    no_v = write_log(tmp_path / "no_v.csv", t_log, q, tau, bare.joint_names)
+    with pytest.raises(LogFormatError, match="no velocity column"):
+        read_log(no_v, bare, repair_timestamps="velocity", allow_gaps=True)
+    with pytest.raises(InvalidParameterError, match="'velocity'"):
+        read_log(path, bare, repair_timestamps="yes")

@@ -21,10 +21,10 @@ Real loggers rarely write a clean ``t_k = t_0 + k·dt``:
       [s] (the least-squares duration over the joints). :func:`ticks_from_velocity`
       counts n_k = max(1, round(d_k / h)) ticks per interval, the tick h being the
       least-squares fit Σ d_k‖v̄_k‖² / Σ n_k‖v̄_k‖² of those durations, and rebuilds
-      t_k = t_0 + h·Σ n_i. Intervals that Δq cannot time (a duration error from the
-      position resolution r, the smallest non-zero |Δq| of each joint, of
-      ‖v̄_k ⊙ r‖ / ‖v̄_k‖² above 1/``VELOCITY_TIMING_RESOLUTION`` of the tick: slow
-      motion) keep the count of their timestamps, round(Δt_k / tick). On the Gaz et al.
+      t_k = t_0 + h·Σ n_i. Intervals that Δq cannot time (a duration error, estimated from
+      the joints' disagreement ‖Δq_k − d_k v̄_k‖ / (‖v̄_k‖ √(nv − 1)), above
+      1/``VELOCITY_TIMING_RESOLUTION`` of the tick: slow motion, rounding of q) keep the count of their timestamps: each run of them is snapped to the tick
+      as :func:`snap_to_tick` does, so the jitter enters only at the run's ends. On the Gaz et al.
       Panda log (jitter 0.7–1.6 ms around a 1 ms tick) this recovers the 1 ms tick to
       ±0.01 ms per interval and finds the 2–9 ms gaps that snapping misses.
     * **Units.** A time column in ms, µs or ns read as seconds gives a sample period no
@@ -215,23 +215,32 @@ def ticks_from_velocity(
     speed2 = np.sum(vm**2, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         duration = np.sum(dq * vm, axis=1) / speed2
-    # Position resolution per joint: the smallest non-zero step it ever makes.
-    absdq = np.abs(dq)
-    res = np.array(
-        [float(c[c > 0].min()) if np.any(c > 0) else math.inf for c in absdq.T], dtype=np.float64
-    )
-    res = np.where(np.isfinite(res), res, 0.0)
-    # The duration's error from rounding Δq, ‖v̄ ⊙ r‖ / ‖v̄‖² [s]: time only where small.
+    # The duration's error: from the joints' disagreement, ‖Δq − d v̄‖ / ‖v̄‖ / √(nv − 1)
+    # [s] (rounding of q, noise of v); one joint: from its resolution, the smallest
+    # non-zero |Δq|, r / |v̄|. Time only the intervals where it is small.
+    nv = dq.shape[1]
     with np.errstate(invalid="ignore", divide="ignore"):
-        error = np.sqrt(np.sum((vm * res) ** 2, axis=1)) / speed2
+        if nv > 1:
+            misfit = np.linalg.norm(dq - duration[:, None] * vm, axis=1)
+            error = misfit / np.sqrt(speed2) / math.sqrt(nv - 1)
+        else:
+            steps = np.abs(dq[:, 0])
+            res = float(steps[steps > 0].min()) if np.any(steps > 0) else math.inf
+            error = res / np.sqrt(speed2)
     timed = (speed2 > 0.0) & (error * VELOCITY_TIMING_RESOLUTION <= h0)
     timed &= np.isfinite(duration) & (duration > 0.0)
-    counts = np.maximum(1.0, np.rint(np.diff(t) / h0))
+    counts = np.ones(dq.shape[0])
     h = h0
     if np.count_nonzero(timed) >= 2:
         n_v = np.maximum(1.0, np.rint(duration[timed] / h0))
         h = float(np.sum(duration[timed] * speed2[timed]) / np.sum(n_v * speed2[timed]))
         counts[timed] = np.maximum(1.0, np.rint(duration[timed] / h))
+    # Runs of untimed intervals: snap their stamps to the tick within the run, so that the
+    # jitter enters only at the run's two ends (as in snap_to_tick).
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], (~timed).astype(np.int8), [0]))))
+    for a, b in zip(edges[0::2], edges[1::2], strict=True):
+        seg, _ = snap_to_tick(t[a : b + 1])
+        counts[a:b] = np.maximum(1.0, np.rint(np.diff(seg) / h0))
     n = np.concatenate(([0.0], np.cumsum(counts)))
     rebuilt = t[0] + h * n
     shift = np.abs(rebuilt - t)
