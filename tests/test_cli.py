@@ -671,6 +671,22 @@ def test_repaired_log_and_momentum_options(bare, panda_run, tmp_path, capsys):
         np.testing.assert_array_equal(z["valid"], ref.faults == 0)
 
 
+def test_time_from_velocity_option(bare, panda_run, tmp_path, capsys):
+    run = panda_run
+    rng = np.random.default_rng(5)
+    t = run.t + rng.uniform(-2e-4, 2e-4, run.t.shape)  # a logger's jittered clock
+    path = write_log(tmp_path / "jit.csv", t, run.q, run.tau, bare.joint_names, v=run.velocity)
+    out = tmp_path / "e.npz"
+    argv = ["estimate", *PANDA, "--log", str(path), "--out", str(out), "--time-from-velocity"]
+    rc = main(argv)
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "rebuilt from the velocity" in cap.out
+    log = read_log(path, bare, resample=False, repair_timestamps="velocity")
+    with np.load(out) as z:
+        np.testing.assert_allclose(z["t"], log.t, rtol=0, atol=1e-12)
+
+
 def test_interrupted_write_leaves_no_file(paper_arm, logs, tmp_path, monkeypatch):
     import ismo.io.logs as logs_mod
 

@@ -5,7 +5,7 @@ Commands::
     ismo reproduce paper [--out DIR]
     ismo estimate ROBOT --log FILE [LOG LAYOUT] [--out FILE] [--plot FIGURE]
                   [--observer NAME] [--gains FILE.toml] [--repair-timestamps] [--allow-gaps]
-                  [--no-unit-check]
+                  [--time-from-velocity] [--no-unit-check]
     ismo design-gains ROBOT (--disturbance-bound NM | --box NM ... | --polytope FILE)
                   [--contact-force-bound N --contact-frame FRAME] --dt S [--out FILE.toml]
     ismo bounds ROBOT
@@ -323,6 +323,13 @@ def add_log_options(p: argparse.ArgumentParser) -> None:
         "(the repairs are reported)",
     )
     t.add_argument(
+        "--time-from-velocity",
+        action="store_true",
+        help="drop exactly repeated samples and rebuild the timestamps from the positions and "
+        "the log's measured velocity (for a logger whose clock jitters; needs a velocity "
+        "column)",
+    )
+    t.add_argument(
         "--allow-gaps",
         action="store_true",
         help="accept logs with gaps longer than --gap-threshold (the observer resets there)",
@@ -421,7 +428,7 @@ def read_log_from_args(
         allow_gaps=args.allow_gaps or threshold is None,
         gap_threshold=math.inf if threshold is None else threshold,
         resample=resample,
-        repair_timestamps=args.repair_timestamps,
+        repair_timestamps="velocity" if args.time_from_velocity else args.repair_timestamps,
     )
     max_gap = FaultSettings().max_gap
     if threshold is None and not args.allow_gaps and log.max_interval > max_gap:
