@@ -241,7 +241,7 @@ def main() -> int:
     window = res.split.validation
     assert window is not None
     gains = _panda_gains(res.robot, log.dt)
-    print(f"| ISMO gains: design_gains(identified model, 20 N at panda_link8) | {gains} | — | info |")
+    _row("ISMO gains: design_gains(identified model, 20 N at panda_link8)", str(gains), "—", None)
     per = ", ".join
     r_id = _ismo_residual(res.robot, log, window, gains, filter_time_constant=FILTER)
     _row("ISMO free-motion residual on the validation part, identified model, designed "
@@ -250,7 +250,8 @@ def main() -> int:
          bool(r_id.mean() <= 0.2))  # fmt: skip
     r_ideal = _ideal_residual(res.robot, log, window, order=2)
     _row("same filter, ideal (inverse dynamics on the measured velocity)",
-         per(f"{x:.3f}" for x in r_ideal) + f" N m; mean {r_ideal.mean():.4f}", "—", None)  # fmt: skip
+         per(f"{x:.3f}" for x in r_ideal) + f" N m; mean {r_ideal.mean():.4f}", "—",
+         None)  # fmt: skip
     for label, g, opts in (
         ("first-order (25) τ = 30 ms", gains,
          {"filter_time_constant": FILTER, "extraction_filter": "first_order"}),

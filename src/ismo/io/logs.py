@@ -259,8 +259,7 @@ def read_log(
         )
     if not (isinstance(repair_timestamps, bool) or repair_timestamps == "velocity"):
         raise InvalidParameterError(
-            f"repair_timestamps must be True, False or 'velocity', but got "
-            f"{repair_timestamps!r}.",
+            f"repair_timestamps must be True, False or 'velocity', but got {repair_timestamps!r}.",
             name="repair_timestamps",
             value=repair_timestamps,
         )
