@@ -90,9 +90,9 @@ class TimestampRepairs:
         """One line describing the repairs."""
         parts = [f"dropped {self.repeated} repeated sample(s)"]
         if self.tick > 0:
-            how = "rebuilt from the velocity on" if self.from_velocity else "snapped to"
+            how = "rebuilt from the velocity" if self.from_velocity else "snapped"
             parts.append(
-                f"{how} {self.snapped} timestamp(s): the {self.tick * 1e3:.6g} ms tick "
+                f"{how} {self.snapped} timestamp(s) to the {self.tick * 1e3:.6g} ms tick "
                 f"(largest shift {self.max_shift * 1e3:.3g} ms, {self.missing_ticks} missing "
                 "tick(s) left as gaps)"
             )
