@@ -266,3 +266,15 @@ def test_gain_design_paper_arm_disturbance_bounds_are_computed() -> None:
     text = " ".join((ROOT / "docs" / "gain_design.md").read_text(encoding="utf-8").split())
     assert f"the polytope ±k_dst: d_O = {d['polytope']:.1f}" in text
     assert f"the box gives {d['box']:.1f} and the ball of radius ‖k_dst‖ {d['ball']:.1f}" in text
+
+
+def test_gain_design_panda_ball_is_the_committed_bounds() -> None:
+    # docs/gain_design.md quotes d_O = r/m_o of a 30 N m ball on the Panda, with the m_o of
+    # examples/gains_panda.toml (which test_examples keeps equal to a fresh design).
+    import tomllib
+
+    m_o = tomllib.loads((ROOT / "examples" / "gains_panda.toml").read_text(encoding="utf-8"))[
+        "bounds"
+    ]["m_min"]
+    text = " ".join((ROOT / "docs" / "gain_design.md").read_text(encoding="utf-8").split())
+    assert f"a 30 N m ball gives d_O = 30/m_o = {30.0 / m_o:.0f}" in text

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from ismo.observers.ismo import shrink_factor
 from ismo.sim.scenarios import computed_torque_pd, paper_scenario
 from ismo.sim.simulation import simulate
 
+ROOT = Path(__file__).resolve().parents[1]
 PAPER_X0 = {"q0_hat": np.zeros(3), "v0_hat": np.zeros(3)}
 
 
@@ -115,6 +117,11 @@ def test_u2_alone_underestimates_the_disturbance(paper_arm, run_1khz):
     gain_u2 = np.sum(u2.tau_ext[on] * d) / np.sum(d * d)
     assert abs(gain_whole - 1.0) < 0.01
     assert gain_u2 < 0.85  # about a quarter of the disturbance is missing
+    # docs/theory.md quotes both figures.
+    theory = " ".join((ROOT / "docs" / "theory.md").read_text(encoding="utf-8").split())
+    assert (
+        f"**{gain_whole:.3f} with the whole injection and {gain_u2:.3f} with u2 alone**" in theory
+    )
 
 
 def test_low_rate_uses_substeps_and_stays_accurate(paper_arm):

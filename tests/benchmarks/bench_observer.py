@@ -65,7 +65,11 @@ def accuracy() -> None:
             "≤ 4e-4",
             None if info else smax <= 4e-4,
         )
-    u2 = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), 1e-3, extraction="u2")
+    # The paper's scheme (23): u2 alone, without disturbance feedback (with it, u2 alone is
+    # unbiased too); docs/theory.md, "Extraction".
+    u2 = ismo.IntegralSlidingModeObserver(
+        robot, ismo.ISMOGains.paper(), 1e-3, extraction="u2", disturbance_feedback=False
+    )
     res = u2.estimate(run.q, run.tau, **X0)
     on = (res.t > 0.5) & (res.t <= 2.5) | (res.t > 4.0)
     d = run.tau_ext[on]
