@@ -764,3 +764,19 @@ def test_estimate_delay_sets_the_bandwidth(observer, logs, tmp_path):
     ref = obs.estimate(log.q, log.tau, t0=float(log.t[0]))
     with np.load(out) as data:
         np.testing.assert_allclose(data["tau_ext"], ref.tau_ext, rtol=1e-9, atol=1e-9)
+
+
+def test_the_ismo_choices_of_estimate_are_read_from_ismosettings() -> None:
+    """The CLI offers exactly the values ISMOSettings accepts, and its defaults."""
+    from ismo.cli import build_parser
+    from ismo.observers.ismo import ISMOSettings
+
+    estimate = next(
+        a
+        for a in build_parser()._subparsers._group_actions[0].choices.items()
+        if a[0] == "estimate"
+    )[1]
+    options = {a.dest: a for a in estimate._actions}
+    assert tuple(options["discretization"].choices) == ISMOSettings.DISCRETIZATIONS
+    assert tuple(options["extraction_filter"].choices) == ISMOSettings.EXTRACTION_FILTERS
+    assert f"(default: {ISMOSettings.discretization})" in options["discretization"].help

@@ -55,7 +55,11 @@ from ismo.errors import (
     LogFormatError,
     MissingDependencyError,
 )
-from ismo.observers.ismo import DEFAULT_EXTRACTION_FILTER, DEFAULT_FILTER_TIME_CONSTANT
+from ismo.observers.ismo import (
+    DEFAULT_EXTRACTION_FILTER,
+    DEFAULT_FILTER_TIME_CONSTANT,
+    ISMOSettings,
+)
 
 if TYPE_CHECKING:
     from ismo.io.formats import LogFormat
@@ -565,9 +569,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument(
         "--discretization",
-        choices=["implicit", "euler"],
+        choices=ISMOSettings.DISCRETIZATIONS,
         default=None,
-        help="ISMO discretisation (default: implicit)",
+        help=f"ISMO discretisation (default: {ISMOSettings.discretization})",
     )
     g.add_argument(
         "--filter-time-constant",
@@ -579,7 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument(
         "--extraction-filter",
-        choices=["first_order", "butterworth", "critically_damped"],
+        choices=ISMOSettings.EXTRACTION_FILTERS,
         default=None,
         help="extraction filter of the disturbance; first_order is the paper's (25) "
         f"(default: {DEFAULT_EXTRACTION_FILTER})",
