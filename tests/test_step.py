@@ -257,3 +257,29 @@ def test_output_low_pass_in_the_step_is_exact_for_a_held_input() -> None:
         d_raw = np.linalg.solve(robot.mass_matrix(q[k]), raw.tau_ext)
         d_o = a * d_o + (1.0 - a) * d_raw
         np.testing.assert_allclose(got.tau_ext, robot.mass_matrix(q[k]) @ d_o, atol=1e-9)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_a_non_finite_q_in_the_steady_stream_is_refused_and_changes_nothing(
+    paper_arm, run, backend
+):
+    """The step tests q_k itself before it changes any state (no second test outside)."""
+    if backend == "numba":
+        pytest.importorskip("numba")
+    a = _observer(paper_arm, backend, {})
+    b = _observer(paper_arm, backend, {})
+    a.reset(run.q[0])
+    b.reset(run.q[0])
+    for k in range(50):
+        a.update(run.q[k], run.tau[k])
+        b.update(run.q[k], run.tau[k])
+    for bad in (math.nan, math.inf):
+        q = run.q[50].copy()
+        q[1] = bad
+        with pytest.raises(ismo.NonFiniteError, match="sample 50") as info:
+            a.update(q, run.tau[50])
+        assert info.value.index == (50, 1)
+    for k in range(50, 120):
+        ra, rb = a.update(run.q[k], run.tau[k]), b.update(run.q[k], run.tau[k])
+        np.testing.assert_array_equal(ra.tau_ext, rb.tau_ext)
+        assert ra.faults == rb.faults

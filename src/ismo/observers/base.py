@@ -84,6 +84,9 @@ class Observer(FaultStateMachine, abc.ABC):
     accepts_velocity: ClassVar[bool] = False
     #: True when :meth:`_observe` screens q for spikes itself (the ISMO's update does).
     _screens_inside: bool = False
+    #: True when :meth:`_observe` refuses a non-finite q_k itself before changing any state
+    #: (the ISMO's update does), so that the steady stream skips a second test.
+    _q_tested_inside: bool = False
     #: Name of the observer in a divergence message, and what to check then.
     _label: ClassVar[str] = "The observer"
     _divergence_hint: ClassVar[str] = "Check that the gains suit dt and that q is in radians."
@@ -180,7 +183,7 @@ class Observer(FaultStateMachine, abc.ABC):
             if measurements:
                 check_keywords(f"{type(self).__name__}.update", measurements, ("t", "v"))
             v = self._checked_v(v, k)
-        q = self._checked_q(q, k)
+        q = self._checked_q(q, k, t is not None)
         tau, saturated = self._checked_tau(tau, k)
         if t is None:
             tk, gap = self._t0 + k * self.dt, 1
@@ -217,7 +220,7 @@ class Observer(FaultStateMachine, abc.ABC):
             ObserverDivergedError: the state diverged; call :meth:`reset` to go on.
         """
         k = self._sample_index("observe")
-        q = self._checked_q(q, k)
+        q = self._checked_q(q, k, t is not None)
         v = self._checked_v(v, k)
         tk, gap = self._time(t, k)
         faults = self._observe_sample(k, tk, gap, q, v, self._v, self._tau, self._s)
@@ -268,15 +271,22 @@ class Observer(FaultStateMachine, abc.ABC):
             )
         return k
 
-    def _checked_q(self, q: Any, k: int) -> FloatArray:
-        """q_k as a finite float64 vector, continuous joints unwrapped."""
+    def _checked_q(self, q: Any, k: int, timed: bool) -> FloatArray:
+        """q_k as a finite float64 vector, continuous joints unwrapped.
+
+        ``timed``: the sample has an explicit time, so a gap may be bridged from q_k.
+        """
         # Fast path for the 1 kHz loop: float64 vectors of the right shape pass as they are.
         try:
             if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != self._shape:
                 q = as_vector("q", q, self.nv)
         except NonFiniteError as exc:
             raise _at_sample(exc, k) from exc
-        if not self._finite_fn(q):
+        # The ISMO's compiled sample tests q_k first itself. Elsewhere, and wherever the
+        # fault rules (first samples, gap bridges) or the unwrapping read q before the
+        # sample, it is tested here.
+        inside = self._q_tested_inside and self._kl >= 2 and not (timed or self._continuous.size)
+        if not inside and not self._finite_fn(q):
             self._check_finite(k, q=q)
         if self._continuous.size:
             c = self._continuous

@@ -399,6 +399,7 @@ class IntegralSlidingModeObserver(Observer):
             "oob_capacity": self.injection_capacity,
             "oob_samples": max(1, round(OUT_OF_BOUNDS_TIME / self.dt)),
             "oob_run": -self._oob_skip,
+            "check_q": 0.0,  # set below with the backend
         }
         if settings.backend == "numba" and not step.have_numba():
             raise MissingDependencyError(
@@ -408,6 +409,7 @@ class IntegralSlidingModeObserver(Observer):
         #: The backend that runs the sample update: "numba" or "numpy".
         self.backend = "numba" if compiled else "numpy"
         # numba works on the arrays in place; Python on nested lists (faster to index).
+        params["check_q"] = 1.0 if compiled else 0.0
         packed = np.array([float(params[k]) for k in step.PARAMS])
         self._state: Any = rows if compiled else rows.tolist()
         self._params: Any = packed if compiled else packed.tolist()
@@ -418,6 +420,8 @@ class IntegralSlidingModeObserver(Observer):
         self._acc = np.zeros(n)
         self._state_rows = [i for i, r in enumerate(step.ROWS) if r not in _CONSTANT_ROWS]
         self._screens_inside = True
+        # The compiled sample tests q_k itself (P[check_q]); in Python the base does.
+        self._q_tested_inside = compiled
 
     # -- state ---------------------------------------------------------------------------
     def _row(self, i: int) -> FloatArray:
@@ -470,13 +474,15 @@ class IntegralSlidingModeObserver(Observer):
         P = self._params
         if self._compiled:
             nx2 = self._sample(self._state, P, q, first)
+            if nx2 < 0.0:  # step.NOT_FINITE: q_k has a NaN or inf; nothing was changed
+                self._check_finite(index, q=q)
             q_used, x2, d_out, s, _ = self._views
         else:
             S = self._state
             nx2 = self._sample(S, P, q.tolist(), first)
             # The screen passed q through unless it flagged a spike.
             q_used = self._row(_QU) if int(P[_P_FAULTS]) & _GLITCH else q
-            x2, d_out, s = self._row(_X2), self._row(_DHO), S[_S]
+            x2, d_out, s = np.array((S[_X2], S[_DHO], S[_S]))  # one conversion, three rows
             self._views = (q_used, x2, d_out, s, self._acc)
         # Step 7: d̂_ext = M̂(q_k) d̂ (24), d̂ through the output low-pass when there is one
         # (step.output, which also sets Fault.OUT_OF_BOUNDS).

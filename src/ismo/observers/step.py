@@ -26,9 +26,9 @@ __all__ = [
     "OUT_OF_BOUNDS",
     "SATURATION",
     "compiled",
-    "extraction_filter",
     "finite",
     "have_numba",
+    "inject",
     "ismo_sample",
     "output",
     "saturation",
@@ -88,6 +88,7 @@ PARAMS = (
     "oob_capacity",  # [rad/s²] OUT_OF_BOUNDS: ‖d̂‖ beyond this leaves the design set
     "oob_samples",  # OUT_OF_BOUNDS after this many such samples in a row
     "oob_run",  # state: such samples in a row; negative while the start is not checked
+    "check_q",  # 1.0: ismo_sample tests q_k for NaN and inf first (the compiled backend)
 )
 _R = {name: i for i, name in enumerate(ROWS)}
 _X2, _S, _E1, _ACC, _DH, _DH2 = _R["x2"], _R["s"], _R["e1"], _R["acc"], _R["dh"], _R["dh2"]
@@ -103,7 +104,7 @@ _PHI00, _PHI01, _PHI10, _PHI11 = _P["phi00"], _P["phi01"], _P["phi10"], _P["phi1
 _GAM0, _GAM1, _U2_ONLY, _EULER = _P["gam0"], _P["gam1"], _P["u2_only"], _P["euler"]
 _FEEDBACK, _Y_MAX, _U1_NORM = _P["feedback"], _P["y_max"], _P["u1_norm"]
 _OUT_A, _OOB_U1, _OOB_CAP = _P["out_a"], _P["oob_u1"], _P["oob_capacity"]
-_OOB_SAMPLES, _OOB_RUN = _P["oob_samples"], _P["oob_run"]
+_OOB_SAMPLES, _OOB_RUN, _CHECK_Q = _P["oob_samples"], _P["oob_run"], _P["check_q"]
 _DHO = _R["dh_out"]
 #: Default τ of the sliding-mode observers' extraction filter [s] (docs/theory.md,
 #: "Extraction filter").
@@ -213,35 +214,69 @@ def finite(x: Any) -> bool:
     return True
 
 
-def extraction_filter(dh: Any, dh2: Any, ext: Any, P: Any, norm: float) -> None:
-    """Step 6: the extraction filter x ← Φx + Γ·ext on (d̂, its second state), in place.
+def inject(S: Any, P: Any, u2g: float, nu2: float, gu2: float, gu: float, advance: bool) -> None:
+    """Steps 5 and 6 from u1: the injection, x̂2's step and the extraction filter, in place.
 
-    Exact for an input held over the (sub)step (first order (25): Φ01 = Φ10 = Φ11 = 0 and
-    Γ1 = 0; docs/theory.md, "Extraction filter").
+    Step 5: y = Γ2 u1 + u2 with u2 = u2g·u1 (50), into row ``y``; with ``advance`` (the
+    implicit scheme) x̂2 = x̂2⁻ + h·y. Step 6: the filter's input is the whole injection y
+    (24), or u2 alone (23). With disturbance feedback (``P[feedback]``) it is the whole
+    estimate y + d̂ instead: the injection y then balances only d − d̂, and the filter F
+    extracts d̂ = F·(y + d̂), i.e. d̂ = F/(1 − F)·y (docs/theory.md, "Disturbance
+    feedback"); y is first scaled down to ‖y‖ ≤ ``y_max`` [rad/s²], the injection's
+    capacity, so that the velocity correction of a reaching phase does not wind d̂ up.
+    Then x ← Φx + Γ·input on (d̂, its second state), exact for an input held over the
+    (sub)step (first order (25): Φ01 = Φ10 = Φ11 = 0 and Γ1 = 0; docs/theory.md,
+    "Extraction filter").
 
-    With disturbance feedback (``P[feedback]``) the input is first replaced, in ``ext``,
-    by the whole estimate y + d̂: the injection y then balances only d − d̂, and the filter
-    F extracts d̂ = F·(y + d̂), i.e. d̂ = F/(1 − F)·y (docs/theory.md, "Disturbance
-    feedback"). y is scaled down to ‖y‖ ≤ ``y_max`` [rad/s²] (``norm`` = ‖y‖), the
-    injection's capacity, so that the velocity correction of a reaching phase does not
-    wind d̂ up.
+    Args:
+        S: the state rows (:data:`ROWS`).
+        P: the parameters (:data:`PARAMS`).
+        u2g: ε_s/(‖u1‖ + δ_u), the factor of u1 in u2 [1/s].
+        nu2: Σ u1_i² [(rad/s)²]. With ``gu2`` and ``gu`` the norm of the filter's
+            input before the feedback follows without another pass: ‖u2‖² = u2g² nu2
+            and ‖y‖² = gu2 + 2 u2g gu + u2g² nu2.
+        gu2: Σ (Γ2,i u1_i)² [(rad/s²)²].
+        gu: Σ Γ2,i u1_i² [rad²/s³].
+        advance: take x̂2's step h·y (the implicit scheme; the Euler scheme steps later).
     """
+    x2 = S[_X2]
+    g2 = S[_G2]
+    u1 = S[_U1]
+    y = S[_Y]
+    ext = S[_EXT]
+    dh = S[_DH]
+    dh2 = S[_DH2]
+    h = P[_H]
+    u2_only = P[_U2_ONLY] > 0.0
+    feedback = P[_FEEDBACK] > 0.0
     phi00 = P[_PHI00]
     phi01 = P[_PHI01]
     phi10 = P[_PHI10]
     phi11 = P[_PHI11]
     gam0 = P[_GAM0]
     gam1 = P[_GAM1]
-    feedback = P[_FEEDBACK] > 0.0
-    y_max = P[_Y_MAX]
-    scale = y_max / norm if norm > y_max else 1.0
-    for i in range(len(dh)):
+    scale = 1.0
+    if feedback:
+        ny2 = u2g * u2g * nu2 if u2_only else gu2 + 2.0 * u2g * gu + u2g * u2g * nu2
+        norm = math.sqrt(ny2)
+        y_max = P[_Y_MAX]
+        if norm > y_max:
+            scale = y_max / norm
+    for i in range(len(x2)):
+        ui = u1[i]
+        # Step 5: y = Γ2 u1 + u2; x̂2 = x̂2⁻ + h·y.
+        yi = ui * (g2[i] + u2g)
+        y[i] = yi
+        if advance:
+            x2[i] += yi * h
+        # Step 6 input: the whole injection (24), or u2 alone (23); plus d̂ with feedback.
+        e = ui * u2g if u2_only else yi
         z1 = dh[i]
         z2 = dh2[i]
-        e = ext[i]
         if feedback:
             e = scale * e + z1
-            ext[i] = e
+        ext[i] = e
+        # Step 6: the extraction filter.
         dh[i] = phi00 * z1 + phi01 * z2 + gam0 * e
         dh2[i] = phi10 * z1 + phi11 * z2 + gam1 * e
 
@@ -263,11 +298,9 @@ def implicit_interval(S: Any, P: Any) -> None:
     sm = S[_SM]
     w = S[_W]
     u1 = S[_U1]
-    ext = S[_EXT]
     dh = S[_DH]
     n = len(x2)
     h = P[_H]
-    u2_only = P[_U2_ONLY] > 0.0
     feedback = P[_FEEDBACK] > 0.0
     m = int(P[_M])
     nu1_max = 0.0
@@ -305,6 +338,8 @@ def implicit_interval(S: Any, P: Any) -> None:
         ca = (fe - 1.0) / h
         cb = (f - 1.0) / h
         nu2 = 0.0
+        gu2 = 0.0
+        gu = 0.0
         for i in range(n):
             # Step 5: u1 = a + b, a = (e1 − w)/h, b = (s − s⁻)/h.
             wi = w[i]
@@ -312,23 +347,17 @@ def implicit_interval(S: Any, P: Any) -> None:
             u1[i] = ui
             e1[i] = wi * fe
             nu2 += ui * ui
+            gi = g2[i] * ui
+            gu2 += gi * gi
+            gu += gi * ui
         # Step 5: u2 = ε_s u1/(‖u1‖ + δ_u) (50).
         nu1 = math.sqrt(nu2)
         if nu1 > nu1_max:
             nu1_max = nu1
         den = nu1 + P[_DU]
         u2g = P[_EPS] / den if den > 0.0 else 0.0
-        ny2 = 0.0
-        for i in range(n):
-            # Step 5: y = Γ2 u1 + u2; x̂2 = x̂2⁻ + h·y.
-            ui = u1[i]
-            y = ui * (g2[i] + u2g)
-            x2[i] += y * h
-            # Step 6 input: the whole injection (24), or u2 alone (23).
-            e = ui * u2g if u2_only else y
-            ext[i] = e
-            ny2 += e * e
-        extraction_filter(dh, S[_DH2], ext, P, math.sqrt(ny2))
+        # Steps 5–6: y, x̂2 = x̂2⁻ + h·y, and the extraction filter.
+        inject(S, P, u2g, nu2, gu2, gu, True)
     P[_U1_NORM] = nu1_max
 
 
@@ -340,7 +369,6 @@ def euler_inputs(S: Any, P: Any) -> None:
     g2 = S[_G2]
     u1 = S[_U1]
     b = S[_B]
-    ext = S[_EXT]
     n = len(x2)
     ne1 = 0.0
     ns = 0.0
@@ -355,22 +383,21 @@ def euler_inputs(S: Any, P: Any) -> None:
     ks = P[_RHO] + math.sqrt(nx2)
     cb = -ks / (ns + P[_DS]) if ns > 0.0 else 0.0
     nu2 = 0.0
+    gu2 = 0.0
+    gu = 0.0
     for i in range(n):
         b[i] = cb * s[i]
         ui = ca * e1[i] + b[i]
         u1[i] = ui
         nu2 += ui * ui
+        gi = g2[i] * ui
+        gu2 += gi * gi
+        gu += gi * ui
     nu1 = math.sqrt(nu2)
     P[_U1_NORM] = nu1
     u2g = P[_EPS] / (nu1 + P[_DU]) if nu1 > 0.0 else 0.0
-    u2_only = P[_U2_ONLY] > 0.0
-    y = S[_Y]
-    ny2 = 0.0
-    for i in range(n):
-        y[i] = (g2[i] + u2g) * u1[i]
-        ext[i] = u2g * u1[i] if u2_only else y[i]
-        ny2 += ext[i] * ext[i]
-    extraction_filter(S[_DH], S[_DH2], ext, P, math.sqrt(ny2))
+    # y and the extraction filter; x̂2 steps with this y in the next euler_interval.
+    inject(S, P, u2g, nu2, gu2, gu, False)
 
 
 def euler_interval(S: Any, P: Any) -> None:
@@ -409,8 +436,12 @@ def ismo_sample(S: Any, P: Any, q_in: Any, first: bool) -> float:
 
     Returns:
         ‖x̂2‖ at t_k [rad/s]. ``P[faults_out]`` receives the screen's fault bits and row
-        ``q_used`` the q_k used.
+        ``q_used`` the q_k used. With ``P[check_q]``, :data:`NOT_FINITE` (< 0), with
+        nothing changed, when q_k has a NaN or inf entry (the Python backend's caller
+        tests q_k itself, faster there).
     """
+    if P[_CHECK_Q] > 0.0 and not finite(q_in):
+        return float(NOT_FINITE)
     history = P[_HISTORY]
     faults = screen(q_in, S[_QP], S[_QP2], history, P[_GLITCH_THR], S[_QU])
     x2 = S[_X2]
@@ -479,7 +510,7 @@ _FUNCTIONS = (
     "screen",
     "saturation",
     "finite",
-    "extraction_filter",
+    "inject",
     "implicit_interval",
     "euler_inputs",
     "euler_interval",
