@@ -380,6 +380,50 @@ def test_progress_path_keeps_the_faults(paper_arm, logs):
         np.testing.assert_array_equal(res.valid, res.faults == 0)
 
 
+def test_progress_bar_advances_during_one_batch_estimate(paper_arm, monkeypatch):
+    """The bar is drawn beside Observer.estimate, which runs once, not one update per sample."""
+    import ismo.cli as cli_mod
+
+    t = 1e-3 * np.arange(20_000)
+    q = 0.1 * np.sin(np.outer(t, [1.0, 2.0, 3.0]))
+    tau = np.array([paper_arm.gravity(x) for x in q[::100]]).repeat(100, axis=0)
+    log = ismo.Log(t=t, q=q, tau=tau, joint_names=paper_arm.joint_names, source="x", dt=1e-3)
+    shown: list[int] = []
+
+    class Bar:
+        def __init__(self, total, **kw):
+            self.total, self.n, self.closed = total, 0, False
+
+        def update(self, k):
+            self.n += k
+            shown.append(self.n)
+
+        def close(self):
+            self.closed = True
+
+    class Tqdm:
+        tqdm = Bar
+
+    monkeypatch.setattr(cli_mod, "_optional_module", lambda name: Tqdm)
+    monkeypatch.setattr(cli_mod, "PROGRESS_INTERVAL", 0.002)
+    obs = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=log.dt)
+    calls = {"estimate": 0, "update": 0}
+    for name in calls:
+        real = getattr(obs, name)
+
+        def counted(*a, _real=real, _name=name, **k):
+            calls[_name] += 1
+            return _real(*a, **k)
+
+        monkeypatch.setattr(obs, name, counted)
+    res = run_observer(obs, log, progress=True)
+    assert calls == {"estimate": 1, "update": 0}
+    assert shown[-1] == len(log) and shown == sorted(shown)
+    assert any(0 < k < len(log) for k in shown), shown  # drawn while estimating
+    ref = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=log.dt)
+    np.testing.assert_array_equal(res.tau_ext, ref.estimate(q, tau, t=t).tau_ext)
+
+
 def test_no_progress_bar_when_not_a_terminal(logs, tmp_path):
     # Subprocess output is a pipe, so no tqdm bar may appear even on a long log.
     t = 1e-3 * np.arange(6001)  # 6 s, longer than PROGRESS_MIN_DURATION

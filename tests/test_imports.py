@@ -184,8 +184,17 @@ def test_every_module_is_in_a_layer() -> None:
 
 #: Modules ``import ismo`` must not load: imported where first needed (issue 12). The
 #: first five are the issue's; scipy.linalg/scipy.signal keep ``import ismo`` within 1.5×
-#: of ``import pinocchio`` (tests/benchmarks/bench_import.py).
-LAZY = ("scipy.optimize", "scipy.stats", "numba", "matplotlib", "mujoco", "scipy.linalg")
+#: of ``import pinocchio`` (tests/benchmarks/bench_import.py); pyarrow is needed only by
+#: the CSV reader and writer.
+LAZY = (
+    "scipy.optimize",
+    "scipy.stats",
+    "numba",
+    "matplotlib",
+    "mujoco",
+    "scipy.linalg",
+    "pyarrow",
+)
 
 
 def test_import_ismo_loads_no_heavy_module() -> None:

@@ -336,6 +336,83 @@ def test_write_estimates_csv_and_npz(paper_arm, sim, tmp_path):
         write_estimates(tmp_path / "e.json", res)
 
 
+def test_csv_writer_round_trips_every_float64(paper_arm, tmp_path):
+    """Shortest round-trip decimals: every float64 (random bit patterns) reads back exactly."""
+    rng = np.random.default_rng(11)
+    n, nv = 4000, paper_arm.nv
+    raw = rng.integers(0, 2**64, size=(n, 3 * nv), dtype=np.uint64).view(np.float64)
+    special = [0.0, -0.0, 5e-324, -2.2250738585072014e-308, 1.7976931348623157e308, 1e-5]
+    special += [0.1, 1 / 3, 1e16, 123456789.0, np.nan, np.inf, -np.inf]
+    raw[: len(special), 0] = special
+    t = 1e-3 * np.arange(n) + 1.7e9  # epoch-like times keep all their digits too
+    res = ismo.ObserverResult(
+        t=t,
+        velocity=raw[:, :nv],
+        tau_ext=raw[:, nv : 2 * nv],
+        sliding=raw[:, 2 * nv :],
+        joint_names=paper_arm.joint_names,
+        observer="ismo",
+        faults=rng.integers(0, 256, n).astype(np.uint8),
+    )
+    path = write_estimates(tmp_path / "e.csv", res)
+    text = path.read_bytes()
+    assert b"\r" not in text and b'"' not in text and text.endswith(b"\n")
+    lines = text.decode().split("\n")[:-1]
+    assert lines[0] == ",".join(estimates_columns(paper_arm.joint_names))
+    fields = [line.split(",") for line in lines[1:]]
+    assert len(fields) == n and {len(f) for f in fields} == {2 + 3 * nv + 1}
+    back = np.array([[float(x) for x in f[:-2]] for f in fields])
+    expected = np.column_stack([t, raw])
+    same = (back.view(np.int64) == expected.view(np.int64)) | (
+        np.isnan(back) & np.isnan(expected)
+    )
+    assert same.all(), np.argwhere(~same)[:5]
+    # the notation may differ from repr (0.0001 for 1e-04, 0 for 0.0), the value may not
+    assert {float(f[1]) for f in fields[:2]} == {0.0} and fields[1][1].startswith("-0")
+    ints = np.array([[int(x) for x in f[-2:]] for f in fields])
+    np.testing.assert_array_equal(ints[:, 0], res.valid)
+    np.testing.assert_array_equal(ints[:, 1], res.faults)
+
+
+def test_write_log_csv_reads_back_bit_for_bit(paper_arm, rng, tmp_path):
+    n = 3000
+    t = 1e-3 * np.arange(n)
+    q = rng.normal(0.0, 0.5, (n, 3)) * 10.0 ** rng.integers(-12, 3, (n, 3))
+    tau = rng.normal(0.0, 20.0, (n, 3))
+    path = write_log(tmp_path / "log.csv", t, q, tau, paper_arm.joint_names, extra={"x": t})
+    log = read_log(path, paper_arm)
+    np.testing.assert_array_equal(log.q.view(np.int64), q.view(np.int64))
+    np.testing.assert_array_equal(log.tau.view(np.int64), tau.view(np.int64))
+    assert log.ignored_columns == ("x",)
+
+
+def test_interrupted_csv_write_leaves_no_partial_file(paper_arm, sim, tmp_path, monkeypatch):
+    import pyarrow.csv
+
+    import ismo.io.logs as logs_mod
+
+    obs = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=1e-3)
+    res = obs.estimate(sim.q, sim.tau)
+    monkeypatch.setattr(logs_mod, "_WRITE_CHUNK", 64)  # several blocks
+    calls = []
+    real = pyarrow.csv.CSVWriter
+
+    class Interrupted(real):  # type: ignore[misc]
+        def write_batch(self, batch):
+            calls.append(batch.num_rows)
+            if len(calls) == 3:
+                raise KeyboardInterrupt
+            return super().write_batch(batch)
+
+    monkeypatch.setattr(pyarrow.csv, "CSVWriter", Interrupted)
+    (tmp_path / "e.csv").write_text("old\n")
+    with pytest.raises(KeyboardInterrupt):
+        write_estimates(tmp_path / "e.csv", res)
+    assert calls == [64, 64, 64]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.csv"]
+    assert (tmp_path / "e.csv").read_text() == "old\n"  # the previous file is untouched
+
+
 # -- ROS 2 bags -----------------------------------------------------------------------------
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
 def test_rosbag_round_trip(paper_arm, sim, tmp_path, storage):

@@ -42,6 +42,7 @@ import argparse
 import importlib
 import math
 import sys
+import threading
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -83,6 +84,8 @@ __all__ = [
 PROG = "ismo"
 #: Logs longer than this get a progress bar on a terminal [s of recorded time].
 PROGRESS_MIN_DURATION = 5.0
+#: Period of the progress bar's redraw [s].
+PROGRESS_INTERVAL = 0.2
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -894,10 +897,10 @@ def run_observer(
 ) -> ObserverResult:
     """Run ``observer`` over ``log`` on the log's timestamps, optionally with a progress bar.
 
-    Without a progress bar this is :meth:`Observer.estimate` with ``t=log.t``; with it,
-    the samples are fed one at a time through :meth:`Observer.reset` and
-    :meth:`Observer.update` with the same times, which run the same per-sample code, so
-    the numbers, validity flags and fault bits are the same.
+    This is :meth:`Observer.estimate` with ``t=log.t``, in one call either way: the
+    progress bar is drawn by a second thread that reads how many samples the observer has
+    processed every :data:`PROGRESS_INTERVAL` s, so it adds no per-sample work and the
+    numbers, validity flags and fault bits are those of the call without it.
 
     Args:
         observer: the observer, built for ``log.dt``.
@@ -909,43 +912,39 @@ def run_observer(
     Returns:
         The estimates, arrays of shape (N, nv).
     """
-    from ismo.observers.base import ObserverResult
-
     v = log.velocity if use_velocity else None
     if use_velocity and v is None:
         raise InvalidParameterError(
             f"--use-log-velocity: log {log.source!r} has no velocity columns; name them with "
             "--v-column (e.g. 'dq[{i}]') or drop the option."
         )
-    t0 = float(log.t[0])
     if not progress:
         return observer.estimate(log.q, log.tau, t=log.t, v=v, **initial)
     tqdm_mod = _optional_module("tqdm")
     if tqdm_mod is None:
         raise MissingDependencyError("The progress bar needs tqdm; pip install tqdm.")
-    tqdm = tqdm_mod.tqdm
+    n = len(log)
+    bar = tqdm_mod.tqdm(total=n, desc="estimating", unit="sample", file=sys.stderr, leave=False)
+    done = threading.Event()
 
-    n, nv = log.q.shape
-    vel = np.empty((n, nv))
-    text = np.empty((n, nv))
-    sl = np.empty((n, nv))
-    faults = np.zeros(n, dtype=np.uint8)
-    observer.reset(log.q[0], t0=t0, **initial)
-    extra: dict[str, Any] = {}
-    for k in tqdm(range(n), desc="estimating", unit="sample", file=sys.stderr, leave=False):
-        if v is not None:
-            extra["v"] = v[k]
-        st = observer.update(log.q[k], log.tau[k], t=float(log.t[k]), **extra)
-        vel[k], text[k], sl[k], faults[k] = st.velocity, st.tau_ext, st.sliding, st.faults
-    return ObserverResult(
-        t=np.array(log.t, dtype=np.float64),
-        velocity=vel,
-        tau_ext=text,
-        sliding=sl,
-        joint_names=tuple(observer.robot.joint_names),
-        observer=observer.name or type(observer).__name__,
-        faults=faults,
-    )
+    def draw() -> None:
+        # The observer's count of processed samples (Observer._k, set after every sample
+        # of estimate); read only, a plain int, so reading it while estimate runs is safe.
+        while not done.wait(PROGRESS_INTERVAL):
+            bar.update(min(max(int(getattr(observer, "_k", 0)), 0), n) - bar.n)
+
+    painter = threading.Thread(target=draw, name="ismo-progress", daemon=True)
+    painter.start()
+    try:
+        result = observer.estimate(log.q, log.tau, t=log.t, v=v, **initial)
+        done.set()
+        painter.join()
+        bar.update(n - bar.n)
+    finally:
+        done.set()
+        painter.join()
+        bar.close()
+    return result
 
 
 def _default_out(log_path: Path) -> Path:

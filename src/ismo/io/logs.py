@@ -823,8 +823,8 @@ def write_log(
     return out
 
 
-#: Rows formatted per block when writing a CSV (bounds the memory of the text).
-_WRITE_CHUNK = 20000
+#: Rows converted to text per block when writing a CSV (bounds the memory of the text).
+_WRITE_CHUNK = 65536
 
 
 def _write_csv(
@@ -833,27 +833,37 @@ def _write_csv(
     blocks: Sequence[FloatArray],
     ints: NDArray[np.int64] | None = None,
 ) -> None:
-    """Write float blocks (repr precision, exact round trip) and integer columns.
+    """Write float blocks and integer columns as a CSV, through Arrow's C++ CSV writer.
 
-    Written to a temporary file and renamed, with line-feed line endings.
+    Floats are written as the shortest decimal that reads back to the same float64
+    (what ``repr`` gives, possibly in another notation: ``0.0001`` for ``1e-04``, ``0``
+    for ``0.0``), so a CSV round trip is exact; ``nan``, ``inf`` and ``-inf`` as such.
+    Written to a temporary file and renamed, with line-feed line endings and the header
+    as given (unquoted).
     """
-    table = np.column_stack([np.asarray(b, dtype=float).reshape(b.shape[0], -1) for b in blocks])
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    columns: list[NDArray[Any]] = []
+    for b in blocks:
+        a = np.asarray(b, dtype=np.float64).reshape(b.shape[0], -1)
+        columns += [a[:, j] for j in range(a.shape[1])]
+    if ints is not None:
+        columns += [ints[:, j] for j in range(ints.shape[1])]
+    names = [f"c{i}" for i in range(len(columns))]
+    schema = pa.schema(
+        [(n, pa.from_numpy_dtype(c.dtype)) for n, c in zip(names, columns, strict=True)]
+    )
+    options = pacsv.WriteOptions(include_header=False, quoting_style="none")
+    rows = columns[0].shape[0] if columns else 0
     tmp = _temporary(path)
     try:
-        with tmp.open("w", newline="\n", encoding="utf-8") as fh:
-            fh.write(",".join(header) + "\n")
-            for start in range(0, table.shape[0], _WRITE_CHUNK):
-                rows = table[start : start + _WRITE_CHUNK].tolist()
-                if ints is None:
-                    fh.write("".join(",".join(map(repr, r)) + "\n" for r in rows))
-                else:
-                    extra = ints[start : start + _WRITE_CHUNK].tolist()
-                    fh.write(
-                        "".join(
-                            ",".join(map(repr, r)) + "," + ",".join(map(str, e)) + "\n"
-                            for r, e in zip(rows, extra, strict=True)
-                        )
-                    )
+        with tmp.open("wb") as fh:
+            fh.write((",".join(header) + "\n").encode("utf-8"))
+            with pacsv.CSVWriter(fh, schema, write_options=options) as writer:
+                for start in range(0, rows, _WRITE_CHUNK):
+                    part = [np.ascontiguousarray(c[start : start + _WRITE_CHUNK]) for c in columns]
+                    writer.write_batch(pa.record_batch(part, schema=schema))
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

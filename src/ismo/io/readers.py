@@ -1,9 +1,11 @@
 """Readers of text logs described by a :class:`~ismo.io.formats.LogFormat`.
 
 * :func:`read_table`: one CSV or text table with a header row (``"table"`` layout). The
-  numbers are parsed by NumPy's compiled reader (``numpy.loadtxt``), reading only the
-  columns the format uses, so a 280 MB CSV costs its used columns in memory, not Python
-  objects per field.
+  header is checked in Python; the numbers are parsed by Apache Arrow's columnar C++ CSV
+  reader (``pyarrow.csv``), converting only the columns the format uses, so a 320 MB CSV
+  costs its used columns in memory, not Python objects per field. Arrow's float parser
+  rounds correctly, so a value written with round-trip precision (``repr``, or
+  :func:`ismo.write_estimates`) reads back bit for bit.
 * :func:`read_files`: a folder with one text file per signal (``"files"`` layout).
 
 Both return the signals as read and scaled (time still in the format's unit converted to
@@ -13,11 +15,12 @@ the timestamps afterwards.
 
 from __future__ import annotations
 
+import io
 import re
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -153,82 +156,188 @@ def read_table(path: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawLog
             )
         use = [s for s in ("time", "q", "tau") if wanted[s]]
         use += [s for s in ("v", "reference") if wanted[s] and all(c in col for c in wanted[s])]
-        usecols: list[int] = []
-        for s in use:
-            usecols += [col[c] for c in wanted[s]]
-        order = sorted(set(usecols))
-        pos = {c: i for i, c in enumerate(order)}
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
-                data = np.loadtxt(
-                    fh,
-                    delimiter=None if fmt.delimiter == " " else fmt.delimiter,
-                    usecols=order,
-                    ndmin=2,
-                    dtype=np.float64,
-                    comments=None,
-                    encoding=None,
-                )
-        except ValueError as exc:
-            raise LogFormatError(_loadtxt_message(src, str(exc), header, order)) from None
-        except UnicodeDecodeError as exc:
-            raise LogFormatError(f"Log {src!r} is not a text CSV file ({exc}).") from exc
-    if data.shape[0] == 0:
+    blocks = _read_columns(
+        path, src, header, [[col[c] for c in wanted[sig]] for sig in use], fmt.delimiter
+    )
+    if blocks[0].shape[0] == 0:
         raise LogFormatError(f"Log {src!r} has a header but no data rows.")
-
-    def block(sig: str) -> FloatArray | None:
-        if sig not in use:
-            return None
-        a = data[:, [pos[col[c]] for c in wanted[sig]]]
-        return a if sig == "time" else a * fmt.scale(sig) if fmt.scale(sig) != 1.0 else a
-
-    t = block("time")
-    assert t is not None
+    signal = dict(zip(use, blocks, strict=True))
+    for sig, a in signal.items():
+        if sig != "time" and fmt.scale(sig) != 1.0:
+            a *= fmt.scale(sig)
     used = {c for s in use for c in wanted[s]}
-    q = block("q")
-    tau = block("tau")
-    assert q is not None and tau is not None
     return RawLog(
-        t=t[:, 0] * fmt.seconds_per_unit,
-        q=np.ascontiguousarray(q),
-        tau=np.ascontiguousarray(tau),
-        tau_ext=block("reference"),
-        v=block("v"),
+        t=signal["time"][:, 0] * fmt.seconds_per_unit,
+        q=signal["q"],
+        tau=signal["tau"],
+        tau_ext=signal.get("reference"),
+        v=signal.get("v"),
         ignored=tuple(h for h in header if h and h not in used),
     )
 
 
-_ROW_COL = re.compile(r"at row (\d+), column (\d+)")
-_RAGGED = re.compile(r"at row (\d+) with (\d+) columns")
-_CHANGED = re.compile(r"changed from (\d+) to (\d+) at row (\d+)")
+#: Bytes read per block by the whitespace normalisation.
+_BLOCK = 1 << 20  # [bytes]
 
 
-def _loadtxt_message(src: str, text: str, header: Sequence[str], order: Sequence[int]) -> str:
-    """Turn numpy.loadtxt's ValueError into a message naming the line and column."""
-    m = _ROW_COL.search(text)
-    if m:
-        row, c = int(m.group(1)), int(m.group(2)) - 1
-        name = header[order[c]] if 0 <= c < len(order) else f"#{c + 1}"
-        found = re.search(r"string '([^']*)'", text)
-        value = f"{found.group(1)!r} " if found else ""
-        return (
-            f"Log {src!r}, data row {row + 1} (line {row + 2}), column {name!r}: {value}is not "
-            "a number; every used column must hold numbers (nan for a missing reference)."
-        )
-    m = _RAGGED.search(text) or _CHANGED.search(text)
-    if m:
-        fields, row = (
-            (int(m.group(2)), int(m.group(1)))
-            if m.re is _RAGGED
-            else (
-                int(m.group(2)),
-                int(m.group(3)),
+def _read_columns(
+    path: Path,
+    src: str,
+    header: Sequence[str],
+    groups: Sequence[Sequence[int]],
+    delimiter: str,
+) -> list[FloatArray]:
+    """Parse columns of a table below its header row into one array per group.
+
+    The used columns are converted to float64 by ``pyarrow.csv.read_csv``; all other
+    columns are split but never converted, so they may hold text. As ``numpy.loadtxt``
+    did before: no quoting, no null markers (an empty field or ``NA`` is not a number;
+    ``nan`` is), whitespace around a number ignored, empty lines skipped. The ``" "``
+    delimiter means any run of spaces or tabs.
+
+    Args:
+        path: the table.
+        src: the log's name for messages.
+        header: the header row's column names.
+        groups: per signal, the 0-based indices of its columns.
+        delimiter: the column separator (``fmt.delimiter``).
+
+    Returns:
+        Per group, a C-contiguous array of shape (rows, len(group)).
+
+    Raises:
+        LogFormatError: a field is not a number, or a row has a different number of
+            fields than the header (the message names the data row, line and column).
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    names = [f"c{i}" for i in range(len(header))]
+    used = [names[i] for i in sorted({c for g in groups for c in g})]
+    convert = pacsv.ConvertOptions(
+        column_types=dict.fromkeys(used, pa.float64()),
+        include_columns=used,
+        null_values=[],
+        true_values=[],
+        false_values=[],
+        strings_can_be_null=False,
+        quoted_strings_can_be_null=False,
+    )
+    parse = pacsv.ParseOptions(delimiter=delimiter, quote_char=False)
+
+    def read(threads: bool) -> Any:
+        source: Any = _Whitespace(path) if delimiter == " " else str(path)
+        options = pacsv.ReadOptions(column_names=names, skip_rows=1, use_threads=threads)
+        try:
+            return pacsv.read_csv(
+                source, read_options=options, parse_options=parse, convert_options=convert
             )
-        )
+        finally:
+            if not isinstance(source, str):
+                source.close()
+
+    try:
+        table = read(True)
+    except pa.ArrowInvalid as first:
+        # Arrow's parallel reader does not know row numbers; the serial one names the row.
+        detail = str(first)
+        try:
+            read(False)
+        except pa.ArrowInvalid as exc:
+            detail = str(exc)
+        raise LogFormatError(_arrow_message(path, src, detail, header, delimiter)) from None
+    out = []
+    for group in groups:
+        a = np.empty((table.num_rows, len(group)), dtype=np.float64)
+        for j, c in enumerate(group):
+            start = 0
+            for chunk in table.column(names[c]).chunks:
+                a[start : start + len(chunk), j] = chunk.to_numpy(zero_copy_only=False)
+                start += len(chunk)
+        out.append(a)
+    del table
+    pa.default_memory_pool().release_unused()  # the pool would keep the table's memory
+    return out
+
+
+class _Whitespace(io.RawIOBase):
+    """A table file with every run of spaces/tabs made one space, lines stripped.
+
+    What Arrow's single-character delimiter needs for the ``" "`` layout (any run of
+    whitespace, as ``str.split()``). Whitespace-only lines become empty (skipped). Read
+    in blocks of whole lines, so memory stays at a few blocks.
+    """
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self._fh: io.BufferedReader | None = path.open("rb")
+        self._out = b""
+        self._rest = b""
+
+    def readable(self) -> bool:
+        """Return True (a stream to read)."""
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        """Fill ``buffer`` with normalised bytes; return how many (0 at the end)."""
+        while len(self._out) < len(buffer) and self._fh is not None:
+            chunk = self._fh.read(_BLOCK)
+            if chunk:
+                text = self._rest + chunk
+                cut = text.rfind(b"\n") + 1
+                text, self._rest = text[:cut], text[cut:]
+            else:
+                text, self._rest = self._rest, b""
+                self._fh.close()
+                self._fh = None
+            self._out += b"\n".join(b" ".join(line.split()) for line in text.split(b"\n"))
+        n = min(len(buffer), len(self._out))
+        buffer[:n] = self._out[:n]
+        self._out = self._out[n:]
+        return n
+
+    def close(self) -> None:
+        """Close the file."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        super().close()
+
+
+_CONVERSION = re.compile(r"column #(\d+): Row #(\d+): .*invalid value '(.*)'", re.DOTALL)
+_RAGGED = re.compile(r"Row #(\d+): Expected (\d+) columns, got (\d+)")
+
+
+def _line_number(path: Path, row: int, delimiter: str) -> int:
+    """The 1-based line of the ``row``-th non-empty line (Arrow's row count) of ``path``."""
+    seen = 0
+    with path.open("rb") as fh:
+        for number, line in enumerate(fh, start=1):
+            empty = not line.split() if delimiter == " " else line in (b"\n", b"\r\n", b"\r")
+            seen += not empty
+            if seen == row:
+                return number
+    return row  # pragma: no cover - Arrow counted a row the file does not have
+
+
+def _arrow_message(path: Path, src: str, text: str, header: Sequence[str], delimiter: str) -> str:
+    """Turn pyarrow's parse error into a message naming the data row, line and column."""
+    m = _CONVERSION.search(text)
+    if m:
+        c, row = int(m.group(1)), int(m.group(2))
+        name = header[c] if 0 <= c < len(header) else f"#{c + 1}"
         return (
-            f"Log {src!r}, data row {row} (line {row + 1}) has {fields} fields but the header "
-            f"has {len(header)}; every row needs the same columns as the header."
+            f"Log {src!r}, data row {row - 1} (line {_line_number(path, row, delimiter)}), "
+            f"column {name!r}: {m.group(3)!r} is not a number; every used column must hold "
+            "numbers (nan for a missing reference)."
+        )
+    m = _RAGGED.search(text)
+    if m:
+        row, fields = int(m.group(1)), int(m.group(3))
+        return (
+            f"Log {src!r}, data row {row - 1} (line {_line_number(path, row, delimiter)}) has "
+            f"{fields} fields but the header has {len(header)}; every row needs the same "
+            "columns as the header."
         )
     return (
         f"Log {src!r} could not be parsed as a table ({text}); every row needs the same "
