@@ -363,9 +363,7 @@ def test_csv_writer_round_trips_every_float64(paper_arm, tmp_path):
     assert len(fields) == n and {len(f) for f in fields} == {2 + 3 * nv + 1}
     back = np.array([[float(x) for x in f[:-2]] for f in fields])
     expected = np.column_stack([t, raw])
-    same = (back.view(np.int64) == expected.view(np.int64)) | (
-        np.isnan(back) & np.isnan(expected)
-    )
+    same = (back.view(np.int64) == expected.view(np.int64)) | (np.isnan(back) & np.isnan(expected))
     assert same.all(), np.argwhere(~same)[:5]
     # the notation may differ from repr (0.0001 for 1e-04, 0 for 0.0), the value may not
     assert {float(f[1]) for f in fields[:2]} == {0.0} and fields[1][1].startswith("-0")

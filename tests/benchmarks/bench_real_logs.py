@@ -13,6 +13,9 @@ Targets (each printed beside its figure, per file and per joint):
 4. Invalid samples caused by the beam logs' 2–4 ms gaps: ≤ 5 per gap.
 5. Read, estimate and write a synthetic 10-minute 1 kHz Panda CSV in Franka's layout:
    ≤ 30 s and ≤ 1 GB peak memory (the CLI in a subprocess; peak RSS from getrusage).
+   The split per stage (load the robot, read, estimate, write, compare with the
+   reference) is measured in a second subprocess running the CLI's own functions, with
+   the peak RSS after each stage. Needs no data: ``--only-long`` runs this part alone.
 
 Data (not in the repository, their licences forbid it): ``--data DIR`` is either the
 beam_handling folder ``data/param_estimation_ICRA`` or a folder holding it and/or the Gaz
@@ -25,12 +28,15 @@ beam_handling folder ``data/param_estimation_ICRA`` or a folder holding it and/o
         --gaz FrankaEmikaPandaDynModel/matlab/data/Exciting_Traj/Trajectory_1/rbt_log
 
 Run: ``/work/venv/bin/python tests/benchmarks/bench_real_logs.py [--data DIR] [--gaz DIR]
-[--skip-long]``
+[--skip-long | --only-long]``
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import os
 import resource
 import subprocess
 import sys
@@ -264,6 +270,7 @@ def long_log(out: Path) -> bool:
             fh.write(
                 "".join(",".join(f"{x:.9g}" for x in row) + "\n" for row in table[s : s + 20000])
             )
+    del table, q, dq, tau
     size = path.stat().st_size / 1e6
     est = out / "long_estimates.csv"
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
@@ -282,7 +289,68 @@ def long_log(out: Path) -> bool:
     print(f"peak memory (max RSS of the CLI process): {peak:.0f} MB (target ≤ "
           f"{MEMORY_TARGET:.0f} MB): {mark(ok_m)}"
           + ("" if before == 0 else f" (earlier children: {before / 1024:.0f} MB)"))  # fmt: skip
+    split = subprocess.run(
+        [sys.executable, __file__, "--stages", str(path), str(out / "stages_estimates.csv")],
+        capture_output=True,
+        text=True,
+    )
+    print("\nper stage, in a second process (the CLI's functions, same arguments):\n")
+    if split.returncode != 0:
+        print(f"failed: {split.stderr.strip()}")
+        return False
+    print("| stage | wall time [s] | peak RSS after it [MB] |")
+    print("|---|---|---|")
+    print(split.stdout.strip())
     return ok_t and ok_m
+
+
+def stages(log_path: Path, out: Path) -> None:
+    """Time the stages of ``ismo estimate`` on one log with the CLI's own functions.
+
+    Prints one Markdown row per stage: wall time [s] and the process's peak RSS [MB].
+    """
+    from ismo.cli import (
+        _make_observer,
+        _print_comparison,
+        build_parser,
+        log_format_from_args,
+        read_log_from_args,
+        robot_from_args,
+        run_observer,
+    )
+    from ismo.io.logs import write_estimates
+
+    args = build_parser().parse_args(
+        ["estimate", *PANDA, "--preset", "franka", "--log", str(log_path), "--out", str(out)]
+    )
+    rows = []
+    total = 0.0
+
+    def stage(name: str, t0: float) -> float:
+        nonlocal total
+        t1 = time.perf_counter()
+        total += t1 - t0
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        rows.append(f"| {name} | {t1 - t0:.2f} | {peak:.0f} |")
+        return t1
+
+    t0 = time.perf_counter()
+    robot = robot_from_args(args)
+    t0 = stage("load the robot (import, URDF)", t0)
+    log = read_log_from_args(args, robot, log_format_from_args(args))
+    t0 = stage(f"read ({len(log)} rows, checks included)", t0)
+    with contextlib.redirect_stdout(io.StringIO()):
+        observer = _make_observer(args, robot, log.dt)
+    t0 = time.perf_counter()
+    result = run_observer(observer, log)
+    t0 = stage(f"estimate ({(time.perf_counter() - t0) / len(log) * 1e6:.1f} µs/sample)", t0)
+    write_estimates(out, result)
+    t0 = stage("write", t0)
+    with contextlib.redirect_stdout(io.StringIO()):
+        _print_comparison(result, log)
+    stage("compare with the reference (summary)", t0)
+    rows.append(f"| total (without the interpreter start) | {total:.2f} | |")
+    print("\n".join(rows))
 
 
 def main() -> None:
@@ -291,28 +359,40 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=DEFAULT_BEAM, help="beam_handling folder")
     ap.add_argument("--gaz", type=Path, default=DEFAULT_GAZ, help="Gaz rbt_log folder")
     ap.add_argument("--skip-long", action="store_true", help="skip the 10-minute log")
+    ap.add_argument(
+        "--only-long", action="store_true", help="run only the 10-minute log (needs no data)"
+    )
+    ap.add_argument("--stages", nargs=2, type=Path, metavar=("LOG", "OUT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.stages:
+        stages(*args.stages)
+        return
+    if args.only_long and args.skip_long:
+        ap.error("--only-long and --skip-long exclude each other")
     beam_dir = args.data
     if beam_dir.is_dir() and not (beam_dir / BEAM_FILES[0]).exists():
         found = sorted(beam_dir.rglob(BEAM_FILES[0]))
         beam_dir = found[0].parent if found else beam_dir
-    print("machine: 2 cores shared with other jobs; " + sys.version.split()[0])
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"machine: {os.cpu_count()} cores shared with other jobs (load average {load}); "
+          f"Python {sys.version.split()[0]}")  # fmt: skip
     ok = True
     with tempfile.TemporaryDirectory() as d:
         out = Path(d)
-        if (beam_dir / BEAM_FILES[0]).exists():
-            ok &= beam(beam_dir, out)
-        else:
-            print(f"beam_handling logs not found in {beam_dir}; see the module docstring.")
-            ok = False
-        if (args.gaz / "exciting_traj_time.txt").exists():
-            ok &= gaz(args.gaz, out)
-        else:
-            print(f"Gaz rbt_log not found in {args.gaz}; see the module docstring.")
-            ok = False
+        if not args.only_long:
+            if (beam_dir / BEAM_FILES[0]).exists():
+                ok &= beam(beam_dir, out)
+            else:
+                print(f"beam_handling logs not found in {beam_dir}; see the module docstring.")
+                ok = False
+            if (args.gaz / "exciting_traj_time.txt").exists():
+                ok &= gaz(args.gaz, out)
+            else:
+                print(f"Gaz rbt_log not found in {args.gaz}; see the module docstring.")
+                ok = False
         if not args.skip_long:
             ok &= long_log(out)
-    print(f"\nall targets met: {mark(ok)}")
+    print(f"\n{'target 5' if args.only_long else 'all targets'} met: {mark(ok)}")
 
 
 if __name__ == "__main__":
