@@ -12,7 +12,9 @@ Targets (each printed beside its figure, per file and per joint):
    on the rebuilt 1 kHz tick (repeated samples dropped, t_k = k · 1 ms).
 4. Invalid samples caused by the beam logs' 2–4 ms gaps: ≤ 5 per gap.
 5. Read, estimate and write a synthetic 10-minute 1 kHz Panda CSV in Franka's layout:
-   ≤ 30 s and ≤ 1 GB peak memory (the CLI in a subprocess; peak RSS from getrusage).
+   ≤ 30 s and ≤ 1 GB peak memory (the CLI in a subprocess; its peak RSS is its VmHWM
+   from /proc, because getrusage's ru_maxrss of a child also counts the memory of the
+   benchmark process that spawned it, which holds the generated log).
    The split per stage (load the robot, read, estimate, write, compare with the
    reference) is measured in a second subprocess running the CLI's own functions, with
    the peak RSS after each stage. Needs no data: ``--only-long`` runs this part alone.
@@ -77,6 +79,32 @@ def cli(*args: str | Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "ismo", *map(str, args)], capture_output=True, text=True
     )
+
+
+def peak_mb() -> float:
+    """Peak resident memory of this process [MB].
+
+    VmHWM of /proc/self/status, which starts afresh at exec; ru_maxrss (the fallback
+    where /proc is missing) keeps the high-water mark of the process that spawned it.
+    """
+    status = Path("/proc/self/status")
+    if status.exists():
+        for line in status.read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0  # kB -> MB
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+#: ``python -m ismo ARGS`` that prints its own peak RSS [MB] as the last line of stderr.
+_MEASURED_CLI = (
+    "import sys\n"
+    "from ismo.cli import main\n"
+    "rc = main(sys.argv[1:])\n"
+    "sys.path.insert(0, {here!r})\n"
+    "from bench_real_logs import peak_mb\n"
+    "print(f'peak-rss-mb {{peak_mb():.1f}}', file=sys.stderr)\n"
+    "sys.exit(rc)\n"
+)
 
 
 def mark(ok: bool) -> str:
@@ -273,22 +301,26 @@ def long_log(out: Path) -> bool:
     del table, q, dq, tau
     size = path.stat().st_size / 1e6
     est = out / "long_estimates.csv"
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    code = _MEASURED_CLI.format(here=str(Path(__file__).resolve().parent))
     t0 = time.perf_counter()
-    r = cli("estimate", *PANDA, "--preset", "franka", "--log", path, "--out", est)
+    r = subprocess.run(
+        [sys.executable, "-c", code, "estimate", *PANDA, "--preset", "franka", "--log",
+         str(path), "--out", str(est)],
+        capture_output=True,
+        text=True,
+    )  # fmt: skip
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0  # kB -> MB
     print("\n## 5. 10-minute 1 kHz Panda CSV (Franka layout, 44 columns)\n")
     if r.returncode != 0:
         print(f"failed: {r.stderr.strip()}")
         return False
+    peak = float(r.stderr.strip().splitlines()[-1].split()[-1])
     ok_t, ok_m = wall <= TIME_TARGET, peak <= MEMORY_TARGET
     print(f"log {size:.0f} MB, {n} rows; output {est.stat().st_size / 1e6:.0f} MB")
     print(f"read + estimate + write wall time: {wall:.1f} s (target ≤ {TIME_TARGET:.0f} s): "
           f"{mark(ok_t)}")  # fmt: skip
-    print(f"peak memory (max RSS of the CLI process): {peak:.0f} MB (target ≤ "
-          f"{MEMORY_TARGET:.0f} MB): {mark(ok_m)}"
-          + ("" if before == 0 else f" (earlier children: {before / 1024:.0f} MB)"))  # fmt: skip
+    print(f"peak memory (VmHWM of the CLI process): {peak:.0f} MB (target ≤ "
+          f"{MEMORY_TARGET:.0f} MB): {mark(ok_m)}")  # fmt: skip
     split = subprocess.run(
         [sys.executable, __file__, "--stages", str(path), str(out / "stages_estimates.csv")],
         capture_output=True,
@@ -330,7 +362,7 @@ def stages(log_path: Path, out: Path) -> None:
         nonlocal total
         t1 = time.perf_counter()
         total += t1 - t0
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        peak = peak_mb()
         rows.append(f"| {name} | {t1 - t0:.2f} | {peak:.0f} |")
         return t1
 
