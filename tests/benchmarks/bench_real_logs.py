@@ -143,11 +143,11 @@ def beam(folder: Path, out: Path) -> bool:
                 velocity=z["v"],
                 tau_ext=z["tau_ext"],
                 sliding=z["s"],
-                valid=z["valid"],
                 joint_names=tuple(str(j) for j in z["joint_names"]),
                 observer="ismo",
                 faults=z["faults"],
             )
+            assert np.array_equal(res.valid, z["valid"]), "valid must be faults == 0"
         c = comparison(res, log.tau_ext)
         worst = float(np.max(np.abs(c["bias"])))
         ok = worst <= BIAS_TARGET
