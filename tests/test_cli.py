@@ -594,6 +594,22 @@ def test_franka_log_end_to_end_matches_the_library(bare, panda_run, franka_log, 
         assert f"{c['corr'][j]:.3f}" in line
 
 
+def test_franka_csv_output_holds_the_npz_numbers_bit_for_bit(franka_log, tmp_path, capsys):
+    """The CSV writer loses nothing: its numbers are the binary NPZ's, every bit."""
+    outs = {}
+    for suffix in ("csv", "npz"):
+        outs[suffix] = tmp_path / f"e.{suffix}"
+        argv = ["estimate", *PANDA, "--preset", "franka", "--log", str(franka_log)]
+        assert main([*argv, "--out", str(outs[suffix])]) == 0, capsys.readouterr().err
+    header, data = read_csv(outs["csv"])
+    raw = outs["csv"].read_bytes()
+    assert b"\r" not in raw and raw.splitlines()[0].decode() == ",".join(header)
+    with np.load(outs["npz"]) as z:
+        for j, name in enumerate(header):
+            column = np.asarray(z[name], dtype=np.float64)
+            np.testing.assert_array_equal(data[:, j].view(np.int64), column.view(np.int64), name)
+
+
 def _fails(argv: list[str], capsys, *fragments: str) -> str:
     rc = main(argv)
     err = capsys.readouterr().err
