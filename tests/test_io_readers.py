@@ -128,6 +128,9 @@ GOOD = "0,1,2,3,4,5,6"
         (_table([GOOD, "0.001,1,2,3,4,5,6,7"]), "has 8 fields but the header has 7"),
         # blank lines are skipped, as before, but the line number counts them
         (_table([GOOD, "", "", "0.001,1,2,3,4,5,x"]), "data row 2 (line 5), column 'tau_joint3'"),
+        (_table([GOOD]).replace("\n", "\r\n") + "\r\n1,2,3,4,5,6,\xff\r\n", "(line 4)"),
+        (HEADER, "has a header but no data rows"),  # no line feed after the header
+        (HEADER + "\n\n  \n", "has a header but no data rows"),
     ],
 )
 def test_malformed_rows_name_row_line_and_column(paper_arm, tmp_path, text, fragment):
@@ -161,3 +164,17 @@ def test_semicolon_table_reads_with_its_delimiter(tmp_path):
     raw = read_table(Path(path), NAMES, DEFAULT_FORMAT.replace(delimiter=";"))
     np.testing.assert_array_equal(raw.t, [0.0, 0.001])
     np.testing.assert_array_equal(raw.tau, [[4.0, 5.0, 6.0]] * 2)
+
+
+def test_bytes_that_are_not_utf8_get_a_message(tmp_path):
+    rows = [f"{k * 1e-3!r},1,2,3,4,5,6" for k in range(5000)]
+    rows[4321] = rows[4321][:-1] + "\xb06"
+    path = tmp_path / "latin1.csv"
+    path.write_bytes(_table(rows).encode("latin-1"))
+    # deep in the file: the parser names the field
+    with pytest.raises(LogFormatError, match=r"data row 4322 \(line 4323\), column 'tau_joint3'"):
+        read_table(path, NAMES, DEFAULT_FORMAT)
+    # in the first block the header check already sees it
+    path.write_bytes(_table([GOOD, rows[4321]]).encode("latin-1"))
+    with pytest.raises(LogFormatError, match="is not a text CSV file"):
+        read_table(path, NAMES, DEFAULT_FORMAT)

@@ -156,6 +156,12 @@ def read_table(path: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawLog
             )
         use = [s for s in ("time", "q", "tau") if wanted[s]]
         use += [s for s in ("v", "reference") if wanted[s] and all(c in col for c in wanted[s])]
+        try:
+            has_rows = any(line.strip() for line in fh)  # stops at the first data row
+        except UnicodeDecodeError:
+            has_rows = True  # not blank: the parser names the field that is not a number
+        if not has_rows:
+            raise LogFormatError(f"Log {src!r} has a header but no data rows.")
     blocks = _read_columns(
         path, src, header, [[col[c] for c in wanted[sig]] for sig in use], fmt.delimiter
     )
