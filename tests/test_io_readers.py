@@ -97,6 +97,15 @@ def test_whitespace_delimiter_means_any_run_of_blanks(rng, tmp_path):
     b = read_table(spaced, NAMES, DEFAULT_FORMAT.replace(delimiter=" "))
     for key in ("t", "q", "tau"):
         np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    # several normalisation blocks (1 MB each): rows cut at a block boundary are whole
+    big = rng.normal(size=(40_000, 7))
+    big[:, 0] = 1e-3 * np.arange(big.shape[0])
+    spaced.write_text(HEADER.replace(",", " ") + "\n" + "".join(
+        "   ".join(map(repr, r)) + " \n" for r in big.tolist()
+    ))  # fmt: skip
+    assert spaced.stat().st_size > 3 * 2**20
+    c = read_table(spaced, NAMES, DEFAULT_FORMAT.replace(delimiter=" "))
+    np.testing.assert_array_equal(np.column_stack([c.t, c.q, c.tau]), big)
 
 
 def test_unused_columns_may_hold_text(rng, tmp_path):
