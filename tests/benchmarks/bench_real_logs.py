@@ -10,7 +10,8 @@ Targets (each printed beside its figure, per file and per joint):
 3. The free-motion log of Gaz et al. as logged, with ``--repair-timestamps``: residual RMS
    (the estimate; the true external torque is zero) on joints 1–4 within 10 % of the run
    on the rebuilt 1 kHz tick (repeated samples dropped, t_k = k · 1 ms).
-4. Invalid samples caused by the beam logs' 2–4 ms gaps: ≤ 5 per gap.
+4. Invalid samples caused by the beam logs' 2–4 ms gaps: ≤ 5 per gap (the samples after the
+   start-up, whose RECOVERING samples are the start-up rule's, not the gaps').
 5. Read, estimate and write a synthetic 10-minute 1 kHz Panda CSV in Franka's layout:
    ≤ 30 s and ≤ 1 GB peak memory (the CLI in a subprocess; its peak RSS is its VmHWM
    from /proc, because getrusage's ru_maxrss of a child also counts the memory of the
@@ -156,10 +157,14 @@ def beam(folder: Path, out: Path) -> bool:
         print(f"| {name} | {cells} | {worst:.3f} | ≤ {BIAS_TARGET} | {mark(ok)} |")
         gaps = int(np.count_nonzero(res.faults & int(ismo.Fault.GAP)))
         resets = int(np.count_nonzero(res.faults & int(ismo.Fault.RESET)))
-        invalid = int(np.count_nonzero(~res.valid))
+        # The samples before the first valid one are the start-up rule's (RECOVERING after
+        # the reset at sample 0), not the gaps'; a gap inside them would show as GAP there.
+        startup = int(np.argmax(res.valid)) if res.valid.any() else len(res)
+        early_gaps = int(np.count_nonzero(res.faults[:startup] & int(ismo.Fault.GAP)))
+        invalid = int(np.count_nonzero(~res.valid[startup:]))
         d = np.diff(log.t)
         missing = int(np.sum(np.rint(d / log.dt) - 1))
-        gap_rows.append((name, gaps, missing, resets, invalid, c))
+        gap_rows.append((name, gaps, missing, resets, (startup, early_gaps, invalid), c))
     print("\nbias-free RMS [N m] and correlation [-] per joint (information):\n")
     print("| file | " + " | ".join(f"j{i + 1} RMS / corr" for i in range(7)) + " |")
     print("|---|" + "---|" * 7)
@@ -171,15 +176,18 @@ def beam(folder: Path, out: Path) -> bool:
         )
 
     print("\n## 4. invalid samples caused by the gaps\n")
-    print("| file | gaps | dropped samples | resets | invalid samples | per gap | target | met |")
-    print("|---|---|---|---|---|---|---|---|")
-    for name, gaps, missing, resets, invalid, _ in gap_rows:
-        per = invalid / gaps if gaps else 0.0
+    print(
+        "| file | gaps | dropped samples | resets | start-up invalid (gaps in it) | invalid "
+        "after the start-up | per gap | target | met |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, gaps, missing, resets, (startup, early_gaps, invalid), _ in gap_rows:
+        per = invalid / (gaps - early_gaps) if gaps > early_gaps else 0.0
         ok = per <= GAP_TARGET and resets == 0
         all_ok &= ok
         print(
-            f"| {name} | {gaps} | {missing} | {resets} | {invalid} | {per:.2f} | "
-            f"≤ {GAP_TARGET} | {mark(ok)} |"
+            f"| {name} | {gaps} | {missing} | {resets} | {startup} ({early_gaps}) | {invalid} | "
+            f"{per:.2f} | ≤ {GAP_TARGET} | {mark(ok)} |"
         )
 
     print("\n## 2. time column in ms, columns named, no preset or unit\n")
