@@ -405,7 +405,6 @@ def test_progress_bar_advances_during_one_batch_estimate(paper_arm, monkeypatch)
         tqdm = Bar
 
     monkeypatch.setattr(cli_mod, "_optional_module", lambda name: Tqdm)
-    monkeypatch.setattr(cli_mod, "PROGRESS_INTERVAL", 0.002)
     obs = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=log.dt)
     calls = {"estimate": 0, "update": 0}
     for name in calls:
@@ -419,7 +418,8 @@ def test_progress_bar_advances_during_one_batch_estimate(paper_arm, monkeypatch)
     res = run_observer(obs, log, progress=True)
     assert calls == {"estimate": 1, "update": 0}
     assert shown[-1] == len(log) and shown == sorted(shown)
-    assert any(0 < k < len(log) for k in shown), shown  # drawn while estimating
+    # drawn while estimating, every PROGRESS_EVERY samples
+    assert shown[:-1] == list(range(1000, len(log), 1000)), shown
     ref = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=log.dt)
     np.testing.assert_array_equal(res.tau_ext, ref.estimate(q, tau, t=t).tau_ext)
 

@@ -299,3 +299,19 @@ def test_divergence_reports_the_stream_index_after_a_reset(
             for k in range(n):
                 obs.update(q[k], tau[k], t=t[k], **({} if v is None else {"v": v[k]}))
     assert info.value.step == first
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_estimate_reports_progress_and_the_numbers_do_not_change(
+    arm: Robot, quiet_run: SimulationResult, name: str
+) -> None:
+    from ismo.observers.base import PROGRESS_EVERY
+
+    seen: list[int] = []
+    obs = make_observer(name, arm, dt=quiet_run.dt)
+    res = obs.estimate(quiet_run.q, quiet_run.tau, progress=seen.append)
+    n = len(quiet_run.t)
+    assert seen == [*range(PROGRESS_EVERY, n, PROGRESS_EVERY), n]
+    plain = make_observer(name, arm, dt=quiet_run.dt).estimate(quiet_run.q, quiet_run.tau)
+    np.testing.assert_array_equal(res.tau_ext, plain.tau_ext)
+    np.testing.assert_array_equal(res.faults, plain.faults)

@@ -42,7 +42,6 @@ import argparse
 import importlib
 import math
 import sys
-import threading
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -84,8 +83,6 @@ __all__ = [
 PROG = "ismo"
 #: Logs longer than this get a progress bar on a terminal [s of recorded time].
 PROGRESS_MIN_DURATION = 5.0
-#: Period of the progress bar's redraw [s].
-PROGRESS_INTERVAL = 0.2
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -898,9 +895,8 @@ def run_observer(
     """Run ``observer`` over ``log`` on the log's timestamps, optionally with a progress bar.
 
     This is :meth:`Observer.estimate` with ``t=log.t``, in one call either way: the
-    progress bar is drawn by a second thread that reads how many samples the observer has
-    processed every :data:`PROGRESS_INTERVAL` s, so it adds no per-sample work and the
-    numbers, validity flags and fault bits are those of the call without it.
+    progress bar is advanced by its ``progress`` callback, so the numbers, validity flags
+    and fault bits are those of the call without it.
 
     Args:
         observer: the observer, built for ``log.dt``.
@@ -925,26 +921,12 @@ def run_observer(
         raise MissingDependencyError("The progress bar needs tqdm; pip install tqdm.")
     n = len(log)
     bar = tqdm_mod.tqdm(total=n, desc="estimating", unit="sample", file=sys.stderr, leave=False)
-    done = threading.Event()
-
-    def draw() -> None:
-        # The observer's count of processed samples (Observer._k, set after every sample
-        # of estimate); read only, a plain int, so reading it while estimate runs is safe.
-        while not done.wait(PROGRESS_INTERVAL):
-            bar.update(min(max(int(getattr(observer, "_k", 0)), 0), n) - bar.n)
-
-    painter = threading.Thread(target=draw, name="ismo-progress", daemon=True)
-    painter.start()
     try:
-        result = observer.estimate(log.q, log.tau, t=log.t, v=v, **initial)
-        done.set()
-        painter.join()
-        bar.update(n - bar.n)
+        return observer.estimate(
+            log.q, log.tau, t=log.t, v=v, progress=lambda k: bar.update(k - bar.n), **initial
+        )
     finally:
-        done.set()
-        painter.join()
         bar.close()
-    return result
 
 
 def _default_out(log_path: Path) -> Path:

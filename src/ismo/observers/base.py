@@ -22,7 +22,7 @@ from __future__ import annotations
 import abc
 import inspect
 import math
-from collections.abc import Hashable
+from collections.abc import Callable, Hashable
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -57,6 +57,9 @@ FloatArray = NDArray[np.float64]
 #: dt accepted by :meth:`Observer.estimate` [-].
 T_DT_RTOL = 0.25
 
+
+#: How often :meth:`Observer.estimate` calls its ``progress`` callback [samples].
+PROGRESS_EVERY = 1000
 
 #: Start-up envelopes by (class, dt, :meth:`Observer._startup_key`), shared by observers
 #: built alike (read-only arrays); the oldest is dropped beyond _MAX_ENVELOPES.
@@ -407,6 +410,7 @@ class Observer(FaultStateMachine, abc.ABC):
         v: Any = None,
         t: Any = None,
         t0: float = 0.0,
+        progress: Callable[[int], object] | None = None,
         **initial: Any,
     ) -> ObserverResult:
         """Run the observer over a whole log.
@@ -420,6 +424,9 @@ class Observer(FaultStateMachine, abc.ABC):
                 interval within 25 % of dt; gaps in them are handled by the rules of
                 :class:`FaultSettings`. ``None`` means t_k = t0 + k·dt.
             t0: time of the first sample [s], when ``t`` is not given.
+            progress: called with the number of samples processed so far, every
+                :data:`PROGRESS_EVERY` samples and once at the end (for a progress bar);
+                it must not touch the observer.
             **initial: observer-specific initial state, as for :meth:`reset`.
 
         Returns:
@@ -431,7 +438,7 @@ class Observer(FaultStateMachine, abc.ABC):
             ImplausibleInputError: positions far outside the joint limits (degrees?),
                 unless ``FaultSettings.check_units`` is off.
         """
-        self._check_initial("estimate", initial, ("v", "t", "t0"))
+        self._check_initial("estimate", initial, ("v", "t", "t0", "progress"))
         q = as_samples("q", q, self.nv, nq=self.robot.nq)
         tau = as_samples("tau", tau, self.nv)
         n = q.shape[0]
@@ -471,7 +478,11 @@ class Observer(FaultStateMachine, abc.ABC):
         self.reset(q[0], t0=t0, **initial)
         observe = self._observe_sample
         command = self._command_sample
+        report = PROGRESS_EVERY if progress is not None else n
         for k in range(n):
+            if k == report:
+                progress(k)  # type: ignore[misc]
+                report += PROGRESS_EVERY
             gap = 1 if gaps is None else int(gaps[k])
             if gap > 1:
                 self._q_last[:] = q[k - 1]
@@ -490,6 +501,8 @@ class Observer(FaultStateMachine, abc.ABC):
         self._v[:] = vel[-1]
         self._tau[:] = text[-1]
         self._s[:] = sl[-1]
+        if progress is not None:
+            progress(n)
         return ObserverResult(
             t=times,
             velocity=vel,
