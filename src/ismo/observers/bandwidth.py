@@ -51,12 +51,13 @@ CALIBRATION_STEP = 1.0
 DELAY_TOLERANCE = 1e-3
 #: Speed of the calibration joint in :func:`startup_envelope` [rad/s]; the envelope is
 #: per unit of it. The sliding-mode observers' transients are not linear in the speed
-#: (k_s = ϱ_s + ‖x̂2‖): calibrated at 0.1 rad/s the rule left up to 3.4× its tolerance
-#: after a start at 0.9 rad/s on the paper arm, at 1 rad/s at most 1.14× (starts at
-#: 0–1.5 rad/s, paper arm and Panda, all five observers; docs/reliability.md).
+#: (k_s = ϱ_s + ‖x̂2‖). Without the margin below, the error left after the window
+#: exceeded the observer's steady error by up to 3.3× the tolerance when calibrated at
+#: 0.1 rad/s (the ISMO on the paper arm at 0.88 rad/s), and by 0.84× at 1 rad/s (starts at
+#: 0–1.5 rad/s, paper arm and Panda, all five observers; tests/benchmarks/bench_startup.py).
 STARTUP_SPEED = 1.0
 #: Margin of the start-up rule: RECOVERING until STARTUP_MARGIN × the bound is below
-#: ``startup_tolerance`` [-], for the 1.14× above.
+#: ``startup_tolerance`` [-]; with it the excess above was at most 0.50×.
 STARTUP_MARGIN = 2.0
 #: Length of the run of :func:`startup_envelope` [s]; beyond it the envelope is 0, so no
 #: start-up is flagged for longer.
