@@ -208,7 +208,7 @@ def encoder_run(name: str) -> None:
         None,
     )
     for k in (30.0, 100.0):
-        mom = make_observer("momentum", robot, gain=k).estimate(q, run.tau)
+        mom = make_observer("momentum", robot, dt=1e-3, gains=k).estimate(q, run.tau)
         row(f"{name} 17-bit, momentum K_O = {k:g}", f"{100 * worst(mom.tau_ext):.1f} %", "—", None)
     print(f"  ({name}: {time.perf_counter() - t0:.0f} s)", flush=True)
 
@@ -217,7 +217,7 @@ def out_of_bounds() -> None:
     """Target 4: Fault.OUT_OF_BOUNDS on the paper arm."""
     arm = ismo.Robot.paper_arm()
     k_dst = np.array([15.0, 18.0, 12.0])
-    rep = ismo.design_report(arm, dt=1e-3, disturbance_bound=k_dst)
+    rep = ismo.design_report(arm, dt=1e-3, disturbance_bound=ismo.Box(k_dst))
     unit = np.array([1.0, -1.0, 1.0]) / math.sqrt(3.0)
 
     def run_with(d_norm: float, duration: float, windows: list[tuple[float, float]]):
