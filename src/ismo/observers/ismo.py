@@ -400,6 +400,7 @@ class IntegralSlidingModeObserver(Observer):
             "oob_samples": max(1, round(OUT_OF_BOUNDS_TIME / self.dt)),
             "oob_run": -self._oob_skip,
             "check_q": 0.0,  # set below with the backend
+            "x2_norm": 0.0,
         }
         if settings.backend == "numba" and not step.have_numba():
             raise MissingDependencyError(

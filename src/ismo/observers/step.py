@@ -89,6 +89,7 @@ PARAMS = (
     "oob_samples",  # OUT_OF_BOUNDS after this many such samples in a row
     "oob_run",  # state: such samples in a row; negative while the start is not checked
     "check_q",  # 1.0: ismo_sample tests q_k for NaN and inf first (the compiled backend)
+    "x2_norm",  # output: ‖x̂2‖ at t_k [rad/s]
 )
 _R = {name: i for i, name in enumerate(ROWS)}
 _X2, _S, _E1, _ACC, _DH, _DH2 = _R["x2"], _R["s"], _R["e1"], _R["acc"], _R["dh"], _R["dh2"]
@@ -105,6 +106,7 @@ _GAM0, _GAM1, _U2_ONLY, _EULER = _P["gam0"], _P["gam1"], _P["u2_only"], _P["eule
 _FEEDBACK, _Y_MAX, _U1_NORM = _P["feedback"], _P["y_max"], _P["u1_norm"]
 _OUT_A, _OOB_U1, _OOB_CAP = _P["out_a"], _P["oob_u1"], _P["oob_capacity"]
 _OOB_SAMPLES, _OOB_RUN, _CHECK_Q = _P["oob_samples"], _P["oob_run"], _P["check_q"]
+_X2_NORM = _P["x2_norm"]
 _DHO = _R["dh_out"]
 #: Default τ of the sliding-mode observers' extraction filter [s] (docs/theory.md,
 #: "Extraction filter").
@@ -464,16 +466,15 @@ def ismo_sample(S: Any, P: Any, q_in: Any, first: bool) -> float:
         implicit_interval(S, P)
     q_prev2[:] = q_prev
     q_prev[:] = q
-    nx2 = 0.0
-    for i in range(len(x2)):
-        nx2 += x2[i] * x2[i]
     P[_FAULTS] = faults | output(S, P)
     P[_HISTORY] = history + 1.0
-    return math.sqrt(nx2)
+    return P[_X2_NORM]
 
 
 def output(S: Any, P: Any) -> int:
-    """Step 7's output d̂ (row ``dh_out``) and the OUT_OF_BOUNDS test; return its bit.
+    """Step 7's outputs: ‖x̂2‖, d̂ (row ``dh_out``) and the OUT_OF_BOUNDS test; its bit.
+
+    ‖x̂2‖ [rad/s] goes to ``P[x2_norm]``, for the caller's divergence test.
 
     With an output low-pass (``out_a`` > 0), d̂_o ← a·d̂_o + (1 − a)·d̂, exact for a held
     input; without one d̂_o = d̂. The sample counts as out of bounds when ‖u1‖ exceeds
@@ -485,10 +486,14 @@ def output(S: Any, P: Any) -> int:
     dh = S[_DH]
     d_out = S[_DHO]
     a = P[_OUT_A]
+    x2 = S[_X2]
     nd = 0.0
+    nx2 = 0.0
     for i in range(len(dh)):
         d_out[i] = a * d_out[i] + (1.0 - a) * dh[i] if a > 0.0 else dh[i]
         nd += dh[i] * dh[i]
+        nx2 += x2[i] * x2[i]
+    P[_X2_NORM] = math.sqrt(nx2)
     run = P[_OOB_RUN]
     bits = 0
     if P[_U1_NORM] > P[_OOB_U1] or math.sqrt(nd) > P[_OOB_CAP]:
