@@ -186,8 +186,8 @@ def main() -> None:
     """Run the benchmark and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--src", type=Path, default=SRC, help="source tree to scan")
-    parser.add_argument("--samples", type=int, default=20000, help="samples per timing run")
-    parser.add_argument("--repeats", type=int, default=7, help="timing runs; the best counts")
+    parser.add_argument("--samples", type=int, default=10000, help="samples per timing run")
+    parser.add_argument("--repeats", type=int, default=15, help="timing runs; the best counts")
     parser.add_argument("--clock", choices=sorted(CLOCKS), default="cpu", help="timer")
     args = parser.parse_args()
     print(
