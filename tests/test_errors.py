@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import ast
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -191,3 +194,58 @@ def test_unknown_joint_and_frame_share_one_base(paper_arm):
     # The messages are the ones the two classes gave before they shared a base.
     assert str(frame) == "Unknown frame 'tcp' of arm; valid frame names are: 'a', 'b'."
     assert str(UnknownJointError("j", ())) == "Unknown joint 'j'; valid joint names are: (none)."
+
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "ismo"
+
+#: The errors whose data fields are optional in their signature, and the keywords every
+#: raise site in src/ismo must fill all the same (errors.py: "InvalidParameterError carries
+#: name= and value=", the model or file an unknown name was looked up in).
+REQUIRED_KEYWORDS = {
+    "InvalidParameterError": ("name", "value"),
+    "UnknownNameError": ("source",),
+    "UnknownJointError": ("source",),
+    "UnknownFrameError": ("source",),
+}
+
+
+def _error_calls(cls: str) -> list[tuple[str, int, ast.Call]]:
+    """Every call of ``cls(...)`` (or ``x.cls(...)``) in src/ismo, with file and line."""
+    out = []
+    for path in sorted(SRC.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call):
+                func = node.func
+                name = func.id if isinstance(func, ast.Name) else getattr(func, "attr", None)
+                if name == cls:
+                    out.append((str(path.relative_to(SRC.parent)), node.lineno, node))
+    return sorted(out, key=lambda c: (c[0], c[1]))
+
+
+def test_every_raise_site_fills_the_error_data():
+    missing = []
+    for cls, required in REQUIRED_KEYWORDS.items():
+        for where, line, call in _error_calls(cls):
+            given = {
+                k.arg
+                for k in call.keywords
+                if not (isinstance(k.value, ast.Constant) and k.value.value is None)
+            }
+            lacking = [k for k in required if k not in given]
+            if lacking:
+                missing.append(
+                    f"{where}:{line}: {cls}(...) without {'=, '.join(lacking)}= (or with None)"
+                )
+    assert len(_error_calls("InvalidParameterError")) > 100  # the scan sees the package
+    assert not missing, f"{len(missing)} raise sites leave the error's data empty:\n" + "\n".join(
+        missing
+    )
+
+
+def test_gain_condition_error_sites_pass_the_violated_inequalities():
+    calls = _error_calls("GainConditionError")
+    assert calls
+    for where, line, call in calls:
+        assert len(call.args) >= 2 or "violated" in {k.arg for k in call.keywords}, (
+            f"{where}:{line}: GainConditionError(...) without the violated inequalities"
+        )

@@ -130,22 +130,28 @@ def whole_number(name: str, x: Any, *, minimum: int = 1, maximum: int | None = N
     return int(value)
 
 
-def nonnegative_scalar(name: str, x: Any) -> float:
+def nonnegative_scalar(name: str, x: Any, *, unit: str = "") -> float:
     """Return ``x`` as a float that is finite and >= 0 (bools and strings are refused).
+
+    Args:
+        name: the parameter's name, as the user gives it (keyword or CLI flag).
+        x: the value.
+        unit: the unit named in the message, e.g. ``"[s]"`` (none if empty).
 
     Raises:
         InvalidParameterError: ``x`` is a bool or a string, not a real number, not finite,
             or negative.
     """
+    u = f" {unit}" if unit else ""
     if isinstance(x, (bool, np.bool_)):
         raise InvalidParameterError(
-            f"Parameter {name!r} must be a real number >= 0, but got the boolean {x!r}.",
+            f"Parameter {name!r} must be a real number >= 0{u}, but got the boolean {x!r}.",
             name=name,
             value=x,
         )
     if isinstance(x, (str, bytes)):
         raise InvalidParameterError(
-            f"Parameter {name!r} must be a real number >= 0, but got the string {x!r}.",
+            f"Parameter {name!r} must be a real number >= 0{u}, but got the string {x!r}.",
             name=name,
             value=x,
         )
@@ -153,13 +159,13 @@ def nonnegative_scalar(name: str, x: Any) -> float:
         v = float(x)
     except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidParameterError(
-            f"Parameter {name!r} must be a real number >= 0, but got {x!r}.",
+            f"Parameter {name!r} must be a real number >= 0{u}, but got {x!r}.",
             name=name,
             value=x,
         ) from exc
     if not math.isfinite(v) or v < 0.0:
         raise InvalidParameterError(
-            f"Parameter {name!r} must be finite and >= 0, but got {v!r}.", name=name, value=x
+            f"Parameter {name!r} must be finite and >= 0{u}, but got {v!r}.", name=name, value=x
         )
     return v
 

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import as_vector, positive_diagonal, positive_scalar
 from ismo.errors import InvalidParameterError, NonFiniteError, ObserverDivergedError
 from ismo.sim.simulation import Disturbance, simulate
@@ -53,7 +53,6 @@ __all__ = [
     "simulate_admittance",
 ]
 
-FloatArray = NDArray[np.float64]
 #: reference(t [s]) -> (q_d [rad], q̇_d [rad/s], q̈_d [rad/s²]), each shape (nv,).
 Reference = Callable[[float], tuple[FloatArray, FloatArray, FloatArray]]
 
@@ -121,7 +120,9 @@ class AdmittanceController:
         if not isinstance(settings, AdmittanceSettings):
             raise InvalidParameterError(
                 f"settings must be an ismo.sim.control.AdmittanceSettings, but got "
-                f"{type(settings).__name__}."
+                f"{type(settings).__name__}.",
+                name="settings",
+                value=settings,
             )
         self.robot = robot
         self.settings = settings
@@ -275,7 +276,9 @@ def simulate_admittance(
     if not math.isclose(dt, observer.dt, rel_tol=1e-12):
         raise InvalidParameterError(
             f"dt = {dt!r} s differs from the observer's dt = {observer.dt!r} s; build the "
-            "observer with the controller's sample period."
+            "observer with the controller's sample period.",
+            name="dt",
+            value=dt,
         )
     nv = robot.nv
     ctrl = AdmittanceController(robot, settings, dt)

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import as_vector, positive_scalar
 from ismo.errors import (
     InvalidParameterError,
@@ -50,7 +51,6 @@ __all__ = [
     "mujoco_urdf",
 ]
 
-FloatArray = NDArray[np.float64]
 #: τ = controller(t [s], q [rad], v [rad/s]) -> commanded torque [N m], shape (nv,).
 Controller = Callable[[float, FloatArray, FloatArray], Any]
 
@@ -73,7 +73,9 @@ def _vec3(name: str, x: Any) -> FloatArray:
     if arr.shape != (3,):
         raise ShapeError(name, (3,), np.shape(x))
     if not np.all(np.isfinite(arr)):
-        raise InvalidParameterError(f"{name} must be finite, but got {arr.tolist()!r}.")
+        raise InvalidParameterError(
+            f"{name} must be finite, but got {arr.tolist()!r}.", name=name, value=x
+        )
     return arr
 
 
@@ -87,7 +89,9 @@ def _nonneg_per_joint(name: str, x: Any, n: int, unit: str) -> FloatArray:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise InvalidParameterError(
-            f"{name} entry {i} is {arr[i]!r}; it must be finite and >= 0 {unit}."
+            f"{name} entry {i} is {arr[i]!r}; it must be finite and >= 0 {unit}.",
+            name=name,
+            value=x,
         )
     return arr
 
@@ -122,20 +126,30 @@ class Push:
         """Validate times, force and point; store float arrays."""
         start = float(self.start)
         if not math.isfinite(start):
-            raise InvalidParameterError(f"Push start must be finite [s], but got {start!r}.")
+            raise InvalidParameterError(
+                f"Push start must be finite [s], but got {start!r}.",
+                name="start",
+                value=self.start,
+            )
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "duration", positive_scalar("duration", self.duration))
         ramp = float(self.ramp)
         if not math.isfinite(ramp) or ramp < 0.0 or 2.0 * ramp > self.duration:
             raise InvalidParameterError(
                 f"Push ramp must be in [0, duration/2] = [0, {self.duration / 2}] [s], "
-                f"but got {self.ramp!r}."
+                f"but got {self.ramp!r}.",
+                name="ramp",
+                value=self.ramp,
             )
         object.__setattr__(self, "ramp", ramp)
         object.__setattr__(self, "force", _vec3("force", self.force))
         object.__setattr__(self, "point", _vec3("point", self.point))
         if not isinstance(self.frame, str) or not self.frame:
-            raise InvalidParameterError(f"Push frame must be a link name, got {self.frame!r}.")
+            raise InvalidParameterError(
+                f"Push frame must be a link name, got {self.frame!r}.",
+                name="frame",
+                value=self.frame,
+            )
 
     def scale(self, t: float) -> float:
         """Profile in [0, 1] at time ``t`` [s]."""
@@ -177,14 +191,20 @@ class Obstacle:
         """Validate shape, sizes and positions."""
         if self.shape not in ("box", "sphere"):
             raise InvalidParameterError(
-                f"Obstacle shape must be 'box' or 'sphere', but got {self.shape!r}."
+                f"Obstacle shape must be 'box' or 'sphere', but got {self.shape!r}.",
+                name="shape",
+                value=self.shape,
             )
         size = np.array(self.size, dtype=np.float64).reshape(-1)
         want = 3 if self.shape == "box" else 1
         if size.shape != (want,):
             raise ShapeError("size", (want,), size.shape, hint=f"A {self.shape} needs {want}.")
         if not np.all(np.isfinite(size)) or np.any(size <= 0.0):
-            raise InvalidParameterError(f"Obstacle size must be > 0 [m], got {size.tolist()!r}.")
+            raise InvalidParameterError(
+                f"Obstacle size must be > 0 [m], got {size.tolist()!r}.",
+                name="size",
+                value=self.size,
+            )
         object.__setattr__(self, "size", size)
         object.__setattr__(self, "position", _vec3("position", self.position))
         object.__setattr__(self, "collider_offset", _vec3("collider_offset", self.collider_offset))
@@ -377,12 +397,16 @@ class MujocoPlant:
         )
         if obstacle is not None and not isinstance(obstacle, Obstacle):
             raise InvalidParameterError(
-                f"obstacle must be an ismo.sim.mujoco_plant.Obstacle or None, got {obstacle!r}."
+                f"obstacle must be an ismo.sim.mujoco_plant.Obstacle or None, got {obstacle!r}.",
+                name="obstacle",
+                value=obstacle,
             )
         self.obstacle = obstacle
         if integrator not in _INTEGRATORS:
             raise InvalidParameterError(
-                f"integrator must be one of {_INTEGRATORS}, but got {integrator!r}."
+                f"integrator must be one of {_INTEGRATORS}, but got {integrator!r}.",
+                name="integrator",
+                value=integrator,
             )
         self.integrator = integrator
         self.urdf = Path(urdf) if urdf is not None else _urdf_path(robot)
@@ -429,7 +453,9 @@ class MujocoPlant:
             names = ", ".join(repr(b.name) for b in spec.bodies if b.name)
             raise InvalidParameterError(
                 f"Obstacle collider_frame {obstacle.collider_frame!r} is not a link of "
-                f"{str(self.urdf)!r}; valid links are: {names}."
+                f"{str(self.urdf)!r}; valid links are: {names}.",
+                name="collider_frame",
+                value=obstacle.collider_frame,
             )
         friction = [obstacle.friction, 0.005, 0.0001]
         body.add_geom(
@@ -501,7 +527,9 @@ class MujocoPlant:
             names = ", ".join(repr(self.model.body(i).name) for i in range(1, self.model.nbody))
             raise InvalidParameterError(
                 f"Push frame {name!r} is not a link of {str(self.urdf)!r}; valid links are: "
-                f"{names}."
+                f"{names}.",
+                name="frame",
+                value=name,
             )
         return bid
 
@@ -570,13 +598,15 @@ class MujocoPlant:
         if sub < 1 or abs(sub * self.timestep - dt) > 1e-9 * dt:
             raise InvalidParameterError(
                 f"dt = {dt!r} s must be an integer multiple of the MuJoCo timestep "
-                f"{self.timestep!r} s; choose timestep = dt / k."
+                f"{self.timestep!r} s; choose timestep = dt / k.",
+                name="dt",
+                value=dt,
             )
         push_list = []
         for p in pushes:
             if not isinstance(p, Push):
                 raise InvalidParameterError(
-                    f"pushes must be ismo.sim.mujoco_plant.Push, got {p!r}."
+                    f"pushes must be ismo.sim.mujoco_plant.Push, got {p!r}.", name="pushes", value=p
                 )
             push_list.append((p, self._body_id(p.frame)))
         n_samples = int(round(duration / dt)) + 1

@@ -49,7 +49,9 @@ WAVEFORMS = ("sin", "square", "triangle")
 def waveform(kind: str, tau: float) -> float:
     """Unit pulse of (54)–(56) at time ``tau`` [s] after its onset; zero outside (0, 2]."""
     if kind not in WAVEFORMS:
-        raise InvalidParameterError(f"Unknown waveform {kind!r}; choose one of {WAVEFORMS}.")
+        raise InvalidParameterError(
+            f"Unknown waveform {kind!r}; choose one of {WAVEFORMS}.", name="kind", value=kind
+        )
     if not 0.0 < tau <= 2.0:
         return 0.0
     if kind == "sin":
@@ -58,7 +60,9 @@ def waveform(kind: str, tau: float) -> float:
         return 1.0
     if kind == "triangle":
         return tau if tau <= 1.0 else 2.0 - tau
-    raise InvalidParameterError(f"Unknown waveform {kind!r}; choose one of {WAVEFORMS}.")
+    raise InvalidParameterError(
+        f"Unknown waveform {kind!r}; choose one of {WAVEFORMS}.", name="kind", value=kind
+    )
 
 
 def pulse_disturbance(
@@ -72,7 +76,9 @@ def pulse_disturbance(
         onsets: pulse onsets t_i [s].
     """
     if kind not in WAVEFORMS:
-        raise InvalidParameterError(f"Unknown waveform {kind!r}; choose one of {WAVEFORMS}.")
+        raise InvalidParameterError(
+            f"Unknown waveform {kind!r}; choose one of {WAVEFORMS}.", name="kind", value=kind
+        )
     k = np.asarray(amplitude, dtype=float).copy()
     ons = tuple(float(t) for t in onsets)
 

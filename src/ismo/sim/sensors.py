@@ -19,7 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ismo._types import FloatArray
-from ismo._validation import positive_scalar
+from ismo._validation import nonnegative_scalar, positive_scalar
 from ismo.errors import InvalidParameterError, ShapeError
 
 __all__ = [
@@ -103,16 +103,11 @@ class GaussianNoise:
 
     def __post_init__(self) -> None:
         """Validate ``std`` (finite, >= 0) and ``seed`` (an integer)."""
-        try:
-            std = float(self.std)
-        except (TypeError, ValueError) as exc:
-            raise InvalidParameterError(
-                f"std must be a real number >= 0 [rad], but got {self.std!r}."
-            ) from exc
-        if not math.isfinite(std) or std < 0.0:
-            raise InvalidParameterError(f"std must be finite and >= 0 [rad], but got {std!r}.")
+        std = nonnegative_scalar("std", self.std, unit="[rad]")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
-            raise InvalidParameterError(f"seed must be an integer, but got {self.seed!r}.")
+            raise InvalidParameterError(
+                f"seed must be an integer, but got {self.seed!r}.", name="seed", value=self.seed
+            )
         object.__setattr__(self, "std", std)
 
     def apply(self, q: Any) -> FloatArray:
@@ -137,10 +132,14 @@ class SampleDelay:
         """Validate ``samples``: an integer >= 0."""
         if isinstance(self.samples, bool) or not isinstance(self.samples, (int, np.integer)):
             raise InvalidParameterError(
-                f"samples must be an integer >= 0, but got {self.samples!r}."
+                f"samples must be an integer >= 0, but got {self.samples!r}.",
+                name="samples",
+                value=self.samples,
             )
         if self.samples < 0:
-            raise InvalidParameterError(f"samples must be >= 0, but got {self.samples}.")
+            raise InvalidParameterError(
+                f"samples must be >= 0, but got {self.samples}.", name="samples", value=self.samples
+            )
 
     def apply(self, q: Any) -> FloatArray:
         """Delay positions by ``samples`` rows, repeating the first row at the start."""
@@ -169,7 +168,9 @@ def measure(q: Any, *models: SensorModel) -> FloatArray:
         if not hasattr(m, "apply"):
             raise InvalidParameterError(
                 f"measure() needs sensor models with an apply(q) method, but got "
-                f"{type(m).__name__}; use EncoderQuantization, GaussianNoise or SampleDelay."
+                f"{type(m).__name__}; use EncoderQuantization, GaussianNoise or SampleDelay.",
+                name="models",
+                value=m,
             )
         out = m.apply(out)
     return out

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import as_vector, positive_scalar, whole_number
 from ismo.errors import NonFiniteError, ObserverDivergedError
 
@@ -26,7 +26,6 @@ if TYPE_CHECKING:
 
 __all__ = ["Controller", "Disturbance", "EffortLimitWarning", "SimulationResult", "simulate"]
 
-FloatArray = NDArray[np.float64]
 #: τ = controller(t [s], q [rad], v [rad/s]) -> commanded torque [N m], shape (nv,).
 Controller = Callable[[float, FloatArray, FloatArray], FloatArray]
 #: d_ext = disturbance(t [s], q [rad], v [rad/s]) -> external joint torque [N m].
