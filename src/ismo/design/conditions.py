@@ -328,7 +328,9 @@ def gains_check(
         if robot is None and not only_ball:
             raise InvalidParameterError(
                 "ISMOGains.check needs robot=... to bound a box, polytope or contact-force "
-                "disturbance (d_O depends on M(q)); a scalar ball needs only the bounds."
+                "disturbance (d_O depends on M(q)); a scalar ball needs only the bounds.",
+                name="robot",
+                value=robot,
             )
         if robot is None:
             d_max = sum(s.radius for s in sets if isinstance(s, NormBall)) / bounds.m_min

@@ -136,7 +136,9 @@ def lyapunov_trace(
     q_meas = truth.q if q_measured is None else np.asarray(q_measured, dtype=np.float64)
     if q_meas.shape != truth.q.shape:
         raise InvalidParameterError(
-            f"q_measured must have the shape of truth.q {truth.q.shape}, got {q_meas.shape}."
+            f"q_measured must have the shape of truth.q {truth.q.shape}, got {q_meas.shape}.",
+            name="q_measured",
+            value=q_measured,
         )
     robot = plant if plant is not None else observer.robot
     n_samples, nv = truth.q.shape

@@ -184,7 +184,9 @@ def design_report(
         raise InvalidParameterError(
             "design_gains needs a disturbance description: pass disturbance_bound [N m] "
             "(scalar, per-joint box or (k, nv) vertices) or contact_force_bound [N] with "
-            "contact_frame, or a non-zero uncertainty_bound."
+            "contact_frame, or a non-zero uncertainty_bound.",
+            name="disturbance_bound",
+            value=disturbance_bound,
         )
     if velocity_hat_bound is not None:
         warnings.warn(
@@ -196,7 +198,9 @@ def design_report(
         )
         if velocity_bound is not None:
             raise InvalidParameterError(
-                "Give velocity_bound= only (velocity_hat_bound= is its deprecated form)."
+                "Give velocity_bound= only (velocity_hat_bound= is its deprecated form).",
+                name="velocity_hat_bound",
+                value=velocity_hat_bound,
             )
     if bounds is None:
         bounds = compute_bounds(robot, samples=samples, seed=seed, velocity_bound=velocity_bound)

@@ -23,12 +23,13 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
+
 if TYPE_CHECKING:
     from ismo.model.friction import Friction
 
 __all__ = ["Dynamics", "symmetric_crba"]
 
-FloatArray = NDArray[np.float64]
 
 _REFERENCES = {
     "world": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,

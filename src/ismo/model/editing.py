@@ -124,17 +124,33 @@ def remove_subtree(root: ET.Element, link: str, source: str) -> tuple[ET.Element
     return out, removed_joints
 
 
-def _vector3(name: str, value: Any) -> np.ndarray:
+def _vector3(what: str, value: Any, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float) if value is not None else np.zeros(3)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise InvalidParameterError(
-            f"The payload's {name} must be 3 finite numbers [m], but got {value!r}."
+            f"The payload's {what} must be 3 finite numbers [m], but got {value!r}.",
+            name=name,
+            value=value,
         )
     return arr
 
 
-def check_payload(mass: Any, com: Any, inertia: Any) -> tuple[float, np.ndarray, np.ndarray]:
+def check_payload(
+    mass: Any,
+    com: Any,
+    inertia: Any,
+    *,
+    names: tuple[str, str, str] = ("mass", "com", "inertia"),
+) -> tuple[float, np.ndarray, np.ndarray]:
     """Validate a payload: mass [kg] > 0, com (3,) [m], inertia 3×3 [kg m²] SPD or None.
+
+    Args:
+        mass: payload mass [kg].
+        com: centre of mass in the frame [m], shape (3,), or None for the frame origin.
+        inertia: inertia about the centre of mass [kg m²], 3×3 or the 6 URDF values, or
+            None for a point mass.
+        names: the three parameters' names as the user gave them, for the errors'
+            ``name`` (keywords by default; the command line passes its flags).
 
     Returns:
         (mass, com, inertia) as floats and arrays; a None inertia is a point mass (zeros).
@@ -144,14 +160,18 @@ def check_payload(mass: Any, com: Any, inertia: Any) -> tuple[float, np.ndarray,
             numbers, or an inertia that is not a symmetric positive-definite 3×3 matrix.
     """
     if isinstance(mass, bool) or not isinstance(mass, (int, float, np.floating)):
-        raise InvalidParameterError(f"The payload mass must be a number [kg], but got {mass!r}.")
+        raise InvalidParameterError(
+            f"The payload mass must be a number [kg], but got {mass!r}.", name=names[0], value=mass
+        )
     m = float(mass)
     if not (math.isfinite(m) and m > 0.0):
         raise InvalidParameterError(
             f"The payload mass must be > 0 [kg], but got {m!r}; to remove a tool use "
-            "without_subtree (--remove-subtree) instead of a negative mass."
+            "without_subtree (--remove-subtree) instead of a negative mass.",
+            name=names[0],
+            value=mass,
         )
-    c = _vector3("com", com)
+    c = _vector3("com", com, names[1])
     if inertia is None:
         return m, c, np.zeros((3, 3))
     a = np.asarray(inertia, dtype=float)
@@ -161,20 +181,26 @@ def check_payload(mass: Any, com: Any, inertia: Any) -> tuple[float, np.ndarray,
     if a.shape != (3, 3) or not np.all(np.isfinite(a)):
         raise InvalidParameterError(
             f"The payload inertia must be a finite 3×3 matrix [kg m²] (or the 6 values ixx ixy "
-            f"ixz iyy iyz izz), but got shape {a.shape}."
+            f"ixz iyy iyz izz), but got shape {a.shape}.",
+            name=names[2],
+            value=inertia,
         )
     scale = max(float(np.max(np.abs(a))), 1e-300)
     if not np.allclose(a, a.T, rtol=0.0, atol=_SYMMETRY_RTOL * scale):
         raise InvalidParameterError(
             "The payload inertia must be symmetric; give I about the centre of mass in the "
-            "frame's axes, as in a URDF <inertia>."
+            "frame's axes, as in a URDF <inertia>.",
+            name=names[2],
+            value=inertia,
         )
     a = 0.5 * (a + a.T)
     low = float(np.linalg.eigvalsh(a)[0])
     if not low > 0.0:
         raise InvalidParameterError(
             f"The payload inertia is not positive definite (smallest eigenvalue {low:.6g} "
-            "kg m²); give I about the centre of mass, or omit it for a point mass."
+            "kg m²); give I about the centre of mass, or omit it for a point mass.",
+            name=names[2],
+            value=inertia,
         )
     return m, c, a
 

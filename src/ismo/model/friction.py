@@ -23,15 +23,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import as_vector, whole_number
 from ismo.errors import InvalidParameterError, ShapeError
 
 __all__ = ["Friction"]
 
 
-def _read_only(name: str, x: Any, *, nonnegative: bool) -> NDArray[np.float64]:
+def _read_only(name: str, x: Any, *, nonnegative: bool) -> FloatArray:
     arr = np.array(x, dtype=np.float64)
     if arr.ndim != 1:
         raise ShapeError(name, "(nv,)", arr.shape, hint="Pass one value per joint.")
@@ -49,7 +49,7 @@ def _read_only(name: str, x: Any, *, nonnegative: bool) -> NDArray[np.float64]:
     return arr
 
 
-def _per_joint(name: str, x: Any, n: int, *, nonnegative: bool) -> NDArray[np.float64]:
+def _per_joint(name: str, x: Any, n: int, *, nonnegative: bool) -> FloatArray:
     """A scalar (broadcast to every joint) or an (n,) vector, validated and read-only."""
     arr = np.array(x, dtype=np.float64)
     if arr.ndim == 0:
@@ -81,8 +81,8 @@ class Friction:
             shape (nv,) or a scalar for every joint; 0 (the default) is the exact sign.
     """
 
-    viscous: NDArray[np.float64]
-    coulomb: NDArray[np.float64]
+    viscous: FloatArray
+    coulomb: FloatArray
     offset: Any = None
     sign_velocity: Any = 0.0
 
@@ -123,7 +123,7 @@ class Friction:
         """True if the viscous, Coulomb and offset vectors are all identically zero."""
         return not (self.viscous.any() or self.coulomb.any() or self.offset.any())
 
-    def smooth_sign(self, v: Any) -> NDArray[np.float64]:
+    def smooth_sign(self, v: Any) -> FloatArray:
         """The sign function of the Coulomb term, ``sgn_ε(v)`` [-].
 
         Args:
@@ -140,7 +140,7 @@ class Friction:
         safe = np.where(eps > 0.0, eps, 1.0)
         return np.where(eps > 0.0, np.tanh(v / safe), np.sign(v))
 
-    def derivative(self, v: Any) -> NDArray[np.float64]:
+    def derivative(self, v: Any) -> FloatArray:
         """The slope ``∂F/∂q̇`` per joint (F is per joint, so its Jacobian is diagonal).
 
         Args:
@@ -156,7 +156,7 @@ class Friction:
         slope = np.where(eps > 0.0, (1.0 - np.tanh(v / safe) ** 2) / safe, 0.0)
         return self.viscous + self.coulomb * slope
 
-    def __call__(self, v: Any) -> NDArray[np.float64]:
+    def __call__(self, v: Any) -> FloatArray:
         """Evaluate the friction torque.
 
         Args:

@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import _to_float_array, as_samples
 from ismo.errors import ImplausibleInputError, InertiaError
 from ismo.model.dynamics import Dynamics
@@ -37,7 +37,6 @@ __all__ = [
     "check_samples_plausible",
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: Relative tolerance of the inertia checks (URDF values are printed rounded).
 INERTIA_RTOL = 1e-6
