@@ -140,7 +140,9 @@ def _reference(reference: Any) -> Any:
     raise InvalidParameterError(
         f"reference must be 'world' (world axes, moment about the frame origin: Pinocchio's "
         f"LOCAL_WORLD_ALIGNED) or 'local' (the frame's axes: Pinocchio's LOCAL), but got "
-        f"{name!r}.{world}"
+        f"{name!r}.{world}",
+        name="reference",
+        value=reference,
     )
 
 
@@ -276,7 +278,9 @@ def contact_wrench(
     if not lam < thr:
         raise InvalidParameterError(
             f"damping = {lam!r} must be below threshold = {thr!r}: the damping is applied "
-            "only where σ_min < threshold; lower damping or raise threshold."
+            "only where σ_min < threshold; lower damping or raise threshold.",
+            name="damping",
+            value=damping,
         )
     nv = robot.nv
     qs = _samples("q", q, nv, robot.nq)

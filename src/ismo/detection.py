@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ismo._types import FloatArray
-from ismo._validation import as_samples, as_vector, positive_scalar
+from ismo._validation import as_samples, as_vector, nonnegative_scalar, positive_scalar
 from ismo.errors import InvalidParameterError, ShapeError
 
 __all__ = [
@@ -79,30 +79,29 @@ class DetectorSettings:
             i = int(np.flatnonzero(bad)[0])
             raise InvalidParameterError(
                 f"thresholds must be finite and > 0 in every joint, but entry {i} is "
-                f"{float(thr[i])!r}; raise it (e.g. k times the noise RMS of that joint)."
+                f"{float(thr[i])!r}; raise it (e.g. k times the noise RMS of that joint).",
+                name="thresholds",
+                value=self.thresholds,
             )
         thr.setflags(write=False)
         object.__setattr__(self, "thresholds", thr)
-        for name in ("release_ratio", "min_duration", "hold_time"):
-            if isinstance(getattr(self, name), (bool, np.bool_, str, bytes)):
-                raise InvalidParameterError(
-                    f"{name} must be a real number, but got {getattr(self, name)!r}.",
-                    name=name,
-                    value=getattr(self, name),
-                )
+        if isinstance(self.release_ratio, (bool, np.bool_, str, bytes)):
+            raise InvalidParameterError(
+                f"release_ratio must be a real number, but got {self.release_ratio!r}.",
+                name="release_ratio",
+                value=self.release_ratio,
+            )
         ratio = float(self.release_ratio)
         if not (0.0 < ratio <= 1.0):
             raise InvalidParameterError(
                 f"release_ratio must be in (0, 1], but got {self.release_ratio!r}; "
-                "0.5 releases a contact below half the onset threshold."
+                "0.5 releases a contact below half the onset threshold.",
+                name="release_ratio",
+                value=self.release_ratio,
             )
         object.__setattr__(self, "release_ratio", ratio)
         for name in ("min_duration", "hold_time"):
-            value = float(getattr(self, name))
-            if not (math.isfinite(value) and value >= 0.0):
-                raise InvalidParameterError(
-                    f"{name} must be finite and >= 0 [s], but got {getattr(self, name)!r}."
-                )
+            value = nonnegative_scalar(name, getattr(self, name), unit="[s]")
             object.__setattr__(self, name, value)
 
     @property
@@ -163,7 +162,9 @@ class ContactDetector:
         """Store the settings and reset the streaming state."""
         if not isinstance(settings, DetectorSettings):
             raise InvalidParameterError(
-                f"settings must be an ismo.DetectorSettings, but got {type(settings).__name__}."
+                f"settings must be an ismo.DetectorSettings, but got {type(settings).__name__}.",
+                name="settings",
+                value=settings,
             )
         self.settings = settings
         self.dt = positive_scalar("dt", dt)
@@ -220,7 +221,9 @@ class ContactDetector:
         if first >= arr.shape[0]:
             raise InvalidParameterError(
                 f"skip={skip!r} s drops all {arr.shape[0]} samples of the contact-free run; "
-                "use a shorter skip or a longer run."
+                "use a shorter skip or a longer run.",
+                name="skip",
+                value=skip,
             )
         rms = np.sqrt(np.mean(arr[first:] ** 2, axis=0))
         thr = np.maximum(k * rms, float(floor))
@@ -228,7 +231,9 @@ class ContactDetector:
             i = int(np.flatnonzero(~(thr > 0.0))[0])
             raise InvalidParameterError(
                 f"Joint {i} has zero RMS in the contact-free run, so its threshold would be 0; "
-                "pass floor=... [N m] (a positive smallest threshold)."
+                "pass floor=... [N m] (a positive smallest threshold).",
+                name="floor",
+                value=floor,
             )
         settings = DetectorSettings(
             thresholds=thr,
@@ -373,16 +378,16 @@ def detection_metrics(
     Returns:
         ``(delays, false_positives, missed)`` as a :class:`DetectionMetrics`.
     """
-    tol = float(tolerance)
-    if not (math.isfinite(tol) and tol >= 0.0):
-        raise InvalidParameterError(f"tolerance must be finite and >= 0 [s], got {tolerance!r}.")
+    tol = nonnegative_scalar("tolerance", tolerance, unit="[s]")
     true = [(float(a), float(b)) for a, b in intervals_true]
     det = [(float(a), float(b)) for a, b in intervals_detected]
     for name, ivs in (("intervals_true", true), ("intervals_detected", det)):
         for i, (a, b) in enumerate(ivs):
             if not b >= a:
                 raise InvalidParameterError(
-                    f"{name}[{i}] = ({a}, {b}) ends before it starts; give (start, end) [s]."
+                    f"{name}[{i}] = ({a}, {b}) ends before it starts; give (start, end) [s].",
+                    name=name,
+                    value=(a, b),
                 )
     delays = np.full(len(true), np.nan)
     matched = np.zeros(len(det), dtype=bool)

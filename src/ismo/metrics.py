@@ -43,7 +43,9 @@ def _window(t: FloatArray, start: float, stop: float, what: str) -> NDArray[np.b
     m = (t >= start) & (t <= stop)
     if not m.any():
         raise InvalidParameterError(
-            f"{what}: no sample in [{start}, {stop}] s; pick a window inside the run."
+            f"{what}: no sample in [{start}, {stop}] s; pick a window inside the run.",
+            name="start, stop",
+            value=(start, stop),
         )
     return m
 
@@ -77,7 +79,9 @@ def settling_time(
     m = t < stop
     if not m.any():
         raise InvalidParameterError(
-            f"settling_time: no sample before stop = {stop} s; pick a later stop."
+            f"settling_time: no sample before stop = {stop} s; pick a later stop.",
+            name="stop",
+            value=stop,
         )
     tm = t[m]
     bad = np.flatnonzero((np.abs(est[m] - tru[m]) > band).any(axis=1))
@@ -196,7 +200,9 @@ def delay(
     idx = np.flatnonzero((t >= start) & (t <= stop))
     if idx.size < 3:
         raise InvalidParameterError(
-            f"delay: fewer than 3 samples in [{start}, {stop}] s; widen the window."
+            f"delay: fewer than 3 samples in [{start}, {stop}] s; widen the window.",
+            name="start, stop",
+            value=(start, stop),
         )
     dt = float(t[1] - t[0])
     nlag = int(round(max_lag / dt))
@@ -205,7 +211,9 @@ def delay(
     sx = float(np.sum(x * x))
     if sx == 0.0:
         raise InvalidParameterError(
-            "delay: the truth is zero in the window; pick a window with a disturbance."
+            "delay: the truth is zero in the window; pick a window with a disturbance.",
+            name="truth",
+            value=truth,
         )
     c = np.full(nlag + 1, -np.inf)
     for lag in range(nlag + 1):
@@ -219,7 +227,9 @@ def delay(
     if not np.isfinite(c).any():
         raise InvalidParameterError(
             "delay: the estimate is zero in the window at every lag; there is nothing to "
-            "correlate (did the observer run?)."
+            "correlate (did the observer run?).",
+            name="estimate",
+            value=estimate,
         )
     best = int(np.argmax(c))
     frac = 0.0
@@ -261,7 +271,9 @@ def noise_rms(
             parts.append(seg - seg.mean(axis=0) if remove_mean else seg)
     if not parts:
         raise InvalidParameterError(
-            f"noise_rms: no sample in the windows {list(windows)}; pick windows inside the run."
+            f"noise_rms: no sample in the windows {list(windows)}; pick windows inside the run.",
+            name="windows",
+            value=windows,
         )
     allp = np.concatenate(parts)
     return np.sqrt(np.mean(allp**2, axis=0))

@@ -10,8 +10,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import nonnegative_scalar
 from ismo.errors import InvalidParameterError, MissingDependencyError
 
@@ -77,7 +77,8 @@ def check_figure_path(path: str | Path, *, what: str = "Figure path") -> Path:
 
     Args:
         path: the figure file to be written.
-        what: how the messages name the path, e.g. ``"--plot"`` for a command-line option.
+        what: how the messages name the path, e.g. ``"--plot"`` for a command-line option;
+            a command-line flag is also the errors' ``name``, anything else names ``path``.
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -89,18 +90,23 @@ def check_figure_path(path: str | Path, *, what: str = "Figure path") -> Path:
             the TeX program is not on PATH.
     """
     out = Path(path)
+    name = what if what.startswith("--") else "path"
     formats = figure_formats()
     valid = ", ".join(f".{ext}" for ext in formats)
     if out.is_dir():
         raise InvalidParameterError(
             f"{what} {str(out)!r} is a directory; give a file name in it, e.g. "
-            f"{str(out / 'figure.png')!r}."
+            f"{str(out / 'figure.png')!r}.",
+            name=name,
+            value=path,
         )
     suffix = out.suffix.lower()
     if not suffix:
         raise InvalidParameterError(
             f"{what} {str(out)!r} has no file suffix, so the figure format is unknown; end "
-            f"it in one of {valid} (e.g. {str(out.with_suffix('.png'))!r})."
+            f"it in one of {valid} (e.g. {str(out.with_suffix('.png'))!r}).",
+            name=name,
+            value=path,
         )
     if suffix == ".pgf" and "pgf" not in formats:
         raise MissingDependencyError(
@@ -110,7 +116,9 @@ def check_figure_path(path: str | Path, *, what: str = "Figure path") -> Path:
     if suffix[1:] not in formats:
         raise InvalidParameterError(
             f"{what} {str(out)!r} has the suffix {out.suffix!r}, which matplotlib cannot "
-            f"write; use one of {valid} (e.g. {str(out.with_suffix('.png'))!r})."
+            f"write; use one of {valid} (e.g. {str(out.with_suffix('.png'))!r}).",
+            name=name,
+            value=path,
         )
     return out
 
@@ -123,8 +131,8 @@ CLIP_GID = "clipped"
 
 def fit_y_limits(
     ax: Any,
-    t: NDArray[np.float64],
-    curves: list[tuple[NDArray[np.float64], str]],
+    t: FloatArray,
+    curves: list[tuple[FloatArray, str]],
     *,
     transient: float = 0.0,
 ) -> int:
@@ -189,8 +197,8 @@ def plot_estimates(
     result: ObserverResult,
     path: str | Path,
     *,
-    tau_ext_true: NDArray[np.float64] | None = None,
-    velocity_true: NDArray[np.float64] | None = None,
+    tau_ext_true: FloatArray | None = None,
+    velocity_true: FloatArray | None = None,
     title: str = "",
     joints: list[int] | None = None,
     transient: float = 0.0,
