@@ -249,3 +249,40 @@ def test_gain_condition_error_sites_pass_the_violated_inequalities():
         assert len(call.args) >= 2 or "violated" in {k.arg for k in call.keywords}, (
             f"{where}:{line}: GainConditionError(...) without the violated inequalities"
         )
+
+
+def test_representative_errors_carry_name_and_value(paper_arm, tmp_path):
+    from ismo.detection import detection_metrics
+    from ismo.plotting import check_figure_path
+    from ismo.sim.mujoco_plant import Push
+    from ismo.sim.scenarios import waveform
+    from ismo.sim.sensors import GaussianNoise, SampleDelay
+
+    cases = [
+        (lambda: GaussianNoise(std=-1.0), "std", -1.0),
+        (lambda: GaussianNoise(std=True), "std", True),  # a boolean is not a number
+        (lambda: SampleDelay(samples=-2), "samples", -2),
+        (lambda: Push(start=0.0, duration=0.1, force=(1.0, 0.0, 0.0), ramp=0.2), "ramp", 0.2),
+        (lambda: ismo.DetectorSettings(np.ones(3), hold_time=-0.5), "hold_time", -0.5),
+        (lambda: detection_metrics([], [], tolerance=-1.0), "tolerance", -1.0),
+        (lambda: waveform("saw", 0.5), "kind", "saw"),
+        (lambda: paper_arm.with_payload("link3", -2.0), "mass", -2.0),
+        (lambda: paper_arm.with_payload("link3", 1.0, com=(0.0, 0.1)), "com", (0.0, 0.1)),
+        (lambda: ismo.make_observer("momentum", paper_arm), "dt", None),
+        (lambda: ismo.make_observer("momentum", paper_arm, dt=1e-3, gainz=5.0), "gainz", 5.0),
+        (lambda: ismo.ISMOGains.paper().replace(rho=3.0), "rho", 3.0),
+        (lambda: check_figure_path(tmp_path / "x", what="--plot"), "--plot", tmp_path / "x"),
+        (lambda: check_figure_path(tmp_path / "x"), "path", tmp_path / "x"),
+    ]
+    for call, name, value in cases:
+        with pytest.raises(InvalidParameterError) as info:
+            call()
+        assert (info.value.name, info.value.value) == (name, value), str(info.value)
+
+
+def test_unknown_keyword_error_names_the_keyword_and_its_value(paper_arm):
+    with pytest.raises(ismo.UnknownKeywordError, match="design_gains") as info:
+        ismo.design_gains(paper_arm, dt=1e-3, disturbance_bound=5.0, sampels=10)
+    assert (info.value.name, info.value.value, info.value.unknown) == ("sampels", 10, ("sampels",))
+    err = ismo.UnknownKeywordError("f", ["a", "b"], ["c"])
+    assert (err.name, err.value) == ("a", None)  # without the values, the name alone

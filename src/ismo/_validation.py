@@ -7,7 +7,7 @@ asserting, so validation survives ``python -O``.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -246,13 +246,16 @@ def check_keywords(function: str, given: Iterable[str], valid: Iterable[str]) ->
 
     Args:
         function: the name of the function the user called (not an internal helper).
-        given: the keywords passed.
+        given: the keywords passed; a mapping of keyword to value also gives the error the
+            value of the first unknown keyword.
         valid: the keywords ``function`` accepts.
 
     Raises:
-        UnknownKeywordError: a keyword is not valid (its close match is suggested).
+        UnknownKeywordError: a keyword is not valid (its close match is suggested); its
+            ``name`` is the first unknown keyword.
     """
     ok = tuple(valid)
     unknown = [k for k in given if k not in ok]
     if unknown:
-        raise UnknownKeywordError(function, unknown, ok)
+        value = given[unknown[0]] if isinstance(given, Mapping) else None
+        raise UnknownKeywordError(function, unknown, ok, value=value)

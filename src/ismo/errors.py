@@ -253,9 +253,18 @@ class UnknownKeywordError(InvalidParameterError, TypeError):
         function: the name of the function the user called, e.g. ``"design_gains"``.
         unknown: the keywords it does not take.
         valid: the keywords it does take.
+        name: the first unknown keyword (as for every :class:`InvalidParameterError`).
+        value: the value passed for it (``None`` where not given).
     """
 
-    def __init__(self, function: str, unknown: Sequence[str], valid: Sequence[str]) -> None:
+    def __init__(
+        self,
+        function: str,
+        unknown: Sequence[str],
+        valid: Sequence[str],
+        *,
+        value: object = None,
+    ) -> None:
         """Build the message: the function, each unknown keyword's close match, the valid ones."""
         self.function = function
         self.unknown = tuple(unknown)
@@ -268,7 +277,9 @@ class UnknownKeywordError(InvalidParameterError, TypeError):
         call = function if function.endswith(")") else f"{function}()"
         super().__init__(
             f"{call} got an unexpected {word} {', '.join(parts)}. Valid keywords: "
-            f"{', '.join(self.valid) or '(none)'}."
+            f"{', '.join(self.valid) or '(none)'}.",
+            name=self.unknown[0] if self.unknown else None,
+            value=value,
         )
 
 

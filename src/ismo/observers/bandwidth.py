@@ -190,7 +190,9 @@ def solve_for_delay(
         raise InvalidParameterError(
             f"delay = {delay!r} [s] is out of reach: {what} in [{lower:.3g}, {upper:.3g}] "
             f"gives delays from {d_min:.4g} to {d_max:.4g} [s]. Ask for a delay in that "
-            "range (the shortest is set by the observer's own loop and the sample period)."
+            "range (the shortest is set by the observer's own loop and the sample period).",
+            name="delay",
+            value=delay,
         )
     for _ in range(60):
         mid = 0.5 * (lo + hi)

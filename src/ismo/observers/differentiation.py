@@ -25,14 +25,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from ismo._validation import as_samples, as_vector, positive_scalar
+from ismo._types import FloatArray
+from ismo._validation import as_samples, as_vector, nonnegative_scalar, positive_scalar
 from ismo.errors import InvalidParameterError
 
 __all__ = ["BackwardDifference", "DifferentiatorSettings", "differentiate"]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -48,23 +46,7 @@ class DifferentiatorSettings:
 
     def __post_init__(self) -> None:
         """Validate ``time_constant``: a real number (not a bool), finite and >= 0."""
-        if isinstance(self.time_constant, (bool, np.bool_, str, bytes)):
-            raise InvalidParameterError(
-                f"time_constant must be a real number >= 0 [s], but got {self.time_constant!r}.",
-                name="time_constant",
-                value=self.time_constant,
-            )
-        try:
-            tc = float(self.time_constant)
-        except (TypeError, ValueError) as exc:
-            raise InvalidParameterError(
-                f"time_constant must be a real number >= 0 [s], but got {self.time_constant!r}."
-            ) from exc
-        if not math.isfinite(tc) or tc < 0.0:
-            raise InvalidParameterError(
-                f"time_constant must be finite and >= 0 [s], but got {tc!r}; use 0 for the "
-                "raw backward difference."
-            )
+        tc = nonnegative_scalar("time_constant", self.time_constant, unit="[s]")
         object.__setattr__(self, "time_constant", tc)
 
     def beta(self, dt: float) -> float:
@@ -92,7 +74,9 @@ class BackwardDifference:
             raise InvalidParameterError(
                 "settings must be an ismo.observers.differentiation.DifferentiatorSettings, "
                 "but got "
-                f"{type(self.settings).__name__}."
+                f"{type(self.settings).__name__}.",
+                name="settings",
+                value=self.settings,
             )
         self._beta = self.settings.beta(self.dt)
         self._inv_dt = 1.0 / self.dt

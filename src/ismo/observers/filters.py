@@ -10,8 +10,8 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import _to_float_array, positive_scalar, whole_number
 from ismo.errors import ShapeError
 
@@ -35,18 +35,18 @@ class FirstOrderLowPass:
         self.time_constant = positive_scalar("filter_time_constant", time_constant)
         self.dt = positive_scalar("dt", dt)
         self.beta = -math.expm1(-self.dt / self.time_constant)
-        self.state: NDArray[np.float64] = np.zeros(whole_number("n", n))
+        self.state: FloatArray = np.zeros(whole_number("n", n))
 
-    def reset(self, value: float | NDArray[np.float64] = 0.0) -> None:
+    def reset(self, value: float | FloatArray = 0.0) -> None:
         """Set the filter output to ``value`` (in place)."""
         self.state[:] = value
 
     @property
-    def transition(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def transition(self) -> tuple[FloatArray, FloatArray]:
         """(Φ, Γ) of the two-state form x_k = Φ x_{k−1} + Γ u_k used by the observer."""
         return np.array([[1.0 - self.beta, 0.0], [0.0, 0.0]]), np.array([self.beta, 0.0])
 
-    def update(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+    def update(self, u: FloatArray) -> FloatArray:
         """Feed one sample and return the filter state (a view, updated in place)."""
         s = self.state
         s += self.beta * (u - s)
@@ -94,7 +94,7 @@ class SecondOrderLowPass:
         self._phi = e[:2, :2].copy()
         self._gamma = e[:2, 2].copy()
         self._x = np.zeros((2, whole_number("n", n)))
-        self.state: NDArray[np.float64] = self._x[0]
+        self.state: FloatArray = self._x[0]
 
     @classmethod
     def critically_damped(cls, time_constant: float, dt: float, n: int) -> SecondOrderLowPass:
@@ -108,16 +108,16 @@ class SecondOrderLowPass:
         return cls(w, dt, n, damping_ratio=1.0 / math.sqrt(2.0))
 
     @property
-    def transition(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def transition(self) -> tuple[FloatArray, FloatArray]:
         """(Φ, Γ) of the discrete form x_k = Φ x_{k−1} + Γ u_k (copies)."""
         return self._phi.copy(), self._gamma.copy()
 
-    def reset(self, value: float | NDArray[np.float64] = 0.0) -> None:
+    def reset(self, value: float | FloatArray = 0.0) -> None:
         """Set the output to ``value`` at rest (zero rate), in place."""
         self._x[0] = value
         self._x[1] = 0.0
 
-    def update(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+    def update(self, u: FloatArray) -> FloatArray:
         """Feed one sample and return the filter output (a view, updated in place)."""
         x = self._x
         p, g = self._phi, self._gamma
@@ -127,7 +127,7 @@ class SecondOrderLowPass:
         return self.state
 
 
-def filter_samples(filt: FirstOrderLowPass | SecondOrderLowPass, u: Any) -> NDArray[np.float64]:
+def filter_samples(filt: FirstOrderLowPass | SecondOrderLowPass, u: Any) -> FloatArray:
     """Run a filter over a log offline, from its current state.
 
     Args:

@@ -11,8 +11,8 @@ from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import positive_diagonal
 from ismo.errors import InvalidParameterError
 
@@ -168,21 +168,23 @@ class ISMOGains:
             delta_u=0.3,
         )
 
-    def gamma1_vector(self, nv: int) -> NDArray[np.float64]:
+    def gamma1_vector(self, nv: int) -> FloatArray:
         """Return Γ1 as its diagonal, shape (nv,) [1/s]."""
         return positive_diagonal("gamma1", self.gamma1, nv)
 
-    def gamma2_vector(self, nv: int) -> NDArray[np.float64]:
+    def gamma2_vector(self, nv: int) -> FloatArray:
         """Return Γ2 as its diagonal, shape (nv,) [1/s]."""
         return positive_diagonal("gamma2", self.gamma2, nv)
 
     def replace(self, **changes: Any) -> ISMOGains:
         """Return a copy with some fields changed (validated again)."""
         values = {f.name: getattr(self, f.name) for f in fields(self)}
-        unknown = set(changes) - set(values)
+        unknown = sorted(set(changes) - set(values))
         if unknown:
             raise InvalidParameterError(
-                f"Unknown gain field(s) {sorted(unknown)}; valid fields are {sorted(values)}."
+                f"Unknown gain field(s) {unknown}; valid fields are {sorted(values)}.",
+                name=unknown[0],
+                value=changes[unknown[0]],
             )
         values.update(changes)
         return ISMOGains(**values)

@@ -16,9 +16,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from ismo._types import FloatArray
 from ismo._validation import nonnegative_scalar, positive_scalar
 from ismo.errors import InvalidParameterError, ShapeError
-from ismo.observers.base import FaultSettings, FloatArray, Observer
+from ismo.observers.base import FaultSettings, Observer
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -273,7 +274,9 @@ class KalmanObserver(Observer):
             if not np.all(np.isfinite(p0)) or not np.allclose(p0, p0.T):
                 raise InvalidParameterError(
                     "covariance0 must be a finite symmetric matrix; give P0 in the state "
-                    "order (q, q̇, d)."
+                    "order (q, q̇, d).",
+                    name="covariance0",
+                    value=covariance0,
                 )
             self._p[:] = p0
         self.gain[:] = 0.0

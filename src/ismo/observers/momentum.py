@@ -13,9 +13,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ismo._types import FloatArray
 from ismo._validation import as_vector, positive_diagonal
 from ismo.errors import InvalidParameterError, ObserverDivergedError
-from ismo.observers.base import FaultSettings, FloatArray, Observer
+from ismo.observers.base import FaultSettings, Observer
 from ismo.observers.differentiation import BackwardDifference, DifferentiatorSettings
 
 if TYPE_CHECKING:
@@ -106,14 +107,18 @@ class MomentumObserver(Observer):
                 stacklevel=2,
             )
             if gains is not None:
-                raise InvalidParameterError("Give gains= only (gain= is its deprecated name).")
+                raise InvalidParameterError(
+                    "Give gains= only (gain= is its deprecated name).", name="gain", value=gain
+                )
             gains = gain
         gain = gains
         n = self.nv
         if differentiator is not None and not isinstance(differentiator, DifferentiatorSettings):
             raise InvalidParameterError(
                 "differentiator must be an ismo.observers.differentiation.DifferentiatorSettings, "
-                f"but got {type(differentiator).__name__}."
+                f"but got {type(differentiator).__name__}.",
+                name="differentiator",
+                value=differentiator,
             )
         self.differentiator = (
             differentiator if differentiator is not None else DifferentiatorSettings()
@@ -121,7 +126,9 @@ class MomentumObserver(Observer):
         if delay is not None:
             if gain is not None:
                 raise InvalidParameterError(
-                    "Give the momentum observer either gains= [1/s] or delay= [s], not both."
+                    "Give the momentum observer either gains= [1/s] or delay= [s], not both.",
+                    name="delay",
+                    value=delay,
                 )
             gain = self._gain_for_delay(delay)
         #: K_O per joint [1/s].

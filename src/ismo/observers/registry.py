@@ -82,7 +82,9 @@ def make_observer(name: str, robot: Robot, /, **options: Any) -> Observer:
         raise InvalidParameterError(
             f"make_observer({name!r}, robot) needs dt, the sample period [s] of the samples "
             "the observer will see, e.g. dt=1e-3 for 1 kHz (dt=log.dt for a log read with "
-            "ismo.read_log); it no longer assumes 1 ms."
+            "ismo.read_log); it no longer assumes 1 ms.",
+            name="dt",
+            value=opts.get("dt"),
         )
     dt = opts.pop("dt")
     args: tuple[Any, ...] = (robot, dt)
@@ -100,8 +102,11 @@ def make_observer(name: str, robot: Robot, /, **options: Any) -> Observer:
             for k in opts
             if k not in valid and (m := difflib.get_close_matches(k, valid, n=1, cutoff=0.6))
         ]
+        unknown = [k for k in opts if k not in valid]
         raise InvalidParameterError(
             f"make_observer({name!r}, ...): {exc}.{' ' + '; '.join(close) + '.' if close else ''}"
-            f" Valid options: dt, {', '.join(valid)}. See help({cls.__name__}) for them."
+            f" Valid options: dt, {', '.join(valid)}. See help({cls.__name__}) for them.",
+            name=unknown[0] if unknown else "options",
+            value=opts[unknown[0]] if unknown else opts,
         ) from exc
     return cls(*args, **opts)

@@ -12,11 +12,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import ShapeError
 
 __all__ = ["ObserverResult", "ObserverStep"]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

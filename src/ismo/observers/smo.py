@@ -14,9 +14,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ismo._types import FloatArray
 from ismo._validation import nonnegative_scalar, positive_diagonal, positive_scalar
 from ismo.errors import InvalidParameterError
-from ismo.observers.base import FaultSettings, FloatArray, Observer
+from ismo.observers.base import FaultSettings, Observer
 from ismo.observers.gains import ISMOGains
 from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT, shrink_factor
 
@@ -135,13 +136,17 @@ class SlidingModeObserver(Observer):
         if not isinstance(gains, SMOGains):
             raise InvalidParameterError(
                 f"gains must be an ismo.observers.smo.SMOGains, but got {type(gains).__name__};"
-                " use SMOGains() or SMOGains.from_ismo(ISMOGains.paper())."
+                " use SMOGains() or SMOGains.from_ismo(ISMOGains.paper()).",
+                name="gains",
+                value=gains,
             )
         self.gains = gains
         if delay is not None:
             if filter_time_constant is not None:
                 raise InvalidParameterError(
-                    "Give either filter_time_constant= [s] or delay= [s], not both."
+                    "Give either filter_time_constant= [s] or delay= [s], not both.",
+                    name="delay",
+                    value=delay,
                 )
             filter_time_constant = self._time_constant_for_delay(gains, delay)
         if filter_time_constant is None:

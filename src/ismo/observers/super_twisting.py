@@ -13,9 +13,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ismo._types import FloatArray
 from ismo._validation import positive_scalar
 from ismo.errors import InvalidParameterError
-from ismo.observers.base import FaultSettings, FloatArray, Observer
+from ismo.observers.base import FaultSettings, Observer
 from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT
 
 if TYPE_CHECKING:
@@ -109,13 +110,17 @@ class SuperTwistingObserver(Observer):
         if not isinstance(gains, SuperTwistingGains):
             raise InvalidParameterError(
                 "gains must be an ismo.observers.super_twisting.SuperTwistingGains, but got "
-                f"{type(gains).__name__}; use SuperTwistingGains(alpha=..., lam=...)."
+                f"{type(gains).__name__}; use SuperTwistingGains(alpha=..., lam=...).",
+                name="gains",
+                value=gains,
             )
         self.gains = gains
         if delay is not None:
             if filter_time_constant is not None:
                 raise InvalidParameterError(
-                    "Give either filter_time_constant= [s] or delay= [s], not both."
+                    "Give either filter_time_constant= [s] or delay= [s], not both.",
+                    name="delay",
+                    value=delay,
                 )
             filter_time_constant = self._time_constant_for_delay(gains, delay)
         if filter_time_constant is None:
