@@ -226,15 +226,16 @@ def test_every_raise_site_fills_the_error_data():
     missing = []
     for cls, required in REQUIRED_KEYWORDS.items():
         for where, line, call in _error_calls(cls):
-            given = {
+            given = {  # name=None says nothing; value=None is a missing parameter's value
                 k.arg
                 for k in call.keywords
-                if not (isinstance(k.value, ast.Constant) and k.value.value is None)
+                if k.arg == "value"
+                or not (isinstance(k.value, ast.Constant) and k.value.value is None)
             }
             lacking = [k for k in required if k not in given]
             if lacking:
                 missing.append(
-                    f"{where}:{line}: {cls}(...) without {'=, '.join(lacking)}= (or with None)"
+                    f"{where}:{line}: {cls}(...) without {'=, '.join(lacking)}= (or with name=None)"
                 )
     assert len(_error_calls("InvalidParameterError")) > 100  # the scan sees the package
     assert not missing, f"{len(missing)} raise sites leave the error's data empty:\n" + "\n".join(
