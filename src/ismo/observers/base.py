@@ -26,8 +26,8 @@ from collections.abc import Callable, Hashable
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import as_samples, as_vector, check_keywords, positive_scalar
 from ismo.errors import (
     InvalidParameterError,
@@ -52,7 +52,6 @@ __all__ = [
     "ObserverStep",
 ]
 
-FloatArray = NDArray[np.float64]
 #: Largest relative difference between the median interval of explicit times ``t`` and
 #: dt accepted by :meth:`Observer.estimate` [-].
 T_DT_RTOL = 0.25
@@ -105,7 +104,9 @@ class Observer(FaultStateMachine, abc.ABC):
             faults = FaultSettings()
         elif not isinstance(faults, FaultSettings):
             raise InvalidParameterError(
-                f"faults must be an ismo.FaultSettings, but got {type(faults).__name__}."
+                f"faults must be an ismo.FaultSettings, but got {type(faults).__name__}.",
+                name="faults",
+                value=faults,
             )
         self.fault_settings = faults
         # The observer's own dynamics workspace (own pinocchio Data; the model is only read).
@@ -142,7 +143,9 @@ class Observer(FaultStateMachine, abc.ABC):
         self._check_initial("reset", initial, ("t0",))
         q0 = as_vector("q0", q0, self.nv, nq=self.robot.nq)
         if not math.isfinite(t0):
-            raise InvalidParameterError(f"t0 must be finite [s], but got {t0!r}.")
+            raise InvalidParameterError(
+                f"t0 must be finite [s], but got {t0!r}.", name="t0", value=t0
+            )
         if self.fault_settings.check_units:
             check_positions_plausible(self.robot, q0, name="q0")
         self._q_unwrapped[:] = q0
@@ -328,7 +331,9 @@ class Observer(FaultStateMachine, abc.ABC):
         if not math.isfinite(tk) or tk <= self._t_last:
             raise InvalidParameterError(
                 f"Sample {k}: time t = {t!r} s does not come after the previous sample's "
-                f"{self._t_last!r} s; timestamps must increase strictly."
+                f"{self._t_last!r} s; timestamps must increase strictly.",
+                name="t",
+                value=t,
             )
         gap = max(1, round((tk - self._t_last) / self.dt)) if k > 0 else 1
         return tk, gap
@@ -387,7 +392,9 @@ class Observer(FaultStateMachine, abc.ABC):
         if not self.accepts_velocity:
             raise InvalidParameterError(
                 f"The {self.name or type(self).__name__} observer does not use a measured "
-                "velocity; call it without v."
+                "velocity; call it without v.",
+                name="v",
+                value=None,
             )
 
     @staticmethod
@@ -520,7 +527,9 @@ class Observer(FaultStateMachine, abc.ABC):
             raise InvalidParameterError(
                 f"The sample times t have a median interval of {med:.6g} s, but the observer "
                 f"was built for dt = {self.dt:.6g} s; build it with the log's sample period, "
-                "or give t in seconds."
+                "or give t in seconds.",
+                name="t",
+                value=times,
             )
 
     @staticmethod
@@ -537,7 +546,9 @@ class Observer(FaultStateMachine, abc.ABC):
             i = int(back[0]) + 1
             raise InvalidParameterError(
                 f"Sample times must increase strictly, but t[{i}] = {times[i]!r} s comes "
-                f"after t[{i - 1}] = {times[i - 1]!r} s; sort the log or drop repeated rows."
+                f"after t[{i - 1}] = {times[i - 1]!r} s; sort the log or drop repeated rows.",
+                name="t",
+                value=times,
             )
         return times
 

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from ismo._validation import positive_scalar, whole_number
+from ismo._types import FloatArray
+from ismo._validation import nonnegative_scalar, positive_scalar, whole_number
 from ismo.errors import InvalidParameterError, ObserverDivergedError
 from ismo.observers import step as _step
 
@@ -28,8 +28,6 @@ if TYPE_CHECKING:
     from ismo.model.robot import Robot
 
 __all__ = ["UNLIMITED_SPEED", "Fault", "FaultSettings", "FaultStateMachine"]
-
-FloatArray = NDArray[np.float64]
 
 
 class Fault(enum.IntFlag):
@@ -108,10 +106,7 @@ class FaultSettings:
     def __post_init__(self) -> None:
         """Validate every field."""
         positive_scalar("max_gap", self.max_gap)
-        if not (math.isfinite(self.recovery_time) and self.recovery_time >= 0.0):
-            raise InvalidParameterError(
-                f"recovery_time must be finite and >= 0 [s], but got {self.recovery_time!r}."
-            )
+        nonnegative_scalar("recovery_time", self.recovery_time, unit="[s]")
         if self.glitch_threshold is not None:
             positive_scalar("glitch_threshold", self.glitch_threshold)
         object.__setattr__(
@@ -124,7 +119,9 @@ class FaultSettings:
         for name in ("flag_saturation", "check_units"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidParameterError(
-                    f"{name} must be True or False, but got {getattr(self, name)!r}."
+                    f"{name} must be True or False, but got {getattr(self, name)!r}.",
+                    name=name,
+                    value=getattr(self, name),
                 )
 
 

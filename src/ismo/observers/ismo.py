@@ -16,10 +16,11 @@ from typing import TYPE_CHECKING, Any, ClassVar, Final, Literal
 
 import numpy as np
 
+from ismo._types import FloatArray
 from ismo._validation import nonnegative_scalar, positive_scalar, whole_number
 from ismo.errors import InvalidParameterError, MissingDependencyError
 from ismo.observers import step
-from ismo.observers.base import FaultSettings, FloatArray, Observer
+from ismo.observers.base import FaultSettings, Observer
 from ismo.observers.filters import FirstOrderLowPass, SecondOrderLowPass
 from ismo.observers.gains import ISMOGains
 from ismo.observers.step import shrink_factor
@@ -88,7 +89,9 @@ def _extraction_filter(
 def _choice(name: str, value: object, choices: tuple[str, ...]) -> None:
     if not (isinstance(value, str) and value in choices):
         listed = ", ".join(repr(c) for c in choices[:-1]) + f" or {choices[-1]!r}"
-        raise InvalidParameterError(f"{name} must be {listed}, but got {value!r}.")
+        raise InvalidParameterError(
+            f"{name} must be {listed}, but got {value!r}.", name=name, value=value
+        )
 
 
 @dataclass(frozen=True)
@@ -156,12 +159,16 @@ class ISMOSettings:
             )
         if self.delay is not None and self.filter_time_constant is not None:
             raise InvalidParameterError(
-                "Give the ISMO either filter_time_constant= [s] or delay= [s], not both."
+                "Give the ISMO either filter_time_constant= [s] or delay= [s], not both.",
+                name="delay",
+                value=self.delay,
             )
         if not isinstance(self.disturbance_feedback, bool):
             raise InvalidParameterError(
                 "disturbance_feedback must be True or False, but got "
-                f"{self.disturbance_feedback!r}."
+                f"{self.disturbance_feedback!r}.",
+                name="disturbance_feedback",
+                value=self.disturbance_feedback,
             )
         _choice("discretization", self.discretization, self.DISCRETIZATIONS)
         _choice("extraction", self.extraction, self.EXTRACTIONS)
@@ -289,13 +296,17 @@ class IntegralSlidingModeObserver(Observer):
         if not isinstance(gains, ISMOGains):
             raise InvalidParameterError(
                 f"gains must be an ismo.ISMOGains, but got {type(gains).__name__}; "
-                "use ISMOGains.paper() or ismo.design_gains(...)."
+                "use ISMOGains.paper() or ismo.design_gains(...).",
+                name="gains",
+                value=gains,
             )
         if settings is None:
             settings = ISMOSettings()
         elif not isinstance(settings, ISMOSettings):
             raise InvalidParameterError(
-                f"settings must be an ismo.ISMOSettings, but got {type(settings).__name__}."
+                f"settings must be an ismo.ISMOSettings, but got {type(settings).__name__}.",
+                name="settings",
+                value=settings,
             )
         given: dict[str, Any] = {
             "filter_time_constant": filter_time_constant,
@@ -348,7 +359,9 @@ class IntegralSlidingModeObserver(Observer):
                     f"dt = {self.dt!r} s: it would need {need:.3g} internal substeps per "
                     f"sample (more than {MAX_AUTO_SUBSTEPS}). Is dt in seconds (a log's time "
                     "in ms gives dt = 1 s)? Otherwise design gains for this dt with "
-                    "ismo.design_gains(robot, dt=...), or pass substeps= explicitly."
+                    "ismo.design_gains(robot, dt=...), or pass substeps= explicitly.",
+                    name="dt",
+                    value=dt,
                 )
             m = max(1, math.ceil(need))
         else:
