@@ -130,18 +130,24 @@ class LogFormat:
             value = getattr(self, key)
             if not isinstance(value, str) or not value.strip():
                 raise InvalidParameterError(
-                    f"LogFormat.{key} must be a non-empty string, but got {value!r}."
+                    f"LogFormat.{key} must be a non-empty string, but got {value!r}.",
+                    name=key,
+                    value=value,
                 )
         for key in _OPTIONAL:
             value = getattr(self, key)
             if value is not None and (not isinstance(value, str) or not value.strip()):
                 raise InvalidParameterError(
-                    f"LogFormat.{key} must be a column pattern or None, but got {value!r}."
+                    f"LogFormat.{key} must be a column pattern or None, but got {value!r}.",
+                    name=key,
+                    value=value,
                 )
         if self.time_unit not in TIME_UNITS:
             raise InvalidParameterError(
                 f"LogFormat.time_unit {self.time_unit!r} is not a time unit; use one of "
-                f"{', '.join(TIME_UNITS)}."
+                f"{', '.join(TIME_UNITS)}.",
+                name="time_unit",
+                value=self.time_unit,
             )
         for key in ("q_scale", "tau_scale", "v_scale", "reference_scale"):
             value = getattr(self, key)
@@ -152,7 +158,9 @@ class LogFormat:
                 or value == 0
             ):
                 raise InvalidParameterError(
-                    f"LogFormat.{key} must be a finite non-zero number, but got {value!r}."
+                    f"LogFormat.{key} must be a finite non-zero number, but got {value!r}.",
+                    name=key,
+                    value=value,
                 )
             object.__setattr__(self, key, float(value))
         req = (self.required,) if isinstance(self.required, str) else tuple(self.required)
@@ -160,22 +168,30 @@ class LogFormat:
             if r not in _OPTIONAL:
                 raise InvalidParameterError(
                     f"LogFormat.required lists {r!r}; only {', '.join(_OPTIONAL)} can be "
-                    "required (q, tau and the time always are)."
+                    "required (q, tau and the time always are).",
+                    name="required",
+                    value=self.required,
                 )
             if getattr(self, r) is None:
                 raise InvalidParameterError(
                     f"LogFormat.required lists {r!r} but its pattern is None; give a pattern "
-                    f"or drop it from required."
+                    f"or drop it from required.",
+                    name="required",
+                    value=self.required,
                 )
         object.__setattr__(self, "required", req)
         if self.layout not in ("table", "files"):
             raise InvalidParameterError(
-                f"LogFormat.layout {self.layout!r} is unknown; use 'table' or 'files'."
+                f"LogFormat.layout {self.layout!r} is unknown; use 'table' or 'files'.",
+                name="layout",
+                value=self.layout,
             )
         if self.delimiter not in (",", ";", "\t", " "):
             raise InvalidParameterError(
                 f"LogFormat.delimiter {self.delimiter!r} is not supported; use ',', ';', "
-                "'\\t' or ' '."
+                "'\\t' or ' '.",
+                name="delimiter",
+                value=self.delimiter,
             )
         for key in SIGNALS:
             pattern = getattr(self, key)
@@ -185,7 +201,9 @@ class LogFormat:
                 except (KeyError, IndexError, ValueError) as exc:
                     raise InvalidParameterError(
                         f"LogFormat.{key} pattern {pattern!r} is not valid: {exc!r}; use "
-                        "{i} for the 0-based joint index or {joint} for the joint name."
+                        "{i} for the 0-based joint index or {joint} for the joint name.",
+                        name=key,
+                        value=pattern,
                     ) from None
 
     @property
@@ -258,7 +276,9 @@ def preset(name: str) -> LogFormat:
         return PRESETS[name]
     except KeyError:
         raise InvalidParameterError(
-            f"Unknown log preset {name!r}; the presets are: {', '.join(PRESETS)}."
+            f"Unknown log preset {name!r}; the presets are: {', '.join(PRESETS)}.",
+            name="preset",
+            value=name,
         ) from None
 
 

@@ -255,7 +255,9 @@ def read_log(
     if not (isinstance(gap_threshold, (int, float)) and gap_threshold > 1.0):
         raise InvalidParameterError(
             f"gap_threshold must be a number > 1 (a multiple of the median interval), "
-            f"but got {gap_threshold!r}."
+            f"but got {gap_threshold!r}.",
+            name="gap_threshold",
+            value=gap_threshold,
         )
     if not (isinstance(repair_timestamps, bool) or repair_timestamps == "velocity"):
         raise InvalidParameterError(
@@ -272,7 +274,9 @@ def read_log(
         fmt = format
     else:
         raise InvalidParameterError(
-            f"format must be a LogFormat, a preset name or None, but got {format!r}."
+            f"format must be a LogFormat, a preset name or None, but got {format!r}.",
+            name="format",
+            value=format,
         )
     p = Path(path)
     if not p.exists():
@@ -281,12 +285,16 @@ def read_log(
     if topic is not None and kind != "rosbag":
         raise InvalidParameterError(
             f"topic={topic!r} only applies to ROS 2 bags, but {str(p)!r} is a {kind} file; "
-            "drop the topic."
+            "drop the topic.",
+            name="topic",
+            value=topic,
         )
     if fmt_given and kind in ("npz", "rosbag"):
         raise InvalidParameterError(
             f"Log {str(p)!r} is a {kind} log, which has a fixed layout; a log format "
-            f"({fmt.name!r}) applies only to CSV/text tables and folders of text files."
+            f"({fmt.name!r}) applies only to CSV/text tables and folders of text files.",
+            name="format",
+            value=format,
         )
     if fmt.layout == "files" and kind != "files":
         raise LogFormatError(
