@@ -30,8 +30,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.errors import InertiaError
 
 __all__ = [
@@ -42,7 +42,6 @@ __all__ = [
     "pseudo_inertia",
 ]
 
-FloatArray = NDArray[np.float64]
 
 # Entries of U (row, column) set by θ[4:]: s12, s23, s13, t1, t2, t3.
 _OFF = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))

@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import positive_scalar, whole_number
 from ismo.errors import InvalidParameterError
 from ismo.identification.identify import condition_number
@@ -42,7 +42,6 @@ from ismo.model.robot import Robot
 
 __all__ = ["ExcitationSettings", "ExcitingTrajectory", "excite", "write_trajectory"]
 
-FloatArray = NDArray[np.float64]
 
 #: Initial (and reset) step size of the evolution strategy, relative to the shapes [-].
 _SIGMA0 = 0.3
@@ -93,13 +92,19 @@ class ExcitationSettings:
         for name in ("position_fraction", "velocity_fraction"):
             value = positive_scalar(name, getattr(self, name))
             if value > 1.0:
-                raise InvalidParameterError(f"{name} must be in (0, 1], got {value!r}.")
+                raise InvalidParameterError(
+                    f"{name} must be in (0, 1], got {value!r}.",
+                    name=name,
+                    value=getattr(self, name),
+                )
             object.__setattr__(self, name, value)
         periods = self.duration / self.period
         if abs(periods - round(periods)) > 1e-9 * periods or round(periods) < 1:
             raise InvalidParameterError(
                 f"duration = {self.duration!r} s must be a whole number of periods "
-                f"({self.period!r} s), so the trajectory ends at rest where it started."
+                f"({self.period!r} s), so the trajectory ends at rest where it started.",
+                name="duration",
+                value=self.duration,
             )
 
 
@@ -139,7 +144,9 @@ def _limits(robot: Robot, s: ExcitationSettings) -> tuple[FloatArray, FloatArray
     if not np.all(np.isfinite(vel) & (vel > 0)):
         raise InvalidParameterError(
             f"excite needs a positive velocity limit for every joint; the robot has "
-            f"{vel.tolist()} rad/s. Give them in the URDF's <limit velocity=...>."
+            f"{vel.tolist()} rad/s. Give them in the URDF's <limit velocity=...>.",
+            name="robot",
+            value=robot,
         )
     if s.acceleration_limits is None:
         acc = DEFAULT_ACCELERATION_PER_VELOCITY * vel
@@ -147,7 +154,9 @@ def _limits(robot: Robot, s: ExcitationSettings) -> tuple[FloatArray, FloatArray
         acc = np.broadcast_to(np.asarray(s.acceleration_limits, dtype=float), vel.shape).copy()
         if not np.all(np.isfinite(acc) & (acc > 0)):
             raise InvalidParameterError(
-                f"acceleration_limits must be positive numbers [rad/s²], got {acc.tolist()}."
+                f"acceleration_limits must be positive numbers [rad/s²], got {acc.tolist()}.",
+                name="acceleration_limits",
+                value=s.acceleration_limits,
             )
     bounded = np.isfinite(lower) & np.isfinite(upper)
     q0 = np.where(bounded, 0.5 * (lower + upper), 0.0)
@@ -206,7 +215,11 @@ def excite(robot: Robot, *, settings: ExcitationSettings | None = None) -> Excit
     s = settings or ExcitationSettings()
     nv, h = robot.nv, s.harmonics
     if h < 2:
-        raise InvalidParameterError("excite needs harmonics >= 2 (one is used for the rest).")
+        raise InvalidParameterError(
+            "excite needs harmonics >= 2 (one is used for the rest).",
+            name="harmonics",
+            value=s.harmonics,
+        )
     q0, bounds, _ = _limits(robot, s)
     omega = 2.0 * math.pi / s.period
     t_eval = np.asarray(np.arange(s.samples) * (s.period / s.samples), dtype=np.float64)

@@ -52,6 +52,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo._validation import nonnegative_scalar, positive_scalar, whole_number
 from ismo.errors import (
     IdentificationError,
@@ -88,7 +89,6 @@ __all__ = [
     "prepare_data",
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: Condition number above which :func:`identify` warns that the log is poorly excited [-].
 DEFAULT_CONDITION_WARNING = 1000.0
@@ -154,7 +154,9 @@ class IdentificationSettings:
         object.__setattr__(self, "filter_order", whole_number("filter_order", self.filter_order))
         if not isinstance(self.torque_hold, bool):
             raise InvalidParameterError(
-                f"torque_hold must be True or False, got {self.torque_hold!r}."
+                f"torque_hold must be True or False, got {self.torque_hold!r}.",
+                name="torque_hold",
+                value=self.torque_hold,
             )
         object.__setattr__(
             self, "max_iterations", whole_number("max_iterations", self.max_iterations)
@@ -163,14 +165,18 @@ class IdentificationSettings:
         if frac >= 1.0:
             raise InvalidParameterError(
                 f"validation_fraction must be in (0, 1), but got {frac!r}; 0.3 holds out the "
-                "last 30 % of the log."
+                "last 30 % of the log.",
+                name="validation_fraction",
+                value=self.validation_fraction,
             )
         object.__setattr__(self, "validation_fraction", frac)
         rate = positive_scalar("sample_rate", self.sample_rate)
         if rate < 4.0 * self.cutoff:
             raise InvalidParameterError(
                 f"sample_rate = {rate!r} Hz is below 4 x cutoff = {4 * self.cutoff!r} Hz; the "
-                "decimated samples would not resolve the filtered band. Raise it."
+                "decimated samples would not resolve the filtered band. Raise it.",
+                name="sample_rate",
+                value=self.sample_rate,
             )
         object.__setattr__(self, "sample_rate", rate)
 
@@ -386,7 +392,9 @@ def prepare_data(
     if s.cutoff >= 0.5 * fs:
         raise InvalidParameterError(
             f"cutoff = {s.cutoff!r} Hz is not below the Nyquist frequency {0.5 * fs!r} Hz of "
-            f"the log (dt = {dt!r} s); lower it."
+            f"the log (dt = {dt!r} s); lower it.",
+            name="cutoff",
+            value=s.cutoff,
         )
     sos = scipy.signal.butter(s.filter_order, s.cutoff, fs=fs, output="sos")
     n = len(log)
@@ -495,7 +503,9 @@ def _check_log(robot: Robot, log: Log | str | Path) -> Log:
         log = read_log(log, robot)
     if not isinstance(log, Log):
         raise InvalidParameterError(
-            f"log must be an ismo.Log (from ismo.read_log) or a path, got {type(log).__name__}."
+            f"log must be an ismo.Log (from ismo.read_log) or a path, got {type(log).__name__}.",
+            name="log",
+            value=log,
         )
     if tuple(log.joint_names) != tuple(robot.joint_names):
         raise IdentificationError(
@@ -520,7 +530,9 @@ def _split_masks(
         if validation != "time":
             raise InvalidParameterError(
                 f"validation={validation!r} is not understood; use 'time' (hold out the last "
-                f"{s.validation_fraction:.0%}), a window (t0, t1) [s], or None."
+                f"{s.validation_fraction:.0%}), a window (t0, t1) [s], or None.",
+                name="validation",
+                value=validation,
             )
         t_split = t[0] + (1.0 - s.validation_fraction) * (t[-1] - t[0])
         window = (float(t_split), float(t[-1]))
@@ -531,10 +543,16 @@ def _split_masks(
         except (TypeError, ValueError):
             raise InvalidParameterError(
                 f"validation={validation!r} is not understood; a phase split is a window "
-                "(t0, t1) [s] of the log's time."
+                "(t0, t1) [s] of the log's time.",
+                name="validation",
+                value=validation,
             ) from None
         if not (t1 > t0):
-            raise InvalidParameterError(f"validation window {validation!r} needs t1 > t0.")
+            raise InvalidParameterError(
+                f"validation window {validation!r} needs t1 > t0.",
+                name="validation",
+                value=validation,
+            )
         window = (t0, t1)
         kind = "phase"
     val = (t >= window[0]) & (t <= window[1])
@@ -543,7 +561,9 @@ def _split_masks(
         raise InvalidParameterError(
             f"The validation window {window} [s] leaves {int(train.sum())} fitted and "
             f"{int(val.sum())} held-out samples of the log's {t[0]:.3f}-{t[-1]:.3f} s; pick a "
-            "window inside the log that leaves most of it for the fit."
+            "window inside the log that leaves most of it for the fit.",
+            name="validation",
+            value=validation,
         )
     return train, val, kind, window
 
@@ -720,11 +740,15 @@ def identify(
     if not (isinstance(friction, Friction) or friction in ("fit", "robot", "none")):
         raise InvalidParameterError(
             f"friction={friction!r} is not understood; use 'fit', 'robot', 'none' or an "
-            "ismo.Friction to hold fixed."
+            "ismo.Friction to hold fixed.",
+            name="friction",
+            value=friction,
         )
     if isinstance(friction, Friction) and friction.nv != robot.nv:
         raise InvalidParameterError(
-            f"The given friction has {friction.nv} joints, the robot {robot.nv}."
+            f"The given friction has {friction.nv} joints, the robot {robot.nv}.",
+            name="friction",
+            value=friction,
         )
     data, notes = prepare_data(log, s)
     messages: list[str] = []
@@ -991,7 +1015,9 @@ def _identify_payload(
     if jid == 0:
         raise InvalidParameterError(
             f"Frame {frame!r} is fixed to the base; a payload there moves with no joint and "
-            "cannot be identified. Pick a frame on the arm."
+            "cannot be identified. Pick a frame on the arm.",
+            name="payload_frame",
+            value=frame,
         )
     y = joint_torque_regressor(robot, data.q, data.velocity, data.acceleration)
     body = model.joints[jid].idx_v  # body index = joint order (one body per joint)

@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ismo._types import FloatArray
 from ismo.model.robot import Robot
 
 __all__ = [
@@ -40,7 +41,6 @@ __all__ = [
     "standard_parameters",
 ]
 
-FloatArray = NDArray[np.float64]
 
 #: Names of a body's ten dynamic parameters, Pinocchio's order, with their units.
 PARAMETER_NAMES = (
