@@ -840,3 +840,32 @@ def test_the_ismo_choices_of_estimate_are_read_from_ismosettings() -> None:
     assert tuple(options["discretization"].choices) == ISMOSettings.DISCRETIZATIONS
     assert tuple(options["extraction_filter"].choices) == ISMOSettings.EXTRACTION_FILTERS
     assert f"(default: {ISMOSettings.discretization})" in options["discretization"].help
+
+
+def test_cli_errors_carry_the_flag_and_its_value():
+    """The command line's InvalidParameterError names the flag as typed, and its value."""
+    from ismo.cli import _bounds_kwargs, build_parser, check_robot_args, log_format_from_args
+
+    def estimate_args(*extra: str) -> argparse.Namespace:
+        return build_parser().parse_args(["estimate", "--urdf", str(URDF), "--log", "x", *extra])
+
+    cases = [
+        (lambda: _bounds_kwargs(argparse.Namespace(seed=0, samples=0)), "--samples", 0),
+        (lambda: check_robot_args(estimate_args("--payload", "-1", "--payload-frame", "link3")),
+         "--payload", -1.0),
+        (lambda: check_robot_args(estimate_args("--payload", "1", "--payload-frame", "link3",
+                                                "--payload-com", "0", "0", "nan")),
+         "--payload-com", [0.0, 0.0, float("nan")]),
+        (lambda: check_robot_args(estimate_args("--payload", "1")), "--payload-frame", None),
+    ]  # fmt: skip
+    for call, name, value in cases:
+        with pytest.raises(InvalidParameterError) as info:
+            call()
+        assert info.value.name == name, str(info.value)
+        if name == "--payload-com":
+            np.testing.assert_array_equal(info.value.value, value)
+        else:
+            assert info.value.value == value
+    with pytest.raises(InvalidParameterError) as info:
+        log_format_from_args(estimate_args("--preset", "franka", "--log-format", "f.toml"))
+    assert info.value.name == "--log-format"

@@ -203,22 +203,33 @@ def check_robot_args(args: argparse.Namespace) -> None:
         if given:
             raise InvalidParameterError(
                 f"{', '.join(given)} describe a payload, but --payload MASS is missing; give "
-                "the payload's mass [kg] too."
+                "the payload's mass [kg] too.",
+                name="--payload",
+                value=args.payload,
             )
         return
     if args.payload_frame is None:
         raise InvalidParameterError(
             "--payload needs --payload-frame FRAME, the URDF link the payload is fixed to "
-            "(e.g. panda_link8)."
+            "(e.g. panda_link8).",
+            name="--payload-frame",
+            value=args.payload_frame,
         )
     if args.payload_inertia is not None and len(args.payload_inertia) not in (6, 9):
         raise InvalidParameterError(
             f"--payload-inertia takes 6 values (ixx ixy ixz iyy iyz izz) or 9 (the 3x3 "
-            f"matrix) [kg m^2], but got {len(args.payload_inertia)}."
+            f"matrix) [kg m^2], but got {len(args.payload_inertia)}.",
+            name="--payload-inertia",
+            value=args.payload_inertia,
         )
     from ismo.model.editing import check_payload
 
-    check_payload(args.payload, args.payload_com, _payload_inertia(args))
+    check_payload(
+        args.payload,
+        args.payload_com,
+        _payload_inertia(args),
+        names=("--payload", "--payload-com", "--payload-inertia"),
+    )
 
 
 def _payload_inertia(args: argparse.Namespace) -> Any:
@@ -373,7 +384,9 @@ def log_format_from_args(args: argparse.Namespace) -> LogFormat | None:
 
     if args.preset is not None and args.log_format is not None:
         raise InvalidParameterError(
-            "--preset and --log-format both describe the log layout; give one of them."
+            "--preset and --log-format both describe the log layout; give one of them.",
+            name="--log-format",
+            value=args.log_format,
         )
     changes: dict[str, Any] = {}
     required: list[str] = []
@@ -793,14 +806,18 @@ def _check_observer_options(args: argparse.Namespace) -> None:
     names = available_observers()
     if args.observer not in names:
         raise InvalidParameterError(
-            f"Unknown observer {args.observer!r}; --observer takes one of {', '.join(names)}."
+            f"Unknown observer {args.observer!r}; --observer takes one of {', '.join(names)}.",
+            name="--observer",
+            value=args.observer,
         )
     for dest, flag, owner in _OBSERVER_OPTIONS:
         value = getattr(args, dest)
         if value is not None and value is not False and args.observer != owner:
             raise InvalidParameterError(
                 f"{flag} applies only to --observer {owner}, not {args.observer!r}; drop it "
-                f"or choose --observer {owner}."
+                f"or choose --observer {owner}.",
+                name=flag,
+                value=value,
             )
 
 
@@ -808,22 +825,30 @@ def _check_output_paths(args: argparse.Namespace, out: Path) -> None:
     """Refuse an output that would overwrite the log, a folder, or an unknown format."""
     if out.suffix.lower() not in (".csv", ".npz"):
         raise InvalidParameterError(
-            f"--out {str(out)!r} must end in .csv or .npz; pick one of the two formats."
+            f"--out {str(out)!r} must end in .csv or .npz; pick one of the two formats.",
+            name="--out",
+            value=out,
         )
     if out.is_dir():
-        raise InvalidParameterError(f"--out {str(out)!r} is a folder; give a file name.")
+        raise InvalidParameterError(
+            f"--out {str(out)!r} is a folder; give a file name.", name="--out", value=out
+        )
     log = args.log
     same = out.resolve() == log.resolve() or (out.exists() and log.exists() and out.samefile(log))
     if same:
         raise InvalidParameterError(
             f"--out {str(out)!r} is the log itself; writing there would overwrite the "
-            "recording. Choose another output file."
+            "recording. Choose another output file.",
+            name="--out",
+            value=out,
         )
     if args.plot is not None:
         if args.plot.resolve() in (log.resolve(), out.resolve()):
             raise InvalidParameterError(
                 f"--plot {str(args.plot)!r} is the log or the output file; choose another "
-                "figure file."
+                "figure file.",
+                name="--plot",
+                value=args.plot,
             )
         # Before any work: a figure format matplotlib cannot write (or no matplotlib) must
         # not surface only after the estimates were written. Imports matplotlib only here.
@@ -912,7 +937,9 @@ def run_observer(
     if use_velocity and v is None:
         raise InvalidParameterError(
             f"--use-log-velocity: log {log.source!r} has no velocity columns; name them with "
-            "--v-column (e.g. 'dq[{i}]') or drop the option."
+            "--v-column (e.g. 'dq[{i}]') or drop the option.",
+            name="--use-log-velocity",
+            value=use_velocity,
         )
     if not progress:
         return observer.estimate(log.q, log.tau, t=log.t, v=v, **initial)
@@ -946,7 +973,9 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     check_robot_args(args)
     fmt = log_format_from_args(args)
     if not args.log.exists():
-        raise InvalidParameterError(f"--log {str(args.log)!r} does not exist; check the path.")
+        raise InvalidParameterError(
+            f"--log {str(args.log)!r} does not exist; check the path.", name="--log", value=args.log
+        )
 
     robot = robot_from_args(args)
     log = read_log_from_args(args, robot, fmt)
@@ -1068,7 +1097,11 @@ def _bounds_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     kw: dict[str, Any] = {"seed": args.seed}
     if args.samples is not None:
         if args.samples < 1:
-            raise InvalidParameterError(f"--samples must be >= 1, but got {args.samples}.")
+            raise InvalidParameterError(
+                f"--samples must be >= 1, but got {args.samples}.",
+                name="--samples",
+                value=args.samples,
+            )
         kw["samples"] = args.samples
     return kw
 
@@ -1094,22 +1127,30 @@ def _disturbance_args(args: argparse.Namespace) -> dict[str, Any]:
     if sum(given) > 1:
         raise InvalidParameterError(
             "--disturbance-bound, --box and --polytope each describe the joint-torque set; "
-            "give one of them (a contact force may be added)."
+            "give one of them (a contact force may be added).",
+            name="--polytope" if args.polytope is not None else "--box",
+            value=args.polytope if args.polytope is not None else args.box,
         )
     if (args.contact_force_bound is None) != (args.contact_frame is None):
         raise InvalidParameterError(
-            "--contact-force-bound N and --contact-frame FRAME go together; give both."
+            "--contact-force-bound N and --contact-frame FRAME go together; give both.",
+            name="--contact-frame" if args.contact_frame is None else "--contact-force-bound",
+            value=None,
         )
     if not any(given) and args.contact_force_bound is None:
         raise InvalidParameterError(
             "design-gains needs a disturbance set: --disturbance-bound NM, --box NM ..., "
-            "--polytope FILE, or --contact-force-bound N with --contact-frame FRAME."
+            "--polytope FILE, or --contact-force-bound N with --contact-frame FRAME.",
+            name="--disturbance-bound",
+            value=None,
         )
     kw: dict[str, Any] = {}
     if args.disturbance_bound is not None:
         if not args.disturbance_bound > 0:
             raise InvalidParameterError(
-                f"--disturbance-bound must be > 0 [N m], but got {args.disturbance_bound}."
+                f"--disturbance-bound must be > 0 [N m], but got {args.disturbance_bound}.",
+                name="--disturbance-bound",
+                value=args.disturbance_bound,
             )
         kw["disturbance_bound"] = NormBall(args.disturbance_bound)
     if args.box is not None:
@@ -1123,13 +1164,17 @@ def _disturbance_args(args: argparse.Namespace) -> dict[str, Any]:
             except ValueError as exc:
                 raise InvalidParameterError(
                     f"--polytope {str(args.polytope)!r} is not a table of numbers ({exc}); "
-                    "write one vertex [N m] per line, nv values separated by spaces or commas."
+                    "write one vertex [N m] per line, nv values separated by spaces or commas.",
+                    name="--polytope",
+                    value=args.polytope,
                 ) from None
         kw["disturbance_bound"] = Polytope(tuple(tuple(float(x) for x in r) for r in vertices))
     if args.contact_force_bound is not None:
         if not args.contact_force_bound > 0:
             raise InvalidParameterError(
-                f"--contact-force-bound must be > 0 [N], but got {args.contact_force_bound}."
+                f"--contact-force-bound must be > 0 [N], but got {args.contact_force_bound}.",
+                name="--contact-force-bound",
+                value=args.contact_force_bound,
             )
         kw["contact_force_bound"] = args.contact_force_bound
         kw["contact_frame"] = args.contact_frame
@@ -1141,20 +1186,26 @@ def _cmd_design_gains(args: argparse.Namespace) -> int:
     from ismo.io.config import save_report
 
     if not args.dt > 0:
-        raise InvalidParameterError(f"--dt must be > 0 [s], but got {args.dt}.")
+        raise InvalidParameterError(
+            f"--dt must be > 0 [s], but got {args.dt}.", name="--dt", value=args.dt
+        )
     kw = _disturbance_args(args)
     check_robot_args(args)
     robot = robot_from_args(args)
     if args.box is not None and len(args.box) != robot.nv:
         raise InvalidParameterError(
             f"--box needs one bound per joint ({robot.nv}: {', '.join(robot.joint_names)}), "
-            f"but got {len(args.box)}."
+            f"but got {len(args.box)}.",
+            name="--box",
+            value=args.box,
         )
     width = len(kw["disturbance_bound"].vertices[0]) if args.polytope is not None else 0
     if args.polytope is not None and width != robot.nv:
         raise InvalidParameterError(
             f"--polytope {str(args.polytope)!r} has {width} values "
-            f"per vertex; the robot has {robot.nv} joints ({', '.join(robot.joint_names)})."
+            f"per vertex; the robot has {robot.nv} joints ({', '.join(robot.joint_names)}).",
+            name="--polytope",
+            value=args.polytope,
         )
     report = design_report(robot, dt=args.dt, **kw, **_bounds_kwargs(args))
     print(report.summary())
@@ -1204,7 +1255,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     from ismo.io.config import save_friction
 
     if args.out.suffix.lower() != ".urdf":
-        raise InvalidParameterError(f"--out {str(args.out)!r} must be a .urdf file.")
+        raise InvalidParameterError(
+            f"--out {str(args.out)!r} must be a .urdf file.", name="--out", value=args.out
+        )
     if args.plot is not None:  # before any work, like estimate's --plot
         from ismo.plotting import check_figure_path
 
@@ -1217,7 +1270,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
             t0, t1 = (float(x) for x in val.split(","))
         except ValueError:
             raise InvalidParameterError(
-                f"--validation {val!r} is not 'time', 'none' or a window T0,T1 [s]."
+                f"--validation {val!r} is not 'time', 'none' or a window T0,T1 [s].",
+                name="--validation",
+                value=val,
             ) from None
         val = (t0, t1)
     robot = robot_from_args(args)
@@ -1312,7 +1367,9 @@ def _cmd_excite(args: argparse.Namespace) -> int:
     from ismo.identification.excite import ExcitationSettings, excite, write_trajectory
 
     if args.out.suffix.lower() != ".csv":
-        raise InvalidParameterError(f"--out {str(args.out)!r} must be a .csv file.")
+        raise InvalidParameterError(
+            f"--out {str(args.out)!r} must be a .csv file.", name="--out", value=args.out
+        )
     settings = ExcitationSettings(
         duration=args.duration, period=args.period, harmonics=args.harmonics,
         acceleration_limits=args.max_acceleration, iterations=args.iterations,
