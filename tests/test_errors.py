@@ -287,3 +287,23 @@ def test_unknown_keyword_error_names_the_keyword_and_its_value(paper_arm):
     assert (info.value.name, info.value.value, info.value.unknown) == ("sampels", 10, ("sampels",))
     err = ismo.UnknownKeywordError("f", ["a", "b"], ["c"])
     assert (err.name, err.value) == ("a", None)  # without the values, the name alone
+
+
+def test_errors_of_settings_and_logs_carry_name_and_value(paper_arm):
+    from ismo.identification.excite import ExcitationSettings
+    from ismo.io.formats import LogFormat
+
+    cases = [
+        (lambda: ismo.FaultSettings(recovery_time=-1.0), "recovery_time", -1.0),
+        (lambda: ismo.FaultSettings(check_units=1), "check_units", 1),
+        (lambda: ismo.ISMOSettings(discretization="rk4"), "discretization", "rk4"),
+        (lambda: ismo.IdentificationSettings(torque_hold=1), "torque_hold", 1),
+        (lambda: ExcitationSettings(position_fraction=2.0), "position_fraction", 2.0),
+        (lambda: LogFormat(name="x", time="t", q="q{i}", tau="tau{i}", time_unit="min"),
+         "time_unit", "min"),
+        (lambda: ismo.IntegralSlidingModeObserver(paper_arm, "paper", 1e-3), "gains", "paper"),
+    ]  # fmt: skip
+    for call, name, value in cases:
+        with pytest.raises(InvalidParameterError) as info:
+            call()
+        assert (info.value.name, info.value.value) == (name, value), str(info.value)

@@ -171,8 +171,11 @@ class InvalidParameterError(IsmoError, ValueError):
     """A scalar or vector parameter is out of range (e.g. ``dt <= 0``, a non-positive gain).
 
     Attributes:
-        name: the parameter's name (``None`` where the raising code does not give it).
-        value: the value that was refused, as passed (``None`` where not given).
+        name: the parameter's name as the user gives it: a keyword (``"dt"``), a settings
+            field (``"hold_time"``) or a command-line flag (``"--time-unit"``). Every raise
+            in ismo gives it (``tests/test_errors.py`` checks the source); ``None`` only for
+            an error built without it.
+        value: the value that was refused, as passed (``None`` if the parameter is missing).
     """
 
     def __init__(self, message: str, *, name: str | None = None, value: object = None) -> None:
