@@ -496,7 +496,7 @@ class IntegralSlidingModeObserver(Observer):
             nx2 = self._sample(S, P, q.tolist(), first)
             # The screen passed q through unless it flagged a spike.
             q_used = self._row(_QU) if int(P[_P_FAULTS]) & _GLITCH else q
-            x2, d_out, s = np.array((S[_X2], S[_DHO], S[_S]))  # one conversion, three rows
+            x2, d_out, s = np.array(S[_X2]), np.array(S[_DHO]), S[_S]
             self._views = (q_used, x2, d_out, s, self._acc)
         # Step 7: d̂_ext = M̂(q_k) d̂ (24), d̂ through the output low-pass when there is one
         # (step.output, which also sets Fault.OUT_OF_BOUNDS).
