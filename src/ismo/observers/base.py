@@ -366,7 +366,8 @@ class Observer(FaultStateMachine, abc.ABC):
                 f"{self._divergence_hint}",
                 step=index,
             )
-        out_velocity[:] = x2
+        if out_velocity is not x2:  # the ISMO's update writes x̂2 in place
+            out_velocity[:] = x2
         self._dyn.mass_times(q, d_hat, out_tau_ext)
 
     def _initial_state(

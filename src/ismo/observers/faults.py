@@ -175,7 +175,6 @@ class FaultStateMachine:
         self._screen_fn = fns["screen"]
         self._saturation_fn = fns["saturation"]
         self._finite_fn = fns["finite"]
-        self._index = 0
         self._envelope: FloatArray | None = None  # G of the start-up rule, built when needed
         self._settle_q = np.zeros(n)  # the last sample's q and t in the start-up window
         self._settle_t = 0.0
@@ -245,7 +244,6 @@ class FaultStateMachine:
     ) -> int:
         """Run q_k through the fault rules and the observer's ``_observe``; return its bits."""
         # Plain ints, not Fault members: IntFlag arithmetic costs microseconds per sample.
-        self._index = k
         faults = 0
         try:
             if gap > 1:

@@ -431,6 +431,11 @@ class IntegralSlidingModeObserver(Observer):
         self._compiled = compiled
         # Row views the tail reads and writes (numba: into the state; numpy: a buffer).
         self._views = (rows[_QU], rows[_X2], rows[_DHO], rows[_S], rows[_ACC])
+        if compiled:
+            # update()'s estimates are the state rows themselves (copied into its result):
+            # x̂2 and s are not changed between a sample and the next.
+            self._v = rows[_X2]
+            self._s = rows[_S]
         self._acc = np.zeros(n)
         self._state_rows = [i for i, r in enumerate(step.ROWS) if r not in _CONSTANT_ROWS]
         self._screens_inside = True
@@ -500,7 +505,8 @@ class IntegralSlidingModeObserver(Observer):
             self._views = (q_used, x2, d_out, s, self._acc)
         # Step 7: d̂_ext = M̂(q_k) d̂ (24), d̂ through the output low-pass when there is one
         # (step.output, which also sets Fault.OUT_OF_BOUNDS).
-        out_sliding[:] = s
+        if out_sliding is not s:
+            out_sliding[:] = s
         self._finish(index, q_used, x2, d_out, out_velocity, out_tau_ext, nx2)
         return int(P[_P_FAULTS])
 
