@@ -57,6 +57,8 @@ __all__ = [
 T_DT_RTOL = 0.25
 
 
+#: The float64 dtype (a singleton): the 1 kHz fast path compares it by identity.
+_F64 = np.dtype(np.float64)
 #: How often :meth:`Observer.estimate` calls its ``progress`` callback [samples].
 PROGRESS_EVERY = 1000
 
@@ -114,6 +116,7 @@ class Observer(FaultStateMachine, abc.ABC):
         # Continuous joints may be logged wrapped to (−π, π]: unwrap them against the last
         # sample, so that a wrap is not taken for a 2π jump of the position.
         self._continuous = np.flatnonzero(np.asarray(robot.continuous, dtype=bool))
+        self._unwraps = bool(self._continuous.size)
         self._q_unwrapped = np.zeros(self.nv)
         self._init_fault_state(robot)
         self._k = -1
@@ -284,17 +287,17 @@ class Observer(FaultStateMachine, abc.ABC):
         """
         # Fast path for the 1 kHz loop: float64 vectors of the right shape pass as they are.
         try:
-            if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != self._shape:
+            if type(q) is not np.ndarray or q.dtype is not _F64 or q.shape != self._shape:
                 q = as_vector("q", q, self.nv)
         except NonFiniteError as exc:
             raise _at_sample(exc, k) from exc
         # The ISMO's compiled sample tests q_k first itself. Elsewhere, and wherever the
         # fault rules (first samples, gap bridges) or the unwrapping read q before the
         # sample, it is tested here.
-        inside = self._q_tested_inside and self._kl >= 2 and not (timed or self._continuous.size)
+        inside = self._q_tested_inside and self._kl >= 2 and not (timed or self._unwraps)
         if not inside and not self._finite_fn(q):
             self._check_finite(k, q=q)
-        if self._continuous.size:
+        if self._unwraps:
             c = self._continuous
             q = q.copy()
             last = self._q_unwrapped
@@ -305,7 +308,7 @@ class Observer(FaultStateMachine, abc.ABC):
     def _checked_tau(self, tau: Any, k: int) -> tuple[FloatArray, int]:
         """(τ_k as a finite float64 vector, its ``Fault.SATURATION`` bit or 0)."""
         try:
-            if type(tau) is not np.ndarray or tau.dtype != np.float64 or tau.shape != self._shape:
+            if type(tau) is not np.ndarray or tau.dtype is not _F64 or tau.shape != self._shape:
                 tau = as_vector("tau", tau, self.nv)
         except NonFiniteError as exc:
             raise _at_sample(exc, k) from exc
