@@ -556,8 +556,6 @@ class Observer(FaultStateMachine, abc.ABC):
             )
         return times
 
-    # -- to implement --------------------------------------------------------------------
-    @abc.abstractmethod
     # -- the start-up rule (FaultSettings.startup_tolerance) ------------------------------
     def _joint_copies(self, joint: Robot, faults: FaultSettings) -> list[Observer]:
         """One-joint versions of this observer, for the start-up envelope.
@@ -599,6 +597,8 @@ class Observer(FaultStateMachine, abc.ABC):
         """‖M(q)‖₂, the largest eigenvalue of the model's mass matrix [kg m² or kg]."""
         return float(np.linalg.eigvalsh(self._dyn.mass_matrix(q))[-1])
 
+    # -- to implement --------------------------------------------------------------------
+    @abc.abstractmethod
     def _reset(self, q0: FloatArray, **initial: Any) -> None:
         """Reset internal state for a run whose first measurement is ``q0``."""
 

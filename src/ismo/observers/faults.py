@@ -176,8 +176,7 @@ class FaultStateMachine:
         self._saturation_fn = fns["saturation"]
         self._finite_fn = fns["finite"]
         self._envelope: FloatArray | None = None  # G of the start-up rule, built when needed
-        self._settle_q = np.zeros(n)  # the last sample's q and t in the start-up window
-        self._settle_t = 0.0
+        self._settle_q = np.zeros(n)  # the last sample's q in the start-up window
         self._settle_v0 = np.zeros(n)  # x̂2 at the (re)set
         self._settle_m = 0.0  # ‖M(q_0)‖₂
         self._settle_dv = 0.0  # Δv so far
@@ -217,7 +216,8 @@ class FaultStateMachine:
             self._settle_m = self._mass_norm(q)
             self._settle_dv = 0.0
         else:
-            fd = (q - self._settle_q) / (tk - self._settle_t) - self._settle_v0
+            # _t_last is still the previous sample's time here.
+            fd = (q - self._settle_q) / (tk - self._t_last) - self._settle_v0
             dv = max(float(np.linalg.norm(x2 - self._settle_v0)), float(np.linalg.norm(fd)))
             self._settle_dv = max(self._settle_dv, dv)
             i = round((tk - self._settle_t0) / self.dt)
@@ -228,7 +228,6 @@ class FaultStateMachine:
                 self._settling = False
                 return 0
         self._settle_q[:] = q
-        self._settle_t = tk
         return _RECOVERING
 
     def _observe_sample(
