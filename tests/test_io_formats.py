@@ -17,8 +17,8 @@ import ismo
 from _franka_logs import T0_MS, clean_csv, franka_csv
 from ismo.errors import ConfigError, InvalidParameterError, LogFormatError
 from ismo.io.formats import DEFAULT_FORMAT, PRESETS, load_log_format, preset
-from ismo.io.logs import RepeatedSamplesWarning, read_log, write_log
-from ismo.io.timestamps import repeated_samples, snap_to_tick, tick
+from ismo.io.logs import RepeatedSamplesWarning, TimestampRepairWarning, read_log, write_log
+from ismo.io.timestamps import repeated_samples, snap_to_tick, stale_positions, tick
 from ismo.sim.simulation import simulate
 
 
@@ -114,6 +114,7 @@ def test_messy_franka_log_repaired_gives_the_clean_numbers(bare, panda_run, tmp_
     assert log.repairs is not None and log.repairs.repeated == 40
     assert log.repairs.missing_ticks == 6 and log.repairs.snapped > 0
     assert log.repairs.max_shift <= 0.5e-3
+    assert log.repairs.velocity_disagreements == 0 and not log.repairs.snap_unreliable
     clean = read_log(
         clean_csv(tmp_path / "clean_gaps.csv", run, bare.joint_names, keep),
         bare,
@@ -171,6 +172,55 @@ def test_repeated_samples_mask_and_duplicated_rows(bare, panda_run, tmp_path):
         read_log(path, bare)
     log = read_log(path, bare, repair_timestamps=True, resample=False)
     assert len(log) == len(t) - 1 and log.repairs is not None and log.repairs.repeated == 1
+
+
+def test_stale_positions_are_found_only_while_the_arm_moves():
+    # two joints printed to 6 decimals (resolution 1e-6 rad), one sweeping back and forth
+    t = 1e-3 * np.arange(3000)
+    q = np.round(np.column_stack([0.5 * np.sin(3.0 * t), 0.2 + 0.01 * np.cos(t)]), 6)
+    moving = q.copy()
+    moving[50] = moving[49]  # one stale row
+    moving[1200:1203] = moving[1199]  # a run of three
+    expected = np.zeros(t.size, dtype=bool)
+    expected[[50, 1200, 1201, 1202]] = True
+    np.testing.assert_array_equal(stale_positions(moving), expected)
+    # an arm at rest repeats its positions legitimately; so do the log's first and last rows
+    rest = np.repeat(q[:1], t.size, axis=0)
+    rest[100:] += 1e-6  # one step of the resolution, not a motion
+    rest[200:] += 3e-6
+    assert not stale_positions(rest).any()
+    ends = q.copy()
+    ends[1], ends[-1] = ends[0], ends[-2]
+    assert not stale_positions(ends).any()
+    # a reversal (the velocity crosses zero) may stand still for a sample: not stale
+    s = np.round(0.05 * (t - 0.1) ** 2, 6)[:, None]
+    k = int(np.argmin(s[:, 0]))
+    s[k + 1] = s[k]
+    assert not stale_positions(s).any()
+
+
+def test_stale_positions_warned_then_dropped_and_the_transient_goes(bare, panda_run, tmp_path):
+    """A logger that writes a new τ beside the previous q: a jump, and a transient."""
+    run = panda_run
+    q, v, tau = run.q.copy(), run.velocity.copy(), run.tau.copy()
+    k0 = 350  # while the arm moves
+    q[k0], v[k0] = q[k0 - 1], v[k0 - 1]
+    path = write_log(tmp_path / "stale.csv", run.t, q, tau, bare.joint_names, v=v)
+    with pytest.warns(RepeatedSamplesWarning, match=rf"1 sample\(s\) with stale.*sample {k0}"):
+        stale_log = read_log(path, bare, resample=False)
+    log = read_log(path, bare, resample=False, repair_timestamps=True)
+    assert log.repairs is not None and (log.repairs.stale, log.repairs.repeated) == (1, 0)
+    assert "1 sample(s) with stale positions" in log.repairs.summary()
+    np.testing.assert_array_equal(log.t, np.delete(run.t, k0))
+    obs = ismo.IntegralSlidingModeObserver(bare, ismo.ISMOGains.paper(), dt=log.dt)
+    clean = obs.estimate(run.q, run.tau).tau_ext
+    as_logged = obs.estimate(stale_log.q, stale_log.tau, t=stale_log.t).tau_ext
+    repaired = obs.estimate(log.q, log.tau, t=log.t)
+    after = slice(k0 - 1, k0 + 60)  # the stale sample and what follows
+    err_logged = np.abs(as_logged[after] - clean[after]).max()
+    err_repaired = np.abs(repaired.tau_ext[after] - np.delete(clean, k0, axis=0)[after]).max()
+    assert err_repaired < 0.05 * err_logged
+    assert repaired.faults[k0] & int(ismo.Fault.GAP)
 
 
 def test_nan_reference_voids_that_sample_only(bare, panda_run, tmp_path):
@@ -349,6 +399,14 @@ def test_read_log_rebuilds_time_from_velocity(bare, tmp_path):
     err = np.max(np.abs(log.q[:, 0] - truth))
     err_plain = np.max(np.abs(plain.q[:, 0] - np.interp(plain.t, t_true, q[:, 0])))
     assert err < 2e-6 < err_plain
+    # snapping the same stamps: the velocity contradicts it, and the repair says so
+    with pytest.warns(TimestampRepairWarning, match="--time-from-velocity"):
+        snapped = read_log(path, bare, repair_timestamps=True, allow_gaps=True, resample=False)
+    rep = snapped.repairs
+    assert rep is not None and rep.snap_unreliable and rep.intervals == t_log.size - 1
+    n_true = np.rint(np.diff(t_true) / 1e-3)
+    n_snap = np.rint(np.diff(snap_to_tick(t_log)[0]) / rep.tick)
+    assert rep.velocity_disagreements == int(np.count_nonzero(n_true != n_snap))
     no_v = write_log(tmp_path / "no_v.csv", t_log, q, tau, bare.joint_names)
     with pytest.raises(LogFormatError, match="no velocity column"):
         read_log(no_v, bare, repair_timestamps="velocity", allow_gaps=True)

@@ -334,15 +334,16 @@ def add_log_options(p: argparse.ArgumentParser) -> None:
     t.add_argument(
         "--repair-timestamps",
         action="store_true",
-        help="drop exactly repeated samples and snap jittered timestamps to the log's tick "
-        "(the repairs are reported)",
+        help="drop exactly repeated samples and samples with stale positions (q unchanged "
+        "while the arm moves) and snap jittered timestamps to the log's tick (the repairs "
+        "are reported)",
     )
     t.add_argument(
         "--time-from-velocity",
         action="store_true",
-        help="drop exactly repeated samples and rebuild the timestamps from the positions and "
-        "the log's measured velocity (for a logger whose clock jitters; needs a velocity "
-        "column)",
+        help="drop exactly repeated and stale samples and rebuild the timestamps from the "
+        "positions and the log's measured velocity (for a logger whose clock jitters; needs a "
+        "velocity column)",
     )
     t.add_argument(
         "--allow-gaps",

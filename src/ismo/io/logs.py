@@ -25,7 +25,9 @@ Timestamps (:mod:`ismo.io.timestamps`). The sample period dt is the robust tick 
 timestamps (each interval counted as a whole number of ticks of the median interval), and
 a period no robot log has (≥ 0.1 s or < 10 µs: a time column in ms, µs or ns read as
 seconds) is refused with a hint naming the unit. Exactly repeated samples are refused,
-or dropped and counted with ``repair_timestamps=True``, which also snaps jittered
+or dropped and counted with ``repair_timestamps=True``; samples with stale positions (q
+the previous sample's while the arm moves) are warned about, or dropped and counted with
+it. The repair also snaps jittered
 timestamps to the tick (``repair_timestamps="velocity"``: rebuilds them from Δq and the
 measured velocity instead). A log whose intervals all lie within 0.1 % of dt is uniform and is
 used with t_k = t_0 + k·dt. Otherwise, with ``resample=True`` (the default), it is
@@ -74,8 +76,10 @@ from ismo.io.timestamps import (
     check_sample_period,
     repeated_samples,
     snap_to_tick,
+    stale_positions,
     tick,
     ticks_from_velocity,
+    velocity_disagreements,
 )
 
 if TYPE_CHECKING:
@@ -88,6 +92,7 @@ __all__ = [
     "Log",
     "RepeatedSamplesWarning",
     "ResampledLogWarning",
+    "TimestampRepairWarning",
     "estimates_columns",
     "log_format",
     "read_log",
@@ -113,6 +118,14 @@ class ResampledLogWarning(UserWarning):
 
 class RepeatedSamplesWarning(UserWarning):
     """A log repeats samples exactly; ``repair_timestamps=True`` drops them."""
+
+
+class TimestampRepairWarning(UserWarning):
+    """A timestamp repair that the log's own data contradict.
+
+    Snapping a clock that jitters by more than half a tick, where the log's velocity times
+    the intervals differently (``repair_timestamps="velocity"`` fits).
+    """
 
 
 @dataclass(frozen=True)
@@ -233,10 +246,12 @@ def read_log(
         resample: put a non-uniform log on the uniform grid (module docstring); with False
             the log keeps its own timestamps, for an observer that handles gaps itself
             (``Observer.estimate(..., t=log.t)``).
-        repair_timestamps: drop exactly repeated samples and snap jittered timestamps to
-            the tick (:mod:`ismo.io.timestamps`); the repairs are in :attr:`Log.repairs`.
-            Without it a log with repeated samples is refused. ``"velocity"``: drop
-            repeated samples and rebuild the timestamps from Δq and the log's measured
+        repair_timestamps: drop exactly repeated samples and samples with stale positions
+            and snap jittered timestamps to the tick (:mod:`ismo.io.timestamps`); the
+            repairs are in :attr:`Log.repairs`. Without it a log with repeated samples at
+            one time is refused, and repeated or stale samples are warned about
+            (:class:`RepeatedSamplesWarning`). ``"velocity"``: drop repeated and stale
+            samples and rebuild the timestamps from Δq and the log's measured
             velocity instead (:func:`ismo.io.timestamps.ticks_from_velocity`; needs a
             velocity column), for a logger whose own clock jitters.
 
@@ -548,8 +563,28 @@ def _finish(
         t, q, tau = t[keep], q[keep], tau[keep]
         text = None if text is None else text[keep]
         v = None if v is None else v[keep]
+    # Stale positions among the samples that are not exact repeats (those are gone already
+    # when repairing).
+    rows = np.flatnonzero(~same) if n_same and not repair else np.arange(q.shape[0])
+    stale = stale_positions(q[rows])
+    n_stale = int(np.count_nonzero(stale))
+    if n_stale and not repair:
+        k = int(rows[np.flatnonzero(stale)[0]])
+        warnings.warn(
+            f"Log {source!r} has {n_stale} sample(s) with stale positions (q equal to the "
+            f"previous sample's on every joint while the arm moves, first at sample {k}): "
+            "the observer sees the arm stop for one sample and then jump. Pass "
+            "--repair-timestamps (repair_timestamps=True) to drop them.",
+            RepeatedSamplesWarning,
+            stacklevel=3,
+        )
+    elif n_stale:
+        keep = ~stale
+        t, q, tau = t[keep], q[keep], tau[keep]
+        text = None if text is None else text[keep]
+        v = None if v is None else v[keep]
     if repair:
-        repairs = TimestampRepairs(repeated=n_same)
+        repairs = TimestampRepairs(repeated=n_same, stale=n_stale)
     if t.shape[0] < 2:
         raise LogFormatError(
             f"Log {source!r} has {t.shape[0]} sample(s); a log needs at least 2, because the "
@@ -584,8 +619,21 @@ def _finish(
                 )
             t, snap = ticks_from_velocity(t, q, v)
         else:
+            logged = t
             t, snap = snap_to_tick(t)
-        repairs = dataclasses.replace(snap, repeated=n_same)
+            if v is not None:
+                snap = dataclasses.replace(
+                    snap, velocity_disagreements=velocity_disagreements(logged, t, q, v)
+                )
+        repairs = dataclasses.replace(
+            snap, repeated=n_same, stale=n_stale, intervals=max(t.shape[0] - 1, 0)
+        )
+        if repairs.snap_unreliable:
+            warnings.warn(
+                f"Log {source!r}: {repairs.summary().split('; ')[-1]}.",
+                TimestampRepairWarning,
+                stacklevel=3,
+            )
         dt = snap.tick
         d = np.diff(t)
     kmax = int(np.argmax(d))

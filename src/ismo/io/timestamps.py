@@ -6,6 +6,18 @@ Real loggers rarely write a clean ``t_k = t_0 + k·dt``:
       same state twice (every signal equal to the previous row's, with a new timestamp).
       :func:`repeated_samples` finds them; they carry no information and make the observer
       see a standstill followed by a jump.
+    * **Stale positions.** A logger that joins signals from different sources can write a
+      new torque beside the previous sample's positions: q (and often q̇) equals the previous
+      row's on every joint while the arm moves, and the next row jumps by the motion that
+      was missed. :func:`stale_positions` finds them: a run of equal rows is stale when,
+      on some joint, q steps in the same direction by at least ``STALE_MIN_STEPS`` of that
+      joint's resolution over the interval before the run and over the interval after it.
+      Stopping for exactly the run between two such steps, on every joint at once, needs
+      an arm that halts and restarts within a tick; an arm at rest, whose q repeats
+      legitimately, steps by less, and one that reverses steps the other way. On the
+      Gaz et al. Panda log there are 123 such rows while the arm moves at 0.3–1 rad/s
+      (hundreds of resolution steps per tick); each left in gives a 30–60 N m transient
+      in the ISMO's estimate.
     * **Jitter.** A timestamp taken by the logging computer scatters around the robot's
       regular tick. :func:`tick` estimates the tick robustly: each interval counts as
       m_k = max(1, round(Δt_k / Δt_med)) ticks (Δt_med the median interval), and the tick
@@ -47,12 +59,16 @@ from ismo.io.formats import TIME_UNITS
 __all__ = [
     "MAX_SAMPLE_PERIOD",
     "MIN_SAMPLE_PERIOD",
+    "SNAP_DISAGREEMENT",
+    "STALE_MIN_STEPS",
     "TimestampRepairs",
     "check_sample_period",
     "repeated_samples",
+    "stale_positions",
     "snap_to_tick",
     "tick",
     "ticks_from_velocity",
+    "velocity_disagreements",
 ]
 
 #: Longest sample period accepted for a robot log [s]; 10 Hz is slower than any joint
@@ -63,6 +79,12 @@ MIN_SAMPLE_PERIOD = 1e-5
 _UNIT_HINTS = (("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9))
 #: An interval is timed from Δq when its duration error is below 1/this of the tick [-].
 VELOCITY_TIMING_RESOLUTION = 20.0
+#: Steps of the joint's resolution that q must move on both sides of a run of equal
+#: positions for the run to be stale (:func:`stale_positions`) [-].
+STALE_MIN_STEPS = 10.0
+#: Share of snapped intervals the log's velocity may count differently before snapping is
+#: called unreliable (:attr:`TimestampRepairs.snap_unreliable`) [-].
+SNAP_DISAGREEMENT = 0.01
 
 
 @dataclass(frozen=True)
@@ -71,24 +93,35 @@ class TimestampRepairs:
 
     Attributes:
         repeated: samples dropped because every signal equalled the previous sample's.
+        stale: samples dropped because their positions were the previous sample's while
+            the arm moved (:func:`stale_positions`).
         snapped: timestamps moved onto the tick (by more than 1e-9 of the tick).
         max_shift: largest move of a timestamp [s].
         missing_ticks: ticks without a sample after snapping (the gaps that remain).
         tick: the tick the timestamps were snapped to [s] (0 when not snapped).
         from_velocity: the ticks were counted from the velocity
             (:func:`ticks_from_velocity`), not from the timestamps.
+        velocity_disagreements: snapped intervals whose tick count the log's velocity
+            gives differently (:func:`velocity_disagreements`); None when not checked
+            (no velocity, or the ticks came from it).
+        intervals: intervals between the samples kept.
     """
 
     repeated: int = 0
+    stale: int = 0
     snapped: int = 0
     max_shift: float = 0.0
     missing_ticks: int = 0
     tick: float = 0.0
     from_velocity: bool = False
+    velocity_disagreements: int | None = None
+    intervals: int = 0
 
     def summary(self) -> str:
         """One line describing the repairs."""
         parts = [f"dropped {self.repeated} repeated sample(s)"]
+        if self.stale:
+            parts.append(f"dropped {self.stale} sample(s) with stale positions")
         if self.tick > 0:
             how = "rebuilt from the velocity" if self.from_velocity else "snapped"
             parts.append(
@@ -96,7 +129,19 @@ class TimestampRepairs:
                 f"(largest shift {self.max_shift * 1e3:.3g} ms, {self.missing_ticks} missing "
                 "tick(s) left as gaps)"
             )
+        if self.snap_unreliable:
+            parts.append(
+                f"the log's velocity counts {self.velocity_disagreements} of the "
+                f"{self.intervals} intervals differently: the stamps jitter too much to snap, "
+                "pass --time-from-velocity (repair_timestamps='velocity')"
+            )
         return "; ".join(parts)
+
+    @property
+    def snap_unreliable(self) -> bool:
+        """More than ``SNAP_DISAGREEMENT`` of the snapped intervals contradict the velocity."""
+        d = self.velocity_disagreements
+        return d is not None and d > SNAP_DISAGREEMENT * max(self.intervals, 1)
 
 
 def tick(t: FloatArray) -> float:
@@ -168,6 +213,45 @@ def repeated_samples(*signals: FloatArray | None) -> NDArray[np.bool_]:
         # NaN != NaN: a NaN-voided reference never makes two samples equal by itself.
         same &= np.all(a[1:] == a[:-1], axis=1)
     return np.concatenate(([False], same))
+
+
+def stale_positions(q: FloatArray, min_steps: float = STALE_MIN_STEPS) -> NDArray[np.bool_]:
+    """Mask of samples whose positions are the previous sample's while the arm moves.
+
+    A run of rows a..b with q_a = … = q_b (every joint) is stale from a + 1 to b when, on
+    some joint j, the step before it, q_a − q_{a−1}, and the step after it,
+    q_{b+1} − q_b, have the same sign and are both at least ``min_steps``·r_j (module
+    docstring). r_j is joint j's resolution: the smallest difference between two of its
+    distinct values in the log. Runs at either end of the log have no step on one side
+    and are never stale.
+
+    Args:
+        q: joint positions, shape (N, nv) [rad or m]; exactly repeated samples already
+            dropped (:func:`repeated_samples`).
+        min_steps: the motion needed on both sides, in steps of the resolution [-].
+
+    Returns:
+        Boolean mask, shape (N,).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    n = q.shape[0]
+    stale = np.zeros(n, dtype=bool)
+    if n < 4:
+        return stale
+    res = np.array([np.diff(u).min() if (u := np.unique(col)).size > 1 else np.inf for col in q.T])
+    dq = np.diff(q, axis=0)
+    equal = np.all(dq == 0.0, axis=1)  # equal[i]: q_{i+1} = q_i
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], equal.astype(np.int8), [0]))))
+    for first, last in zip(edges[0::2], edges[1::2], strict=True):
+        # rows first..last are equal; the steps before and after the run
+        if first == 0 or last >= n - 1:
+            continue
+        before, after = dq[first - 1], dq[last]
+        floor = min_steps * res
+        moving = (np.sign(before) == np.sign(after)) & (np.abs(before) >= floor)
+        if np.any(moving & (np.abs(after) >= floor)):
+            stale[first + 1 : last + 1] = True
+    return stale
 
 
 def snap_to_tick(t: FloatArray) -> tuple[FloatArray, TimestampRepairs]:
@@ -253,3 +337,23 @@ def ticks_from_velocity(
         from_velocity=True,
     )
     return rebuilt, repairs
+
+
+def velocity_disagreements(t: FloatArray, snapped: FloatArray, q: FloatArray, v: FloatArray) -> int:
+    """Snapped intervals whose tick count the positions and velocity give differently.
+
+    Args:
+        t: the logged sample times, shape (N,) [s].
+        snapped: the same samples snapped to the tick (:func:`snap_to_tick`), shape (N,) [s].
+        q: joint positions, shape (N, nv) [rad or m].
+        v: measured joint velocities, shape (N, nv) [rad/s or m/s].
+
+    Returns:
+        The number of intervals, of N − 1, that :func:`ticks_from_velocity` counts as a
+        different number of ticks.
+    """
+    rebuilt, rep = ticks_from_velocity(t, q, v)
+    h = tick(snapped)
+    n_snap = np.rint(np.diff(snapped) / h)
+    n_vel = np.rint(np.diff(rebuilt) / rep.tick)
+    return int(np.count_nonzero(n_snap != n_vel))
