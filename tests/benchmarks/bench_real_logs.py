@@ -9,7 +9,8 @@ Targets (each printed beside its figure, per file and per joint):
    refused, exit 1, nothing written.
 3. The free-motion log of Gaz et al. as logged, with ``--repair-timestamps``: residual RMS
    (the estimate; the true external torque is zero) on joints 1–4 within 10 % of the run
-   on the rebuilt 1 kHz tick (repeated samples dropped, t_k = k · 1 ms).
+   on the rebuilt 1 kHz tick (repeated samples and stale positions dropped,
+   t_k = k · 1 ms). The run with ``--time-from-velocity`` is printed for information.
 4. Invalid samples caused by the beam logs' 2–4 ms gaps: ≤ 5 per gap (the samples after the
    start-up, whose RECOVERING samples are the start-up rule's, not the gaps').
 5. Read, estimate and write a synthetic 10-minute 1 kHz Panda CSV in Franka's layout:
@@ -231,10 +232,13 @@ def gaz(folder: Path, out: Path) -> bool:
         return False
     print("\n".join("    " + line for line in r.stdout.splitlines()[:3]))
     raw = ismo.io.readers.read_files(folder, robot.joint_names, ismo.io.formats.preset("gaz"))
-    from ismo.io.timestamps import repeated_samples
+    from ismo.io.timestamps import repeated_samples, stale_positions
 
-    keep = ~repeated_samples(raw.q, raw.tau, raw.v)
-    n = int(keep.sum())
+    # the issue's reference: duplicates (repeated rows, and rows repeating the previous
+    # positions while the arm moves) dropped, t_k = k·1 ms
+    keep = np.flatnonzero(~repeated_samples(raw.q, raw.tau, raw.v))
+    keep = keep[~stale_positions(raw.q[keep])]
+    n = keep.size
     rebuilt = out / "gaz_rebuilt.csv"
     ismo.io.logs.write_log(
         rebuilt, 1e-3 * np.arange(n), raw.q[keep], raw.tau[keep], robot.joint_names, v=raw.v[keep]
@@ -246,10 +250,22 @@ def gaz(folder: Path, out: Path) -> bool:
         return False
     as_logged = out / "gaz_as_logged.npz"
     r3 = cli("estimate", *PANDA, "--preset", "gaz", "--log", folder, "--out", as_logged)
+    timed = out / "gaz_time_from_velocity.npz"
+    r4 = cli("estimate", *PANDA, "--preset", "gaz", "--log", folder, "--out", timed,
+             "--time-from-velocity")  # fmt: skip
+    for r in (r3, r4):
+        if r.returncode != 0:
+            print(f"failed: {r.stderr.strip()}")
     rows = []
-    for label, path in (("repaired", repaired), ("rebuilt tick", ref), ("as logged", as_logged)):
+    runs = (
+        ("repaired", repaired),
+        ("rebuilt tick", ref),
+        ("as logged", as_logged),
+        ("--time-from-velocity (info)", timed),
+    )
+    for label, path in runs:
         if not path.exists():
-            rows.append((label, None, None, r3.stderr.strip()))
+            rows.append((label, None, None, "failed"))
             continue
         with np.load(path) as z:
             tau, valid = z["tau_ext"], z["valid"]
