@@ -196,11 +196,39 @@ def _mujoco_recovery(traj: object, robot: ismo.Robot) -> tuple[float, float, flo
     return rel_big, rel_all, f_visc, f_coul
 
 
+SWEEP = (1e1, 1e3, 1e4, 1e5, 3e5, 1e6)
+
+
+def _sweep(robot: ismo.Robot, log: Log) -> None:
+    """The table of docs/identify.md: validation RMS mean / worst joint at each λ."""
+    default = IdentificationSettings().prior_weight
+
+    def cell(validation: object, **kw: object) -> str:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            rv = ismo.identify(robot, log, validation=validation, **kw).rms_validation
+        assert rv is not None
+        return f"{rv.mean():.3f} / {rv.max():.3f}"
+
+    print("| λ | time split [N m] | phase split [N m] |")
+    print("|---|---|---|")
+    for lam in SWEEP:
+        s = IdentificationSettings(prior_weight=lam)
+        name = f"{lam:g}" + (" (default)" if lam == default else "")
+        print(f"| {name} | {cell('time', settings=s)} | {cell(PHASE, settings=s)} |")
+    print(f"| inertial=False | {cell('time', inertial=False)} | {cell(PHASE, inertial=False)} |")
+
+
 def main() -> int:
     """Measure and print each figure beside its target."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, required=True, help="the Gaz rbt_log folder")
     parser.add_argument("--skip-mujoco", action="store_true", help="skip the MuJoCo check")
+    parser.add_argument(
+        "--sweep",
+        action="store_true",
+        help="only print the prior-weight table of docs/identify.md (identify at each λ)",
+    )
     args = parser.parse_args()
     if not (args.data / "exciting_traj_time.txt").is_file():
         print(
@@ -213,6 +241,9 @@ def main() -> int:
     robot = _panda()
     log = _gaz(args.data, robot)
     print(f"log: {len(log)} samples, dt = {log.dt:.4g} s, {log.duration:.2f} s")
+    if args.sweep:
+        _sweep(robot, log)
+        return 0
     print("| metric | measured | target | met |")
     print("|---|---|---|---|")
     results = {}
