@@ -10,14 +10,16 @@ Real loggers rarely write a clean ``t_k = t_0 + k·dt``:
       new torque beside the previous sample's positions: q (and often q̇) equals the previous
       row's on every joint while the arm moves, and the next row jumps by the motion that
       was missed. :func:`stale_positions` finds them: a run of equal rows is stale when,
-      on some joint, q steps in the same direction by at least ``STALE_MIN_STEPS`` of that
-      joint's resolution over the interval before the run and over the interval after it.
-      Stopping for exactly the run between two such steps, on every joint at once, needs
-      an arm that halts and restarts within a tick; an arm at rest, whose q repeats
-      legitimately, steps by less, and one that reverses steps the other way. On the
-      Gaz et al. Panda log there are 123 such rows while the arm moves at 0.3–1 rad/s
-      (hundreds of resolution steps per tick); each left in gives a 30–60 N m transient
-      in the ISMO's estimate.
+      on some joint, q steps in the same direction over the interval before the run and
+      over the interval after it, both steps at least ``STALE_MIN_STEPS`` times that
+      joint's typical second difference (the median |Δ²q| of the log). Stopping for
+      exactly the run between two such steps, on every joint at once, changes the step by
+      the step itself: an acceleration spike tens of times the log's typical one. An arm
+      at rest or creeping, whose q repeats legitimately, steps by about its second
+      difference, and one that reverses steps the other way. On the Gaz et al. Panda log
+      there are 122 such rows while the arm moves at 0.3–1 rad/s (steps 500–1000 times the
+      median second difference); each left in gives a 30–60 N m transient in the ISMO's
+      estimate. The beam_handling logs, at rest or creeping where q repeats, have none.
     * **Jitter.** A timestamp taken by the logging computer scatters around the robot's
       regular tick. :func:`tick` estimates the tick robustly: each interval counts as
       m_k = max(1, round(Δt_k / Δt_med)) ticks (Δt_med the median interval), and the tick
@@ -79,9 +81,9 @@ MIN_SAMPLE_PERIOD = 1e-5
 _UNIT_HINTS = (("ms", 1e-3), ("us", 1e-6), ("ns", 1e-9))
 #: An interval is timed from Δq when its duration error is below 1/this of the tick [-].
 VELOCITY_TIMING_RESOLUTION = 20.0
-#: Steps of the joint's resolution that q must move on both sides of a run of equal
-#: positions for the run to be stale (:func:`stale_positions`) [-].
-STALE_MIN_STEPS = 10.0
+#: Step on both sides of a run of equal positions, in units of the joint's typical second
+#: difference, above which the run is stale (:func:`stale_positions`) [-].
+STALE_MIN_STEPS = 50.0
 #: Share of snapped intervals the log's velocity may count differently before snapping is
 #: called unreliable (:attr:`TimestampRepairs.snap_unreliable`) [-].
 SNAP_DISAGREEMENT = 0.01
@@ -220,15 +222,17 @@ def stale_positions(q: FloatArray, min_steps: float = STALE_MIN_STEPS) -> NDArra
 
     A run of rows a..b with q_a = … = q_b (every joint) is stale from a + 1 to b when, on
     some joint j, the step before it, q_a − q_{a−1}, and the step after it,
-    q_{b+1} − q_b, have the same sign and are both at least ``min_steps``·r_j (module
-    docstring). r_j is joint j's resolution: the smallest difference between two of its
-    distinct values in the log. Runs at either end of the log have no step on one side
-    and are never stale.
+    q_{b+1} − q_b, have the same sign and are both at least ``min_steps``·s_j (module
+    docstring). s_j is joint j's typical second difference, the median of |Δ²q_j| over the
+    log, and at least its resolution, the smallest non-zero |Δq_j|: a stop within a tick
+    changes the step by the step itself, far more than the arm's acceleration and the
+    rounding of q change it elsewhere. Runs at either end of the log have no step on one
+    side and are never stale.
 
     Args:
         q: joint positions, shape (N, nv) [rad or m]; exactly repeated samples already
             dropped (:func:`repeated_samples`).
-        min_steps: the motion needed on both sides, in steps of the resolution [-].
+        min_steps: the step needed on both sides, in units of s_j [-].
 
     Returns:
         Boolean mask, shape (N,).
@@ -238,8 +242,11 @@ def stale_positions(q: FloatArray, min_steps: float = STALE_MIN_STEPS) -> NDArra
     stale = np.zeros(n, dtype=bool)
     if n < 4:
         return stale
-    res = np.array([np.diff(u).min() if (u := np.unique(col)).size > 1 else np.inf for col in q.T])
     dq = np.diff(q, axis=0)
+    steps = np.abs(dq)
+    with np.errstate(invalid="ignore"):
+        resolution = np.where(steps > 0, steps, np.inf).min(axis=0)
+    floor = min_steps * np.maximum(np.median(np.abs(np.diff(dq, axis=0)), axis=0), resolution)
     equal = np.all(dq == 0.0, axis=1)  # equal[i]: q_{i+1} = q_i
     edges = np.flatnonzero(np.diff(np.concatenate(([0], equal.astype(np.int8), [0]))))
     for first, last in zip(edges[0::2], edges[1::2], strict=True):
@@ -247,7 +254,6 @@ def stale_positions(q: FloatArray, min_steps: float = STALE_MIN_STEPS) -> NDArra
         if first == 0 or last >= n - 1:
             continue
         before, after = dq[first - 1], dq[last]
-        floor = min_steps * res
         moving = (np.sign(before) == np.sign(after)) & (np.abs(before) >= floor)
         if np.any(moving & (np.abs(after) >= floor)):
             stale[first + 1 : last + 1] = True
