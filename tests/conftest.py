@@ -14,6 +14,22 @@ ALPHA = (1.0425, 0.4398, 0.1788)
 BETA = (0.0405, 0.1742, 0.0281)
 
 
+#: Configurations sampled by the default gain design in tests (the library's: 4096).
+TEST_GAIN_SAMPLES = 64
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _default_gain_cache(tmp_path_factory: pytest.TempPathFactory) -> object:
+    """Default gains (``ismo estimate`` without ``--gains``) are cached in a temporary dir,
+    never in the user's home, and designed from few samples to keep the suite fast."""
+    import ismo.design.defaults as defaults
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ISMO_CACHE_DIR", str(tmp_path_factory.mktemp("ismo-cache")))
+        mp.setattr(defaults, "DEFAULT_GAIN_SAMPLES", TEST_GAIN_SAMPLES)
+        yield
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)

@@ -4,8 +4,8 @@ Commands::
 
     ismo reproduce paper [--out DIR]
     ismo estimate ROBOT --log FILE [LOG LAYOUT] [--out FILE] [--plot FIGURE]
-                  [--observer NAME] [--gains FILE.toml] [--repair-timestamps] [--allow-gaps]
-                  [--time-from-velocity] [--no-unit-check]
+                  [--observer NAME] [--gains FILE.toml|paper] [--repair-timestamps]
+                  [--allow-gaps] [--time-from-velocity] [--no-unit-check]
     ismo design-gains ROBOT (--disturbance-bound NM | --box NM ... | --polytope FILE)
                   [--contact-force-bound N --contact-frame FRAME] --dt S [--out FILE.toml]
     ismo bounds ROBOT
@@ -34,6 +34,12 @@ on stderr and no traceback for an error of the user's (any :class:`ismo.IsmoErro
 file, the robot options, the log layout) are checked before the log is read, so a typo
 writes nothing and costs nothing; an output equal to the log is refused. Run it as
 ``ismo ...`` or ``python -m ismo ...``.
+
+``ismo estimate`` without ``--gains`` runs the ISMO with the robot's default gains
+(:func:`ismo.io.gain_cache.default_gains`, after the log is read, since they depend on
+its dt): Table V on the paper arm, otherwise gains designed for the robot and dt for a
+20 N contact force at its tool frame, designed once and cached on disk; one line says
+which. ``--gains paper`` asks for Table V on any robot. Other observers never design.
 """
 
 from __future__ import annotations
@@ -578,8 +584,10 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="FILE.toml",
-        help="observer gains in TOML, e.g. from ismo design-gains (default: Table V of the "
-        "paper, which the output names)",
+        help="observer gains in TOML, e.g. from ismo design-gains, or 'paper' for Table V "
+        "of the paper (default: Table V on the paper arm; on any other robot gains designed "
+        "for it and the log's dt for a 20 N contact force at its tool frame, cached in "
+        "$ISMO_CACHE_DIR or the user cache dir; the output names them)",
     )
     g.add_argument(
         "--discretization",
@@ -782,8 +790,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 # -- estimate ---------------------------------------------------------------------------------
+#: ``--gains paper``: Table V of the paper, on any robot.
+GAINS_PAPER = "paper"
+
+
 def _load_gains(path: Path) -> Any:
-    """Load ISMOGains from a TOML file (:func:`ismo.io.config.load_gains`)."""
+    """Load ISMOGains from a TOML file (:func:`ismo.io.config.load_gains`), or Table V."""
+    if str(path) == GAINS_PAPER:
+        from ismo.observers.gains import ISMOGains
+
+        return ISMOGains.paper()
     from ismo.io.config import load_gains
 
     return load_gains(path)
@@ -858,19 +874,42 @@ def _check_output_paths(args: argparse.Namespace, out: Path) -> None:
         check_figure_path(args.plot, what="--plot")
 
 
-def _is_paper_arm(robot: Robot) -> bool:
-    from ismo.model.robot import Robot as _R
+def _ismo_gains(args: argparse.Namespace, robot: Robot, dt: float) -> Any:
+    """The ISMO gains of ``estimate`` (``--gains``, or the robot's default), printed."""
+    if args.gains is None:
+        from ismo.io.gain_cache import default_gains
 
-    try:
-        ref = _R.paper_arm()
-    except IsmoError:  # pragma: no cover - the shipped file is always there
-        return False
-    return Path(robot.source).name == Path(ref.source).name and robot.nv == ref.nv
+        def designing(design: Any) -> None:
+            if sys.stderr.isatty():
+                print(
+                    f"designing gains for {design.robot} ({design.describe()}, dt = "
+                    f"{1e3 * design.dt:.6g} ms); once, then cached ...",
+                    file=sys.stderr,
+                    flush=True,
+                )
+
+        chosen = default_gains(robot, dt, on_design=designing)
+        more = "" if chosen.design.table_v else "; pass --gains FILE to use others"
+        print(f"gains: {chosen.describe()}{more}")
+        return chosen.gains
+    gains = _load_gains(args.gains)
+    if str(args.gains) != GAINS_PAPER:
+        print(f"gains: {args.gains}")
+        return gains
+    from ismo.design.defaults import is_paper_arm
+
+    if is_paper_arm(robot):
+        print("gains: Table V of the paper (designed for this arm)")
+    else:
+        print(
+            f"gains: Table V of the paper (--gains paper), designed for the 3-DOF paper arm, "
+            f"not for {robot.source}"
+        )
+    return gains
 
 
 def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observer:
     from ismo.observers.base import FaultSettings
-    from ismo.observers.gains import ISMOGains
     from ismo.observers.ismo import IntegralSlidingModeObserver
     from ismo.observers.registry import make_observer
 
@@ -879,19 +918,7 @@ def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observe
     faults = FaultSettings(check_units=False)
     delay = getattr(args, "delay", None)
     if name == "ismo":
-        if args.gains is not None:
-            gains = _load_gains(args.gains)
-            print(f"gains: {args.gains}")
-        else:
-            gains = ISMOGains.paper()
-            if _is_paper_arm(robot):
-                print("gains: Table V of the paper (designed for this arm)")
-            else:
-                print(
-                    "gains: Table V of the paper, designed for the 3-DOF paper arm, not for "
-                    f"{robot.source}; design gains for this robot with `ismo design-gains "
-                    f"... --dt {dt:.6g} --out gains.toml` and pass --gains gains.toml"
-                )
+        gains = _ismo_gains(args, robot, dt)
         return IntegralSlidingModeObserver(
             robot,
             gains,

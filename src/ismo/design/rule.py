@@ -132,7 +132,10 @@ def design_report(
     Args:
         robot: the observer's model.
         dt: sample period [s].
-        disturbance_bound: scalar ball [N m], (nv,) box, or (k, nv) polytope vertices.
+        disturbance_bound: an :class:`~ismo.NormBall`, :class:`~ismo.Box` or
+            :class:`~ismo.Polytope` [N m], a :class:`~ismo.ContactForce` [N], or a
+            sequence of these sets (their bounds add up); deprecated: a scalar ball
+            [N m], an (nv,) box or (k, nv) polytope vertices.
         contact_force_bound: ball of contact forces [N] at ``contact_frame``.
         contact_frame: frame name for ``contact_force_bound``.
         uncertainty_bound: h_O of (21) [rad/s²].
@@ -337,7 +340,10 @@ def design_gains(
     Args:
         robot: the observer's model.
         dt: sample period [s].
-        disturbance_bound: scalar ball [N m], (nv,) box, or (k, nv) polytope vertices.
+        disturbance_bound: an :class:`~ismo.NormBall`, :class:`~ismo.Box` or
+            :class:`~ismo.Polytope` [N m], a :class:`~ismo.ContactForce` [N], or a
+            sequence of these sets (their bounds add up); deprecated: a scalar ball
+            [N m], an (nv,) box or (k, nv) polytope vertices.
         contact_force_bound: ball of contact forces [N] at ``contact_frame``.
         contact_frame: frame name for ``contact_force_bound``.
         uncertainty_bound: h_O of (21) [rad/s²].

@@ -132,6 +132,7 @@ class ContactForce:
 
 
 DisturbanceSet = NormBall | Box | Polytope | ContactForce
+_SET_TYPES = (NormBall, Box, Polytope, ContactForce)
 
 
 def disturbance_sets(
@@ -145,9 +146,11 @@ def disturbance_sets(
 
     Args:
         nv: number of joints.
-        disturbance_bound: a :class:`NormBall`, :class:`Box` or :class:`Polytope`
-            [N m], or None. Deprecated (a DeprecationWarning): a bare scalar (read as a
-            ball ‖d_ext‖ ≤ r), (nv,) array (a box) or (k, nv) array (polytope vertices).
+        disturbance_bound: a :class:`NormBall`, :class:`Box`, :class:`Polytope` [N m] or
+            :class:`ContactForce` [N], a sequence of them (their bounds add up, e.g. a
+            contact at each of several frames), or None. Deprecated (a
+            DeprecationWarning): a bare scalar (read as a ball ‖d_ext‖ ≤ r), (nv,) array
+            (a box) or (k, nv) array (polytope vertices).
         contact_force_bound: ball of contact forces [N] at ``contact_frame``, or None.
         contact_frame: frame name; required with ``contact_force_bound``.
 
@@ -155,8 +158,14 @@ def disturbance_sets(
         The sets (possibly empty).
     """
     out: list[DisturbanceSet] = []
-    if isinstance(disturbance_bound, (NormBall, Box, Polytope, ContactForce)):
+    if isinstance(disturbance_bound, _SET_TYPES):
         out.append(disturbance_bound)
+    elif (
+        isinstance(disturbance_bound, (tuple, list))
+        and disturbance_bound
+        and all(isinstance(s, _SET_TYPES) for s in disturbance_bound)
+    ):
+        out.extend(disturbance_bound)
     elif disturbance_bound is not None:
         arr = np.asarray(disturbance_bound, dtype=np.float64)
         if arr.ndim == 0:
