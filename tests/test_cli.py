@@ -17,6 +17,7 @@ import pytest
 
 import ismo
 from ismo.cli import build_parser, main, run_observer
+from ismo.io.gain_cache import default_gains
 from ismo.errors import InvalidParameterError, MissingDependencyError
 from ismo.io.logs import estimates_columns, read_log, write_log
 from ismo.model.robot import robots_dir
@@ -577,14 +578,17 @@ def test_franka_log_end_to_end_matches_the_library(bare, panda_run, franka_log, 
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     clean = read_log(clean_csv(tmp_path / "clean.csv", panda_run, bare.joint_names), bare)
-    obs = ismo.IntegralSlidingModeObserver(bare, ismo.ISMOGains.paper(), dt=clean.dt)
+    gains = default_gains(bare, clean.dt).gains  # what estimate uses without --gains
+    assert gains != ismo.ISMOGains.paper()
+    obs = ismo.IntegralSlidingModeObserver(bare, gains, dt=clean.dt)
     ref = obs.estimate(clean.q, clean.tau, t=clean.t)
     header, data = read_csv(out)
     assert header == estimates_columns(bare.joint_names)
     np.testing.assert_allclose(data[:, 8:15], ref.tau_ext, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(data[:, -2], ref.valid)
     np.testing.assert_array_equal(data[:, -1], ref.faults)
-    assert "format franka" in cap.out and "gains: Table V of the paper, designed for" in cap.out
+    assert "format franka" in cap.out
+    assert "gains: designed for example-robot-data:panda without subtree 'panda_hand' " in cap.out
     from ismo.cli import comparison
 
     c = comparison(ref, panda_run.tau_ext)
@@ -592,6 +596,80 @@ def test_franka_log_end_to_end_matches_the_library(bare, panda_run, franka_log, 
         line = next(x for x in cap.out.splitlines() if x.strip().startswith(name + " "))
         assert f"{c['bias'][j]:.4g}" in line and f"{c['rms'][j]:.4g}" in line
         assert f"{c['corr'][j]:.3f}" in line
+
+
+def _gains_line(out: str) -> str:
+    (line,) = [x for x in out.splitlines() if x.startswith("gains: ")]
+    return line
+
+
+def test_estimate_without_gains_designs_them_for_the_robot_once_and_says_so(
+    franka_log, tmp_path, capsys, monkeypatch
+):
+    import ismo.io.gain_cache as gc
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("ISMO_CACHE_DIR", str(cache))
+    designs: list[object] = []
+    run_design = gc.run_default_design
+    monkeypatch.setattr(gc, "run_default_design", lambda r, d: designs.append(d) or run_design(r, d))
+    argv = ["estimate", *PANDA, "--preset", "franka", "--log", str(franka_log)]
+    outs = [tmp_path / f"{k}.csv" for k in ("first", "again", "file", "paper")]
+    assert main([*argv, "--out", str(outs[0])]) == 0
+    first = _gains_line(capsys.readouterr().out)
+    (entry,) = cache.iterdir()
+    assert first == (
+        "gains: designed for example-robot-data:panda without subtree 'panda_hand' (20 N "
+        f"contact force at 'panda_link8', dt = 1 ms; designed in {first.split('designed in ')[1]}"
+    )
+    assert first.endswith(f", cached in {entry}); pass --gains FILE to use others")
+    assert main([*argv, "--out", str(outs[1])]) == 0
+    again = _gains_line(capsys.readouterr().out)
+    assert again == (
+        "gains: designed for example-robot-data:panda without subtree 'panda_hand' (20 N "
+        f"contact force at 'panda_link8', dt = 1 ms; cached in {entry}); pass --gains FILE "
+        "to use others"
+    )
+    assert len(designs) == 1
+    # The cached file is an ordinary gains file: --gains with it gives the same output.
+    assert main([*argv, "--gains", str(entry), "--out", str(outs[2])]) == 0
+    assert _gains_line(capsys.readouterr().out) == f"gains: {entry}"
+    assert outs[0].read_bytes() == outs[1].read_bytes() == outs[2].read_bytes()
+    # --gains paper: Table V on any robot, said to be the paper arm's.
+    assert main([*argv, "--gains", "paper", "--out", str(outs[3])]) == 0
+    line = _gains_line(capsys.readouterr().out)
+    assert line.startswith("gains: Table V of the paper (--gains paper), designed for the 3-DOF")
+    assert outs[3].read_bytes() != outs[0].read_bytes() and len(designs) == 1
+
+
+def test_paper_arm_without_gains_is_table_v_and_other_observers_never_design(
+    logs, tmp_path, capsys, monkeypatch
+):
+    import ismo.io.gain_cache as gc
+
+    def never(*a, **k):
+        raise AssertionError("designed gains")
+
+    monkeypatch.setenv("ISMO_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(gc, "run_default_design", never)
+    base = ["estimate", "--urdf", str(URDF), "--log", str(logs["npz"])]
+    assert main([*base, "--out", str(tmp_path / "a.csv")]) == 0
+    assert _gains_line(capsys.readouterr().out) == (
+        "gains: Table V of the paper (designed for this arm)"
+    )
+    assert main([*base, "--gains", "paper", "--out", str(tmp_path / "b.csv")]) == 0
+    assert _gains_line(capsys.readouterr().out) == (
+        "gains: Table V of the paper (designed for this arm)"
+    )
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    heavy = ["estimate", "--urdf", str(URDF), "--payload", "0.2", "--payload-frame", "link3"]
+    for name in ("momentum", "smo", "super_twisting", "kalman"):
+        out = tmp_path / f"{name}.csv"
+        rc = main([*heavy, "--log", str(logs["npz"]), "--observer", name, "--out", str(out)])
+        assert rc == 0, capsys.readouterr().err
+        assert "gains: " not in capsys.readouterr().out
+    assert not (tmp_path / "cache").exists()
+    _fails([*base, "--observer", "momentum", "--gains", "paper"], capsys, "only to --observer ismo")
 
 
 def test_franka_csv_output_holds_the_npz_numbers_bit_for_bit(franka_log, tmp_path, capsys):

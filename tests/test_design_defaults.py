@@ -163,6 +163,16 @@ def test_design_key_follows_what_determines_the_design(bare: Robot, panda: Robot
         design_key(bare, dt=1e-3, frames=("panda_link7",), contact_force=20.0, samples=64, seed=0),
     }
     assert len(keys) == 7
+    # A robust tick's jitter is rounded away (4 significant digits); 0.1 % is not.
+    assert default_design(bare, 1.0000018e-3).key == base.key
+    assert default_design(bare, 1.0000018e-3).dt == 1e-3
+    assert default_design(bare, 1.001e-3).key != base.key
+
+
+def test_design_key_follows_the_design_code(bare: Robot, monkeypatch: pytest.MonkeyPatch) -> None:
+    base = default_design(bare, 1e-3).key
+    monkeypatch.setattr(defaults, "_design_code", lambda: "another rule")
+    assert default_design(bare, 1e-3).key != base
 
 
 def test_friction_is_not_in_the_key_because_it_does_not_change_the_design(

@@ -7,7 +7,8 @@ the ISMO with gains chosen by this rule:
   called): Table V of the paper, :meth:`ISMOGains.paper`, which was designed for it.
 * **Any other robot:** :func:`~ismo.design.rule.design_report` with a contact force
   ‖f‖ ≤ :data:`DEFAULT_CONTACT_FORCE` (20 N) at the robot's tool frame (or frames, see
-  :func:`tool_frames`), the log's sample period dt, :data:`DEFAULT_GAIN_SAMPLES` sampled
+  :func:`tool_frames`), the log's sample period dt (to :data:`DESIGN_DT_DIGITS`
+  significant digits), :data:`DEFAULT_GAIN_SAMPLES` sampled
   configurations with seed 0, and the other settings of ``design_report`` at their
   defaults (no encoder quantisation, margin 0.25, implicit discretisation).
 
@@ -19,9 +20,11 @@ is computed once per robot and dt (about 5 s on a Panda).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -37,6 +40,7 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_CONTACT_FORCE",
     "DEFAULT_GAIN_SAMPLES",
+    "DESIGN_DT_DIGITS",
     "DESIGN_FORMAT",
     "DefaultDesign",
     "default_design",
@@ -53,6 +57,11 @@ DEFAULT_CONTACT_FORCE = 20.0
 DEFAULT_GAIN_SAMPLES = DEFAULT_SAMPLES
 #: Seed of the default design's sampling [-].
 DEFAULT_GAIN_SEED = 0
+#: Significant digits of the dt the default design uses [-]: a log's robust tick
+#: (1.0000018 ms for a jittered 1 kHz log) is designed for at 1 ms, so the logs of one robot
+#: at one rate share one design; the gains differ by < 5e-4 relative, far inside the
+#: design's margin of 0.25.
+DESIGN_DT_DIGITS = 4
 #: Version of the default design's rule and of its cache key; bump it when either changes.
 DESIGN_FORMAT = 1
 
@@ -197,6 +206,35 @@ class DefaultDesign:
         return f"{self.contact_force:g} N contact force{each} at {where}"
 
 
+def _pinocchio_version() -> str:
+    import pinocchio as pin
+
+    return str(pin.__version__)
+
+
+def _version() -> str:
+    """The installed ismo's version (``ismo.__version__``, which this layer cannot import)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ismo")
+    except PackageNotFoundError:  # pragma: no cover - running from a bare source tree
+        return "unknown"
+
+
+@functools.cache
+def _design_code() -> str:
+    """Hash of the design's source (this package's modules) [hex SHA-256].
+
+    In the key so that a change of the design rule, even one without a version bump (a
+    source checkout), never reads a design made by the old rule.
+    """
+    h = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        h.update(path.name.encode("utf-8") + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def design_key(
     robot: Robot,
     *,
@@ -212,16 +250,17 @@ def design_key(
     inertias, frames and their placements, gravity: what remains after locked joints,
     removed subtrees and payloads), the robot's joint limits (the sampled box and the
     velocity set), dt, the disturbance set (frames and force), the sampling (count and
-    seed), :data:`DESIGN_FORMAT` and the ismo version. Friction is left out: it enters
+    seed), :data:`DESIGN_FORMAT`, the ismo and Pinocchio versions and a hash of the
+    design's source code (``ismo/design/*.py``). Friction is left out: it enters
     neither the bounds nor the design rule, so a model with other friction has the same
     gains.
     """
-    from ismo import __version__
-
     limits = robot.joint_limits
     payload = {
         "design_format": DESIGN_FORMAT,
-        "ismo": __version__,
+        "ismo": _version(),
+        "design_code": _design_code(),
+        "pinocchio": _pinocchio_version(),
         "dt": repr(float(dt)),
         "frames": list(frames),
         "contact_force": repr(float(contact_force)),
@@ -242,6 +281,8 @@ def design_key(
 def default_design(robot: Robot, dt: float) -> DefaultDesign:
     """The default design of ``robot`` at sample period ``dt`` [s], not yet run.
 
+    The design's dt is ``dt`` rounded to :data:`DESIGN_DT_DIGITS` significant digits.
+
     Raises:
         InvalidParameterError: ``dt`` is not a positive finite number.
     """
@@ -250,6 +291,7 @@ def default_design(robot: Robot, dt: float) -> DefaultDesign:
         raise InvalidParameterError(
             f"dt must be a positive sample period [s], got {dt!r}.", name="dt", value=dt
         )
+    dt_f = float(f"{dt_f:.{DESIGN_DT_DIGITS}g}")
     name = robot.source or str(robot.model.name)
     if is_paper_arm(robot):
         return DefaultDesign(name, dt_f, True, (), 0.0, 0, 0, "")
