@@ -6,6 +6,7 @@ of Pinocchio rigid-body dynamics for any fixed-base URDF robot.
 
 from ismo.contact import WrenchEstimate, contact_wrench, joint_torque_from_wrench
 from ismo.design.bounds import DynamicsBounds, compute_bounds
+from ismo.design.defaults import DEFAULT_CONTACT_FORCE, tool_frames
 from ismo.design.lyapunov import (
     LyapunovTrace,
     check_convergence_times,
@@ -63,6 +64,7 @@ from ismo.io.config import (
     save_gains,
     save_report,
 )
+from ismo.io.gain_cache import DefaultGains, default_gains
 from ismo.io.logs import Log, read_log, write_estimates
 from ismo.model.friction import Friction
 from ismo.model.plausibility import check_positions_plausible
@@ -98,6 +100,8 @@ __all__ = [
     "ConfigError",
     "ContactDetector",
     "ContactReport",
+    "DEFAULT_CONTACT_FORCE",
+    "DefaultGains",
     "Box",
     "ContactForce",
     "DesignReport",
@@ -164,6 +168,7 @@ __all__ = [
     "compute_bounds",
     "compute_disturbance_bound",
     "contact_wrench",
+    "default_gains",
     "design_gains",
     "design_report",
     "detection_metrics",
@@ -180,6 +185,7 @@ __all__ = [
     "save_report",
     "simulate",
     "simulate_admittance",
+    "tool_frames",
     "write_estimates",
     "__version__",
 ]

@@ -62,8 +62,11 @@ def make_observer(name: str, robot: Robot, /, **options: Any) -> Observer:
         **options: keyword arguments of the observer's constructor. ``dt``, the sample
             period [s], is required (a silent 1 ms would be wrong for any other
             rate). For ``"ismo"``, ``gains``
-            defaults to ``ISMOGains.paper()`` (Table V) when not given; pass your own
-            ``ISMOGains`` (e.g. from ``ismo.design_gains``) for another robot.
+            defaults to ``ISMOGains.paper()`` (Table V, designed for the paper arm) when
+            not given; for another robot pass ``gains=ismo.default_gains(robot, dt).gains``
+            (what ``ismo estimate`` uses without ``--gains``: designed for the robot and
+            cached on disk) or your own ``ismo.design_gains(...)``. This layer does not
+            design gains itself: a design takes seconds and writes the cache.
 
     Returns:
         A new observer, not yet reset.
