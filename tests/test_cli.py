@@ -17,8 +17,8 @@ import pytest
 
 import ismo
 from ismo.cli import build_parser, main, run_observer
-from ismo.io.gain_cache import default_gains
 from ismo.errors import InvalidParameterError, MissingDependencyError
+from ismo.io.gain_cache import default_gains
 from ismo.io.logs import estimates_columns, read_log, write_log
 from ismo.model.robot import robots_dir
 from ismo.sim.scenarios import paper_scenario
@@ -612,7 +612,9 @@ def test_estimate_without_gains_designs_them_for_the_robot_once_and_says_so(
     monkeypatch.setenv("ISMO_CACHE_DIR", str(cache))
     designs: list[object] = []
     run_design = gc.run_default_design
-    monkeypatch.setattr(gc, "run_default_design", lambda r, d: designs.append(d) or run_design(r, d))
+    monkeypatch.setattr(
+        gc, "run_default_design", lambda r, d: designs.append(d) or run_design(r, d)
+    )
     argv = ["estimate", *PANDA, "--preset", "franka", "--log", str(franka_log)]
     outs = [tmp_path / f"{k}.csv" for k in ("first", "again", "file", "paper")]
     assert main([*argv, "--out", str(outs[0])]) == 0
@@ -670,6 +672,21 @@ def test_paper_arm_without_gains_is_table_v_and_other_observers_never_design(
         assert "gains: " not in capsys.readouterr().out
     assert not (tmp_path / "cache").exists()
     _fails([*base, "--observer", "momentum", "--gains", "paper"], capsys, "only to --observer ismo")
+
+
+def test_a_robot_whose_gains_cannot_be_designed_is_refused_with_the_way_out(
+    tmp_path, capsys, monkeypatch
+):
+    monkeypatch.setenv("ISMO_CACHE_DIR", str(tmp_path / "cache"))
+    robot = ismo.Robot.from_example_robot_data("double_pendulum")  # no velocity limits
+    t = np.arange(200) * 1e-3
+    zeros = np.zeros((len(t), robot.nv))
+    log = write_log(tmp_path / "dp.csv", t, zeros, zeros, robot.joint_names)
+    out = tmp_path / "never.csv"
+    argv = ["estimate", "--robot", "double_pendulum", "--log", str(log), "--out", str(out)]
+    _fails(argv, capsys, "Cannot design default gains", "velocity limit", "--gains paper")
+    assert not out.exists() and not (tmp_path / "cache").exists()
+    assert main([*argv, "--gains", "paper"]) == 0 and out.is_file()
 
 
 def test_franka_csv_output_holds_the_npz_numbers_bit_for_bit(franka_log, tmp_path, capsys):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -97,6 +98,8 @@ def test_branched_robot_gets_one_tool_per_equally_deep_chain(branched: Robot) ->
         ContactForce(DEFAULT_CONTACT_FORCE, "r_aux"),
     )
     assert d.describe() == "20 N contact force each at 'l_tip' and 'r_aux'"
+    three = dataclasses.replace(d, frames=("a", "b", "c"))
+    assert three.describe() == "20 N contact force each at 'a', 'b' and 'c'"
 
 
 def test_talos_arms_are_its_two_tools() -> None:

@@ -888,7 +888,16 @@ def _ismo_gains(args: argparse.Namespace, robot: Robot, dt: float) -> Any:
                     flush=True,
                 )
 
-        chosen = default_gains(robot, dt, on_design=designing)
+        try:
+            chosen = default_gains(robot, dt, on_design=designing)
+        except IsmoError as exc:
+            raise InvalidParameterError(
+                f"Cannot design default gains for {robot.source}: {_one_line(str(exc))} "
+                "Design gains with `ismo design-gains ... --out gains.toml` and pass --gains "
+                "gains.toml, or pass --gains paper for Table V of the paper.",
+                name="--gains",
+                value=None,
+            ) from exc
         more = "" if chosen.design.table_v else "; pass --gains FILE to use others"
         print(f"gains: {chosen.describe()}{more}")
         return chosen.gains

@@ -201,7 +201,8 @@ class DefaultDesign:
         """The disturbance set in words, e.g. ``20 N contact force at 'panda_link8'``."""
         if self.table_v:
             return "Table V of the paper"
-        where = " and ".join(repr(f) for f in self.frames)
+        names = [repr(f) for f in self.frames]
+        where = " and ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else names)
         each = " each" if len(self.frames) > 1 else ""
         return f"{self.contact_force:g} N contact force{each} at {where}"
 
