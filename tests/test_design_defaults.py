@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ismo import ContactForce, Friction, Robot
+from ismo import ContactForce, Friction, Robot, design_gains
 from ismo.design import defaults
 from ismo.design.defaults import (
     DEFAULT_CONTACT_FORCE,
@@ -186,6 +186,20 @@ def test_friction_is_not_in_the_key_because_it_does_not_change_the_design(
     d, d_f = default_design(arm, 1e-3), default_design(rubbing, 1e-3)
     assert d.key == d_f.key
     assert run_default_design(arm, d).gains == run_default_design(rubbing, d_f).gains
+
+
+def test_the_default_design_is_design_gains_with_a_contact_at_the_tool(paper_arm: Robot) -> None:
+    arm = paper_arm.with_payload("link3", 0.2)
+    d = default_design(arm, 2e-3)
+    assert not d.table_v and d.frames == ("payload",) and d.dt == 2e-3
+    assert run_default_design(arm, d).gains == design_gains(
+        arm,
+        dt=2e-3,
+        contact_force_bound=DEFAULT_CONTACT_FORCE,
+        contact_frame="payload",
+        samples=defaults.DEFAULT_GAIN_SAMPLES,
+        seed=0,
+    )
 
 
 @pytest.mark.parametrize("dt", [0.0, -1e-3, float("nan"), float("inf")])
