@@ -326,29 +326,36 @@ def long_log(out: Path) -> bool:
     size = path.stat().st_size / 1e6
     est = out / "long_estimates.csv"
     code = _MEASURED_CLI.format(here=str(Path(__file__).resolve().parent))
-    t0 = time.perf_counter()
-    r = subprocess.run(
-        [sys.executable, "-c", code, "estimate", *PANDA, "--preset", "franka", "--log",
-         str(path), "--out", str(est)],
-        capture_output=True,
-        text=True,
-    )  # fmt: skip
-    wall = time.perf_counter() - t0
     print("\n## 5. 10-minute 1 kHz Panda CSV (Franka layout, 44 columns)\n")
-    if r.returncode != 0:
-        print(f"failed: {r.stderr.strip()}")
-        return False
-    peak = float(r.stderr.strip().splitlines()[-1].split()[-1])
-    ok_t, ok_m = wall <= TIME_TARGET, peak <= MEMORY_TARGET
-    print(f"log {size:.0f} MB, {n} rows; output {est.stat().st_size / 1e6:.0f} MB")
-    print(f"read + estimate + write wall time: {wall:.1f} s (target ≤ {TIME_TARGET:.0f} s): "
-          f"{mark(ok_t)}")  # fmt: skip
-    print(f"peak memory (VmHWM of the CLI process): {peak:.0f} MB (target ≤ "
-          f"{MEMORY_TARGET:.0f} MB): {mark(ok_m)}")  # fmt: skip
+    print(f"log {size:.0f} MB, {n} rows")
+    ok = True
+    # A first run designs the default gains (an empty cache), a second reads them back.
+    cache = out / "gain_cache"
+    for label in ("first run (default gains designed)", "second run (gains from the cache)"):
+        t0 = time.perf_counter()
+        r = subprocess.run(
+            [sys.executable, "-c", code, "estimate", *PANDA, "--preset", "franka", "--log",
+             str(path), "--out", str(est)],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "ISMO_CACHE_DIR": str(cache)},
+        )  # fmt: skip
+        wall = time.perf_counter() - t0
+        if r.returncode != 0:
+            print(f"failed: {r.stderr.strip()}")
+            return False
+        peak = float(r.stderr.strip().splitlines()[-1].split()[-1])
+        ok_t, ok_m = wall <= TIME_TARGET, peak <= MEMORY_TARGET
+        ok &= ok_t and ok_m
+        print(f"{label}: read + estimate + write wall time {wall:.1f} s (target ≤ "
+              f"{TIME_TARGET:.0f} s): {mark(ok_t)}; peak memory (VmHWM of the CLI process) "
+              f"{peak:.0f} MB (target ≤ {MEMORY_TARGET:.0f} MB): {mark(ok_m)}")  # fmt: skip
+    print(f"output {est.stat().st_size / 1e6:.0f} MB")
     split = subprocess.run(
         [sys.executable, __file__, "--stages", str(path), str(out / "stages_estimates.csv")],
         capture_output=True,
         text=True,
+        env={**os.environ, "ISMO_CACHE_DIR": str(cache)},
     )
     print("\nper stage, in a second process (the CLI's functions, same arguments):\n")
     if split.returncode != 0:
@@ -357,7 +364,7 @@ def long_log(out: Path) -> bool:
     print("| stage | wall time [s] | peak RSS after it [MB] |")
     print("|---|---|---|")
     print(split.stdout.strip())
-    return ok_t and ok_m
+    return ok
 
 
 def stages(log_path: Path, out: Path) -> None:
