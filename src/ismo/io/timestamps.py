@@ -249,14 +249,14 @@ def stale_positions(q: FloatArray, min_steps: float = STALE_MIN_STEPS) -> NDArra
     floor = min_steps * np.maximum(np.median(np.abs(np.diff(dq, axis=0)), axis=0), resolution)
     equal = np.all(dq == 0.0, axis=1)  # equal[i]: q_{i+1} = q_i
     edges = np.flatnonzero(np.diff(np.concatenate(([0], equal.astype(np.int8), [0]))))
-    for first, last in zip(edges[0::2], edges[1::2], strict=True):
-        # rows first..last are equal; the steps before and after the run
-        if first == 0 or last >= n - 1:
-            continue
-        before, after = dq[first - 1], dq[last]
-        moving = (np.sign(before) == np.sign(after)) & (np.abs(before) >= floor)
-        if np.any(moving & (np.abs(after) >= floor)):
-            stale[first + 1 : last + 1] = True
+    first, last = edges[0::2], edges[1::2]  # runs: rows first..last are equal
+    inner = (first > 0) & (last < n - 1)
+    first, last = first[inner], last[inner]
+    before, after = dq[first - 1], dq[last]  # the steps before and after each run
+    moving = (np.sign(before) == np.sign(after)) & (np.abs(before) >= floor)
+    hit = np.any(moving & (np.abs(after) >= floor), axis=1)
+    for a, b in zip(first[hit], last[hit], strict=True):
+        stale[a + 1 : b + 1] = True
     return stale
 
 
