@@ -127,8 +127,12 @@ def test_estimate_npz_output_plot_and_gains(logs, paper_arm, tmp_path):
     res = ref.estimate(log.q, log.tau)
     with np.load(out) as z:
         np.testing.assert_allclose(z["tau_ext"], res.tau_ext, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(z["v_joint3"], res.velocity[:, 2], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(z["velocity_joint3"], res.velocity[:, 2], rtol=1e-12, atol=1e-12)
         assert list(z["joint_names"]) == list(paper_arm.joint_names)
+    back = ismo.read_estimates(out)  # the CLI's output reads back under the API's names
+    for field in ("velocity", "tau_ext", "sliding"):
+        np.testing.assert_allclose(getattr(back, field), getattr(res, field), atol=1e-12)
+    np.testing.assert_array_equal(back.faults, res.faults)
 
 
 def test_default_output_is_beside_the_log(logs, tmp_path):

@@ -15,6 +15,7 @@ from ismo.errors import InvalidParameterError, LogFormatError, MissingDependency
 from ismo.io.logs import (
     ResampledLogWarning,
     estimates_columns,
+    read_estimates,
     read_log,
     resample_uniform,
     write_estimates,
@@ -313,7 +314,6 @@ def test_write_estimates_csv_and_npz(paper_arm, sim, tmp_path):
     with (tmp_path / "e.csv").open() as fh:
         header = next(csv.reader(fh))
     assert header == estimates_columns(names)
-    assert header[:2] == ["t", "v_joint1"] and header[-3:] == ["s_joint3", "valid", "faults"]
     data = np.loadtxt(tmp_path / "e.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(data[:, 0], res.t)
     np.testing.assert_array_equal(data[:, 1:4], res.velocity)
@@ -328,12 +328,154 @@ def test_write_estimates_csv_and_npz(paper_arm, sim, tmp_path):
             assert key in z.files
         np.testing.assert_array_equal(z["tau_ext"], res.tau_ext)
         np.testing.assert_array_equal(z["tau_ext_joint2"], res.tau_ext[:, 1])
-        np.testing.assert_array_equal(z["s"], res.sliding)
+        np.testing.assert_array_equal(z["sliding"], res.sliding)
         np.testing.assert_array_equal(z["valid"], res.valid)
         np.testing.assert_array_equal(z["faults"], res.faults)
         assert list(z["joint_names"]) == list(names)
     with pytest.raises(LogFormatError, match="use .csv or .npz"):
         write_estimates(tmp_path / "e.json", res)
+
+
+def test_estimates_files_name_each_quantity_as_observer_result_does(paper_arm, sim, tmp_path):
+    # One name per quantity (issue 16): the API's velocity / tau_ext / sliding, in the CSV
+    # header and the NPZ keys; t, valid, faults and tau_ext_<joint> as issue 13 named them.
+    res = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=1e-3).estimate(
+        sim.q, sim.tau
+    )
+    write_estimates(tmp_path / "e.csv", res)
+    header = (tmp_path / "e.csv").read_text().splitlines()[0].split(",")
+    j = ["joint1", "joint2", "joint3"]
+    assert header == (
+        ["t"]
+        + [f"velocity_{n}" for n in j]
+        + [f"tau_ext_{n}" for n in j]
+        + [f"sliding_{n}" for n in j]
+        + ["valid", "faults"]
+    )
+    write_estimates(tmp_path / "e.npz", res)
+    with np.load(tmp_path / "e.npz") as z:
+        assert set(z.files) == {"velocity", "tau_ext", "sliding", "joint_names", *header}
+        for field in ("velocity", "tau_ext", "sliding"):
+            np.testing.assert_array_equal(z[field], getattr(res, field))
+            np.testing.assert_array_equal(z[f"{field}_joint2"], getattr(res, field)[:, 1])
+
+
+@pytest.mark.parametrize("suffix", ["csv", "npz"])
+def test_read_estimates_round_trip_is_exact(suffix, paper_arm, sim, tmp_path):
+    res = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=1e-3).estimate(
+        sim.q, sim.tau
+    )
+    assert not res.valid.all() and res.valid.any()  # the start-up rule flags the first samples
+    path = write_estimates(tmp_path / f"e.{suffix}", res)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the current names read without a warning
+        back = read_estimates(path, observer="ismo")
+    assert back.joint_names == res.joint_names and back.observer == "ismo"
+    for field in ("t", "velocity", "tau_ext", "sliding", "faults", "valid"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(res, field), field)
+    assert ismo.read_estimates is read_estimates
+
+
+def _old_release_files(res: ismo.ObserverResult, folder: Path) -> tuple[Path, Path]:
+    """The files an earlier release wrote: v_/s_ columns, NPZ keys v, s, v_<joint>, s_<joint>."""
+    names = list(res.joint_names)
+    header = (
+        ["t"]
+        + [f"v_{n}" for n in names]
+        + [f"tau_ext_{n}" for n in names]
+        + [f"s_{n}" for n in names]
+        + ["valid", "faults"]
+    )
+    table = np.column_stack(
+        [res.t, res.velocity, res.tau_ext, res.sliding, res.valid.astype(int), res.faults]
+    )
+    csv_path = folder / "old.csv"
+    with csv_path.open("w", newline="") as fh:
+        fh.write(",".join(header) + "\n")
+        for row in table:
+            fh.write(",".join(repr(float(x)) for x in row) + "\n")
+    arrays = {"t": res.t, "v": res.velocity, "tau_ext": res.tau_ext, "s": res.sliding}
+    arrays.update(valid=res.valid, faults=res.faults, joint_names=np.array(names))
+    for j, n in enumerate(names):
+        arrays.update({f"v_{n}": res.velocity[:, j], f"s_{n}": res.sliding[:, j]})
+    npz_path = folder / "old.npz"
+    np.savez(npz_path, **arrays)
+    return csv_path, npz_path
+
+
+def test_read_estimates_reads_old_names_with_a_deprecation_warning(paper_arm, sim, tmp_path):
+    res = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=1e-3).estimate(
+        sim.q, sim.tau
+    )
+    old_csv, old_npz = _old_release_files(res, tmp_path)
+    for path, old, new in ((old_csv, "v_<joint>", "velocity_<joint>"), (old_npz, "v", "velocity")):
+        with pytest.warns(DeprecationWarning) as record:
+            back = read_estimates(path)
+        messages = [str(w.message) for w in record]
+        assert len(messages) == 2, messages  # one for the velocity, one for the sliding
+        assert f"names {new!r} {old!r}" in messages[0] and "next release" in messages[0]
+        assert record[0].filename == __file__  # points at the caller
+        for field in ("t", "velocity", "tau_ext", "sliding", "faults"):
+            np.testing.assert_array_equal(getattr(back, field), getattr(res, field), field)
+
+
+def test_read_estimates_errors(paper_arm, sim, tmp_path):
+    res = ismo.IntegralSlidingModeObserver(paper_arm, ismo.ISMOGains.paper(), dt=1e-3).estimate(
+        sim.q, sim.tau
+    )
+    with pytest.raises(LogFormatError, match="unsupported suffix"):
+        read_estimates(tmp_path / "e.json")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        read_estimates(tmp_path / "none.csv")
+    path = write_estimates(tmp_path / "e.csv", res)
+    lines = path.read_text().splitlines()
+    cut = tmp_path / "cut.csv"
+    drop = lines[0].split(",").index("sliding_joint3")
+    cut.write_text("\n".join(",".join(np.delete(ln.split(","), drop)) for ln in lines) + "\n")
+    with pytest.raises(LogFormatError, match=r"lacks 'sliding_<joint>'"):
+        read_estimates(cut)
+    header, first, *rest = lines
+    cells = first.split(",")
+    cells[-2] = "1" if cells[-2] == "0" else "0"  # valid no longer faults == 0
+    edited = tmp_path / "edited.csv"
+    edited.write_text("\n".join([header, ",".join(cells), *rest]) + "\n")
+    with pytest.raises(LogFormatError, match="valid column is not faults == 0"):
+        read_estimates(edited)
+    write_estimates(tmp_path / "e.npz", res)
+    with np.load(tmp_path / "e.npz") as z:
+        arrays = {k: z[k] for k in z.files if k != "sliding"}
+    np.savez(tmp_path / "no_s.npz", **arrays)
+    with pytest.raises(LogFormatError, match="lacks 'sliding'"):
+        read_estimates(tmp_path / "no_s.npz")
+
+
+def test_default_layout_reads_velocity_columns_by_either_name(paper_arm, sim, tmp_path):
+    # The default input layout's v_<joint> (issue 13) may also be velocity_<joint>, the name
+    # of Log.velocity and of the estimates files.
+    names = paper_arm.joint_names
+    path = write_log(tmp_path / "v.csv", sim.t, sim.q, sim.tau, names, v=sim.velocity)
+    text = path.read_text()
+    renamed = tmp_path / "velocity.csv"
+    renamed.write_text(text.replace("v_joint", "velocity_joint", len(names)))
+    log = read_log(renamed, paper_arm)
+    np.testing.assert_array_equal(log.velocity, sim.velocity)
+    assert not any(c.startswith("velocity_") for c in log.ignored_columns)
+    # Both present: v_<joint> is the layout's pattern and is used; the other is ignored.
+    header, *rows = text.splitlines()
+    both = tmp_path / "both.csv"
+    extra = ",".join(f"velocity_{n}" for n in names)
+    both.write_text("\n".join([f"{header},{extra}", *(f"{r},0,0,0" for r in rows)]) + "\n")
+    log = read_log(both, paper_arm)
+    np.testing.assert_array_equal(log.velocity, sim.velocity)
+    assert {f"velocity_{n}" for n in names} <= set(log.ignored_columns)
+    # A layout with its own velocity pattern does not take velocity_<joint>.
+    custom = ismo.io.formats.DEFAULT_FORMAT.replace(v="vel_{joint}")
+    assert read_log(renamed, paper_arm, format=custom).velocity is None
+    # NPZ: the key "velocity" when there is no "v".
+    np.savez(tmp_path / "v.npz", t=sim.t, q=sim.q, tau=sim.tau, velocity=sim.velocity)
+    log = read_log(tmp_path / "v.npz", paper_arm)
+    np.testing.assert_array_equal(log.velocity, sim.velocity)
+    assert log.ignored_columns == ()
 
 
 def test_csv_writer_round_trips_every_float64(paper_arm, tmp_path):

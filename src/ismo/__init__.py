@@ -65,7 +65,7 @@ from ismo.io.config import (
     save_report,
 )
 from ismo.io.gain_cache import DefaultGains, default_gains
-from ismo.io.logs import Log, read_log, write_estimates
+from ismo.io.logs import Log, read_estimates, read_log, write_estimates
 from ismo.model.friction import Friction
 from ismo.model.plausibility import check_positions_plausible
 from ismo.model.robot import JointLimits, Robot
@@ -179,6 +179,7 @@ __all__ = [
     "load_report",
     "lyapunov_trace",
     "make_observer",
+    "read_estimates",
     "read_log",
     "save_bounds",
     "save_gains",

@@ -286,8 +286,8 @@ def add_log_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group(
         "log layout",
         "Which column holds what (default: t [s], q_<joint>, tau_<joint>, optional "
-        "tau_ext_<joint> and v_<joint>). Column patterns take {i} (0-based joint index) or "
-        "{joint} (joint name); '' drops an optional signal.",
+        "tau_ext_<joint> and v_<joint> or velocity_<joint>). Column patterns take {i} "
+        "(0-based joint index) or {joint} (joint name); '' drops an optional signal.",
     )
     g.add_argument(
         "--preset",
@@ -531,14 +531,17 @@ def build_parser() -> argparse.ArgumentParser:
             "sensors (a Franka's tau_J, not tau_J_d), otherwise motor current times torque "
             "constant (docs/logs.md).\n\n"
             "Log formats: CSV with header t [s], q_<joint> [rad], tau_<joint> [N m] (optional "
-            "reference tau_ext_<joint> [N m], v_<joint> [rad/s]; other columns are ignored "
-            "and reported), or any other layout with --preset / --q-column ...; NPZ with "
-            "arrays t (N,), q (N, n), tau (N, n) and optional joint_names; a ROS 2 bag folder "
+            "reference tau_ext_<joint> [N m], v_<joint> or velocity_<joint> [rad/s]; other "
+            "columns are ignored and reported), or any other layout with --preset / "
+            "--q-column ...; NPZ with arrays t (N,), q (N, n), tau (N, n) and optional "
+            "joint_names; a ROS 2 bag folder "
             "(sqlite3 or MCAP, needs ismo[ros]) with sensor_msgs/msg/JointState on "
             "/joint_states. The observer runs on the log's own timestamps: its gap rules "
             "mark the samples after a gap invalid.\n\n"
-            "Output: CSV/NPZ with t [s], v_<joint> [rad/s], tau_ext_<joint> [N m], "
-            "s_<joint> [rad], valid (0/1) and faults (ismo.Fault bits)."
+            "Output: CSV/NPZ with t [s], velocity_<joint> [rad/s], tau_ext_<joint> [N m], "
+            "sliding_<joint> [rad] (the switching function s), valid (0/1) and faults "
+            "(ismo.Fault bits); ismo.read_estimates reads it back. Files of earlier "
+            "releases named the velocity v_<joint> and s_<joint>."
         ),
         formatter_class=_Formatter,
     )

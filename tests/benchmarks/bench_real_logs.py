@@ -139,17 +139,7 @@ def beam(folder: Path, out: Path) -> bool:
             all_ok = False
             continue
         log = read_log(log_path, robot, format="franka", resample=False)
-        with np.load(est) as z:
-            res = ismo.ObserverResult(
-                t=z["t"],
-                velocity=z["v"],
-                tau_ext=z["tau_ext"],
-                sliding=z["s"],
-                joint_names=tuple(str(j) for j in z["joint_names"]),
-                observer="ismo",
-                faults=z["faults"],
-            )
-            assert np.array_equal(res.valid, z["valid"]), "valid must be faults == 0"
+        res = ismo.read_estimates(est, observer="ismo")  # checks valid == (faults == 0)
         c = comparison(res, log.tau_ext)
         worst = float(np.max(np.abs(c["bias"])))
         ok = worst <= BIAS_TARGET
@@ -267,8 +257,8 @@ def gaz(folder: Path, out: Path) -> bool:
         if not path.exists():
             rows.append((label, None, None, "failed"))
             continue
-        with np.load(path) as z:
-            tau, valid = z["tau_ext"], z["valid"]
+        est_run = ismo.read_estimates(path)
+        tau, valid = est_run.tau_ext, est_run.valid
         rows.append(
             (
                 label,

@@ -5,7 +5,9 @@ A :class:`LogFormat` tells :func:`ismo.read_log` where to find each signal of a 
     * ``time`` [the unit of ``time_unit``]: the time column (or file);
     * ``q`` [rad], ``tau`` [N m]: required, one column per joint;
     * ``v`` [rad/s] (measured velocity) and ``reference`` [N m] (an external-torque
-      estimate or truth to compare against): optional unless listed in ``required``.
+      estimate or truth to compare against): optional unless listed in ``required``. The
+      default velocity columns ``v_<joint>`` may also be named ``velocity_<joint>``, the
+      name :func:`ismo.write_estimates` gives the estimated velocity.
 
 Joint column patterns use ``{i}`` for the 0-based joint index in the model's joint order
 (``q[{i}]`` → ``q[0]`` … ``q[6]``) or ``{joint}`` for the joint name
@@ -57,7 +59,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -69,6 +71,7 @@ __all__ = [
     "PRESETS",
     "SIGNALS",
     "TIME_UNITS",
+    "VELOCITY_ALIAS",
     "LogFormat",
     "load_log_format",
     "preset",
@@ -79,6 +82,11 @@ TIME_UNITS: Mapping[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 #: The signals a format maps, in reading order.
 SIGNALS = ("q", "tau", "v", "reference")
 _OPTIONAL = ("v", "reference")
+#: The default velocity columns ``v_<joint>`` [rad/s], and the name they may also have:
+#: ``velocity_<joint>``, as :class:`ismo.ObserverResult` and the estimates files name the
+#: velocity (:meth:`LogFormat.columns_in`).
+_DEFAULT_V = "v_{joint}"
+VELOCITY_ALIAS = "velocity_{joint}"
 
 
 @dataclass(frozen=True)
@@ -93,6 +101,8 @@ class LogFormat:
         tau: pattern of the joint torque columns [N m after ``tau_scale``]: the measured
             joint torque where the robot has torque sensors.
         v: pattern of measured joint velocity columns [rad/s after ``v_scale``], or None.
+            The default ``v_{joint}`` also reads ``velocity_{joint}`` columns
+            (:meth:`columns_in`).
         reference: pattern of a reference external torque [N m after
             ``reference_scale``] (an estimate to compare against), or None.
         q_scale: factor applied to q [-] (π/180 for degrees).
@@ -114,7 +124,7 @@ class LogFormat:
     time_unit: str = "s"
     q: str = "q_{joint}"
     tau: str = "tau_{joint}"
-    v: str | None = "v_{joint}"
+    v: str | None = _DEFAULT_V
     reference: str | None = "tau_ext_{joint}"
     q_scale: float = 1.0
     tau_scale: float = 1.0
@@ -221,6 +231,22 @@ class LogFormat:
         if pattern is None:
             return []
         return [pattern.format(i=i, joint=j) for i, j in enumerate(joint_names)]
+
+    def columns_in(
+        self, signal: str, joint_names: tuple[str, ...] | list[str], header: Collection[str]
+    ) -> list[str]:
+        """Return the columns of ``signal`` to read from a table with the given header.
+
+        :meth:`columns`, except for the default velocity pattern ``v_{joint}``: a header
+        without those columns but with ``velocity_{joint}`` (:data:`VELOCITY_ALIAS`,
+        ismo's own name of the quantity) gives these.
+        """
+        wanted = self.columns(signal, joint_names)
+        if signal == "v" and self.v == _DEFAULT_V and not all(c in header for c in wanted):
+            alias = [VELOCITY_ALIAS.format(i=i, joint=j) for i, j in enumerate(joint_names)]
+            if all(c in header for c in alias):
+                return alias
+        return wanted
 
     def replace(self, **changes: Any) -> LogFormat:
         """Return a copy with some fields changed (validated again)."""

@@ -4,11 +4,13 @@ Input logs (:func:`read_log`):
 
     * **CSV** with a header row: ``t`` [s], ``q_<joint>`` [rad] and ``tau_<joint>`` [N m]
       for every joint of the model, matched by joint name. Optional truth columns
-      ``tau_ext_<joint>`` [N m] and ``v_<joint>`` [rad/s] are kept for comparison; every
-      other column is ignored and its name is reported in :attr:`Log.ignored_columns`.
+      ``tau_ext_<joint>`` [N m] and ``v_<joint>`` [rad/s] (or ``velocity_<joint>``, the
+      name of :attr:`Log.velocity`) are kept for comparison; every other column is ignored
+      and its name is reported in :attr:`Log.ignored_columns`.
     * **NPZ** with arrays ``t`` (N,), ``q`` (N, n), ``tau`` (N, n), an optional
       ``joint_names`` (n,) that maps the columns to the model by name (without it the columns
-      must be in model order), and optional truth arrays ``tau_ext`` and ``v``.
+      must be in model order), and optional truth arrays ``tau_ext`` and ``v`` (or
+      ``velocity``).
     * **ROS 2 bag** (a folder with ``metadata.yaml``, sqlite3 or MCAP storage, or a single
       ``.db3``/``.mcap`` file), read with the pure-Python ``rosbags`` library (extra
       ``ismo[ros]``, no ROS install): ``sensor_msgs/msg/JointState`` messages on
@@ -45,10 +47,13 @@ decide (``Observer.estimate(..., t=log.t)``); the command line does this.
 An interval longer than ``gap_threshold``·dt is refused with :class:`LogFormatError` unless
 ``allow_gaps=True``.
 
-Output (:func:`write_estimates`): CSV with the columns ``t``, ``v_<joint>``,
-``tau_ext_<joint>``, ``s_<joint>``, ``valid`` and ``faults``; NPZ with the same keys (one
-1-D array per column), plus the stacked arrays ``v``, ``tau_ext``, ``s`` (N, nv) and
-``joint_names``. Both are written to a temporary file and renamed.
+Output (:func:`write_estimates`), named as :class:`ismo.ObserverResult`'s fields: CSV with
+the columns ``t``, ``velocity_<joint>``, ``tau_ext_<joint>``, ``sliding_<joint>``,
+``valid`` and ``faults``; NPZ with the same keys (one 1-D array per column), plus the
+stacked arrays ``velocity``, ``tau_ext``, ``sliding`` (N, nv) and ``joint_names``. Both are
+written to a temporary file and renamed. :func:`read_estimates` reads either back into an
+:class:`~ismo.ObserverResult`; it still reads the names of earlier releases (``v_<joint>``,
+``s_<joint>``; NPZ ``v``, ``s``) with a :class:`DeprecationWarning`.
 """
 
 from __future__ import annotations
@@ -58,7 +63,7 @@ import math
 import os
 import warnings
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -69,7 +74,7 @@ from numpy.typing import NDArray
 from ismo._types import FloatArray
 from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
 from ismo.io.formats import DEFAULT_FORMAT, LogFormat, preset
-from ismo.io.readers import RawLog, read_table
+from ismo.io.readers import RawLog, _read_columns, read_table
 from ismo.io.readers import read_files as read_files
 from ismo.io.timestamps import (
     TimestampRepairs,
@@ -89,12 +94,14 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_GAP_THRESHOLD",
     "DEFAULT_TOPIC",
+    "ESTIMATE_FIELDS",
     "Log",
     "RepeatedSamplesWarning",
     "ResampledLogWarning",
     "TimestampRepairWarning",
     "estimates_columns",
     "log_format",
+    "read_estimates",
     "read_log",
     "resample_uniform",
     "write_estimates",
@@ -370,8 +377,10 @@ def _read_npz(path: Path, robot: Robot) -> _Raw:
         )
     t = _float_array(path, "t", arrays["t"]).reshape(-1)
     n = t.shape[0]
+    # The velocity is "v", or "velocity" (ObserverResult's name) when there is no "v".
+    vkey = "v" if "v" in arrays or "velocity" not in arrays else "velocity"
     ignored: list[str] = [
-        k for k in arrays if k not in ("t", "q", "tau", "tau_ext", "v", "joint_names")
+        k for k in arrays if k not in ("t", "q", "tau", "tau_ext", vkey, "joint_names")
     ]
     if "joint_names" in arrays:
         file_names = [str(x) for x in np.asarray(arrays["joint_names"]).reshape(-1)]
@@ -401,7 +410,7 @@ def _read_npz(path: Path, robot: Robot) -> _Raw:
         q=cols("q"),
         tau=cols("tau"),
         tau_ext=cols("tau_ext") if "tau_ext" in arrays else None,
-        v=cols("v") if "v" in arrays else None,
+        v=cols(vkey) if vkey in arrays else None,
         ignored=tuple(ignored),
     )
 
@@ -736,28 +745,35 @@ def resample_uniform(
     )
 
 
-# -- writing --------------------------------------------------------------------------------
+# -- estimates files -----------------------------------------------------------------------
+#: The per-joint quantities of an estimates file, named as :class:`ismo.ObserverResult`'s
+#: fields: joint velocity x̂2 [rad/s], external torque d̂_ext [N m], switching function s
+#: [rad]. CSV columns ``<field>_<joint>``; NPZ keys ``<field>`` (N, nv) and
+#: ``<field>_<joint>``.
+ESTIMATE_FIELDS: tuple[str, ...] = ("velocity", "tau_ext", "sliding")
+#: Names of these fields in the files of earlier releases: read with a DeprecationWarning
+#: by :func:`read_estimates`, removed in the next release.
+_OLD_ESTIMATE_NAMES: dict[str, str] = {"velocity": "v", "sliding": "s"}
+
+
 def estimates_columns(joint_names: Sequence[str]) -> list[str]:
     """Return the output CSV header.
 
-    ``t``, ``v_<joint>``, ``tau_ext_<joint>``, ``s_<joint>``, ``valid``, ``faults``.
+    ``t``, ``velocity_<joint>``, ``tau_ext_<joint>``, ``sliding_<joint>``, ``valid``,
+    ``faults`` (:data:`ESTIMATE_FIELDS`).
     """
-    return (
-        ["t"]
-        + [f"v_{j}" for j in joint_names]
-        + [f"tau_ext_{j}" for j in joint_names]
-        + [f"s_{j}" for j in joint_names]
-        + ["valid", "faults"]
-    )
+    return ["t"] + [f"{f}_{j}" for f in ESTIMATE_FIELDS for j in joint_names] + ["valid", "faults"]
 
 
 def write_estimates(path: str | Path, result: ObserverResult) -> Path:
     """Write an observer result to ``.csv`` or ``.npz`` (format by suffix).
 
-    CSV columns: ``t`` [s], ``v_<joint>`` [rad/s], ``tau_ext_<joint>`` [N m], ``s_<joint>``
-    [rad], ``valid`` (1 for a clean estimate, 0 where a fault affects it) and ``faults``
-    (the :class:`ismo.Fault` bits as an integer). NPZ: the same keys as 1-D arrays, plus
-    ``v``, ``tau_ext``, ``s`` (N, nv) and ``joint_names``.
+    CSV columns: ``t`` [s], ``velocity_<joint>`` [rad/s], ``tau_ext_<joint>`` [N m],
+    ``sliding_<joint>`` [rad], ``valid`` (1 for a clean estimate, 0 where a fault affects
+    it) and ``faults`` (the :class:`ismo.Fault` bits as an integer). NPZ: the same keys as
+    1-D arrays, plus ``velocity``, ``tau_ext``, ``sliding`` (N, nv) and ``joint_names``.
+    The names are :class:`ismo.ObserverResult`'s; :func:`read_estimates` reads the file
+    back.
 
     The file is written under a temporary name beside ``path`` and renamed at the end, so
     an interrupted write leaves no truncated file under ``path``. Lines end in a line feed.
@@ -782,29 +798,174 @@ def write_estimates(path: str | Path, result: ObserverResult) -> Path:
     names = list(result.joint_names)
     valid = np.asarray(result.valid, dtype=bool)
     faults = np.asarray(result.faults, dtype=np.uint8)
+    fields = {f: np.asarray(getattr(result, f)) for f in ESTIMATE_FIELDS}
     out.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".csv":
-        blocks = [result.t.reshape(-1, 1), result.velocity, result.tau_ext, result.sliding]
+        blocks = [result.t.reshape(-1, 1), *fields.values()]
         ints = np.column_stack([valid.astype(np.int64), faults.astype(np.int64)])
         _write_csv(out, estimates_columns(names), blocks, ints)
     else:
-        arrays: dict[str, Any] = {
-            "t": result.t,
-            "v": result.velocity,
-            "tau_ext": result.tau_ext,
-            "s": result.sliding,
-            "valid": valid,
-            "faults": faults,
-            "joint_names": np.array(names, dtype=str),
-        }
-        for j, n in enumerate(names):
-            arrays[f"v_{n}"] = result.velocity[:, j]
-            arrays[f"tau_ext_{n}"] = result.tau_ext[:, j]
-            arrays[f"s_{n}"] = result.sliding[:, j]
+        arrays: dict[str, Any] = {"t": result.t, **fields, "valid": valid, "faults": faults}
+        arrays["joint_names"] = np.array(names, dtype=str)
+        for f, a in fields.items():
+            for j, n in enumerate(names):
+                arrays[f"{f}_{n}"] = a[:, j]
         _atomic_savez(out, arrays)
     return out
 
 
+def read_estimates(path: str | Path, *, observer: str = "unknown") -> ObserverResult:
+    """Read an estimates file of :func:`write_estimates` (``.csv`` or ``.npz``).
+
+    The joints are those of the ``tau_ext_<joint>`` columns (CSV) or ``joint_names``
+    (NPZ), in the file's order. Files of earlier releases, which named the velocity
+    ``v``/``v_<joint>`` and the switching function ``s``/``s_<joint>``, are still read,
+    with a :class:`DeprecationWarning` (removed in the next release).
+
+    Args:
+        path: the file.
+        observer: the name to give :attr:`ObserverResult.observer` (files do not record
+            it).
+
+    Returns:
+        The estimates: t [s], velocity [rad/s], tau_ext [N m], sliding [rad], faults.
+
+    Raises:
+        FileNotFoundError: the path does not exist (a :class:`LogFormatError`).
+        LogFormatError: an unsupported suffix, a missing column or key, or a ``valid``
+            column that is not ``faults == 0``.
+    """
+    from ismo.observers.results import ObserverResult
+
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix not in (".csv", ".npz"):
+        raise LogFormatError(
+            f"Estimates file {str(p)!r} has an unsupported suffix {suffix or '(none)'!r}; "
+            "write_estimates writes .csv or .npz."
+        )
+    if not p.exists():
+        raise _LogNotFoundError(f"Estimates file {str(p)!r} does not exist; check the path.")
+    if suffix == ".csv":
+        names, t, fields, valid, faults = _read_estimates_csv(p)
+    else:
+        names, t, fields, valid, faults = _read_estimates_npz(p)
+    if not np.array_equal(valid.astype(bool), faults == 0):
+        raise LogFormatError(
+            f"Estimates file {str(p)!r}: its valid column is not faults == 0; the file was "
+            "edited or not written by write_estimates."
+        )
+    return ObserverResult(
+        t=t,
+        velocity=fields["velocity"],
+        tau_ext=fields["tau_ext"],
+        sliding=fields["sliding"],
+        joint_names=tuple(names),
+        observer=observer,
+        faults=faults,
+    )
+
+
+def _estimate_name(source: Path, f: str, has: Callable[[str], bool], shown: str) -> str:
+    """The name under which a file holds the field ``f`` of :data:`ESTIMATE_FIELDS`.
+
+    ``f`` itself, or its name of an earlier release (with a DeprecationWarning); ``has``
+    tells whether the file holds a name, ``shown`` formats a name for messages (``"{}"`` for
+    NPZ keys, ``"{}_<joint>"`` for CSV columns).
+    """
+    if has(f):
+        return f
+    old = _OLD_ESTIMATE_NAMES.get(f)
+    if old is not None and has(old):
+        warnings.warn(
+            f"Estimates file {str(source)!r} names {shown.format(f)!r} {shown.format(old)!r}, "
+            "as earlier releases did; it is read, but the old name will not be in the next "
+            "release. Write the file again with ismo.write_estimates.",
+            DeprecationWarning,
+            stacklevel=4,
+        )
+        return old
+    raise LogFormatError(
+        f"Estimates file {str(source)!r} lacks {shown.format(f)!r}; an estimates file holds "
+        f"t, {', '.join(shown.format(x) for x in ESTIMATE_FIELDS)}, valid and faults "
+        "(ismo.write_estimates)."
+    )
+
+
+def _read_estimates_csv(
+    path: Path,
+) -> tuple[list[str], FloatArray, dict[str, FloatArray], FloatArray, NDArray[np.uint8]]:
+    with path.open("r", encoding="utf-8-sig", newline="") as fh:
+        header = [h.strip() for h in fh.readline().rstrip("\r\n").split(",")]
+    prefix = "tau_ext_"
+    names = [h[len(prefix) :] for h in header if h.startswith(prefix)]
+    col = {h: i for i, h in enumerate(header)}
+    missing = [h for h in ("t", "valid", "faults") if h not in col]
+    if missing or not names:
+        raise LogFormatError(
+            f"Estimates file {str(path)!r} lacks the column(s) "
+            f"{', '.join(repr(m) for m in missing) or repr(prefix + '<joint>')} (its header: "
+            f"{', '.join(header[:8])}{' ...' if len(header) > 8 else ''}); an estimates "
+            "file has the columns of ismo.io.logs.estimates_columns (ismo.write_estimates)."
+        )
+    groups: list[list[int]] = [[col["t"]]]
+    for f in ESTIMATE_FIELDS:
+        name = _estimate_name(
+            path, f, lambda x: all(f"{x}_{j}" in col for j in names), "{}_<joint>"
+        )
+        groups.append([col[f"{name}_{j}"] for j in names])
+    groups.append([col["valid"], col["faults"]])
+    blocks = _read_columns(path, str(path), header, groups, ",")
+    ints = blocks[-1]
+    fields = dict(zip(ESTIMATE_FIELDS, blocks[1:-1], strict=True))
+    return names, blocks[0][:, 0], fields, ints[:, 0], _fault_words(path, ints[:, 1])
+
+
+def _read_estimates_npz(
+    path: Path,
+) -> tuple[list[str], FloatArray, dict[str, FloatArray], FloatArray, NDArray[np.uint8]]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: np.asarray(z[k]) for k in z.files}
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        raise LogFormatError(
+            f"Estimates file {str(path)!r} is not a readable .npz file "
+            f"({type(exc).__name__}: {exc})."
+        ) from exc
+    for k in ("t", "joint_names", "valid", "faults"):
+        if k not in arrays:
+            raise LogFormatError(
+                f"Estimates file {str(path)!r} lacks the array {k!r}; an estimates file holds "
+                f"t, joint_names, {', '.join(ESTIMATE_FIELDS)}, valid and faults "
+                "(ismo.write_estimates)."
+            )
+    names = [str(x) for x in arrays["joint_names"].reshape(-1)]
+    t = np.asarray(arrays["t"], dtype=float).reshape(-1)
+    fields: dict[str, FloatArray] = {}
+    for f in ESTIMATE_FIELDS:
+        a = np.asarray(arrays[_estimate_name(path, f, arrays.__contains__, "{}")], dtype=float)
+        if a.shape != (t.shape[0], len(names)):
+            raise LogFormatError(
+                f"Estimates file {str(path)!r}: {f!r} has shape {a.shape}, expected "
+                f"({t.shape[0]}, {len(names)}) (one row per time, one column per joint)."
+            )
+        fields[f] = a
+    valid = np.asarray(arrays["valid"]).reshape(-1)
+    return names, t, fields, valid, _fault_words(path, arrays["faults"].reshape(-1))
+
+
+def _fault_words(path: Path, faults: NDArray[Any]) -> NDArray[np.uint8]:
+    words = np.asarray(faults)
+    as_int = np.rint(words.astype(float)) if words.dtype.kind == "f" else words
+    if not (np.array_equal(as_int, words) and (as_int >= 0).all() and (as_int < 256).all()):
+        raise LogFormatError(
+            f"Estimates file {str(path)!r}: the faults column holds values that are not "
+            "ismo.Fault words (whole numbers 0-255)."
+        )
+    return np.asarray(as_int, dtype=np.uint8)
+
+
+# -- writing --------------------------------------------------------------------------------
 def _temporary(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.partial")
 

@@ -137,7 +137,7 @@ def read_table(path: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawLog
         col = {h: i for i, h in enumerate(header)}
         wanted: dict[str, list[str]] = {"time": [fmt.time]}
         for sig in SIGNALS:
-            wanted[sig] = fmt.columns(sig, names)
+            wanted[sig] = fmt.columns_in(sig, names, col)
         missing_required: list[str] = []
         for sig in ("time", "q", "tau", *fmt.required):
             missing_required += [c for c in wanted[sig] if c not in col]
