@@ -80,4 +80,9 @@ def test_square_pulse_rms_at_equal_delay_is_the_lag_floor(compare: ModuleType, t
 
 
 def test_ismo_has_smaller_reaching_transient_than_smo(compare: ModuleType, case) -> None:  # type: ignore[no-untyped-def]
-    assert compare.reaching(case, "ismo") < compare.reaching(case, "smo")
+    ismo, smo = compare.reaching(case, "ismo"), compare.reaching(case, "smo")
+    assert ismo < smo
+    # docs/comparison.md quotes both. The transient ends before the pulse, so this short
+    # run gives the benchmark's 3 s run's figures.
+    text = " ".join((COMPARE.parents[2] / "docs" / "comparison.md").read_text("utf-8").split())
+    assert f"its transient is {ismo:.0f} N m, against {smo:.0f} N m for the SMO" in text

@@ -278,3 +278,42 @@ def test_gain_design_panda_ball_is_the_committed_bounds() -> None:
     ]["m_min"]
     text = " ".join((ROOT / "docs" / "gain_design.md").read_text(encoding="utf-8").split())
     assert f"a 30 N m ball gives d_O = 30/m_o = {30.0 / m_o:.0f}" in text
+
+
+def _load_script(path: Path, name: str) -> Any:
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_comparison_lag_floor_formula_figures_are_computed() -> None:
+    # docs/comparison.md, "The lag floor on a square pulse": κ of a first-order filter, the
+    # jumps of compare.py's square pulse inside its RMS window, and e_lag at the delay of
+    # the table that bench_docs.py generates.
+    import math
+
+    import numpy as np
+
+    bench = ROOT / "tests" / "benchmarks"
+    compare = _load_script(bench / "compare.py", "_docs_compare")
+    delay = _load_script(bench / "bench_docs.py", "_docs_bench_docs").LAG_FLOOR_DELAY
+    sc = paper_scenario("square", duration=3.0, onsets=(compare.ONSET,))
+    t0, t1 = compare.make_case("square", sc.run(substeps=1), None).window
+    jumps = [x for a, b in sc.disturbance_windows for x in (a, b) if t0 <= x <= t1]
+    z = np.zeros(3)
+    steps = [sc.disturbance(x + 1e-9, z, z) - sc.disturbance(x - 1e-9, z, z) for x in jumps]
+    mean_a2 = float(np.mean(np.square(steps)))
+    kappa = 1.0 / (2.0 * math.log(2.0))
+    e_lag = math.sqrt(len(jumps) * kappa * mean_a2 * delay / (t1 - t0))
+    text = " ".join((ROOT / "docs" / "comparison.md").read_text(encoding="utf-8").split())
+    assert f"κ = 1/(2 ln 2) ≈ {kappa:.2f}." in text
+    assert f"n = {len(jumps)}, mean A² = {mean_a2:.0f} N² m²" in text
+    assert f"T_w = {t1 - t0:.1f} s. At D = {1e3 * delay:.2f} ms" in text
+    assert f"this gives e_lag = {e_lag:.2f} N m with the first-order κ" in text
+    assert f"| at D = {1e3 * delay:.2f} ms | RMS [N m] |" in text

@@ -32,6 +32,18 @@ def _hold(robot: Robot, q_ref: np.ndarray, kp: float = 100.0, kd: float = 20.0):
     return control
 
 
+def _doc_bound(phrase: str) -> float:
+    """The number that follows ``phrase`` in docs/mujoco.md (a measured bound it quotes)."""
+    import re
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "mujoco.md"
+    text = " ".join(doc.read_text(encoding="utf-8").split())
+    m = re.search(re.escape(phrase) + r" (\d+(?:\.\d+)?e-?\d+)", text)
+    assert m is not None, f"docs/mujoco.md no longer says {phrase!r}"
+    return float(m[1])
+
+
 def _point_jacobian(robot: Robot, q: np.ndarray, frame: str, point_world: np.ndarray):
     """3×nv Jacobian of a world point rigidly attached to ``frame``, from Pinocchio."""
     model, data = robot.model, robot.model.createData()
@@ -94,6 +106,9 @@ def test_mass_matrix_and_bias_forces_agree_with_pinocchio(name: str, panda: Robo
         assert mismatch.mass_matrix <= 1e-9 and mismatch.bias <= 1e-9
     assert worst_m <= 1e-9, worst_m
     assert worst_b <= 1e-9, worst_b
+    # docs/mujoco.md quotes the measured differences as rounding, below a bound.
+    bound = _doc_bound("differences are rounding: measured below")
+    assert max(worst_m, worst_b) < bound, (worst_m, worst_b, bound)
     # The check is not vacuous: the bias forces are large on these states.
     assert np.abs(plant.bias_forces(q, v)).max() > 1e-2
 
@@ -146,6 +161,12 @@ def test_push_appears_as_jacobian_transpose_of_the_force(panda: Robot) -> None:
     assert np.array_equal(run.tau_ext_true, run.tau_push)
     assert np.all(run.tau_ext_true[~on] == 0.0)
     assert np.abs(run.tau_ext_true[on]).max() > 1.0
+    # The wrench map inverts it: the push force comes back to rounding (docs/mujoco.md).
+    from ismo.contact import contact_wrench
+
+    force = contact_wrench(panda, run.q_true[on], run.tau_ext_true[on], "panda_hand").force
+    error = float(np.abs(force - run.push_force[on]).max())
+    assert error < _doc_bound("recovers the applied push force to rounding, measured below")
     # The push really acted on the plant: the arm deflects while it is on.
     assert np.abs(run.q_true[on] - Q_HOME).max() > 1e-4
 

@@ -1,7 +1,7 @@
-"""Generate the extraction-filter tables of docs/theory.md from the runs they describe.
+"""Generate the measured tables of the docs from the runs they describe.
 
-Two tables of docs/theory.md ("Extraction filter") are this script's output, each below an
-HTML comment naming it:
+Three tables are this script's output, each below an HTML comment naming it; two in
+docs/theory.md ("Extraction filter"):
 
 * Section IV at 1 kHz (RK4 plant, 10 substeps), Table V gains, x̂(0) = 0, no noise, per
   filter: the settling time of d̂_ext, its worst-joint RMS error after 0.1 s [% of
@@ -11,11 +11,19 @@ HTML comment naming it:
   ``design_gains(contact_force_bound=30, contact_frame="panda_hand", dt=1e-3)``, designed
   once), per filter: the RMS error of |F̂|
   of the worst push from 50 ms after its onset [% of push] and the longest delay to half
-  the push [ms].
+  the push [ms];
+
+and one in docs/comparison.md ("The lag floor on a square pulse"):
+
+* the square pulse (55) of ``tests/benchmarks/compare.py`` (paper arm, 3 s, one pulse at
+  0.5 s), every observer built with ``delay=`` 4.23 ms: the RMS error of d̂_ext [N m]
+  of the lag floor (the true d_ext through a Butterworth low-pass of that half-step delay),
+  of the ISMO, the momentum observer (best τ_v) and the Kalman observer on exact and on
+  quantised q (paper encoder), and the ratio an ISMO without any noise could reach.
 
 Usage:
     python tests/benchmarks/bench_docs.py            # print; exit 1 if the docs differ
-    python tests/benchmarks/bench_docs.py --write    # rewrite the tables in docs/theory.md
+    python tests/benchmarks/bench_docs.py --write    # rewrite the tables in the docs
 
 The Section IV rows of the default filter are also checked by tests/test_docs.py against
 ``ismo reproduce paper``.
@@ -28,7 +36,9 @@ import importlib.util
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +49,9 @@ from ismo.sim.scenarios import paper_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 THEORY = ROOT / "docs" / "theory.md"
+COMPARISON = ROOT / "docs" / "comparison.md"
+#: The half-step delay of the lag-floor table [s] (the ISMO's default delay in issue 5).
+LAG_FLOOR_DELAY = 4.23e-3
 #: (label, extraction_filter, filter_time_constant [s]) of the Section IV table.
 SECTION_IV = (
     ("first order, 2 ms", "first_order", 2e-3),
@@ -99,11 +112,7 @@ def section_iv_rows() -> list[str]:
 
 def panda_rows() -> list[str]:
     """One Markdown row per filter of the Panda force table."""
-    spec = importlib.util.spec_from_file_location("_panda_example", ROOT / "examples/panda.py")
-    assert spec is not None and spec.loader is not None
-    panda = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = panda
-    spec.loader.exec_module(panda)
+    panda = _load(ROOT / "examples/panda.py", "_panda_example")
     gains, _ = panda.panda_gains(panda.load_panda(), panda.DT)
     folder = Path(tempfile.mkdtemp())
     saved = save_gains(gains, folder / "gains.toml")
@@ -121,6 +130,56 @@ def panda_rows() -> list[str]:
     return rows
 
 
+def _load(path: Path, name: str) -> Any:
+    """Import a script that is not a package module (an example, a benchmark)."""
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def lag_floor_rows() -> list[str]:
+    """One Markdown row per line of the lag-floor table of docs/comparison.md."""
+    from ismo.sim.sensors import EncoderQuantization
+
+    compare = _load(ROOT / "tests/benchmarks/compare.py", "_compare_bench")
+    truth = compare.simulate_pulses(3.0)["square"]
+    exact = compare.make_case("square", truth, None)
+    quantised = compare.make_case("square", truth, EncoderQuantization.paper())
+    d = LAG_FLOOR_DELAY
+
+    def rms(case: Any, name: str) -> float:
+        """The RMS error [N m]; the momentum observer's lowest over its τ_v."""
+        best = np.inf
+        for tv in compare.MOMENTUM_TV if name == "momentum" else (None,):
+            res = compare.run(case, name, compare.options(name, case, d, tv))
+            if res is not None:
+                best = min(best, compare.figures(case, res.tau_ext)["rms"])
+        return float(best)
+
+    floor = compare.lag_floor(exact, d)
+    rows = [f"| true d_ext through a Butterworth low-pass of delay D, no observer | {floor:.3f} |"]
+    measured = {}
+    for case, q in ((exact, "exact (unquantised) q"), (quantised, "quantised q (paper encoder)")):
+        for name, label in (
+            ("ismo", "ISMO"),
+            ("momentum", "momentum observer (best τ_v)"),
+            ("kalman", "Kalman observer"),
+        ):
+            measured[name, case is exact] = rms(case, name)
+            rows.append(f"| {label} on {q} | {measured[name, case is exact]:.3f} |")
+    bound = min(floor, measured["ismo", True]) / measured["momentum", False]
+    rows.append(
+        f"| an ISMO without noise: min(floor, ISMO on exact q) / momentum on quantised q | "
+        f"{bound:.2f} |"
+    )
+    for r in rows:
+        print(r, flush=True)
+    return rows
+
+
 def replace_table(text: str, name: str, rows: list[str]) -> str:
     """Replace the body rows of the table under the marker ``name`` by ``rows``."""
     lines = text.split("\n")
@@ -135,25 +194,42 @@ def replace_table(text: str, name: str, rows: list[str]) -> str:
     return "\n".join(lines[:body] + rows + lines[end:])
 
 
+#: Per page, its generated tables: (marker name, the function computing the rows).
+TABLES: dict[Path, tuple[tuple[str, Callable[[], list[str]]], ...]] = {
+    THEORY: (("section-iv-filters", section_iv_rows), ("panda-filters", panda_rows)),
+    COMPARISON: (("lag-floor", lag_floor_rows),),
+}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Compute both tables; print them; compare with (or ``--write`` them into) the docs."""
+    """Compute every table; print them; compare with (or ``--write`` them into) the docs."""
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--write", action="store_true", help="rewrite docs/theory.md")
+    parser.add_argument("--write", action="store_true", help="rewrite the tables in the docs")
+    parser.add_argument(
+        "--only", choices=sorted(p.stem for p in TABLES), default=None, help="one page only"
+    )
     args = parser.parse_args(argv)
-    start = time.perf_counter()
-    text = THEORY.read_text(encoding="utf-8")
-    new = replace_table(text, "section-iv-filters", section_iv_rows())
-    new = replace_table(new, "panda-filters", panda_rows())
-    print(f"computed in {time.perf_counter() - start:.0f} s")
-    if args.write:
-        THEORY.write_text(new, encoding="utf-8")
-        print(f"wrote {THEORY}")
-        return 0
-    if new != text:
-        print("docs/theory.md differs from these tables; rerun with --write")
-        return 1
-    print("docs/theory.md matches")
-    return 0
+    differ = []
+    for page, tables in TABLES.items():
+        if args.only is not None and page.stem != args.only:
+            continue
+        start = time.perf_counter()
+        text = page.read_text(encoding="utf-8")
+        new = text
+        for name, rows in tables:
+            new = replace_table(new, name, rows())
+        rel = page.relative_to(ROOT)
+        print(f"{rel}: computed in {time.perf_counter() - start:.0f} s")
+        if args.write:
+            if new != text:
+                page.write_text(new, encoding="utf-8")
+                print(f"wrote {rel}")
+        elif new != text:
+            print(f"{rel} differs from these tables; rerun with --write")
+            differ.append(rel)
+        else:
+            print(f"{rel} matches")
+    return 1 if differ else 0
 
 
 if __name__ == "__main__":
