@@ -130,10 +130,13 @@ def run(
     gains_file: Path | None = None,
     extraction_filter: str = DEFAULT_EXTRACTION_FILTER,
     delay: float | None = None,
+    disturbance_feedback: bool = True,
 ) -> dict[str, Any]:
     """Simulate, estimate, map to a wrench and detect contacts; return all arrays.
 
     ``delay`` [s], when given, sets the extraction filter and τ instead (``delay=``).
+    ``disturbance_feedback=False`` runs the filter as extraction alone (the ISMO's
+    ``disturbance_feedback``; docs/theory.md, "Extraction filter").
     """
     robot = load_panda()
     gains, source = panda_gains(robot, DT, gains_file)
@@ -159,10 +162,17 @@ def run(
     q_meas = sim.q if quant is None else measure(sim.q, quant)
     if delay is None:
         observer = ismo.IntegralSlidingModeObserver(
-            robot, gains, DT, filter_time_constant=filter_tau, extraction_filter=extraction_filter
+            robot,
+            gains,
+            DT,
+            filter_time_constant=filter_tau,
+            extraction_filter=extraction_filter,
+            disturbance_feedback=disturbance_feedback,
         )
     else:
-        observer = ismo.IntegralSlidingModeObserver(robot, gains, DT, delay=delay)
+        observer = ismo.IntegralSlidingModeObserver(
+            robot, gains, DT, delay=delay, disturbance_feedback=disturbance_feedback
+        )
     est = observer.estimate(q_meas, sim.tau)
     wrench_hat = contact_wrench(robot, sim.q, est.tau_ext, FRAME)
     wrench_true = np.array([applied_wrench(t) for t in sim.t])

@@ -196,6 +196,22 @@ def test_reproduction_table_is_what_the_command_writes(metrics) -> None:
     assert [r[0] for r in rows] == list(metrics)
     for r in rows:
         assert r[1:] == metrics[r[0]][:-1], r[0]  # the doc drops the figure column
+    # The prose below the table quotes the square pulse's slowest recovery.
+    recoveries = [int(x.split(" at ")[0]) for x in metrics["(55) implicit"][5].split(",")]
+    text = " ".join((ROOT / "docs" / "reproduction.md").read_text(encoding="utf-8").split())
+    assert f"and back within {max(recoveries)} ms." in text
+
+
+def test_readme_default_delay_is_measured() -> None:
+    # README.md quotes the delay of the default ISMO (Table V, 1 kHz), which
+    # ismo.observers.bandwidth measures on its unit joint.
+    import ismo
+    from ismo.observers.bandwidth import calibration_joint, half_step_delay
+
+    obs = ismo.IntegralSlidingModeObserver(calibration_joint(), ismo.ISMOGains.paper(), dt=1e-3)
+    delay = half_step_delay(obs, duration=0.1)
+    text = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+    assert f"the ISMO's default {1e3 * delay:.1f} ms is fine" in text
 
 
 def _rms(cells: list[str]) -> list[float]:
