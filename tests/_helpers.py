@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.util
 import inspect
 import re
+import sys
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -141,3 +145,13 @@ def assert_title_clear_of_headings(fig: Any) -> None:
         if ax.get_title():
             heading = ax.title.get_window_extent(renderer)
             assert not box.overlaps(heading), f"suptitle overlaps {ax.get_title()!r}"
+
+
+def load_script(path: Path, name: str) -> ModuleType:
+    """Import a script that is not a package module (an example, a benchmark) as ``name``."""
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up here
+    spec.loader.exec_module(module)
+    return module

@@ -29,6 +29,7 @@ import pytest
 
 matplotlib.use("Agg")
 
+from _helpers import load_script  # noqa: E402
 from ismo.cli import main as ismo_main  # noqa: E402
 from ismo.io.logs import write_log  # noqa: E402
 from ismo.sim.scenarios import paper_scenario  # noqa: E402
@@ -296,18 +297,6 @@ def test_gain_design_panda_ball_is_the_committed_bounds() -> None:
     assert f"a 30 N m ball gives d_O = 30/m_o = {30.0 / m_o:.0f}" in text
 
 
-def _load_script(path: Path, name: str) -> Any:
-    import importlib.util
-    import sys
-
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_comparison_lag_floor_formula_figures_are_computed() -> None:
     # docs/comparison.md, "The lag floor on a square pulse": κ of a first-order filter, the
     # jumps of compare.py's square pulse inside its RMS window, and e_lag at the delay of
@@ -317,8 +306,8 @@ def test_comparison_lag_floor_formula_figures_are_computed() -> None:
     import numpy as np
 
     bench = ROOT / "tests" / "benchmarks"
-    compare = _load_script(bench / "compare.py", "_docs_compare")
-    delay = _load_script(bench / "bench_docs.py", "_docs_bench_docs").LAG_FLOOR_DELAY
+    compare = load_script(bench / "compare.py", "_docs_compare")
+    delay = load_script(bench / "bench_docs.py", "_docs_bench_docs").LAG_FLOOR_DELAY
     sc = paper_scenario("square", duration=3.0, onsets=(compare.ONSET,))
     t0, t1 = compare.make_case("square", sc.run(substeps=1), None).window
     jumps = [x for a, b in sc.disturbance_windows for x in (a, b) if t0 <= x <= t1]

@@ -447,6 +447,9 @@ def test_read_estimates_errors(paper_arm, sim, tmp_path):
     np.savez(tmp_path / "no_s.npz", **arrays)
     with pytest.raises(LogFormatError, match="lacks 'sliding'"):
         read_estimates(tmp_path / "no_s.npz")
+    (tmp_path / "bad.npz").write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(LogFormatError, match="not a readable .npz file"):
+        read_estimates(tmp_path / "bad.npz")
 
 
 def test_default_layout_reads_velocity_columns_by_either_name(paper_arm, sim, tmp_path):

@@ -360,15 +360,7 @@ def _missing(kind: str, source: Path, missing: Sequence[str], expected: Sequence
 
 def _read_npz(path: Path, robot: Robot) -> _Raw:
     names = robot.joint_names
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: np.asarray(z[k]) for k in z.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        # numpy raises all of these for truncated or corrupted archives
-        raise LogFormatError(
-            f"Log {str(path)!r} is not a readable .npz file ({type(exc).__name__}: {exc}); "
-            "write it with numpy.savez(path, t=..., q=..., tau=...)."
-        ) from exc
+    arrays = _load_npz(path, "Log", "; write it with numpy.savez(path, t=..., q=..., tau=...)")
     missing = [k for k in ("t", "q", "tau") if k not in arrays]
     if missing:
         raise LogFormatError(
@@ -413,6 +405,18 @@ def _read_npz(path: Path, robot: Robot) -> _Raw:
         v=cols(vkey) if vkey in arrays else None,
         ignored=tuple(ignored),
     )
+
+
+def _load_npz(path: Path, what: str, hint: str) -> dict[str, NDArray[Any]]:
+    """Every array of an NPZ file; a damaged file is a LogFormatError (``what``, ``hint``)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k]) for k in z.files}
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        # numpy raises all of these for truncated or corrupted archives
+        raise LogFormatError(
+            f"{what} {str(path)!r} is not a readable .npz file ({type(exc).__name__}: {exc}){hint}."
+        ) from exc
 
 
 def _float_array(path: Path, key: str, a: NDArray[Any]) -> FloatArray:
@@ -789,12 +793,7 @@ def write_estimates(path: str | Path, result: ObserverResult) -> Path:
         LogFormatError: the suffix is neither ``.csv`` nor ``.npz``.
     """
     out = Path(path)
-    suffix = out.suffix.lower()
-    if suffix not in (".csv", ".npz"):
-        raise LogFormatError(
-            f"Output {str(out)!r} has an unsupported suffix {suffix or '(none)'!r}; "
-            "use .csv or .npz."
-        )
+    suffix = _estimates_suffix(out, "Output", "use .csv or .npz")
     names = list(result.joint_names)
     valid = np.asarray(result.valid, dtype=bool)
     faults = np.asarray(result.faults, dtype=np.uint8)
@@ -838,12 +837,7 @@ def read_estimates(path: str | Path, *, observer: str = "unknown") -> ObserverRe
     from ismo.observers.results import ObserverResult
 
     p = Path(path)
-    suffix = p.suffix.lower()
-    if suffix not in (".csv", ".npz"):
-        raise LogFormatError(
-            f"Estimates file {str(p)!r} has an unsupported suffix {suffix or '(none)'!r}; "
-            "write_estimates writes .csv or .npz."
-        )
+    suffix = _estimates_suffix(p, "Estimates file", "write_estimates writes .csv or .npz")
     if not p.exists():
         raise _LogNotFoundError(f"Estimates file {str(p)!r} does not exist; check the path.")
     if suffix == ".csv":
@@ -864,6 +858,16 @@ def read_estimates(path: str | Path, *, observer: str = "unknown") -> ObserverRe
         observer=observer,
         faults=faults,
     )
+
+
+def _estimates_suffix(path: Path, what: str, fix: str) -> str:
+    """The suffix of an estimates file, ``".csv"`` or ``".npz"``; else LogFormatError."""
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".npz"):
+        raise LogFormatError(
+            f"{what} {str(path)!r} has an unsupported suffix {suffix or '(none)'!r}; {fix}."
+        )
+    return suffix
 
 
 def _estimate_name(source: Path, f: str, has: Callable[[str], bool], shown: str) -> str:
@@ -924,14 +928,7 @@ def _read_estimates_csv(
 def _read_estimates_npz(
     path: Path,
 ) -> tuple[list[str], FloatArray, dict[str, FloatArray], FloatArray, NDArray[np.uint8]]:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: np.asarray(z[k]) for k in z.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        raise LogFormatError(
-            f"Estimates file {str(path)!r} is not a readable .npz file "
-            f"({type(exc).__name__}: {exc})."
-        ) from exc
+    arrays = _load_npz(path, "Estimates file", "")
     for k in ("t", "joint_names", "valid", "faults"):
         if k not in arrays:
             raise LogFormatError(
