@@ -155,3 +155,16 @@ def load_script(path: Path, name: str) -> ModuleType:
     sys.modules[spec.name] = module  # dataclasses look their module up here
     spec.loader.exec_module(module)
     return module
+
+
+def doc_bound(page: str, phrase: str) -> float:
+    """The number right after ``phrase`` in ``docs/<page>``: a bound on a measured figure.
+
+    Tests that compute the figure check it against this bound, so the page cannot quote a
+    figure the code no longer meets.
+    """
+    doc = Path(__file__).resolve().parents[1] / "docs" / page
+    text = " ".join(doc.read_text(encoding="utf-8").split())
+    m = re.search(re.escape(phrase) + r" (\d+(?:\.\d+)?e-?\d+)", text)
+    assert m is not None, f"docs/{page} no longer says {phrase!r} followed by a number"
+    return float(m[1])

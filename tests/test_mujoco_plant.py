@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from _helpers import doc_bound
 from ismo import InvalidParameterError, MissingDependencyError, Robot, simulate
 from ismo.sim.sensors import EncoderQuantization
 
@@ -30,18 +31,6 @@ def _hold(robot: Robot, q_ref: np.ndarray, kp: float = 100.0, kd: float = 20.0):
         return robot.mass_matrix(q) @ (kp * (q_ref - q) - kd * v) + robot.nonlinear_effects(q, v)
 
     return control
-
-
-def _doc_bound(phrase: str) -> float:
-    """The number that follows ``phrase`` in docs/mujoco.md (a measured bound it quotes)."""
-    import re
-    from pathlib import Path
-
-    doc = Path(__file__).resolve().parents[1] / "docs" / "mujoco.md"
-    text = " ".join(doc.read_text(encoding="utf-8").split())
-    m = re.search(re.escape(phrase) + r" (\d+(?:\.\d+)?e-?\d+)", text)
-    assert m is not None, f"docs/mujoco.md no longer says {phrase!r}"
-    return float(m[1])
 
 
 def _point_jacobian(robot: Robot, q: np.ndarray, frame: str, point_world: np.ndarray):
@@ -107,7 +96,7 @@ def test_mass_matrix_and_bias_forces_agree_with_pinocchio(name: str, panda: Robo
     assert worst_m <= 1e-9, worst_m
     assert worst_b <= 1e-9, worst_b
     # docs/mujoco.md quotes the measured differences as rounding, below a bound.
-    bound = _doc_bound("differences are rounding: measured below")
+    bound = doc_bound("mujoco.md", "differences are rounding: measured below")
     assert max(worst_m, worst_b) < bound, (worst_m, worst_b, bound)
     # The check is not vacuous: the bias forces are large on these states.
     assert np.abs(plant.bias_forces(q, v)).max() > 1e-2
@@ -166,7 +155,8 @@ def test_push_appears_as_jacobian_transpose_of_the_force(panda: Robot) -> None:
 
     force = contact_wrench(panda, run.q_true[on], run.tau_ext_true[on], "panda_hand").force
     error = float(np.abs(force - run.push_force[on]).max())
-    assert error < _doc_bound("recovers the applied push force to rounding, measured below")
+    quoted = doc_bound("mujoco.md", "recovers the applied push force to rounding, measured below")
+    assert error < quoted
     # The push really acted on the plant: the arm deflects while it is on.
     assert np.abs(run.q_true[on] - Q_HOME).max() > 1e-4
 

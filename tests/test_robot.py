@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import yourdfpy
 
+from _helpers import doc_bound
 from conftest import ALPHA, BETA, PANDA_FINGERS, random_state
 from ismo import Friction, Robot, ShapeError
 from ismo.model.robot import robots_dir
@@ -92,18 +93,24 @@ def fd_mass_matrix_dq(robot: Robot, q: np.ndarray, h: float = 1e-6) -> np.ndarra
 
 
 def test_paper_arm_matches_table1_corrected(paper_arm, rng):
+    worst = 0.0
     for _ in range(N_SAMPLES):
         q = rng.uniform(-np.pi, np.pi, 3)
         np.testing.assert_allclose(paper_arm.mass_matrix(q), table1_mass_matrix(q), atol=1e-9)
+        worst = max(worst, float(np.abs(paper_arm.mass_matrix(q) - table1_mass_matrix(q)).max()))
+    assert worst < doc_bound("paper_arm.md", "observed below")  # the page quotes it
 
 
 def test_paper_arm_matches_table2(paper_arm, rng):
+    worst = 0.0
     for _ in range(N_SAMPLES):
         q = rng.uniform(-np.pi, np.pi, 3)
         v = rng.uniform(-3, 3, 3)
         n = paper_arm.coriolis_matrix(q, v) @ v
         np.testing.assert_allclose(n, table2_n(q, v), atol=1e-9)
         np.testing.assert_allclose(paper_arm.nonlinear_effects(q, v), table2_n(q, v), atol=1e-9)
+        worst = max(worst, float(np.abs(paper_arm.nonlinear_effects(q, v) - table2_n(q, v)).max()))
+    assert worst < doc_bound("paper_arm.md", "observed below")  # the page quotes it
 
 
 def test_paper_arm_coriolis_is_christoffel(paper_arm, rng):
