@@ -420,12 +420,12 @@ def docs_pages(figures: dict[str, object]) -> dict[Path, str]:
     worst = [float(np.max(np.abs(b["bias"]))) for b in beams]
     text = docblocks.fill(
         f"prints the log ({_n(first['samples'])} samples, dt = {first['dt'] * 1e3:.3g} ms, the "
-        "ignored columns), the gains used (designed\nfor the hand-less arm and cached, "
-        '"Default gains" above), the validity '
-        f"({first['invalid']} invalid\nsamples: the first {first['startup']} while the "
-        f"observer starts up on the moving arm, then {first['invalid'] - first['startup']} "
-        f"for the {first['gaps']}\ngaps of {_span([lo, hi])} ms it bridged) and, against "
-        "Franka's own estimate with its sign flipped, per\njoint:"
+        'ignored columns), the gains used (designed for the hand-less arm and cached, "Default '
+        f'gains" above), the validity ({first["invalid"]} invalid samples: the first '
+        f"{first['startup']} while the observer starts up on the moving arm, then "
+        f"{first['invalid'] - first['startup']} for the {first['gaps']} gaps of "
+        f"{_span([lo, hi])} ms it bridged) and, against Franka's own estimate with its sign "
+        "flipped, per joint:"
     )
     text += "\n\n```text\n" + "\n".join(first["table"]) + "\n```\n\n"
     after = (
@@ -461,8 +461,6 @@ def docs_pages(figures: dict[str, object]) -> dict[Path, str]:
         "|---|---|",
         f"| rows repeating the previous sample (dropped by the repairs) | {_n(snap.repeated)} |",
         f"| rows with stale positions (dropped by the repairs) | {_n(snap.stale)} |",
-    ]
-    rows += [
         "| intervals between the samples kept: shortest, 99th percentile, longest | "
         f"{short:.2f}, {p99:.2f}, {longest:.1f} ms |",
         "| `--repair-timestamps`: tick, timestamps snapped, largest shift, ticks left as "
