@@ -376,6 +376,7 @@ def gaz_figures(
                               allow_gaps=True)  # fmt: skip
     d = np.diff(raw.t[keep])
     out: dict[str, object] = {
+        "stale_transient": stale_transient(raw, robot, timed.dt),
         "snap": snapped.repairs,
         "velocity": timed.repairs,
         "velocity_max_interval": timed.max_interval,
@@ -387,6 +388,25 @@ def gaz_figures(
         "rms": {label: rms_all for label, rms_all, _, _ in rows},
     }
     return out
+
+
+def stale_transient(raw: ismo.io.readers.RawLog, robot: ismo.Robot, dt: float) -> np.ndarray:
+    """What a stale row left in costs: max |d̂_ext| [N m] over the 30 samples after each.
+
+    The log retimed from the velocity with only the exact repeats dropped (stale rows
+    kept), run through the ISMO with the default gains; one figure per stale row.
+    """
+    from ismo.io.timestamps import repeated_samples, stale_positions, ticks_from_velocity
+
+    rows = np.flatnonzero(~repeated_samples(raw.q, raw.tau, raw.v))
+    q, tau, v = raw.q[rows], raw.tau[rows], raw.v[rows]
+    t, _ = ticks_from_velocity(raw.t[rows], q, v)
+    gains = ismo.default_gains(robot, dt).gains
+    obs = ismo.IntegralSlidingModeObserver(robot, gains, dt=dt)
+    res = obs.estimate(q, tau, t=t)
+    stale = np.flatnonzero(stale_positions(q))
+    peak = np.abs(res.tau_ext).max(axis=1)
+    return np.array([peak[k : k + 30].max() for k in stale if k + 30 <= len(peak)])
 
 
 def _n(x: int) -> str:
@@ -472,6 +492,12 @@ def docs_pages(figures: dict[str, object]) -> dict[Path, str]:
         f"{vel.tick * 1e3:.6g} ms, {_n(vel.missing_ticks)}, "
         f"{g['velocity_max_interval'] * 1e3:.0f} ms |",
     ]
+    st = np.asarray(g["stale_transient"])
+    rows.append(
+        "| stale row left in (retimed from the velocity): max abs(d̂_ext) over the next 30 "
+        f"samples, 10th–90th percentile of the rows | {np.percentile(st, 10):.0f}–"
+        f"{np.percentile(st, 90):.0f} N m |"
+    )
     for label, key in (("snapped", "repaired"), ("timed from the velocity",
                        "--time-from-velocity (info)")):  # fmt: skip
         if rms.get(key) is not None:

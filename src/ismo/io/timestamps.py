@@ -18,8 +18,9 @@ Real loggers rarely write a clean ``t_k = t_0 + k·dt``:
       at rest or creeping, whose q repeats legitimately, steps by about its second
       difference, and one that reverses steps the other way. On the Gaz et al. Panda log
       there are 122 such rows while the arm moves at 0.3–1 rad/s (steps 500–1000 times the
-      median second difference); each left in gives a 30–60 N m transient in the ISMO's
-      estimate. The beam_handling logs, at rest or creeping where q repeats, have none.
+      median second difference); each left in gives a transient of 32–127 N m (10th–90th
+      percentile) in the ISMO's estimate. The beam_handling logs, at rest or creeping where
+      q repeats, have none.
     * **Jitter.** A timestamp taken by the logging computer scatters around the robot's
       regular tick. :func:`tick` estimates the tick robustly: each interval counts as
       m_k = max(1, round(Δt_k / Δt_med)) ticks (Δt_med the median interval), and the tick
