@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
@@ -146,6 +147,10 @@ def test_base_parameter_count_is_regressor_rank(name: str) -> None:
         robot = ismo.Robot.from_example_robot_data("panda").without_subtree("panda_hand")
     base = base_parameters(robot)
     assert base.count == _numeric_rank(robot)
+    # docs/identify.md quotes the count: "(44 for the hand-less Panda, 7 for the paper arm)"
+    doc = " ".join((Path(__file__).resolve().parents[1] / "docs/identify.md").read_text().split())
+    label = "the paper arm" if name == "paper_arm" else "the hand-less Panda"
+    assert re.search(rf"\b{base.count} for {label}\b", doc), (label, base.count)
     pi = standard_parameters(robot)
     rng = np.random.default_rng(2)
     q, v, a = (rng.standard_normal((4, robot.nv)) for _ in range(3))
