@@ -12,10 +12,11 @@ Gains come from ``ismo.design.rule.design_gains(robot, contact_force_bound=30.0,
 contact_frame="panda_hand", dt=1e-3)``, not from Table V (which is for the 3-DOF arm).
 
 Filter. The paper's encoder quantisation reaches d̂_ext differentiated twice; the
-library's default extraction filter (a second-order Butterworth, τ = 2.5 ms) keeps it
-to a few percent of the push for about 5 ms of delay. ``--extraction-filter
-first_order`` shows the paper's filter (25) for comparison, ``--encoder none`` the
-noise-free case.
+extraction filter trades it against delay. The force error per filter, and with the
+library's default (disturbance feedback, critically damped, τ = 1.5 ms), is the Panda
+table of docs/theory.md (``tests/benchmarks/bench_docs.py`` runs this script for it).
+``--extraction-filter first_order`` shows the paper's filter (25) for comparison,
+``--encoder none`` the noise-free case.
 
 Usage:
     python examples/panda.py [--out DIR] [--duration S] [--no-plot] [--substeps N]

@@ -375,3 +375,64 @@ def test_every_generated_block_has_its_generator() -> None:
         )
         assert run.returncode == 0, f"{script} --help: {run.stderr}"
         assert "--write-docs" in run.stdout, f"{script} --help does not offer --write-docs"
+
+
+def test_gain_design_gamma2_table_is_computed() -> None:
+    # docs/gain_design.md's table of c_O/m_o, c_rel_max and Γ2 from (47) against the printed
+    # (35), Γ2 = (1 + margin)·(c_O/m_o)·v̂: the paper arm's bounds computed here, the
+    # Panda's those of examples/gains_panda.toml (test_examples keeps it a fresh design).
+    import ismo
+    from ismo.design.bounds import compute_bounds
+    from ismo.design.rule import design_report
+    from ismo.io.config import load_bounds, load_gains, load_report
+
+    arm = ismo.Robot.paper_arm()
+    b = compute_bounds(arm)
+    rep = design_report(arm, dt=1e-3, disturbance_bound=ismo.NormBall(10.0), bounds=b)
+    v_hat, margin = rep.velocity_hat_bound, rep.margin
+    g35 = (1 + margin) * b.c_max / b.m_min * v_hat
+    text = " ".join((ROOT / "docs" / "gain_design.md").read_text(encoding="utf-8").split())
+    assert margin == 0.25 and "Γ2 for v̂ (margin 0.25)" in text
+    assert (
+        f"| paper arm | {b.c_max / b.m_min:.2f} | {b.c_rel_max:.3g} "
+        f"| {rep.gains.gamma2:.2g}/s (35: {g35:.0f}/s) |"
+    ) in text
+    toml = ROOT / "examples" / "gains_panda.toml"
+    pb, pr = load_bounds(toml), load_report(toml)
+    p35 = (1 + pr.margin) * pb.c_max / pb.m_min * pr.velocity_hat_bound
+    gamma2 = float(load_gains(toml).gamma2)
+    assert (
+        f"| Panda, fingers locked | {pb.c_max / pb.m_min:.0f} | {pb.c_rel_max:.3g} "
+        f"| {gamma2:.0f}/s (35: {p35:.0f}/s) |"
+    ) in text
+    assert f"(Γ2 = {p35:.0f}/s from the printed (35)" in text
+    assert f"would need Γ2 ≈ {round(p35, -2):.0f}/s; with (47) it needs {gamma2:.0f}/s" in text
+
+
+def test_gain_design_panda_force_error_is_the_generated_table() -> None:
+    # docs/gain_design.md: with (47) the Panda's force error is under 10 % with the
+    # Butterworth 2.5 ms extraction, and today's default passes more: the rows of
+    # docs/theory.md's Panda table, which bench_docs.py generates.
+    docblocks = load_script(ROOT / "tests" / "benchmarks" / "docblocks.py", "_docs_docblocks")
+    theory = (ROOT / "docs" / "theory.md").read_text(encoding="utf-8")
+    script = "tests/benchmarks/bench_docs.py"
+
+    def table(name: str) -> dict[str, list[str]]:
+        return {r[0]: r[1:] for r in docblocks.read_table(theory, script, name)}
+
+    panda, feedback = table("panda-filters"), table("feedback-defaults")
+
+    def pct(label: str) -> float:
+        return float(panda[label][0].rstrip(" %"))
+
+    butterworth = pct("**Butterworth, 2.5 ms (default without feedback)**")
+    default = pct("**feedback, critically damped 1.5 ms (the default)**")
+    text = " ".join((ROOT / "docs" / "gain_design.md").read_text(encoding="utf-8").split())
+    assert "With (47) it is under 10 % with the Butterworth extraction of 2.5 ms" in text
+    assert "has a shorter delay and passes more" in text
+    assert butterworth < 10.0
+    assert default > butterworth
+    # "a shorter delay": the delays of "The default, from the measurements" (generated too).
+    new = feedback["**feedback, critically damped 1.5 ms (default)**"][0]
+    old = feedback["no feedback, Butterworth 2.5 ms (the previous default)"][0]
+    assert float(new.split()[0]) < float(old.split()[0])

@@ -335,7 +335,7 @@ def test_a_start_at_rest_is_flagged_briefly(paper_arm):
     q = np.tile(q0, (300, 1))
     tau = np.tile(paper_arm.gravity(q0), (300, 1))
     res = _started("ismo", paper_arm).estimate(q, tau)
-    assert 0 < np.count_nonzero(res.faults) <= 3
+    assert 0 < np.count_nonzero(res.faults) <= 2  # docs/reliability.md: "one or two samples"
 
 
 def test_detector_fed_valid_samples_does_not_fire_on_the_start_up(paper_arm, run):

@@ -62,6 +62,7 @@ from docblocks import replace_table  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 THEORY = ROOT / "docs" / "theory.md"
 COMPARISON = ROOT / "docs" / "comparison.md"
+RELIABILITY = ROOT / "docs" / "reliability.md"
 #: The half-step delay of the lag-floor table [s] (the ISMO's default delay in issue 5).
 LAG_FLOOR_DELAY = 4.23e-3
 #: (label, extraction_filter, filter_time_constant [s]) of the Section IV table.
@@ -72,13 +73,15 @@ SECTION_IV = (
     ("**Butterworth, 2.5 ms (default without feedback)**", "butterworth", 2.5e-3),
     ("critically damped, 1.2 ms", "critically_damped", 1.2e-3),
 )
-#: The same for the Panda table.
+#: The same for the Panda table, with ``disturbance_feedback``: the filters as extraction
+#: alone, and last the library's default (feedback, critically damped 1.5 ms).
 PANDA = (
-    ("first order, 2 ms", "first_order", 2e-3),
-    ("first order, 5 ms", "first_order", 5e-3),
-    ("Butterworth, 2 ms", "butterworth", 2e-3),
-    ("**Butterworth, 2.5 ms (default without feedback)**", "butterworth", 2.5e-3),
-    ("Butterworth, 3 ms", "butterworth", 3e-3),
+    ("first order, 2 ms", "first_order", 2e-3, False),
+    ("first order, 5 ms", "first_order", 5e-3, False),
+    ("Butterworth, 2 ms", "butterworth", 2e-3, False),
+    ("**Butterworth, 2.5 ms (default without feedback)**", "butterworth", 2.5e-3, False),
+    ("Butterworth, 3 ms", "butterworth", 3e-3, False),
+    ("**feedback, critically damped 1.5 ms (the default)**", "critically_damped", 1.5e-3, True),
 )
 #: (label, ISMO options) of the disturbance-feedback table ("The default, from the
 #: measurements"); the last is the default.
@@ -195,9 +198,9 @@ def panda_rows() -> list[str]:
     folder = Path(tempfile.mkdtemp())
     saved = save_gains(gains, folder / "gains.toml")
     rows = []
-    for label, kind, tau in PANDA:
-        # The filters as extraction alone, as in the Section IV table.
-        data = panda.run(7.0, 5, tau, "paper", saved, kind, disturbance_feedback=False)
+    for label, kind, tau, feedback in PANDA:
+        # The filters as extraction alone, as in the Section IV table; then the default.
+        data = panda.run(7.0, 5, tau, "paper", saved, kind, disturbance_feedback=feedback)
         mags = [float(np.linalg.norm(f)) for _, _, f in panda.PUSHES]
         m = panda.push_metrics(
             data["sim"].t, data["wrench_hat"].force_norm, data["intervals"], mags
@@ -219,14 +222,137 @@ def _load(path: Path, name: str) -> Any:
     return module
 
 
+@functools.lru_cache(maxsize=1)
+def _compare() -> Any:
+    """tests/benchmarks/compare.py, loaded once."""
+    return _load(ROOT / "tests/benchmarks/compare.py", "_compare_bench")
+
+
+@functools.lru_cache(maxsize=1)
+def square_cases() -> dict[str | None, Any]:
+    """compare.py's square pulse (55) (3 s, one pulse at 0.5 s) as each observer sees it:
+    exact q (key ``None``) and q measured by each encoder of ``compare.ENCODERS``."""
+    compare = _compare()
+    truth = compare.simulate_pulses(3.0)["square"]
+    cases: dict[str | None, Any] = {None: compare.make_case("square", truth, None)}
+    for name, enc in compare.ENCODERS.items():
+        cases[name] = compare.make_case("square", truth, enc)
+    return cases
+
+
+def _paper_encoder() -> Any:
+    """The square pulse measured by the paper's encoder (the first of compare.ENCODERS)."""
+    return square_cases()[next(iter(_compare().ENCODERS))]
+
+
+def _noise(case: Any, name: str, **opts: Any) -> float:
+    """Noise of d̂_ext [N m] of observer ``name`` on ``case`` (compare.py's quiet windows);
+    the momentum observer's lowest over compare.MOMENTUM_TV at ``opts["delay"]``."""
+    compare = _compare()
+    if name == "momentum":
+        runs = [
+            compare.run(case, name, compare.options(name, case, opts["delay"], tv))
+            for tv in compare.MOMENTUM_TV
+        ]
+    else:
+        runs = [compare.run(case, name, opts)]
+    return min(compare.figures(case, r.tau_ext)["noise"] for r in runs if r is not None)
+
+
+def _ismo_delay(**opts: Any) -> tuple[float, Any]:
+    """(half-step delay [s] on the unit joint of ismo.observers.bandwidth, the observer)
+    of the ISMO with Table V gains at 1 kHz and ``opts``."""
+    from ismo.observers.bandwidth import calibration_joint, half_step_delay
+
+    obs = ismo.IntegralSlidingModeObserver(
+        calibration_joint(), ismo.ISMOGains.paper(), dt=1e-3, **opts
+    )
+    return half_step_delay(obs, duration=0.1), obs
+
+
+#: Extraction alone (no disturbance feedback), the previous default: Butterworth 2.5 ms.
+_PREVIOUS = {
+    "disturbance_feedback": False,
+    "extraction_filter": "butterworth",
+    "filter_time_constant": 2.5e-3,
+}
+
+
+def extraction_noise_rows() -> list[str]:
+    """docs/theory.md, "Extraction filter": the filters as extraction alone on the
+    quantised square pulse, the first-order filter at the Butterworth default's delay."""
+    case = _paper_encoder()
+    d_bw, _ = _ismo_delay(**_PREVIOUS)
+    same = {"disturbance_feedback": False, "extraction_filter": "first_order"}
+    d_fo, fo = _ismo_delay(delay=d_bw, output_filter_time_constant=0.0, **same)
+    paper = {**same, "filter_time_constant": 2e-3}
+    d_p, _ = _ismo_delay(**paper)
+    tau = fo.filter_time_constant
+    rows = [
+        f"| Butterworth, 2.5 ms (the default without feedback) | {1e3 * d_bw:.1f} ms "
+        f"| {_noise(case, 'ismo', **_PREVIOUS):.3f} |",
+        f"| first order, {1e3 * tau:.1f} ms (the same delay) | {1e3 * d_fo:.1f} ms "
+        f"| {_noise(case, 'ismo', filter_time_constant=tau, **same):.3f} |",
+        f"| first order, 2 ms (the paper's (25), our first default) | {1e3 * d_p:.1f} ms "
+        f"| {_noise(case, 'ismo', **paper):.3f} |",
+    ]
+    for r in rows:
+        print(r, flush=True)
+    return rows
+
+
+def default_noise_rows() -> list[str]:
+    """docs/theory.md, "The default, from the measurements": noise on the paper encoder
+    of the default, of the filter without feedback at its delay, of the previous default
+    and of the momentum observer at the default's delay."""
+    case = _paper_encoder()
+    d, _ = _ismo_delay()
+    d_prev, _ = _ismo_delay(**_PREVIOUS)
+    bw = {"disturbance_feedback": False, "extraction_filter": "butterworth"}
+    d_bw, _ = _ismo_delay(delay=d, output_filter_time_constant=0.0, **bw)
+    rows = [
+        f"| **the default** (feedback, critically damped 1.5 ms) | {1e3 * d:.1f} ms "
+        f"| {_noise(case, 'ismo'):.3f} |",
+        f"| no feedback, Butterworth at the same delay (`delay=`) | {1e3 * d_bw:.1f} ms "
+        f"| {_noise(case, 'ismo', delay=d, output_filter_time_constant=0.0, **bw):.3f} |",
+        f"| no feedback, Butterworth 2.5 ms (the previous default) | {1e3 * d_prev:.1f} ms "
+        f"| {_noise(case, 'ismo', **_PREVIOUS):.3f} |",
+        f"| momentum observer at the same delay (best τ_v) | {1e3 * d:.1f} ms "
+        f"| {_noise(case, 'momentum', delay=d):.3f} |",
+    ]
+    for r in rows:
+        print(r, flush=True)
+    return rows
+
+
+#: Delays [s] of the output-stage table ("Delay, filter and output stage").
+OUTPUT_STAGE_DELAYS = (10e-3, 15e-3)
+
+
+def output_stage_rows() -> list[str]:
+    """docs/theory.md, "Delay, filter and output stage": noise of d̂_ext [N m] at equal
+    delay of the ISMO built with ``delay=`` (with its output stage), the same without it
+    (``output_filter_time_constant=0``) and the Kalman observer, on both encoders."""
+    compare = _compare()
+    rows = []
+    for enc in compare.ENCODERS:
+        case = square_cases()[enc]
+        for d in OUTPUT_STAGE_DELAYS:
+            with_ = _noise(case, "ismo", delay=d)
+            without = _noise(case, "ismo", delay=d, output_filter_time_constant=0.0)
+            kalman = _noise(case, "kalman", **compare.options("kalman", case, d))
+            rows.append(
+                f"| {enc}, {1e3 * d:g} ms | {with_:.4f} | {without:.4f} | {with_ / without:.2f} "
+                f"| {kalman:.4f} | {with_ / kalman:.2f} | {without / kalman:.2f} |"
+            )
+            print(rows[-1], flush=True)
+    return rows
+
+
 def lag_floor_rows() -> list[str]:
     """One Markdown row per line of the lag-floor table of docs/comparison.md."""
-    from ismo.sim.sensors import EncoderQuantization
-
-    compare = _load(ROOT / "tests/benchmarks/compare.py", "_compare_bench")
-    truth = compare.simulate_pulses(3.0)["square"]
-    exact = compare.make_case("square", truth, None)
-    quantised = compare.make_case("square", truth, EncoderQuantization.paper())
+    compare = _compare()
+    exact, quantised = square_cases()[None], _paper_encoder()
     d = LAG_FLOOR_DELAY
 
     def rms(case: Any, name: str) -> float:
@@ -259,14 +385,66 @@ def lag_floor_rows() -> list[str]:
     return rows
 
 
+@functools.lru_cache(maxsize=1)
+def _startup() -> Any:
+    """tests/benchmarks/bench_startup.py, loaded once."""
+    return _load(ROOT / "tests/benchmarks/bench_startup.py", "_startup_bench")
+
+
+#: (label, STARTUP_MARGIN, STARTUP_SPEED [rad/s]) of the start-up excess table.
+STARTUP_SETTINGS = (
+    ("margin 2, calibrated at 1 rad/s (the defaults)", 2.0, 1.0),
+    ("margin 1 (`--margin 1`)", 1.0, 1.0),
+    ("margin 1, calibrated at 0.1 rad/s (`--speed 0.1 --margin 1`)", 1.0, 0.1),
+)
+
+
+@functools.lru_cache(maxsize=None)
+def startup_runs(margin: float, speed: float) -> list[Any]:
+    """bench_startup.py's 5 observers × 7 starts with this margin and speed."""
+    return _startup().all_runs(1e-2, margin, speed)
+
+
+def startup_paper_rows() -> list[str]:
+    """docs/reliability.md: each observer's start-up window on the paper's run."""
+    _, margin, speed = STARTUP_SETTINGS[0]
+    rows = [
+        f"| {r.observer} | {r.flagged} | {r.peak:.1f} | {r.left:.4f} | {r.steady:.4f} |"
+        for r in startup_runs(margin, speed)
+        if r.label.startswith("paper")
+    ]
+    for r in rows:
+        print(r, flush=True)
+    return rows
+
+
+def startup_excess_rows() -> list[str]:
+    """docs/reliability.md: the largest excess over the steady error per setting."""
+    rows = []
+    for label, margin, speed in STARTUP_SETTINGS:
+        runs = startup_runs(margin, speed)
+        worst = max(runs, key=lambda r: r.excess)
+        where = worst.label.split(" (envelope")[0].split(", ")[0].replace("paper", "paper arm")
+        rows.append(f"| {label} | {worst.excess:.2f} | {worst.observer}, {where} |")
+        print(rows[-1], flush=True)
+    return rows
+
+
 #: Per page, its generated tables: (marker name, the function computing the rows).
 TABLES: dict[Path, tuple[tuple[str, Callable[[], list[str]]], ...]] = {
     THEORY: (
         ("section-iv-filters", section_iv_rows),
         ("panda-filters", panda_rows),
         ("feedback-defaults", feedback_rows),
+        ("extraction-noise", extraction_noise_rows),
+        ("output-stage", output_stage_rows),
+        ("default-noise", default_noise_rows),
     ),
     COMPARISON: (("lag-floor", lag_floor_rows),),
+    RELIABILITY: (
+        ("startup-paper", startup_paper_rows),
+        ("startup-excess", startup_excess_rows),
+    ),
 }
 
 

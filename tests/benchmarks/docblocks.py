@@ -51,22 +51,35 @@ def _indent(line: str) -> str:
     return line[: len(line) - len(line.lstrip())]
 
 
+def _table_span(lines: list[str], script: str, name: str) -> tuple[int, int, str]:
+    """(first, end) indices of the body rows of the table under the marker of ``name``,
+    and the header's indentation."""
+    k = _find(lines, script, name)
+    head = k + 1
+    while not lines[head].lstrip().startswith("|"):
+        head += 1
+    body = head + 2  # the header row and the |---| row
+    end = body
+    while end < len(lines) and lines[end].lstrip().startswith("|"):
+        end += 1
+    return body, end, _indent(lines[head])
+
+
 def replace_table(text: str, script: str, name: str, rows: list[str]) -> str:
     """Replace the body rows of the table under the marker of ``name`` by ``rows``.
 
     The rows get the header's indentation (a table inside a list item).
     """
     lines = text.split("\n")
-    k = _find(lines, script, name)
-    head = k + 1
-    while not lines[head].lstrip().startswith("|"):
-        head += 1
-    indent = _indent(lines[head])
-    body = head + 2  # the header row and the |---| row
-    end = body
-    while end < len(lines) and lines[end].lstrip().startswith("|"):
-        end += 1
+    body, end, indent = _table_span(lines, script, name)
     return "\n".join(lines[:body] + [indent + r for r in rows] + lines[end:])
+
+
+def read_table(text: str, script: str, name: str) -> list[list[str]]:
+    """The cells of each body row of the table under the marker of ``name`` (stripped)."""
+    lines = text.split("\n")
+    body, end, _ = _table_span(lines, script, name)
+    return [[c.strip() for c in ln.strip().strip("|").split("|")] for ln in lines[body:end]]
 
 
 def replace_block(text: str, script: str, name: str, body: str) -> str:
