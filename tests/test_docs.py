@@ -29,7 +29,7 @@ import pytest
 
 matplotlib.use("Agg")
 
-from _helpers import load_script  # noqa: E402
+from _helpers import doc_bound, load_script  # noqa: E402
 from ismo.cli import main as ismo_main  # noqa: E402
 from ismo.io.logs import write_log  # noqa: E402
 from ismo.sim.scenarios import paper_scenario  # noqa: E402
@@ -201,6 +201,12 @@ def test_reproduction_table_is_what_the_command_writes(metrics) -> None:
     recoveries = [int(x.split(" at ")[0]) for x in metrics["(55) implicit"][5].split(",")]
     text = " ".join((ROOT / "docs" / "reproduction.md").read_text(encoding="utf-8").split())
     assert f"and back within {max(recoveries)} ms." in text
+    # ... and the largest ‖s‖ of the implicit runs (the sine's on its own).
+    s_max = max(float(c[3]) for k, c in metrics.items() if "implicit" in k)
+    assert s_max < doc_bound("reproduction.md", "the implicit run stays below")
+    sup = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+    mantissa, exponent = f"{float(metrics['(52) implicit'][3]):.0e}".split("e")
+    assert f"after 0.1 s ({mantissa}·10{str(int(exponent)).translate(sup)} on the sine)" in text
 
 
 def test_readme_default_delay_is_measured() -> None:
@@ -261,6 +267,59 @@ def test_theory_loop_gain_is_table_v() -> None:
     quoted = f"Γ2 + ε_s/δ_u = {gamma2:.0f} + {share:.0f} = {total:.0f} 1/s"
     assert quoted in text.replace("\n", " ")
     assert f"of which Γ2 is {100 * gamma2 / total:.0f} %" in text.replace("\n", " ")
+
+
+def test_theory_feedback_stability_limits_are_computed() -> None:
+    # docs/theory.md, "The stability condition of the feedback loop": the continuous limits
+    # on τ from the zeros of 1 + C(s) T(s) (the page's N, D, T and C) and the sampled
+    # limits of ismo.observers.ismo.feedback_stability_limit, for Table V at 1 kHz.
+    import math
+
+    import numpy as np
+
+    import ismo
+    from ismo.observers.ismo import feedback_stability_limit
+
+    g = ismo.ISMOGains.paper()
+    k_s, k_e = g.rho_s / g.delta_s, g.alpha_s / g.delta_e
+    l1, l2 = g.gamma1 + k_e, g.gamma2 + g.eps_s / g.delta_u
+    poly = np.polynomial.Polynomial
+    s = poly([0.0, 1.0])
+    n = poly([k_s * l1, k_e + k_s])
+    loop = s * poly([k_s, 1.0]) * poly([l1, 1.0]) + l2 * n  # s D + L2 N
+
+    def stable(tau: float, zeta: float | None) -> bool:
+        """1 + C T = 0 has its zeros in the left half-plane (C = F/(1 − F))."""
+        if zeta is None:  # F = 1/(τ s + 1): C = 1/(τ s)
+            char = tau * s * loop + l2 * n
+        else:  # F = ω²/(s² + 2ζωs + ω²): C = ω²/(s (s + 2ζω))
+            w = 1.0 / tau
+            char = s * poly([2.0 * zeta * w, 1.0]) * loop + w * w * l2 * n
+        return bool((char.roots().real < 0.0).all())
+
+    def limit(zeta: float | None) -> float:
+        lo, hi = 1e-5, 1e-2
+        assert not stable(lo, zeta) and stable(hi, zeta)
+        for _ in range(60):
+            mid = math.sqrt(lo * hi)
+            lo, hi = (lo, mid) if stable(mid, zeta) else (mid, hi)
+        return hi
+
+    first, butter, crit = limit(None), limit(math.sqrt(0.5)), limit(1.0)
+    text = " ".join((ROOT / "docs" / "theory.md").read_text(encoding="utf-8").split())
+    quartic = f"For Table V (k_s = {k_s:.0f} 1/s) the full quartic gives τ > {1e3 * first:.3f} ms"
+    assert quartic in text
+    assert f"against 1/k_s = {1e3 / k_s:.3f} ms" in text
+    second = f"τ > {1e3 * butter:.2f} ms (Butterworth) and {1e3 * crit:.2f} ms (critically damped)"
+    assert second in text
+    sampled = [feedback_stability_limit(g, 1e-3, k) for k in ("butterworth", "critically_damped")]
+    assert (
+        f"For Table V at 1 kHz it is {1e3 * sampled[0]:.2f} ms (Butterworth) and "
+        f"{1e3 * sampled[1]:.2f} ms (critically damped)" in text
+    )
+    # "Discretisation": the s loop's gain and why explicit Euler chatters at 1 kHz.
+    assert f"k_s/δ_s ≈ {g.rho_s / g.delta_s:.0f} 1/s for Table V" in text
+    assert f"dt·k_s/δ_s ≈ {1e-3 * g.rho_s / g.delta_s:.1f} > 2" in text
 
 
 def test_gain_design_paper_arm_disturbance_bounds_are_computed() -> None:

@@ -428,6 +428,22 @@ def test_static_bias_is_the_derived_fixed_point(panda):
     np.testing.assert_allclose(on.tau_ext[-1], 5.0, atol=1e-6)
 
 
+def test_static_bias_figures_of_the_docs_are_the_fixed_point(panda):
+    # docs/theory.md quotes the bias on joints 5–7 for Table V and for the gains designed
+    # for a 30 N contact at the hand; both are the derived fixed point (test above).
+    from ismo.design.rule import design_gains
+
+    designed = design_gains(panda, contact_force_bound=30.0, contact_frame="panda_hand", dt=1e-3)
+    theory = " ".join((ROOT / "docs" / "theory.md").read_text(encoding="utf-8").split())
+    quoted = []
+    for g in (ISMOGains.paper(), designed):
+        e2 = _static_bias(panda, g, PANDA_STATIC_Q, np.full(7, 5.0))[4:]
+        quoted.append(", ".join(f"{x:.2f}" for x in e2[:2]) + f" and {e2[2]:.2f}")
+    quoted = [q.replace("-", "−") for q in quoted]
+    assert f"this gives {quoted[0]} rad/s on joints 5–7 with Table V gains" in theory
+    assert f"and {quoted[1]} rad/s with the gains designed for a 30 N contact" in theory
+
+
 def test_feedback_stability_limit_separates_stable_from_divergent():
     # One joint at rest, started 1e-6 rad/s off: inside every layer the loop is linear, so
     # just inside the limit the error dies out and just outside it grows without bound.

@@ -1,6 +1,6 @@
 """Generate the measured tables of the docs from the runs they describe.
 
-Four tables are this script's output, each below an HTML comment naming it. Three are in
+Ten tables are this script's output, each below an HTML comment naming it. Seven are in
 docs/theory.md:
 
 * ``section-iv-filters`` ("Extraction filter"): Section IV at 1 kHz (RK4 plant, 10
@@ -16,7 +16,23 @@ docs/theory.md:
 * ``feedback-defaults`` ("The default, from the measurements"): the same Section IV runs,
   per setting with and without disturbance feedback: the delay to ½ of a step on the unit
   joint of ``ismo.observers.bandwidth`` [ms], the velocity RMS error over [0.1, 6] s
-  [rad/s], the d̂_ext columns as above.
+  [rad/s], the d̂_ext columns as above;
+* ``windup``: Section IV's settling with disturbance feedback, with and without the limit
+  on the extraction's input (an ablation);
+* ``extraction-noise``, ``output-stage`` and ``default-noise``: the noise of d̂_ext [N m]
+  (``compare.py``'s quiet windows of its square pulse, paper arm) of the filters as
+  extraction alone at the Butterworth default's delay (paper encoder); of the ISMO built
+  with ``delay=`` 10 and 15 ms with and without its output stage beside the Kalman
+  observer (both encoders); and of the default beside the Butterworth filter without
+  feedback and the momentum observer at its delay, and the previous default.
+
+Two are in docs/reliability.md, from ``tests/benchmarks/bench_startup.py``:
+
+* ``startup-paper``: per observer on the paper's run (0.88 rad/s at the start), the samples
+  flagged ``RECOVERING``, the peak error in that window, the error left after it and the
+  steady error [N m];
+* ``startup-excess``: the worst (left − steady)/tolerance over its 35 runs with the
+  rule's margin, without it, and without it calibrated at 0.1 rad/s.
 
 One is in docs/comparison.md:
 
@@ -30,7 +46,8 @@ One is in docs/comparison.md:
 Usage:
     python tests/benchmarks/bench_docs.py            # print; exit 1 if the docs differ
     python tests/benchmarks/bench_docs.py --write    # rewrite the tables in the docs
-    python tests/benchmarks/bench_docs.py --only comparison   # one page
+    python tests/benchmarks/bench_docs.py --only comparison   # one page (or theory,
+                                                              # reliability)
 
 The default's rows are also checked in the suite by tests/test_docs.py against
 ``ismo reproduce paper``; the formula figures beside the lag-floor table by
@@ -151,6 +168,36 @@ def feedback_rows() -> list[str]:
             f"| {label} | {1e3 * delay:.1f} ms | {_short(v_rms)} rad/s | {100 * rms:.2f} % "
             f"| {ts:.3f} s | {1e3 * rec:.0f} ms |"
         )
+        print(rows[-1], flush=True)
+    return rows
+
+
+#: (label, ISMO options) of the wind-up table ("Feeding the extracted disturbance back").
+WINDUP: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("**critically damped, 1.5 ms (default)**", {}),
+    ("Butterworth, 2 ms", {"extraction_filter": "butterworth", "filter_time_constant": 2e-3}),
+)
+
+
+def windup_rows() -> list[str]:
+    """docs/theory.md: Section IV's settling with disturbance feedback, with the limit
+    ‖y‖ ≤ y_max on the extraction's input and without it (the step's ``y_max`` parameter
+    set to infinity on a built observer: an ablation, not an option of the library)."""
+    from ismo.observers.step import PARAMS
+
+    robot = ismo.Robot.paper_arm()
+    z = {"q0_hat": np.zeros(3), "v0_hat": np.zeros(3)}
+    sin, _, _ = section_iv_runs()
+    rows = []
+    for label, opts in WINDUP:
+        ts = []
+        for limited in (True, False):
+            obs = ismo.IntegralSlidingModeObserver(robot, ismo.ISMOGains.paper(), dt=1e-3, **opts)
+            if not limited:
+                obs._params[PARAMS.index("y_max")] = np.inf
+            r = obs.estimate(sin.q, sin.tau, **z)
+            ts.append(settling_time(r.t, r.tau_ext, sin.tau_ext))
+        rows.append(f"| {label} | {ts[0]:.3f} s | {ts[1]:.3f} s |")
         print(rows[-1], flush=True)
     return rows
 
@@ -399,7 +446,7 @@ STARTUP_SETTINGS = (
 )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def startup_runs(margin: float, speed: float) -> list[Any]:
     """bench_startup.py's 5 observers × 7 starts with this margin and speed."""
     return _startup().all_runs(1e-2, margin, speed)
@@ -435,6 +482,7 @@ TABLES: dict[Path, tuple[tuple[str, Callable[[], list[str]]], ...]] = {
     THEORY: (
         ("section-iv-filters", section_iv_rows),
         ("panda-filters", panda_rows),
+        ("windup", windup_rows),
         ("feedback-defaults", feedback_rows),
         ("extraction-noise", extraction_noise_rows),
         ("output-stage", output_stage_rows),
