@@ -91,16 +91,24 @@ def part_a() -> None:
     for enc_name, enc in encoders.items():
         qp = measure(pushed.q, enc)
         qf = measure(free.q, enc)
-        # The library default (Butterworth, τ = 2.5 ms), the paper's (25) at 2 ms, and a
-        # slow Butterworth.
-        for kind, tau_f in (
-            ("butterworth", DEFAULT_FILTER_TIME_CONSTANT),
-            ("first_order", 2e-3),
-            ("butterworth", 10e-3),
-        ):
-            obs = ismo.IntegralSlidingModeObserver(
-                robot, gains, DT, filter_time_constant=tau_f, extraction_filter=kind
-            )
+        # The library default (disturbance feedback, critically damped τ = 1.5 ms); the
+        # default at a 5 ms delay (delay=, the docs' way to trade delay for noise); the
+        # default before disturbance feedback (Butterworth 2.5 ms as extraction alone); the
+        # paper's (25) at 2 ms; a slow Butterworth.
+        variants: tuple[tuple[str, dict[str, Any]], ...] = (
+            (f"default (feedback, critically damped {1e3 * DEFAULT_FILTER_TIME_CONSTANT:g} "
+             "ms)", {}),
+            ("default with delay = 5 ms", {"delay": 5e-3}),
+            ("Butterworth 2.5 ms without feedback (the default before feedback)",
+             {"extraction_filter": "butterworth", "filter_time_constant": 2.5e-3,
+              "disturbance_feedback": False}),
+            ("first order (25) 2 ms", {"extraction_filter": "first_order",
+                                       "filter_time_constant": 2e-3}),
+            ("Butterworth 10 ms", {"extraction_filter": "butterworth",
+                                   "filter_time_constant": 10e-3}),
+        )  # fmt: skip
+        for label, options in variants:
+            obs = ismo.IntegralSlidingModeObserver(robot, gains, DT, **options)
             est = obs.estimate(qp, pushed.tau)
             f_hat = contact_wrench(robot, pushed.q, est.tau_ext, ex.FRAME).force_norm
             m = ex.push_metrics(pushed.t, f_hat, intervals, mags)
@@ -111,7 +119,7 @@ def part_a() -> None:
             dm = detection_metrics(intervals, rep.intervals, tolerance=0.1)
             rms = max(x["rms_pct"] for x in m)
             delay = max(x["delay_ms"] for x in m)
-            print(f"\n[{enc_name}, {kind} filter {1e3 * tau_f:g} ms]")
+            print(f"\n[{enc_name}, {label}]")
             print(f"  force RMS from +50 ms, worst push   {rms:7.2f} %   target <= 10 %")
             print(f"  delay to half the push, worst       {delay:7.1f} ms  target <= 10 ms")
             print(f"  false contacts in 30 s free motion  {fp:7d}      target 0")
