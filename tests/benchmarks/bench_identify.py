@@ -150,8 +150,12 @@ def _round_trip(robot: ismo.Robot) -> tuple[bool, float]:
     return True, worst
 
 
-def _mujoco_recovery(traj: object, robot: ismo.Robot) -> tuple[float, float, float, float]:
+def _mujoco_recovery(traj: object, robot: ismo.Robot) -> tuple[float, float, float, float, float]:
     """Play ``traj`` on the MuJoCo plant (computed torque + PD), identify, compare.
+
+    Returns the base parameters' largest relative error (those ≥ 1 % of the largest), the
+    largest error over the largest parameter, the friction's viscous and Coulomb largest
+    relative errors, and the viscous one of a fit without ``torque_hold`` [-].
 
     The plant's friction: MuJoCo's joint damping (viscous) and a Coulomb torque
     ``coulomb · tanh(q̇/0.02)`` subtracted from the logged torque before MuJoCo applies it
@@ -197,6 +201,12 @@ def _mujoco_recovery(traj: object, robot: ismo.Robot) -> tuple[float, float, flo
             validation=None,
             settings=IdentificationSettings(prior_weight=1.0, torque_hold=True),
         )
+        unheld = ismo.identify(
+            prior,
+            log,
+            validation=None,
+            settings=IdentificationSettings(prior_weight=1.0, torque_hold=False),
+        )
     base = res.base
     assert base is not None
     beta = base.of(standard_parameters(robot))
@@ -206,7 +216,8 @@ def _mujoco_recovery(traj: object, robot: ismo.Robot) -> tuple[float, float, flo
     rel_all = float(np.max(np.abs(beta_hat - beta)) / np.abs(beta).max())
     f_visc = float(np.max(np.abs(res.friction.viscous - viscous) / viscous))
     f_coul = float(np.max(np.abs(res.friction.coulomb - coulomb) / coulomb))
-    return rel_big, rel_all, f_visc, f_coul
+    f_unheld = float(np.max(np.abs(unheld.friction.viscous - viscous) / viscous))
+    return rel_big, rel_all, f_visc, f_coul, f_unheld
 
 
 SWEEP = (1e1, 1e3, 1e4, 1e5, 3e5, 1e6)
@@ -288,7 +299,7 @@ def _docs(text: str, figures: dict[str, object]) -> str:
         ),
     )
     if "mujoco" in figures:
-        m: tuple[float, float, float, float] = figures["mujoco"]  # type: ignore[assignment]
+        m: tuple[float, ...] = figures["mujoco"]  # type: ignore[assignment]
         text = docblocks.replace_block(
             text,
             SCRIPT,
@@ -298,7 +309,9 @@ def _docs(text: str, figures: dict[str, object]) -> str:
                 "MuJoCo plant (joint damping and a tanh Coulomb torque as the true friction, "
                 "noise-free), identifies it from a prior with every mass and inertia 20 % off, "
                 f"and recovers the plant's base parameters within {100 * m[0]:.2f} % and its "
-                f"friction within {100 * max(m[2], m[3]):.2f} %."
+                f"friction within {100 * max(m[2], m[3]):.2f} %. The logged torque is the "
+                "command, held over each sample, so the fit uses `torque_hold=True`; without "
+                f"it the viscous terms come out {100 * m[4]:.1f} % off."
             ),
         )
     return text
@@ -434,14 +447,16 @@ def main() -> int:
         "harmonics": ex_settings.harmonics,
     }
     if not args.skip_mujoco:
-        rel_big, rel_all, f_v, f_c = _mujoco_recovery(traj, robot)
+        rel_big, rel_all, f_v, f_c, f_unheld = _mujoco_recovery(traj, robot)
         _row("MuJoCo recovery: base parameters ≥ 1 % of the largest, max relative error",
              f"{rel_big:.2%}", "≤ 1 %", rel_big <= 0.01)  # fmt: skip
         _row("MuJoCo recovery: every base parameter, max error / largest parameter",
              f"{rel_all:.2%}", "≤ 1 %", rel_all <= 0.01)  # fmt: skip
         _row("MuJoCo recovery: friction (viscous, Coulomb) max relative error",
              f"{f_v:.2%}, {f_c:.2%}", "≤ 2 %", max(f_v, f_c) <= 0.02)  # fmt: skip
-        figures["mujoco"] = (rel_big, rel_all, f_v, f_c)
+        _row("MuJoCo recovery without torque_hold: viscous max relative error",
+             f"{f_unheld:.2%}", "—", None)  # fmt: skip
+        figures["mujoco"] = (rel_big, rel_all, f_v, f_c, f_unheld)
     if docs:
         print("\nthe prior-weight sweep (docs/identify.md):\n")
         figures["sweep"], figures["models"] = _sweep(robot, log)
