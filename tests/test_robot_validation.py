@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -188,10 +189,20 @@ def test_point_mass_off_axis_is_accepted_but_on_axis_is_singular(tmp_path):
 
 
 def test_shipped_model_that_breaks_triangle_inequality():
-    with pytest.raises(InertiaError, match="triangle inequality"):
+    with pytest.raises(InertiaError, match="triangle inequality") as info:
         Robot.from_example_robot_data("allegro_right_hand")
     robot = Robot.from_example_robot_data("allegro_right_hand", check_inertia=False)
     assert robot.nv == 16
+    # docs/reliability.md: "the Allegro hand breaks the triangle inequality by ~20 %", the
+    # shortfall (I3 − I1 − I2) / I3 of the link the check refuses
+    found = re.search(r"\(([0-9.e+-]+) < ([0-9.e+-]+)\)", str(info.value))
+    assert found is not None
+    shortfall = 1.0 - float(found[1]) / float(found[2])
+    page = Path(__file__).resolve().parents[1] / "docs" / "reliability.md"
+    text = " ".join(page.read_text(encoding="utf-8").split())
+    m = re.search(r"breaks the triangle inequality by ~(\d+) %", text)
+    assert m is not None
+    assert round(100 * shortfall, -1) == float(m[1]), shortfall
 
 
 def test_missing_file_names_path(tmp_path):
