@@ -32,6 +32,7 @@ Run: ``python tests/benchmarks/bench_identify.py --data DIR/rbt_log [--write-doc
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import tempfile
 import time
@@ -287,6 +288,20 @@ def _docs(text: str, figures: dict[str, object]) -> str:
             f"{r['jittered']:.2f}; the hand-less URDF without friction, {r['urdf']:.2f})."
         ),
     )
+    nv: dict[str, tuple[float, float]] = figures["no_velocity"]  # type: ignore[assignment]
+    text = docblocks.replace_block(
+        text,
+        SCRIPT,
+        "no-velocity",
+        docblocks.fill(
+            "**Without a velocity column** q̇ is the difference of q, and q̈ the derivative of "
+            "its filtered version; `identify` says so. On the Gaz log that costs "
+            + "; ".join(
+                f"{a:.3f} → {b:.3f} N m mean on the {label}" for label, (a, b) in nv.items()
+            )
+            + " (validation RMS with the log's velocity → without it, on the same timestamps)."
+        ),
+    )
     c: dict[str, object] = figures["condition"]  # type: ignore[assignment]
     text = docblocks.replace_block(
         text,
@@ -359,6 +374,14 @@ def main() -> int:
         results[label] = res
         rv = res.rms_validation
         assert rv is not None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            blind = ismo.identify(robot, dataclasses.replace(log, velocity=None),
+                                  validation=validation).rms_validation  # fmt: skip
+        assert blind is not None
+        figures.setdefault("no_velocity", {})[label] = (float(rv.mean()), float(blind.mean()))  # type: ignore[index]
+        _row(f"same, the log without its velocity column (q̇ from q), {label}",
+             f"mean {blind.mean():.4f}, worst {blind.max():.3f} N m", "—", None)  # fmt: skip
         _row(
             f"validation RMS 5 Hz band, {label} (per joint)",
             ", ".join(f"{x:.3f}" for x in rv) + f" N m; mean {rv.mean():.4f}, worst {rv.max():.3f}",
