@@ -95,10 +95,17 @@ def part_a() -> None:
         # default at a 5 ms delay (delay=, the docs' way to trade delay for noise); the
         # default before disturbance feedback (Butterworth 2.5 ms as extraction alone); the
         # paper's (25) at 2 ms; a slow Butterworth.
+        # And gains designed for the encoder: design_gains(quantization=) picks the delay.
+        sensed = ismo.design_gains(
+            robot, contact_force_bound=30.0, contact_frame=ex.FRAME, dt=DT,
+            quantization=enc.resolution,
+        )  # fmt: skip
         variants: tuple[tuple[str, dict[str, Any]], ...] = (
             (f"default (feedback, critically damped {1e3 * DEFAULT_FILTER_TIME_CONSTANT:g} "
              "ms)", {}),
             ("default with delay = 5 ms", {"delay": 5e-3}),
+            (f"gains designed for the encoder (delay {1e3 * (sensed.delay or 0.0):.1f} ms)",
+             {"gains": sensed}),
             ("Butterworth 2.5 ms without feedback (the default before feedback)",
              {"extraction_filter": "butterworth", "filter_time_constant": 2.5e-3,
               "disturbance_feedback": False}),
@@ -108,7 +115,8 @@ def part_a() -> None:
                                    "filter_time_constant": 10e-3}),
         )  # fmt: skip
         for label, options in variants:
-            obs = ismo.IntegralSlidingModeObserver(robot, gains, DT, **options)
+            options = {"gains": gains, **options}
+            obs = ismo.IntegralSlidingModeObserver(robot, dt=DT, **options)
             est = obs.estimate(qp, pushed.tau)
             f_hat = contact_wrench(robot, pushed.q, est.tau_ext, ex.FRAME).force_norm
             m = ex.push_metrics(pushed.t, f_hat, intervals, mags)
