@@ -8,14 +8,13 @@ the square pulse the RMS error at equal delay is the lag floor for every observe
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
 
+from _helpers import load_script
 from ismo.sim.sensors import EncoderQuantization
 
 COMPARE = Path(__file__).resolve().parent / "benchmarks" / "compare.py"
@@ -23,12 +22,7 @@ DELAY = 5e-3
 
 
 def _load_compare() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("ismo_bench_compare", COMPARE)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(COMPARE, "ismo_bench_compare")
 
 
 @pytest.fixture(scope="module")

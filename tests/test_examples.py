@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -20,6 +18,7 @@ from _helpers import (  # noqa: E402
     assert_curves_inside_axes,
     assert_legends_clear_of_data,
     assert_title_clear_of_headings,
+    load_script,
 )
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -28,12 +27,7 @@ PANDA_GAINS = EXAMPLES / "gains_panda.toml"
 
 
 def _load(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(f"_example_{name}", EXAMPLES / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up here
-    spec.loader.exec_module(module)
-    return module
+    return load_script(EXAMPLES / f"{name}.py", f"_example_{name}")
 
 
 @pytest.fixture
