@@ -519,6 +519,24 @@ def _read_rosbag(path: Path, robot: Robot, topic: str) -> _Raw:
     )
 
 
+def _rows(
+    keep: NDArray[np.bool_],
+    t: FloatArray,
+    q: FloatArray,
+    tau: FloatArray,
+    text: FloatArray | None,
+    v: FloatArray | None,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
+    """The rows ``keep`` of a log's signals (t, q, τ, reference, v; None stays None)."""
+    return (
+        t[keep],
+        q[keep],
+        tau[keep],
+        None if text is None else text[keep],
+        None if v is None else v[keep],
+    )
+
+
 def _finish(
     raw: _Raw,
     robot: Robot,
@@ -572,10 +590,7 @@ def _finish(
             stacklevel=3,
         )
     elif n_same:
-        keep = ~same
-        t, q, tau = t[keep], q[keep], tau[keep]
-        text = None if text is None else text[keep]
-        v = None if v is None else v[keep]
+        t, q, tau, text, v = _rows(~same, t, q, tau, text, v)
     # Stale positions among the samples that are not exact repeats (those are gone already
     # when repairing).
     rows = np.flatnonzero(~same) if n_same and not repair else np.arange(q.shape[0])
@@ -592,10 +607,7 @@ def _finish(
             stacklevel=3,
         )
     elif n_stale:
-        keep = ~stale
-        t, q, tau = t[keep], q[keep], tau[keep]
-        text = None if text is None else text[keep]
-        v = None if v is None else v[keep]
+        t, q, tau, text, v = _rows(~stale, t, q, tau, text, v)
     if repair:
         repairs = TimestampRepairs(repeated=n_same, stale=n_stale)
     if t.shape[0] < 2:
