@@ -567,7 +567,6 @@ def _finish(
             )
     t, q, tau, text, v = raw.t, raw.q, raw.tau, raw.tau_ext, raw.v
     repairs: TimestampRepairs | None = None
-    n_same = 0
     same = repeated_samples(q, tau, v, text)
     dup_rows = same & np.concatenate(([False], t[1:] == t[:-1]))
     n_same = int(np.count_nonzero(same))
@@ -608,8 +607,6 @@ def _finish(
         )
     elif n_stale:
         t, q, tau, text, v = _rows(~stale, t, q, tau, text, v)
-    if repair:
-        repairs = TimestampRepairs(repeated=n_same, stale=n_stale)
     if t.shape[0] < 2:
         raise LogFormatError(
             f"Log {source!r} has {t.shape[0]} sample(s); a log needs at least 2, because the "
@@ -655,7 +652,7 @@ def _finish(
         )
         if repairs.snap_unreliable:
             warnings.warn(
-                f"Log {source!r}: {repairs.summary().split('; ')[-1]}.",
+                f"Log {source!r}: {repairs.snap_hint()}.",
                 TimestampRepairWarning,
                 stacklevel=3,
             )

@@ -133,12 +133,16 @@ class TimestampRepairs:
                 "tick(s) left as gaps)"
             )
         if self.snap_unreliable:
-            parts.append(
-                f"the log's velocity counts {self.velocity_disagreements} of the "
-                f"{self.intervals} intervals differently: the stamps jitter too much to snap, "
-                "pass --time-from-velocity (repair_timestamps='velocity')"
-            )
+            parts.append(self.snap_hint())
         return "; ".join(parts)
+
+    def snap_hint(self) -> str:
+        """What the log's velocity says of the snapped intervals, and the repair that fits."""
+        return (
+            f"the log's velocity counts {self.velocity_disagreements} of the "
+            f"{self.intervals} intervals differently: the stamps jitter too much to snap, "
+            "pass --time-from-velocity (repair_timestamps='velocity')"
+        )
 
     @property
     def snap_unreliable(self) -> bool:
