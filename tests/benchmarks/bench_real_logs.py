@@ -11,6 +11,11 @@ Targets (each printed beside its figure, per file and per joint):
    (the estimate; the true external torque is zero) on joints 1–4 within 10 % of the run
    on the rebuilt 1 kHz tick (repeated samples and stale positions dropped,
    t_k = k · 1 ms). The run with ``--time-from-velocity`` is printed for information.
+   So is a check of every timeline against the robot's clock read off the commanded
+   trajectory that Gaz et al. publish beside the log (:func:`commanded_clock`; the files
+   ``gen_dq.txt``, ``gen_time.txt`` and ``gen_q0.txt`` of ``Trajectory_1``, the rbt_log
+   folder's parent): how many intervals each counts differently, and the residual of the
+   run on the tick rebuilt from it.
 4. Invalid samples caused by the beam logs' 2–4 ms gaps: ≤ 5 per gap (the samples after the
    start-up, whose RECOVERING samples are the start-up rule's, not the gaps').
 5. Read, estimate and write a synthetic 10-minute 1 kHz Panda CSV in Franka's layout:
@@ -278,6 +283,143 @@ def with_hand(log_path: Path, out: Path, figures: dict[str, object]) -> None:
           + ", ".join(f"{b:+.3f}" for b in bias))  # fmt: skip
 
 
+#: Commanded joint speed ‖q̇_d‖ above which a sample is timed by the commanded trajectory
+#: [rad/s] (the Gaz trajectory stays above 0.75 rad/s from 0.13 s to 20.88 s).
+COMMANDED_MIN_SPEED = 0.3
+
+
+def commanded_clock(folder: Path, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Each sample's time on the robot's clock, read off the commanded trajectory [s].
+
+    Gaz et al. publish beside the log the trajectory the robot was sent: its velocity
+    q̇_d (``gen_dq.txt``, 7 values a line-block per sample) on the grid ``gen_time.txt``
+    [s], from ``gen_q0.txt`` [rad]. The commanded position is
+    q_d(τ) = q_0 + ∫_0^τ q̇_d dt (trapezoidal). The robot tracks it with a lag that moves
+    slowly, so each logged sample k sits at the τ_k that minimises ‖q_k − q_d(τ_k)‖,
+    found by Gauss–Newton steps τ ← τ + (q_k − q_d(τ))·q̇_d(τ) / ‖q̇_d(τ)‖² (each step
+    clipped to 5 ms; 60 steps converge from any start within the log). The intervals
+    Δτ_k carry the robot's clock, independent of the logger's stamps and of the measured
+    velocity; the constant part of the lag cancels in them.
+
+    Args:
+        folder: the rbt_log folder; the ``gen_*`` files are in its parent.
+        q: the kept samples' positions, shape (N, 7) [rad].
+
+    Returns:
+        τ, shape (N,) [s], and whether each sample moves fast enough to be timed
+        (‖q̇_d(τ_k)‖ > ``COMMANDED_MIN_SPEED``), shape (N,); None without the files.
+    """
+    gen = folder.parent
+    files = [gen / f"gen_{name}.txt" for name in ("dq", "time", "q0")]
+    if not all(f.exists() for f in files):
+        return None
+    dq_d = np.loadtxt(files[0]).reshape(-1, 7)
+    t_d = np.loadtxt(files[1])
+    q0 = np.loadtxt(files[2])
+    steps = 0.5 * (dq_d[1:] + dq_d[:-1]) * np.diff(t_d)[:, None]
+    q_d = q0 + np.concatenate((np.zeros((1, 7)), np.cumsum(steps, axis=0)))
+
+    def at(tau: np.ndarray, table: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(tau, t_d, table[:, j]) for j in range(7)], axis=1)
+
+    tau = np.linspace(t_d[0], t_d[-1], q.shape[0])
+    for _ in range(60):
+        v_d = at(tau, dq_d)
+        speed2 = np.sum(v_d**2, axis=1)
+        step = np.sum((q - at(tau, q_d)) * v_d, axis=1) / np.maximum(speed2, 1e-12)
+        tau = tau + np.clip(step, -5e-3, 5e-3)
+    fast = np.sqrt(np.sum(at(tau, dq_d) ** 2, axis=1)) > COMMANDED_MIN_SPEED
+    return tau, fast
+
+
+def commanded_check(
+    folder: Path, raw: ismo.io.readers.RawLog, keep: np.ndarray, out: Path
+) -> dict[str, Any] | None:
+    """Every timeline's intervals against the commanded trajectory's clock, and its run.
+
+    The timelines: the log's stamps, the rebuilt tick (k·1 ms), the stamps snapped to the
+    tick (``--repair-timestamps``) and the ticks counted from the velocity
+    (``--time-from-velocity``), all on the samples ``keep`` (repeats and stale rows
+    dropped). An interval between two fast samples (:func:`commanded_clock`) counts
+    round(Δτ / 1 ms) ticks on the commanded clock. The run on the commanded tick puts the
+    samples at t_k = 1 ms · Σ n_i, n_i from the commanded clock on the fast intervals and
+    from the snapped stamps on the others (at rest, where the clock cannot be read and the
+    timing does not change the residual).
+    """
+    from ismo.io.timestamps import snap_to_tick, ticks_from_velocity
+
+    q = raw.q[keep]
+    clock = commanded_clock(folder, q)
+    if clock is None:
+        print(f"\n(no commanded trajectory beside {folder}: gen_dq.txt, gen_time.txt, gen_q0.txt)")
+        return None
+    tau, fast = clock
+    both = fast[1:] & fast[:-1]
+    n_cmd = np.rint(np.diff(tau) / 1e-3)
+    t_log = raw.t[keep]
+    snapped, _ = snap_to_tick(t_log)
+    timed, rep = ticks_from_velocity(t_log, q, raw.v[keep])
+    timelines = {
+        "the log's stamps": (t_log, 1e-3),
+        "the rebuilt tick (k·1 ms)": (1e-3 * np.arange(keep.size), 1e-3),
+        "snapped (--repair-timestamps)": (snapped, float(np.median(np.diff(snapped)))),
+        "from the velocity (--time-from-velocity)": (timed, rep.tick),
+    }
+    print("\nintervals counted differently from the commanded trajectory's clock "
+          f"(of the {int(both.sum())} intervals between samples moving faster than "
+          f"{COMMANDED_MIN_SPEED} rad/s):\n")  # fmt: skip
+    print("| timeline | intervals counted differently | median abs(Δt − Δτ) [ms] |")
+    print("|---|---|---|")
+    differ: dict[str, int] = {}
+    for label, (t, h) in timelines.items():
+        d = np.diff(t)
+        differ[label] = int(np.count_nonzero((np.rint(d / h) != n_cmd) & both))
+        err = float(np.median(np.abs(d - np.diff(tau))[both]) * 1e3)
+        print(f"| {label} | {differ[label]} | {err:.3f} |")
+    counts = np.where(both, np.maximum(n_cmd, 1.0), np.rint(np.diff(snapped) / 1e-3))
+    t_cmd = 1e-3 * np.concatenate(([0.0], np.cumsum(np.maximum(counts, 1.0))))
+    log = out / "gaz_commanded_tick.csv"
+    robot = bare_panda()
+    ismo.io.logs.write_log(log, t_cmd, q, raw.tau[keep], robot.joint_names, v=raw.v[keep])
+    est = out / "gaz_commanded_tick_estimates.npz"
+    r = cli("estimate", *PANDA, "--log", log, "--out", est)
+    if r.returncode != 0:
+        print(f"failed: {r.stderr.strip()}")
+        return None
+    moving = np.flatnonzero(fast)
+    return {
+        "differ": differ,
+        "window": (int(moving[0]) + 50, int(moving[-1])),
+        "fast_intervals": int(both.sum()),
+        "missing_ticks": int(np.sum(counts) - counts.size),
+        "estimates": est,
+    }
+
+
+def commanded_rms(commanded: dict[str, Any], runs: dict[str, Path]) -> dict[str, np.ndarray]:
+    """Residual RMS [N m] of each run over the samples the commanded clock times.
+
+    For information, not the issue's target. The window runs from 50 samples (50 ms) after the first
+    fast sample (:func:`commanded_clock`) to the last, so the start and end ramps, which
+    no clock in the log can time, and the transient their timing leaves, are out of every
+    run alike; the runs are compared sample by sample (all hold the same kept samples).
+    """
+    a, z = commanded["window"]
+    print(f"\nfor information, not the target: residual RMS [N m] on samples {a}–{z} "
+          "(the part the commanded trajectory times), and each run over the commanded tick's "
+          "run:\n")  # fmt: skip
+    tau = {label: ismo.read_estimates(path).tau_ext[a : z + 1] for label, path in runs.items()}
+    tau["commanded tick"] = ismo.read_estimates(commanded["estimates"]).tau_ext[a : z + 1]
+    rms = {label: np.sqrt(np.mean(x**2, axis=0)) for label, x in tau.items()}
+    ref = rms["commanded tick"]
+    print("| run | j1 | j2 | j3 | j4 | / the commanded tick's run, j1–j4 |")
+    print("|---|---|---|---|---|---|")
+    for label, r in rms.items():
+        ratio = ", ".join(f"{x:.3f}" for x in r[:4] / ref[:4])
+        print(f"| {label} | " + " | ".join(f"{x:.2f}" for x in r[:4]) + f" | {ratio} |")
+    return rms
+
+
 def gaz(folder: Path, out: Path, figures: dict[str, object]) -> bool:
     """Target 3 on the free-motion log of Gaz et al.; the docs' figures into ``figures``."""
     robot = bare_panda()
@@ -314,13 +456,16 @@ def gaz(folder: Path, out: Path, figures: dict[str, object]) -> bool:
     for r in (r3, r4):
         if r.returncode != 0:
             print(f"failed: {r.stderr.strip()}")
+    commanded = commanded_check(folder, raw, keep, out)
     rows = []
-    runs = (
+    runs = [
         ("repaired", repaired),
         ("rebuilt tick", ref),
         ("as logged", as_logged),
         ("--time-from-velocity (info)", timed),
-    )
+    ]
+    if commanded is not None:
+        runs.append(("commanded tick (info)", commanded["estimates"]))
     for label, path in runs:
         if not path.exists():
             rows.append((label, None, None, "failed"))
@@ -345,6 +490,7 @@ def gaz(folder: Path, out: Path, figures: dict[str, object]) -> bool:
         cells = " | ".join(f"{a:.2f} ({b:.2f})" for a, b in zip(rms_all, rms_valid, strict=True))
         print(f"| {label} | {cells} | {note} |")
     figures["gaz"] = gaz_figures(folder, robot, raw, keep, rows)
+    figures["gaz"]["commanded"] = commanded  # type: ignore[index]
     rep, reb = rows[0], rows[1]
     ok_all = True
     print("\n| joint | repaired / rebuilt - 1 (all) | (valid) | target | met |")
@@ -355,6 +501,10 @@ def gaz(folder: Path, out: Path, figures: dict[str, object]) -> bool:
         ok = abs(ra) <= RMS_TARGET and abs(rv) <= RMS_TARGET
         ok_all &= ok
         print(f"| j{j + 1} | {ra:+.3f} | {rv:+.3f} | within ±{RMS_TARGET:.0%} | {mark(ok)} |")
+    if commanded is not None and rows[-1][1] is not None:
+        figures["gaz"]["commanded_rms"] = commanded_rms(  # type: ignore[index]
+            commanded, dict(runs[:2] + runs[3:4])
+        )
     return ok_all
 
 
@@ -503,6 +653,30 @@ def docs_pages(figures: dict[str, object]) -> dict[Path, str]:
         if rms.get(key) is not None:
             cells = ", ".join(f"{x:.2f}" for x in rms[key][:4])
             rows.append(f"| ISMO free-motion residual RMS, {label} | {cells} N m |")
+    cmd = g.get("commanded")
+    if cmd is not None:
+        differ = cmd["differ"]
+        cells = ", ".join(
+            f"{label} {_n(n)}".replace("(--", "(`--").replace(") ", "`) ")
+            if "(--" in label
+            else f"{label} {_n(n)}"
+            for label, n in differ.items()
+        )
+        rows.append(
+            "| intervals counted differently from the commanded trajectory's clock, of the "
+            f"{_n(cmd['fast_intervals'])} it times | {cells} |"
+        )
+        crms = g["commanded_rms"]
+        a, z = cmd["window"]
+        for label, key in (("the rebuilt tick (k·1 ms)", "rebuilt tick"),
+                           ("snapped", "repaired"),
+                           ("timed from the velocity", "--time-from-velocity (info)"),
+                           ("on the commanded tick", "commanded tick")):  # fmt: skip
+            cells = ", ".join(f"{x:.2f}" for x in crms[key][:4])
+            rows.append(
+                f"| the same residual over samples {_n(a)}–{_n(z)} (timed by the commanded "
+                f"trajectory), {label} | {cells} N m |"
+            )
     logs = docblocks.replace_block(logs, SCRIPT, "gaz-timestamps", "\n".join(rows))
     cond = figures["beam_condition"]
     ident = docblocks.replace_block(
