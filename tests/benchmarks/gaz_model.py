@@ -258,7 +258,7 @@ class _Parser:
             st = _Statement("for", line, var=var, start=start, stop=stop)
             st.body = self.block(top=False)
             for inner in st.body:
-                if inner.kind != "assign" or [n for n in inner.index] != [("name", var)]:
+                if inner.kind != "assign" or inner.index != [("name", var)]:
                     raise MatlabTranslationError(
                         f"{self.source}:{inner.line}: a for loop's body may only assign "
                         f"y({var}) = ... elementwise."
