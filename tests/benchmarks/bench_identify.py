@@ -22,8 +22,10 @@ Data: the Gaz log is not committed (licence). Fetch it with::
 Gaz et al.'s own identified model (``--gaz-model DIR``, optional): the MATLAB functions of
 their published model (GPL-3, read at run time from the user's copy, never committed;
 tests/benchmarks/gaz_model.py translates them), evaluated on exactly the data handling and
-windows of ``identify`` and printed per joint beside ours and the 0.2 N m target. They
-fitted the whole log, so every one of its figures is in-sample. Fetch it from the same
+windows of ``identify`` and printed per joint beside ours and the 0.2 N m target. Their
+repository ships this log among "the datasets used in the identification process" (its
+README), so its figures are in-sample for it (their fit may have used more data besides;
+the repository does not say). Fetch it from the same
 repository, folder ``matlab/dyn_model_panda``.
 
 Docs: the figures docs/identify.md quotes from the Gaz log (the prior-weight and model
@@ -392,7 +394,8 @@ def _gaz_comparison(
         ("ours fitted on the whole log, whole log*", mine["whole log"]),
     )
     print("\nGaz et al.'s identified model beside ours, RMS in the 5 Hz band [N m] (* in-sample: "
-          "Gaz et al. fitted the whole log; the target is for held-out data)\n")  # fmt: skip
+          "the log is among Gaz et al.'s identification data; the target is for held-out "
+          "data)\n")  # fmt: skip
     print("| joint | " + " | ".join(c for c, _ in cols) + " | target |")
     print("|---" * (len(cols) + 2) + "|")
     for j, name in enumerate(robot.joint_names):
@@ -503,15 +506,17 @@ def _docs(text: str, figures: dict[str, object]) -> str:
             "gaz-model",
             docblocks.fill(
                 "Gaz et al.'s own identified model (their published MATLAB functions, "
-                "identified from this very log with feasible parameters and a sigmoid "
-                "friction; `bench_identify.py --gaz-model DIR` evaluates it on the same "
+                "identified with feasible parameters and a sigmoid friction from data that "
+                "include this log, by their repository's README; `bench_identify.py "
+                "--gaz-model DIR` evaluates it on the same "
                 "samples and 5 Hz band) "
                 + ("does not reach" if g2 > 0.2 else "reaches")
                 + f" 0.2 N m on joint 2 in the phase split's window 9.4–13.4 s: {g2:.3f} N m (mean "
                 f"{g['phase split'].mean():.3f}), {g['time split'][1]:.3f} on the time "
                 f"split's held-out part, {g['whole log'][1]:.3f} on the whole log, all "
-                "*in-sample*, since they fitted the whole log. Its joint-2 error has a mean "
-                f"of {gz['bias']:.2f} N m, and refitting its gravity terms and offsets "
+                "*in-sample* for it. Its joint-2 error has a mean "
+                f"of {docblocks.number(gz['bias'], '.2f')} N m, and refitting its gravity "
+                "terms and offsets "
                 f"(unconstrained least squares) takes it from {g['whole log'][1]:.3f} to "
                 f"{gz['gravity_refit'][1]:.3f} on the whole log. The identified model "
                 f"fitted on the whole log gives {in_sample:.3f} on joint 2 in that window, "

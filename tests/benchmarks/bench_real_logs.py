@@ -572,7 +572,7 @@ def _span(values: list[float] | np.ndarray, fmt: str = "{:.0f}") -> str:
 
 def _signed(x: float) -> str:
     """``x`` to 1 decimal with its sign, the minus as the docs write it: −3.2, +3.8."""
-    return f"{x:+.1f}".replace("-", "−")
+    return docblocks.number(x, "+.1f")
 
 
 def _within(x: float) -> str:

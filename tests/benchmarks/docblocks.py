@@ -104,6 +104,11 @@ def fill(text: str) -> str:
     )
 
 
+def number(x: float, spec: str) -> str:
+    """``x`` formatted by ``spec`` with the minus sign the docs print (−, not -)."""
+    return format(x, spec).replace("-", "\u2212")
+
+
 def markers(text: str) -> list[tuple[int, str, str]]:
     """(line number, script, name) of every marker in ``text``."""
     out = []
