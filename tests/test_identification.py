@@ -251,6 +251,30 @@ def test_time_and_phase_splits() -> None:
     assert "validation" in res2.report() and "| mean |" in res2.report()
 
 
+def test_extrapolation_tells_a_replay_from_unseen_motion() -> None:
+    truth = _true_arm()
+    # A trajectory with a 4 s period: the last 30 % replays what the fit saw.
+    t, q, v, a = _trajectory(3, 12.0, freqs=(0.25, 0.5, 0.75))
+    replay = identify(ismo.Robot.paper_arm(), _log(truth, t, q, v, a, noise=0.02),
+                      validation="time", settings=WEAK)  # fmt: skip
+    assert replay.extrapolation is not None
+    assert np.all((replay.extrapolation > 0.8) & (replay.extrapolation < 1.25))
+    # The same arm moving gently except for a wide swing inside the held-out window.
+    envelope = 0.3 + 1.2 * np.exp(-(((t - 5.0) / 0.6) ** 2))
+    q2 = envelope[:, None] * q
+    v2 = np.gradient(q2, DT, axis=0)
+    a2 = np.gradient(v2, DT, axis=0)
+    swing = identify(ismo.Robot.paper_arm(), _log(truth, t, q2, v2, a2, noise=0.02),
+                     validation=(4.0, 6.0), settings=WEAK)  # fmt: skip
+    assert swing.extrapolation is not None and swing.extrapolation.max() > 1.5
+    assert swing.prediction_std_validation is not None
+    assert np.all(swing.prediction_std_train > 0.0)
+    assert "extrapolation" in swing.report()
+    full = identify(ismo.Robot.paper_arm(), _log(truth, t, q, v, a), validation=None,
+                    settings=WEAK)  # fmt: skip
+    assert full.extrapolation is None and full.prediction_std_validation is None
+
+
 # ---------------------------------------------------------------------- bad input
 def test_too_short_log_is_an_error() -> None:
     truth = _true_arm()
@@ -338,6 +362,7 @@ def test_payload_is_identified_with_the_base_model_fixed() -> None:
     assert not all(p.identified for p in res.parameters)
     assert res.payload is not None
     assert res.payload.mass == pytest.approx(1.5, rel=0.02)
+    assert res.prediction_std_train.shape == (3,) and np.all(res.prediction_std_train > 0.0)
     assert np.allclose(res.payload.com[:2], [0.05, 0.02], atol=0.005)
     m_true = loaded.mass_matrix(q[100])
     assert np.abs(res.robot.mass_matrix(q[100]) - m_true).max() < 0.02 * np.abs(m_true).max()

@@ -46,6 +46,7 @@ def test_identify_writes_model_friction_report_and_plot(arm_log, tmp_path, capsy
     assert code == 0
     text = capsys.readouterr().out
     assert "condition number" in text and "validation RMS" in text
+    assert "extrapolation of the held-out samples" in text
     robot = ismo.Robot.from_urdf(out)  # passes the inertia checks
     friction = load_friction(fric, robot.joint_names)
     assert np.allclose(friction.viscous, [0.3, 0.2, 0.1], atol=0.02)

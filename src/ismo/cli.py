@@ -1328,6 +1328,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     which = "validation" if res.rms_validation is not None else "train"
     print(f"{which} RMS per joint [N m]: " + ", ".join(f"{x:.4f}" for x in rms)
           + f" (mean {rms.mean():.4f})")  # fmt: skip
+    if res.extrapolation is not None:
+        print("extrapolation of the held-out samples per joint [-] (about 1: a replay of the "
+              "fitted motion): " + ", ".join(f"{x:.2f}" for x in res.extrapolation))  # fmt: skip
     if res.unidentified_joints:
         print("unidentified joints: " + ", ".join(res.unidentified_joints))
     print(f"wrote {args.out}")

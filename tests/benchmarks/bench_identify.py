@@ -485,6 +485,26 @@ def _docs(text: str, figures: dict[str, object]) -> str:
             + " (validation RMS with the log's velocity → without it, on the same timestamps)."
         ),
     )
+    ex: dict[str, tuple[np.ndarray, np.ndarray]] = figures["extrapolation"]  # type: ignore[assignment]
+    (t_ext, _), (p_ext, p_rms) = ex["time split"], ex["phase split"]
+    worst = int(np.argmax(p_ext))
+    misses = [j + 1 for j in np.flatnonzero(p_rms > 0.2)]
+    missed = (
+        f"; the held-out RMS misses 0.2 N m on joint(s) {', '.join(map(str, misses))}"
+        if misses
+        else ""
+    )
+    text = docblocks.replace_block(
+        text,
+        SCRIPT,
+        "extrapolation",
+        docblocks.fill(
+            f"On the Gaz log the time split's extrapolation is {t_ext.min():.2f}–"
+            f"{t_ext.max():.2f} on every joint (its last 30 % replays the trajectory), the "
+            f"phase split's {p_ext.min():.2f}–{p_ext.max():.2f}, largest on joint "
+            f"{worst + 1} ({p_ext[worst]:.2f}){missed}."
+        ),
+    )
     c: dict[str, object] = figures["condition"]  # type: ignore[assignment]
     text = docblocks.replace_block(
         text,
@@ -614,6 +634,11 @@ def main() -> int:
             "≤ 0.12 mean, ≤ 0.2 every joint",
             bool(rv.mean() <= 0.12 and rv.max() <= 0.2),
         )
+        ext = res.extrapolation
+        assert ext is not None
+        figures.setdefault("extrapolation", {})[label] = (ext, rv)  # type: ignore[index]
+        _row(f"extrapolation of the held-out samples, {label} (per joint; info)",
+             ", ".join(f"{x:.2f}" for x in ext), "—", None)  # fmt: skip
         _row(f"identify wall time, {label} (20.5 s at 1 kHz)", f"{elapsed:.1f} s", "≤ 30 s",
              elapsed <= 30.0)  # fmt: skip
     if args.gaz_model is not None:

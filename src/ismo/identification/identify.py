@@ -287,6 +287,15 @@ class IdentificationResult:
         condition_warning: the threshold it was compared with [-].
         rms_train: per-joint RMS torque error on the fitted samples, filtered band [N m].
         rms_validation: per-joint RMS on the held-out samples [N m]; None if no split.
+        prediction_std_train: per-joint RMS over the fitted samples of the predicted
+            torque's standard deviation, √(x_k Σ x_kᵀ) with x_k the sample's regressor row
+            and Σ the posterior covariance behind ``ParameterEstimate.std`` [N m]. It
+            treats the residual as white, so it is far below ``rms_train`` (filtered and
+            correlated samples, model error); compare it with the next field, not with
+            the RMS.
+        prediction_std_validation: the same over the held-out samples [N m]; None if no
+            split. Larger than on the fitted samples where the held-out motion lies
+            outside what the fit saw (:attr:`extrapolation`).
         split: the split used.
         unidentified_joints: joints that did not move; their friction is the prior's.
         payload: the identified payload, or None.
@@ -304,6 +313,8 @@ class IdentificationResult:
     condition_warning: float
     rms_train: FloatArray
     rms_validation: FloatArray | None
+    prediction_std_train: FloatArray
+    prediction_std_validation: FloatArray | None
     split: Split
     unidentified_joints: tuple[str, ...]
     payload: Payload | None
@@ -311,6 +322,18 @@ class IdentificationResult:
     warnings: tuple[str, ...] = field(default=())
     joint_names: tuple[str, ...] = field(default=())
     source: str = ""
+
+    @property
+    def extrapolation(self) -> FloatArray | None:
+        """Per joint, ``prediction_std_validation / prediction_std_train`` [-]; None if no split.
+
+        About 1 where the held-out samples replay motion the fit saw (a time split of a
+        repeating trajectory); well above 1 where they ask the model for motion the fitted
+        samples do not contain, so that their RMS tests an extrapolation.
+        """
+        if self.prediction_std_validation is None:
+            return None
+        return self.prediction_std_validation / np.maximum(self.prediction_std_train, 1e-300)
 
     def report(self) -> str:
         """A Markdown report: excitation, per-joint RMS, parameters, what is unidentified."""
@@ -333,14 +356,20 @@ class IdentificationResult:
             "",
             "## Torque prediction error (RMS in the filtered band) [N m]",
             "",
-            "| joint | train | validation |",
-            "|---|---|---|",
+            "Extrapolation: the predicted torque's standard deviation on the held-out samples "
+            "over that on the fitted ones; well above 1, the validation tests motion the fit "
+            "did not see.",
+            "",
+            "| joint | train | validation | extrapolation [-] |",
+            "|---|---|---|---|",
         ]
+        ratio = self.extrapolation
         for j, name in enumerate(self.joint_names):
             val = "-" if self.rms_validation is None else f"{self.rms_validation[j]:.4f}"
-            lines.append(f"| {name} | {self.rms_train[j]:.4f} | {val} |")
+            ext = "-" if ratio is None else f"{ratio[j]:.2f}"
+            lines.append(f"| {name} | {self.rms_train[j]:.4f} | {val} | {ext} |")
         mean_val = "-" if self.rms_validation is None else f"{self.rms_validation.mean():.4f}"
-        lines.append(f"| mean | {self.rms_train.mean():.4f} | {mean_val} |")
+        lines.append(f"| mean | {self.rms_train.mean():.4f} | {mean_val} | |")
         lines += [
             "",
             "## Parameters",
@@ -687,6 +716,21 @@ def _rms(err: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
     return np.sqrt(np.mean(err[mask] ** 2, axis=0))
 
 
+def _prediction_std(
+    x: FloatArray, cov: FloatArray, train: NDArray[np.bool_], val: NDArray[np.bool_]
+) -> tuple[FloatArray, FloatArray | None]:
+    """Per-joint RMS of √(x_k Σ x_kᵀ) [N m] on the fitted and the held-out samples.
+
+    Args:
+        x: the regressor of the unknowns, shape (N, nv, p) [N m per unit].
+        cov: their posterior covariance Σ, shape (p, p) [unit²].
+        train: the fitted samples, shape (N,).
+        val: the held-out samples, shape (N,).
+    """
+    var = np.maximum(np.einsum("tjk,tjk->tj", x @ cov, x), 0.0)
+    return _rms(np.sqrt(var), train), (_rms(np.sqrt(var), val) if val.any() else None)
+
+
 _FRICTION_TERMS = (("viscous", "N m s/rad"), ("coulomb", "N m"), ("offset", "N m"))
 
 
@@ -851,6 +895,7 @@ def identify(
     ridge = 1e-12 * max(float(np.max(np.diag(info))), 1e-300)
     cov = np.linalg.inv(info + prior_info + ridge * np.eye(n_unknown))
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    pred_sd_train, pred_sd_val = _prediction_std(x_b, cov, train, val)
     std[std >= 0.5 / math.sqrt(ridge)] = np.inf
 
     phi = prior_phi.copy()
@@ -957,6 +1002,8 @@ def identify(
         condition_warning=s.condition_warning,
         rms_train=rms_train,
         rms_validation=rms_val,
+        prediction_std_train=pred_sd_train,
+        prediction_std_validation=pred_sd_val,
         split=split,
         unidentified_joints=unidentified,
         payload=None,
@@ -1045,7 +1092,9 @@ def _identify_payload(
     prior = np.asarray(pin.Inertia.FromSphere(0.1, 0.05).toDynamicParameters())
     scales = _prior_scales(np.array([1.0] + [0.0] * 9))
     prior_sd = scales / math.sqrt(PAYLOAD_PRIOR_WEIGHT)
-    std = np.sqrt(np.maximum(np.diag(np.linalg.inv(info + np.diag(1.0 / prior_sd**2))), 0.0))
+    cov = np.linalg.inv(info + np.diag(1.0 / prior_sd**2))
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    pred_sd_train, pred_sd_val = _prediction_std(y_p, cov, train, val)
     pi_p, _ = _consistent_fit(
         r_mat,
         z,
@@ -1090,6 +1139,8 @@ def _identify_payload(
         condition_warning=s.condition_warning,
         rms_train=_rms(err, train),
         rms_validation=_rms(err, val) if val.any() else None,
+        prediction_std_train=pred_sd_train,
+        prediction_std_validation=pred_sd_val,
         split=split,
         unidentified_joints=unidentified,
         payload=payload,
