@@ -9,7 +9,11 @@ with a target. On the Gaz et al. log (read with ``repair_timestamps="velocity"``
    phase (t mod T), so that a block and its replay are held out together, for a grid of
    λ, with a linear surrogate of the fit (weighted least squares on the base regressor
    and the friction columns with the same prior as ``identify``, no consistency map);
-3. prints the λ it picks and, for reference, the surrogate's validation RMS at each λ.
+3. prints the λ it picks and, for reference, the surrogate's validation RMS at each λ;
+4. with ``--evidence``, also the λ that maximises the Bayesian evidence of the same
+   surrogate on the fitted samples (the prior as a Gaussian of precision λ/s², the
+   friction flat), with the residual's variance as measured and inflated by fs / 2B for
+   the samples that the filter's band B makes dependent.
 
 Run: ``python tests/benchmarks/study_prior_weight.py --data DIR/rbt_log``
 """
@@ -56,6 +60,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, required=True, help="the Gaz rbt_log folder")
     parser.add_argument("--blocks", type=int, nargs="+", default=[4, 6, 10])
+    parser.add_argument("--evidence", action="store_true", help="also the evidence's λ")
     args = parser.parse_args()
     robot = ismo.Robot.from_example_robot_data("panda").without_subtree("panda_hand")
     with warnings.catch_warnings():
@@ -73,6 +78,29 @@ def main() -> int:
     pi0 = standard_parameters(robot)
     scales = _prior_scales(pi0)
     cols = np.concatenate([base_parameters(robot).independent, np.arange(70, x_all.shape[2])])
+
+    def evidence(rows: np.ndarray, lam: float, inflate: float) -> float:
+        """Log evidence of the surrogate on ``rows`` at prior weight ``lam``, up to a constant.
+
+        log p(τ | λ) = −½ (χ² + λ‖(θ̂ − θ₀)/s‖²) − ½ log det(AᵀA + P_λ) + ½·70·log λ with A
+        the whitened regressor (noise std σ_j·√``inflate`` per joint) and P_λ the prior's
+        precision (zero on the friction columns, whose flat prior adds a constant).
+        """
+        c = _solve_gram(x_all[rows][:, :, cols].reshape(-1, cols.size), data.tau[rows].ravel())
+        sigma = np.sqrt(np.mean((data.tau[rows] - x_all[rows][:, :, cols] @ c) ** 2, axis=0))
+        sigma = sigma * np.sqrt(inflate)
+        a = (x_all[rows] / sigma[None, :, None]).reshape(-1, x_all.shape[2])
+        b = (data.tau[rows] / sigma).ravel()
+        p = np.zeros((x_all.shape[2],) * 2)
+        p[:70, :70] = np.diag(lam / scales**2)
+        r = np.zeros(x_all.shape[2])
+        r[:70] = lam * pi0 / scales**2
+        g = a.T @ a
+        h = g + p + 1e-10 * np.max(np.diag(g)) * np.eye(g.shape[0])
+        theta = np.linalg.solve(h, a.T @ b + r)
+        chi2 = float(np.sum((b - a @ theta) ** 2))
+        chi2 += lam * float(np.sum(((theta[:70] - pi0) / scales) ** 2))
+        return -0.5 * chi2 - 0.5 * float(np.linalg.slogdet(h)[1]) + 35.0 * float(np.log(lam))
 
     def fit(rows: np.ndarray, lam: float) -> np.ndarray:
         """Per-sample error of the linear surrogate fitted on ``rows`` with weight ``lam``."""
@@ -95,6 +123,13 @@ def main() -> int:
         ("phase split", (t >= PHASE[0]) & (t <= PHASE[1])),
     ):
         train = ~val
+        if args.evidence:
+            grid = 10.0 ** (np.arange(0, 29) / 4.0)
+            dependent = 1.0 / (2.0 * IdentificationSettings().cutoff * np.median(np.diff(t)))
+            for inflate in (1.0, dependent):
+                ev = [evidence(train, float(lam), inflate) for lam in grid]
+                print(f"{label}: the evidence (noise variance × {inflate:.3g}) picks "
+                      f"λ = {grid[int(np.argmax(ev))]:.3g}")  # fmt: skip
         phase = (t - t[0]) % period
         for k in args.blocks:
             edges = np.quantile(phase[train], np.linspace(0.0, 1.0, k + 1))
