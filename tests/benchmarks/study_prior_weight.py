@@ -79,12 +79,14 @@ def main() -> int:
     scales = _prior_scales(pi0)
     cols = np.concatenate([base_parameters(robot).independent, np.arange(70, x_all.shape[2])])
 
-    def evidence(rows: np.ndarray, lam: float, inflate: float) -> float:
-        """Log evidence of the surrogate on ``rows`` at prior weight ``lam``, up to a constant.
+    def solve(
+        rows: np.ndarray, lam: float, inflate: float = 1.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The surrogate fitted on ``rows`` with weight ``lam``: θ̂, A, b and AᵀA + P_λ.
 
-        log p(τ | λ) = −½ (χ² + λ‖(θ̂ − θ₀)/s‖²) − ½ log det(AᵀA + P_λ) + ½·70·log λ with A
-        the whitened regressor (noise std σ_j·√``inflate`` per joint) and P_λ the prior's
-        precision (zero on the friction columns, whose flat prior adds a constant).
+        A and b are the regressor and τ whitened per joint by the residual std of an
+        unweighted fit (times √``inflate``); P_λ is the prior's precision, λ/s² on the 70
+        standard parameters and zero on the friction columns.
         """
         c = _solve_gram(x_all[rows][:, :, cols].reshape(-1, cols.size), data.tau[rows].ravel())
         sigma = np.sqrt(np.mean((data.tau[rows] - x_all[rows][:, :, cols] @ c) ** 2, axis=0))
@@ -97,26 +99,23 @@ def main() -> int:
         r[:70] = lam * pi0 / scales**2
         g = a.T @ a
         h = g + p + 1e-10 * np.max(np.diag(g)) * np.eye(g.shape[0])
-        theta = np.linalg.solve(h, a.T @ b + r)
+        return np.linalg.solve(h, a.T @ b + r), a, b, h
+
+    def evidence(rows: np.ndarray, lam: float, inflate: float) -> float:
+        """Log evidence of the surrogate on ``rows`` at prior weight ``lam``, up to a constant.
+
+        log p(τ | λ) = −½ (χ² + λ‖(θ̂ − θ₀)/s‖²) − ½ log det(AᵀA + P_λ) + ½·70·log λ with A
+        the whitened regressor (noise std σ_j·√``inflate`` per joint); the friction's flat
+        prior adds a constant.
+        """
+        theta, a, b, h = solve(rows, lam, inflate)
         chi2 = float(np.sum((b - a @ theta) ** 2))
         chi2 += lam * float(np.sum(((theta[:70] - pi0) / scales) ** 2))
         return -0.5 * chi2 - 0.5 * float(np.linalg.slogdet(h)[1]) + 35.0 * float(np.log(lam))
 
     def fit(rows: np.ndarray, lam: float) -> np.ndarray:
         """Per-sample error of the linear surrogate fitted on ``rows`` with weight ``lam``."""
-        c = _solve_gram(x_all[rows][:, :, cols].reshape(-1, cols.size), data.tau[rows].ravel())
-        sigma = np.sqrt(np.mean((data.tau[rows] - x_all[rows][:, :, cols] @ c) ** 2, axis=0))
-        a = (x_all[rows] / sigma[None, :, None]).reshape(-1, x_all.shape[2])
-        b = (data.tau[rows] / sigma).ravel()
-        p = np.zeros((x_all.shape[2],) * 2)
-        p[:70, :70] = np.diag(lam / scales**2)
-        r = np.zeros(x_all.shape[2])
-        r[:70] = lam * pi0 / scales**2
-        g = a.T @ a
-        theta = np.linalg.solve(
-            g + p + 1e-10 * np.max(np.diag(g)) * np.eye(g.shape[0]), a.T @ b + r
-        )
-        return data.tau - x_all @ theta
+        return data.tau - x_all @ solve(rows, lam)[0]
 
     for label, val in (
         ("time split", t >= t[0] + 0.7 * (t[-1] - t[0])),
