@@ -3,9 +3,10 @@
 A benchmark reference for issue 14 (bench_identify.py ``--gaz-model DIR``), not a library
 feature. Gaz, Cognetti, Oliva, Robuffo Giordano, De Luca, "Dynamic Identification of the
 Franka Emika Panda Robot With Retrieval of Feasible Parameters Using Penalty-Based
-Optimization" (IEEE RA-L 2019) publish the model they identified from the free-motion log
-bench_identify uses, as MATLAB functions (GPL-3; nothing of it is copied into ismo, the
-files are read from the user's fetched copy)::
+Optimization" (IEEE RA-L 2019) publish the model they identified, from data that include
+the free-motion log bench_identify uses (their README lists it among "the datasets used in
+the identification process"), as MATLAB functions (GPL-3; nothing of it is copied into
+ismo, the files are read from the user's fetched copy)::
 
     git clone https://github.com/marcocognetti/FrankaEmikaPandaDynModel
     # the folder matlab/dyn_model_panda
