@@ -23,7 +23,12 @@ from ismo.identification.consistency import (
     parameters_from_log_cholesky,
 )
 from ismo.identification.excite import ExcitationSettings, excite, write_trajectory
-from ismo.identification.identify import IdentificationSettings, identify
+from ismo.identification.identify import (
+    IdentificationSettings,
+    identify,
+    model_torque,
+    prepare_data,
+)
 from ismo.identification.regressor import (
     base_parameters,
     joint_torque_regressor,
@@ -249,6 +254,18 @@ def test_time_and_phase_splits() -> None:
     assert res2.split.validation_samples == pytest.approx(2.0 * 200, abs=2)
     assert res2.rms_validation is not None and res2.rms_validation.mean() < 0.05
     assert "validation" in res2.report() and "| mean |" in res2.report()
+
+
+def test_model_torque_is_the_prediction_the_rms_measures(arm_case) -> None:
+    _, log, result = arm_case
+    data, _ = prepare_data(log, result.settings)
+    err = data.tau - model_torque(result.robot, data)
+    np.testing.assert_allclose(np.sqrt(np.mean(err**2, axis=0)), result.rms_train, rtol=1e-9)
+    # held-fixed friction with another ε than the data's sign: tanh of the filtered q̇
+    other = ismo.Friction(viscous=[0.0] * 3, coulomb=[1.0] * 3, sign_velocity=0.1)
+    robot = result.robot.with_friction(other)
+    friction_part = model_torque(robot, data) - model_torque(robot.with_friction(None), data)
+    np.testing.assert_allclose(friction_part, np.tanh(data.velocity / 0.1), atol=1e-12)
 
 
 def test_extrapolation_tells_a_replay_from_unseen_motion() -> None:

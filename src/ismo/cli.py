@@ -1347,37 +1347,48 @@ def _cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _plot_identification(res: Any, log: Any, path: Path) -> None:
+    """Measured and predicted torque per joint (left) and their difference (right).
+
+    The prediction is :func:`ismo.identification.model_torque` of the identified robot on
+    the samples the fit used, so the right column is the error whose RMS the report gives
+    (printed in each panel's title); the held-out window is shaded.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ismo.identification.identify import prepare_data
-    from ismo.identification.regressor import joint_torque_regressor
+    from ismo.identification.identify import model_torque, prepare_data
 
     data, _ = prepare_data(log, res.settings)
     robot = res.robot
-    pred = joint_torque_regressor(robot, data.q, data.velocity, data.acceleration) @ _stacked(robot)
-    pred += np.array([robot.friction(v) for v in data.velocity])
+    pred = model_torque(robot, data)
     nv = robot.nv
-    fig, axes = plt.subplots(nv, 1, figsize=(8, 1.6 * nv), sharex=True)
-    for j, ax in enumerate(np.atleast_1d(axes)):
-        ax.plot(data.t, data.tau[:, j], lw=0.8, label="measured (filtered)")
-        ax.plot(data.t, pred[:, j], lw=0.8, label="identified model")
-        ax.set_ylabel(f"{robot.joint_names[j]}\n[N m]", fontsize=7)
-        if res.split.validation is not None:
-            ax.axvspan(*res.split.validation, color="0.9", zorder=0)
-    np.atleast_1d(axes)[0].legend(fontsize=7, loc="upper right")
-    np.atleast_1d(axes)[-1].set_xlabel("t [s] (shaded: validation)")
+    fig, axes = plt.subplots(nv, 2, figsize=(11, 1.7 * nv), sharex=True, squeeze=False)
+    for j in range(nv):
+        left, right = axes[j]
+        left.plot(data.t, data.tau[:, j], lw=0.8, label="measured (filtered)")
+        left.plot(data.t, pred[:, j], lw=0.8, label="identified model")
+        left.set_ylabel(f"{robot.joint_names[j]}\n[N m]", fontsize=7)
+        right.plot(data.t, data.tau[:, j] - pred[:, j], lw=0.7, color="C3")
+        right.axhline(0.0, color="0.5", lw=0.5)
+        right.set_ylabel("error [N m]", fontsize=7)
+        title = f"RMS train {res.rms_train[j]:.3f} N m"
+        if res.rms_validation is not None:
+            title += f", validation {res.rms_validation[j]:.3f} N m"
+        right.set_title(title, fontsize=7, loc="right")
+        for ax in (left, right):
+            ax.tick_params(labelsize=7)
+            if res.split.validation is not None:
+                ax.axvspan(*res.split.validation, color="0.9", zorder=0)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    axes[0, 0].set_title("torque", fontsize=8, loc="left")
+    axes[0, 1].set_title("measured − model", fontsize=8, loc="left")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]" + (" (shaded: validation)" if res.split.validation else ""))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
-
-
-def _stacked(robot: Any) -> Any:
-    from ismo.identification.regressor import standard_parameters
-
-    return standard_parameters(robot)
 
 
 def _add_excite(sub: Any) -> None:

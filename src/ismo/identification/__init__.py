@@ -17,6 +17,7 @@ from ismo.identification.identify import (
     Split,
     condition_number,
     identify,
+    model_torque,
     prepare_data,
 )
 from ismo.identification.urdf import urdf_text, write_urdf
@@ -35,6 +36,7 @@ __all__ = [
     "condition_number",
     "excite",
     "identify",
+    "model_torque",
     "prepare_data",
     "urdf_text",
     "write_trajectory",

@@ -86,6 +86,7 @@ __all__ = [
     "Split",
     "condition_number",
     "identify",
+    "model_torque",
     "prepare_data",
 ]
 
@@ -196,6 +197,7 @@ class PreparedData:
             [-], shape (n, nv): the Coulomb column as it appears in the filtered τ.
         measured_velocity: True if the log had a velocity column, False if q̇ was
             differentiated from q.
+        sign_velocity: the ε of ``sign`` [rad/s] (the settings' ``sign_velocity``).
     """
 
     t: FloatArray
@@ -205,6 +207,7 @@ class PreparedData:
     tau: FloatArray
     sign: FloatArray
     measured_velocity: bool
+    sign_velocity: float
 
 
 @dataclass(frozen=True)
@@ -476,9 +479,54 @@ def prepare_data(
             tau=tau[sel],
             sign=sign[sel],
             measured_velocity=measured,
+            sign_velocity=float(s.sign_velocity),
         ),
         notes,
     )
+
+
+def model_torque(
+    robot: Robot, data: PreparedData, *, regressor: FloatArray | None = None
+) -> FloatArray:
+    """The torque ``robot`` predicts on prepared samples, as :func:`identify` compares it [N m].
+
+    τ̂_k = Y(q_k, q̇_k, q̈_k) π + Y_F,k φ: Pinocchio's joint-torque regressor times the
+    robot's standard parameters π, plus the friction columns times its viscous, Coulomb
+    and offset coefficients φ. The Coulomb column is ``data.sign``, the smooth sign of the
+    unfiltered velocity filtered like τ (:class:`PreparedData`; its ε is the settings'
+    ``sign_velocity``), so a Coulomb switch is as smooth as in the filtered τ it is
+    compared with. The RMS figures of :class:`IdentificationResult` are those of
+    ``data.tau − model_torque(result.robot, data)``.
+
+    Args:
+        robot: the model, e.g. ``IdentificationResult.robot``.
+        data: samples from :func:`prepare_data` (with the settings of the fit).
+        regressor: Y of these samples if already computed, shape (n, nv, 10·nv)
+            [N m per unit of each parameter].
+
+    Returns:
+        τ̂, shape (n, nv) [N m].
+    """
+    y = (
+        joint_torque_regressor(robot, data.q, data.velocity, data.acceleration)
+        if regressor is None
+        else regressor
+    )
+    return y @ standard_parameters(robot) + _friction_torque(robot.friction, data)
+
+
+def _friction_torque(friction: Friction, data: PreparedData) -> FloatArray:
+    """``friction`` on prepared samples [N m], shape (n, nv) (:func:`model_torque`).
+
+    A joint whose ε is the data's takes the filtered sign ``data.sign``; another ε has no
+    filtered sign, so that joint's Coulomb column is tanh(q̇/ε) of the filtered velocity.
+    """
+    eps = np.asarray(friction.sign_velocity, dtype=np.float64)
+    v = data.velocity
+    own = np.where(eps > 0.0, np.tanh(v / np.where(eps > 0.0, eps, 1.0)), np.sign(v))
+    sign = np.where(eps == data.sign_velocity, data.sign, own)
+    phi = np.concatenate([friction.viscous, friction.coulomb, friction.offset])
+    return friction_regressor(data.velocity, eps, sign=sign) @ phi
 
 
 def condition_number(columns: Any) -> float:
@@ -840,7 +888,7 @@ def identify(
             @ prior_phi[np.setdiff1d(np.arange(3 * nv), active)]
         )
     else:
-        fixed_fric = np.array([prior_friction(v) for v in data.velocity])
+        fixed_fric = _friction_torque(prior_friction, data)
     target = data.tau - fixed_fric
     pi0 = standard_parameters(robot)
     base = base_parameters(robot) if inertial else None
@@ -956,8 +1004,7 @@ def identify(
         else prior_friction.sign_velocity,
     )
     identified = _robot_with(robot, pi_hat if inertial else None, fric)
-    pred = y @ pi_hat + yf_all @ phi if fit_friction else y @ pi_hat + fixed_fric
-    err = data.tau - pred
+    err = data.tau - model_torque(identified, data, regressor=y)
     rms_train = _rms(err, train)
     rms_val = _rms(err, val) if val.any() else None
 
@@ -1070,7 +1117,7 @@ def _identify_payload(
     body = model.joints[jid].idx_v  # body index = joint order (one body per joint)
     a_map = _payload_map(fr.placement)
     y_p = y[:, :, 10 * body : 10 * body + 10] @ a_map
-    base_tau = y @ standard_parameters(robot) + np.array([fixed(v) for v in data.velocity])
+    base_tau = y @ standard_parameters(robot) + _friction_torque(fixed, data)
     target = data.tau - base_tau
     a_tr = y_p[train].reshape(-1, 10)
     x_ols = _solve_gram(a_tr, target[train].reshape(-1))
