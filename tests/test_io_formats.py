@@ -172,6 +172,12 @@ def test_repeated_samples_mask_and_duplicated_rows(bare, panda_run, tmp_path):
         read_log(path, bare)
     log = read_log(path, bare, repair_timestamps=True, resample=False)
     assert len(log) == len(t) - 1 and log.repairs is not None and log.repairs.repeated == 1
+    # A run of repeats long enough to leave a gap: the refusal says the repair made it.
+    t3, q3, tau3 = run.t.copy(), run.q.copy(), run.tau.copy()
+    q3[20:40], tau3[20:40] = q3[19], tau3[19]  # 20 rows repeating sample 19
+    path = write_log(tmp_path / "run.csv", t3, q3, tau3, bare.joint_names)
+    with pytest.raises(LogFormatError, match=r"\(20 repeated or stale sample\(s\) the repair"):
+        read_log(path, bare, repair_timestamps=True)
 
 
 def test_stale_positions_are_found_only_while_the_arm_moves():

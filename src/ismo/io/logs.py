@@ -566,6 +566,7 @@ def _finish(
                 "or interpolate non-finite values first."
             )
     t, q, tau, text, v = raw.t, raw.q, raw.tau, raw.tau_ext, raw.v
+    row = np.arange(t.shape[0])  # each kept sample's row in the log
     repairs: TimestampRepairs | None = None
     same = repeated_samples(q, tau, v, text)
     dup_rows = same & np.concatenate(([False], t[1:] == t[:-1]))
@@ -590,6 +591,7 @@ def _finish(
         )
     elif n_same:
         t, q, tau, text, v = _rows(~same, t, q, tau, text, v)
+        row = row[~same]
     # Stale positions among the samples that are not exact repeats (those are gone already
     # when repairing).
     rows = np.flatnonzero(~same) if n_same and not repair else np.arange(q.shape[0])
@@ -607,6 +609,7 @@ def _finish(
         )
     elif n_stale:
         t, q, tau, text, v = _rows(~stale, t, q, tau, text, v)
+        row = row[~stale]
     if t.shape[0] < 2:
         raise LogFormatError(
             f"Log {source!r} has {t.shape[0]} sample(s); a log needs at least 2, because the "
@@ -661,11 +664,17 @@ def _finish(
     kmax = int(np.argmax(d))
     max_interval = float(d[kmax])
     if max_interval > gap_threshold * dt and not allow_gaps:
+        dropped = int(row[kmax + 1] - row[kmax] - 1)
+        why = (
+            f" ({dropped} repeated or stale sample(s) the repair dropped lie in it)"
+            if dropped
+            else ""
+        )
         raise LogFormatError(
             f"Log {source!r} has a gap of {max_interval:.6g} s after t = {t[kmax]:.6g} s, "
             f"{max_interval / dt:.3g} times its sample period {dt:.6g} s (threshold "
-            f"{gap_threshold:g}); pass --allow-gaps (allow_gaps=True) to accept it, or split "
-            "the log."
+            f"{gap_threshold:g}){why}; pass --allow-gaps (allow_gaps=True) to accept it, or "
+            "split the log."
         )
     # Epoch timestamps (≈ 1.7e9 s) carry only ~2.4e-7 s of float resolution: allow for it
     # in the uniformity test, and take dt of a uniform log from its whole span, where the
