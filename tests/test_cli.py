@@ -968,3 +968,26 @@ def test_cli_errors_carry_the_flag_and_its_value():
     with pytest.raises(InvalidParameterError) as info:
         log_format_from_args(estimate_args("--preset", "franka", "--log-format", "f.toml"))
     assert info.value.name == "--log-format"
+
+
+def test_comparison_delay_is_signed_for_a_filtered_reference():
+    from ismo.cli import comparison
+    from ismo.observers.results import ObserverResult
+
+    dt, n = 1e-3, 4000
+    t = dt * np.arange(n)
+    rng = np.random.default_rng(5)
+    wave = np.cumsum(rng.standard_normal(n + 100))  # a slow random torque
+    wave = np.convolve(wave, np.ones(50) / 50, mode="same")
+    signal = np.column_stack([wave[50 : 50 + n], wave[40 : 40 + n]])
+    late = np.column_stack([wave[30 : 30 + n], wave[20 : 20 + n]])  # 20 ms behind
+    z = np.zeros((n, 2))
+
+    def result(tau):
+        return ObserverResult(t, z, tau, z, ("a", "b"), "ismo", np.zeros(n, dtype=np.uint8))
+
+    behind = comparison(result(late), signal)["delay"]
+    ahead = comparison(result(signal), late)["delay"]
+    np.testing.assert_allclose(behind, 0.02, atol=1.5e-3)
+    np.testing.assert_allclose(ahead, -0.02, atol=1.5e-3)
+    assert np.all(comparison(result(signal), signal)["delay"] == 0.0)

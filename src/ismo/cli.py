@@ -1085,8 +1085,10 @@ def comparison(result: ObserverResult, reference: Any, *, max_lag: float = 0.1) 
     Returns:
         ``bias`` mean of estimate − reference [N m], ``rms`` RMS of the difference after
         removing the bias [N m], ``corr`` correlation coefficient [-], ``delay`` lag of
-        best correlation [s] (NaN where the reference does not vary), each (nv,), and
-        ``samples`` the number of samples compared.
+        best correlation of the estimate behind the reference [s], negative where the
+        reference lags the estimate (a reference that is itself filtered, such as
+        Franka's ``tau_ext_hat_filtered``), NaN where the reference does not vary, each
+        (nv,), and ``samples`` the number of samples compared.
     """
     from ismo.metrics import delay
 
@@ -1108,6 +1110,9 @@ def comparison(result: ObserverResult, reference: Any, *, max_lag: float = 0.1) 
             rj = np.where(use, np.nan_to_num(ref[:, j]) - r[:, j].mean(), 0.0).astype(np.float64)
             try:
                 lag[j] = delay(grid, ej[:, None], rj[:, None], max_lag=max_lag)
+                if lag[j] == 0.0:  # the best lag is at the search's edge: try the other way
+                    lead = delay(grid, rj[:, None], ej[:, None], max_lag=max_lag)
+                    lag[j] = -lead if lead > 0.0 else 0.0
             except InvalidParameterError:
                 pass
     return {"bias": bias, "rms": rms, "corr": corr, "delay": lag, "samples": int(use.sum())}

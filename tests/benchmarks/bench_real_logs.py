@@ -228,6 +228,7 @@ def beam(folder: Path, out: Path, figures: dict[str, object]) -> bool:
     print(f"exit code {r.returncode}, files written {written or 'none'}: {mark(ok)}")
     print(f"message: {r.stderr.strip()}")
     with_hand(folder / BEAM_FILES[0], out, figures)
+    reference_bandwidth(folder / BEAM_FILES[0], out, figures)
     print("\n## condition number of identify on the beam_handling logs (information)\n")
     import warnings
 
@@ -263,6 +264,41 @@ def beam_figures(
         "bias": np.asarray(c["bias"]),
         "table": table,
     }
+
+
+#: ``--delay`` values [s] of the reference-bandwidth sweep (None: the default, 3.2 ms).
+BANDWIDTH_DELAYS = (None, 0.01, 0.02, 0.03, 0.05)
+
+
+def reference_bandwidth(log_path: Path, out: Path, figures: dict[str, object]) -> None:
+    """The first log at several ``--delay``: agreement with Franka's filtered estimate.
+
+    Franka's ``tau_ext_hat_filtered`` is low-passed, so the bias-free RMS and the
+    correlation of the default run (3.2 ms to half a step) compare two bandwidths. The
+    sweep finds the delay at which the lag of the best correlation (the summary's
+    ``delay``) vanishes and the agreement is best (information, no target).
+    """
+    robot = bare_panda()
+    log = read_log(log_path, robot, format="franka", resample=False)
+    print(f"\n## agreement with Franka's filtered estimate by --delay, {log_path.name} "
+          "(information)\n")  # fmt: skip
+    print("| --delay | bias-free RMS j1–j7 [N m] | correlation j1–j7 [-] | lag j1–j7 [ms] |")
+    print("|---|---|---|---|")
+    rows = []
+    for delay in BANDWIDTH_DELAYS:
+        est = out / f"bandwidth_{delay}.npz"
+        extra = () if delay is None else ("--delay", str(delay))
+        r = cli("estimate", *PANDA, "--preset", "franka", "--log", log_path, "--out", est, *extra)
+        if r.returncode != 0:
+            print(f"| {delay} | failed: {r.stderr.strip()} |")
+            continue
+        c = comparison(ismo.read_estimates(est), log.tau_ext)
+        rows.append((delay, np.asarray(c["rms"]), np.asarray(c["corr"]), np.asarray(c["delay"])))
+        label = "default (3.2 ms)" if delay is None else f"{delay * 1e3:g} ms"
+        print(f"| {label} | " + ", ".join(f"{x:.3f}" for x in c["rms"]) + " | "
+              + ", ".join(f"{x:.2f}" for x in c["corr"]) + " | "
+              + ", ".join(f"{x * 1e3:.0f}" for x in c["delay"]) + " |")  # fmt: skip
+    figures["bandwidth"] = rows
 
 
 def with_hand(log_path: Path, out: Path, figures: dict[str, object]) -> None:
@@ -610,6 +646,24 @@ def docs_pages(figures: dict[str, object]) -> dict[Path, str]:
         )
     text += docblocks.fill(after)
     logs = docblocks.replace_block(logs, SCRIPT, "beam-example", text)
+    rows_bw = [
+        f"On `{first['name']}` (`bench_real_logs.py`), joints 1–7:",
+        "",
+        "| `--delay` | bias-free RMS [N m] | correlation [-] | lag [ms] |",
+        "|---|---|---|---|",
+    ]
+    for delay, rms_bw, corr_bw, lag_bw in figures["bandwidth"]:  # type: ignore[attr-defined]
+        label = "default (3.2 ms)" if delay is None else f"{delay * 1e3:g} ms"
+        lags = (
+            docblocks.number(float(np.nanmin(lag_bw)) * 1e3, ".0f")
+            + " to "
+            + docblocks.number(float(np.nanmax(lag_bw)) * 1e3, ".0f")
+        )
+        rows_bw.append(
+            f"| {label} | {rms_bw.min():.2f}–{rms_bw.max():.2f} | "
+            f"{corr_bw.min():.2f}–{corr_bw.max():.2f} | {lags} |"
+        )
+    logs = docblocks.replace_block(logs, SCRIPT, "reference-bandwidth", "\n".join(rows_bw))
     ups = [str(b["startup"]) for b in beams]
     logs = docblocks.replace_block(
         logs,
@@ -853,7 +907,7 @@ def main() -> int:
             ok &= long_log(out)
     print(f"\n{'target 5' if args.only_long else 'all targets'} met: {mark(ok)}")
     if docs:
-        missing = [k for k in ("beam", "beam_condition", "gaz") if k not in figures]
+        missing = [k for k in ("beam", "beam_condition", "bandwidth", "gaz") if k not in figures]
         if missing:
             print(f"the docs' figures need both logs (missing: {', '.join(missing)})")
             return 1
