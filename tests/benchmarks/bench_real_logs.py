@@ -43,7 +43,7 @@ today's figures, ``--check-docs`` exits 1 if one differs (both need the data, no
 10-minute log: combine with ``--skip-long``).
 
 Run: ``/work/venv/bin/python tests/benchmarks/bench_real_logs.py [--data DIR] [--gaz DIR]
-[--skip-long | --only-long] [--write-docs | --check-docs]``
+[--skip-long | --only-long] [--all-beam] [--write-docs | --check-docs]``
 """
 
 from __future__ import annotations
@@ -241,6 +241,36 @@ def beam(folder: Path, out: Path, figures: dict[str, object]) -> bool:
         print(f"{name}: {cond[-1]:.3g}")
     figures["beam_condition"] = cond
     return all_ok
+
+
+def every_beam_log(folder: Path, out: Path) -> bool:
+    """Target 1's command on every log of the folder (``--all-beam``; information).
+
+    The issue names three logs; this runs the same command on all of them and prints, per
+    log, the exit code, the valid share and the largest bias against Franka's estimate.
+    """
+    robot = bare_panda()
+    print("\n## target 1's command on every beam_handling log (information)\n")
+    print("| file | exit | valid | max abs bias [N m] |")
+    print("|---|---|---|---|")
+    worst: tuple[float, str] = (0.0, "")
+    ok = True
+    for log_path in sorted(folder.glob("*.csv")):
+        est = out / f"{log_path.stem}_all.npz"
+        r = cli("estimate", *PANDA, "--preset", "franka", "--log", log_path, "--out", est)
+        if r.returncode != 0:
+            ok = False
+            print(f"| {log_path.name} | {r.returncode} | | {r.stderr.strip()} |")
+            continue
+        res = ismo.read_estimates(est, observer="ismo")
+        bias = float(np.max(np.abs(comparison(res, read_log(
+            log_path, robot, format="franka", resample=False).tau_ext)["bias"])))  # fmt: skip
+        worst = max(worst, (bias, log_path.name))
+        print(f"| {log_path.name} | 0 | {res.valid.mean():.2%} | {bias:.3f} |")
+        est.unlink()
+    print(f"\nlargest bias over the folder: {worst[0]:.3f} N m ({worst[1]}); "
+          f"every log ran: {mark(ok)}")  # fmt: skip
+    return ok
 
 
 def beam_figures(
@@ -870,6 +900,9 @@ def main() -> int:
     ap.add_argument(
         "--only-long", action="store_true", help="run only the 10-minute log (needs no data)"
     )
+    ap.add_argument(
+        "--all-beam", action="store_true", help="also run target 1 on every beam_handling log"
+    )
     ap.add_argument("--stages", nargs=2, type=Path, metavar=("LOG", "OUT"), help=argparse.SUPPRESS)
     docblocks.add_docs_options(ap)
     args = ap.parse_args()
@@ -895,6 +928,8 @@ def main() -> int:
         if not args.only_long:
             if (beam_dir / BEAM_FILES[0]).exists():
                 ok &= beam(beam_dir, out, figures)
+                if args.all_beam:
+                    every_beam_log(beam_dir, out)
             else:
                 print(f"beam_handling logs not found in {beam_dir}; see the module docstring.")
                 ok = False
