@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import io
 import os
 import resource
@@ -133,8 +134,12 @@ def mark(ok: bool) -> str:
     return "yes" if ok else "**NO**"
 
 
+@functools.cache
 def bare_panda() -> ismo.Robot:
-    """The robot of the issue's command: the Panda arm without its hand."""
+    """The robot of the issue's command: the Panda arm without its hand.
+
+    Built once and shared: a Robot is immutable (each observer makes its own Data).
+    """
     robot = ismo.Robot.from_example_robot_data(
         "panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2")
     )
@@ -423,12 +428,12 @@ def commanded_check(
     both = fast[1:] & fast[:-1]
     n_cmd = np.rint(np.diff(tau) / 1e-3)
     t_log = raw.t[keep]
-    snapped, _ = snap_to_tick(t_log)
+    snapped, snap = snap_to_tick(t_log)
     timed, rep = ticks_from_velocity(t_log, q, raw.v[keep])
     timelines = {
         "the log's stamps": (t_log, 1e-3),
         "the rebuilt tick (k·1 ms)": (1e-3 * np.arange(keep.size), 1e-3),
-        "snapped (--repair-timestamps)": (snapped, float(np.median(np.diff(snapped)))),
+        "snapped (--repair-timestamps)": (snapped, snap.tick),
         "from the velocity (--time-from-velocity)": (timed, rep.tick),
     }
     print("\nintervals counted differently from the commanded trajectory's clock "

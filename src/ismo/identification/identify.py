@@ -776,8 +776,8 @@ def _prediction_std(
         train: the fitted samples, shape (N,).
         val: the held-out samples, shape (N,).
     """
-    var = np.maximum(np.einsum("tjk,tjk->tj", x @ cov, x), 0.0)
-    return _rms(np.sqrt(var), train), (_rms(np.sqrt(var), val) if val.any() else None)
+    sd = np.sqrt(np.maximum(np.einsum("tjk,tjk->tj", x @ cov, x), 0.0))
+    return _rms(sd, train), (_rms(sd, val) if val.any() else None)
 
 
 _FRICTION_TERMS = (("viscous", "N m s/rad"), ("coulomb", "N m"), ("offset", "N m"))
