@@ -20,7 +20,6 @@ use samples 0..k only (causal).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +28,7 @@ import numpy as np
 from ismo._types import FloatArray
 from ismo._validation import as_samples, as_vector, nonnegative_scalar, positive_scalar
 from ismo.errors import InvalidParameterError
+from ismo.observers.step import first_order_gain
 
 __all__ = ["BackwardDifference", "DifferentiatorSettings", "differentiate"]
 
@@ -51,9 +51,7 @@ class DifferentiatorSettings:
 
     def beta(self, dt: float) -> float:
         """Return the low-pass weight β = 1 − exp(−dt/τ_v) (1 for τ_v = 0)."""
-        if self.time_constant == 0.0:
-            return 1.0
-        return -math.expm1(-dt / self.time_constant)
+        return first_order_gain(dt, self.time_constant)
 
 
 class BackwardDifference:
@@ -89,8 +87,16 @@ class BackwardDifference:
         self._q_prev[:] = as_vector("q0", q0, self.nv)
         self._v[:] = 0.0 if v0 is None else as_vector("v0", v0, self.nv)
 
+    def set_interval(self, interval: float) -> None:
+        """Differentiate the next sample over ``interval`` [s] (its own t_k − t_{k−1})."""
+        self._beta = self.settings.beta(interval)
+        self._inv_dt = 1.0 / interval
+
     def update(self, q: FloatArray) -> FloatArray:
-        """Feed q_k [rad] and return v̂_k [rad/s] (a view of the state, updated in place)."""
+        """Feed q_k [rad] and return v̂_k [rad/s] (a view of the state, updated in place).
+
+        The interval is the one of the last :meth:`set_interval` (dt when built).
+        """
         w = self._w
         np.subtract(q, self._q_prev, out=w)
         w *= self._inv_dt

@@ -27,7 +27,7 @@ from ismo.observers import step as _step
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
 
-__all__ = ["UNLIMITED_SPEED", "Fault", "FaultSettings", "FaultStateMachine"]
+__all__ = ["GAP_FLAG_TICKS", "UNLIMITED_SPEED", "Fault", "FaultSettings", "FaultStateMachine"]
 
 
 class Fault(enum.IntFlag):
@@ -56,6 +56,11 @@ _SATURATION = int(Fault.SATURATION)
 _RECOVERING = int(Fault.RECOVERING)
 _RESTARTED = int(Fault.GAP | Fault.RESET)
 _RESET = int(Fault.RESET)
+#: Intervals of up to this many ticks are integrated without a flag; a longer one (up to
+#: ``FaultSettings.max_gap``) is flagged ``Fault.GAP`` [-].
+GAP_FLAG_TICKS = 3
+#: Relative difference from dt below which an interval counts as dt itself [-].
+_SAME_INTERVAL = 1e-9
 #: Speed assumed for the first-difference test of a joint without a velocity limit
 #: [rad/s or m/s] (:class:`FaultSettings`).
 UNLIMITED_SPEED = 20.0
@@ -175,6 +180,9 @@ class FaultStateMachine:
         self._screen_fn = fns["screen"]
         self._saturation_fn = fns["saturation"]
         self._finite_fn = fns["finite"]
+        #: The interval [s] the observer's coefficients were last set for (its own dt
+        #: when built).
+        self._interval_used = self.dt
         self._envelope: FloatArray | None = None  # G of the start-up rule, built when needed
         self._settle_q = np.zeros(n)  # the last sample's q in the start-up window
         self._settle_v0 = np.zeros(n)  # x̂2 at the (re)set
@@ -245,8 +253,12 @@ class FaultStateMachine:
         # Plain ints, not Fault members: IntFlag arithmetic costs microseconds per sample.
         faults = 0
         try:
-            if gap > 1:
-                faults = self._bridge(k, tk, gap, q)
+            if self._kl:
+                faults = self._interval_rules(tk, gap, q)
+            elif self._interval_used != self.dt:
+                # A first sample (after a (re)set) has no interval: the nominal one.
+                self._set_interval(self.dt)
+                self._interval_used = self.dt
             kl = self._kl
             if (
                 kl == 1
@@ -309,28 +321,32 @@ class FaultStateMachine:
         self._command(tau)
         return int(faults)
 
-    def _bridge(self, k: int, tk: float, gap: int, q: FloatArray) -> int:
-        """Integrate across ``gap − 1`` missing samples, or reset after a long gap.
+    def _interval_rules(self, tk: float, gap: int, q: FloatArray) -> int:
+        """Integrate the interval since the last sample, or reset after a long gap.
 
-        The caller has stored the last sample's q and τ in ``_q_last``/``_tau_last``.
+        Every interval up to ``max_gap`` is integrated by the observer over its own
+        length t_k − t_{k−1} (:meth:`_set_interval`): uneven intervals, jitter and
+        dropped ticks are normal input. An interval of more than
+        :data:`GAP_FLAG_TICKS` ticks is flagged ``GAP`` (the positions in between were not
+        seen); a longer one than ``max_gap`` re-initialises the observer at q_k.
         """
-        if tk - self._t_last > self.fault_settings.max_gap:
+        interval = tk - self._t_last
+        if interval > self.fault_settings.max_gap:
             self._kl = 0
             self._n_hist = 0
             self._reset(q, **self._initial_for_restart())
             self._arm_startup()
             return int(Fault.RESET)
-        # q linear between the samples, τ held: the best guess for what was not logged.
-        buf = self._scratch
-        q0 = self._q_last.copy()
-        for j in range(1, gap):
-            qj = q0 + (j / gap) * (q - q0)
-            if not self._screens_inside:
-                qj = self._screen(qj)[0]
-            self._observe(k, self._kl == 0, qj, None, buf[0], buf[1], buf[2])
-            self._command(self._tau_last)
-            self._kl += 1
-        return int(Fault.GAP)
+        dt = self.dt
+        if abs(interval - dt) <= _SAME_INTERVAL * dt:
+            interval = dt  # a uniform log's rounding noise is not a new interval
+        if interval != self._interval_used:
+            self._set_interval(interval)
+            self._interval_used = interval
+        return int(Fault.GAP) if gap > GAP_FLAG_TICKS else 0
+
+    def _set_interval(self, interval: float) -> None:
+        """Make the next ``_observe`` integrate over ``interval`` [s] (observers override)."""
 
     def _restart(
         self,

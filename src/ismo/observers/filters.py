@@ -14,6 +14,7 @@ import numpy as np
 from ismo._types import FloatArray
 from ismo._validation import _to_float_array, positive_scalar, whole_number
 from ismo.errors import ShapeError
+from ismo.observers.step import first_order_gain, lowpass_transition
 
 __all__ = ["FirstOrderLowPass", "SecondOrderLowPass", "filter_samples"]
 
@@ -34,7 +35,7 @@ class FirstOrderLowPass:
         """Build the filter with zero initial state."""
         self.time_constant = positive_scalar("filter_time_constant", time_constant)
         self.dt = positive_scalar("dt", dt)
-        self.beta = -math.expm1(-self.dt / self.time_constant)
+        self.beta = first_order_gain(self.dt, self.time_constant)
         self.state: FloatArray = np.zeros(whole_number("n", n))
 
     def reset(self, value: float | FloatArray = 0.0) -> None:
@@ -64,8 +65,8 @@ class SecondOrderLowPass:
     Discrete form, exact for an input held over (t_{k−1}, t_k] (the convention of
     :class:`FirstOrderLowPass`, whose output reacts to u_k at step k)::
 
-        x_k = Φ x_{k−1} + Γ u_k,  y_k = x_k[0],  [Φ Γ] from exp([[A, B], [0, 0]]·dt),
-        A = [[0, 1], [−ω², −2ζω]],  B = [0, ω²]ᵀ.
+        x_k = Φ x_{k−1} + Γ u_k,  y_k = x_k[0],  Φ = exp(A·dt),  Γ = (I − Φ)·[1, 0]ᵀ,
+        A = [[0, 1], [−ω², −2ζω]]  (closed form: :func:`ismo.observers.step.lowpass_transition`).
 
     Args:
         natural_frequency: ω [rad/s].
@@ -82,17 +83,10 @@ class SecondOrderLowPass:
         self.natural_frequency = positive_scalar("natural_frequency", natural_frequency)
         self.dt = positive_scalar("dt", dt)
         self.damping_ratio = positive_scalar("damping_ratio", damping_ratio)
-        w, z = self.natural_frequency, self.damping_ratio
-        aug = np.zeros((3, 3))
-        aug[0, 1] = 1.0
-        aug[1, 0] = -w * w
-        aug[1, 1] = -2.0 * z * w
-        aug[1, 2] = w * w
-        from scipy.linalg import expm  # here: `import ismo` does not load scipy.linalg
-
-        e = expm(aug * self.dt)
-        self._phi = e[:2, :2].copy()
-        self._gamma = e[:2, 2].copy()
+        coef = [0.0] * 6
+        lowpass_transition(1.0 / self.natural_frequency, self.damping_ratio, self.dt, coef)
+        self._phi = np.array(coef[:4]).reshape(2, 2)
+        self._gamma = np.array(coef[4:])
         self._x = np.zeros((2, whole_number("n", n)))
         self.state: FloatArray = self._x[0]
 

@@ -21,7 +21,6 @@ from ismo._validation import nonnegative_scalar, positive_scalar, whole_number
 from ismo.errors import InvalidParameterError, MissingDependencyError
 from ismo.observers import step
 from ismo.observers.base import FaultSettings, Observer
-from ismo.observers.filters import FirstOrderLowPass, SecondOrderLowPass
 from ismo.observers.gains import ISMOGains
 from ismo.observers.step import shrink_factor
 
@@ -65,6 +64,9 @@ _MAX_SUBSTEPS = 1000
 #: dt = 1 s and 405 substeps with Table V), so the constructor refuses them unless
 #: ``substeps=`` is given.
 MAX_AUTO_SUBSTEPS = 10
+#: Damping ratio ζ of each extraction filter (0: the first-order (25)).
+_FILTER_ZETA: Final = {"first_order": 0.0, "butterworth": math.sqrt(0.5), "critically_damped": 1.0}
+_P_INTERVAL = step.PARAMS.index("interval")
 _ROW = {name: i for i, name in enumerate(step.ROWS)}
 _X2, _S, _E1, _ACC, _DH = _ROW["x2"], _ROW["s"], _ROW["e1"], _ROW["acc"], _ROW["dh"]
 _QP, _QU, _X10, _DHO = _ROW["q_prev"], _ROW["q_used"], _ROW["x1_0"], _ROW["dh_out"]
@@ -73,17 +75,6 @@ _P_FAULTS = step.PARAMS.index("faults_out")
 _P_OOB_RUN = step.PARAMS.index("oob_run")
 _GLITCH = step.GLITCH
 _P_HISTORY = step.PARAMS.index("history")
-
-
-def _extraction_filter(
-    kind: str, time_constant: float, h: float, n: int
-) -> FirstOrderLowPass | SecondOrderLowPass:
-    """Build the extraction filter for a (sub)step h; see ``extraction_filter``."""
-    if kind == "first_order":
-        return FirstOrderLowPass(time_constant, h, n)
-    if kind == "butterworth":
-        return SecondOrderLowPass(1.0 / time_constant, h, n, damping_ratio=math.sqrt(0.5))
-    return SecondOrderLowPass(1.0 / time_constant, h, n, damping_ratio=1.0)
 
 
 def _choice(name: str, value: object, choices: tuple[str, ...]) -> None:
@@ -376,11 +367,7 @@ class IntegralSlidingModeObserver(Observer):
         # OUT_OF_BOUNDS is not tested for recovery_time after a (re)set: x̂2 converges from
         # its initial value there, which saturates the injection without any disturbance.
         self._oob_skip = round(self.fault_settings.recovery_time / self.dt)
-        phi, gam = _extraction_filter(
-            self.extraction_filter, self.filter_time_constant, h, n
-        ).transition
         rows = np.zeros((len(step.ROWS), n))
-        rows[_ROW["c1"]] = 1.0 - h * g1  # e1 decay by Γ1 over one (sub)step
         rows[_ROW["g1"]] = g1
         rows[_ROW["g2"]] = g2
         params = {
@@ -395,12 +382,13 @@ class IntegralSlidingModeObserver(Observer):
             "glitch_threshold": self._glitch,
             "faults_out": 0.0,
             "history": 0.0,
-            "phi00": phi[0, 0],
-            "phi01": phi[0, 1],
-            "phi10": phi[1, 0],
-            "phi11": phi[1, 1],
-            "gam0": gam[0],
-            "gam1": gam[1],
+            # Φ, Γ of the extraction filter, c1 = 1 − hΓ1, out_a: step.set_interval, below.
+            "phi00": 0.0,
+            "phi01": 0.0,
+            "phi10": 0.0,
+            "phi11": 0.0,
+            "gam0": 0.0,
+            "gam1": 0.0,
             "u2_only": 1.0 if settings.extraction == "u2" else 0.0,
             "euler": 1.0 if euler else 0.0,
             "feedback": 1.0 if settings.disturbance_feedback else 0.0,
@@ -414,6 +402,14 @@ class IntegralSlidingModeObserver(Observer):
             "oob_run": -self._oob_skip,
             "check_q": 0.0,  # set below with the backend
             "x2_norm": 0.0,
+            "interval": self.dt,
+            "interval_used": -1.0,
+            "loop_gain": loop_gain,
+            "max_step_gain": _MAX_EXPLICIT_LOOP_GAIN,
+            "fixed_substeps": 0.0 if settings.substeps is None else float(m),
+            "filter_tc": self.filter_time_constant,
+            "filter_zeta": _FILTER_ZETA[self.extraction_filter],
+            "out_tc": tau_o,
         }
         if settings.backend == "numba" and not step.have_numba():
             raise MissingDependencyError(
@@ -425,6 +421,7 @@ class IntegralSlidingModeObserver(Observer):
         # numba works on the arrays in place; Python on nested lists (faster to index).
         params["check_q"] = 1.0 if compiled else 0.0
         packed = np.array([float(params[k]) for k in step.PARAMS])
+        step.set_interval(rows, packed)  # the coefficients for the nominal dt
         self._state: Any = rows if compiled else rows.tolist()
         self._params: Any = packed if compiled else packed.tolist()
         self._sample = step.compiled()["ismo_sample"] if compiled else step.ismo_sample
@@ -480,6 +477,10 @@ class IntegralSlidingModeObserver(Observer):
         return self._row(_QP) + self._row(_E1)
 
     # -- one sample ----------------------------------------------------------------------
+    def _set_interval(self, interval: float) -> None:
+        """Integrate the next sample over ``interval`` [s] (step.set_interval does the rest)."""
+        self._params[_P_INTERVAL] = interval
+
     def _observe(
         self,
         index: int,

@@ -210,6 +210,7 @@ class KalmanObserver(Observer):
         n = self.nv
         h = self.dt
         eye = np.eye(n)
+        self._h = h
         self._q_noise = np.kron(settings.process_noise(h), eye)
         self._r = settings.position_noise**2
         k1, p1 = steady_state_gain(settings, h)
@@ -226,6 +227,13 @@ class KalmanObserver(Observer):
         self._phi[n : 2 * n, 2 * n :] = h * eye
         self._acc = np.zeros(n)
         self._q = np.zeros(n)
+        self._da_dq = np.zeros((n, n))
+        self._da_dv = np.zeros((n, n))
+
+    def _set_interval(self, interval: float) -> None:
+        """Propagate the next sample over ``interval`` [s]: Φ and the process noise for it."""
+        self._h = interval
+        self._q_noise = np.kron(self.settings.process_noise(interval), np.eye(self.nv))
 
     def _noise_for_delay(self, settings: KalmanSettings, delay: float) -> float:
         """σ_d [rad/s²/√s] whose estimate reaches ½ of a step after ``delay`` [s]."""
@@ -282,9 +290,8 @@ class KalmanObserver(Observer):
         self.gain[:] = 0.0
 
     def _predict_terms(self, qp: FloatArray, tau: FloatArray) -> None:
-        """Model acceleration a and the Jacobian Φ at the current estimate, τ held."""
+        """Model acceleration a and its derivatives at the current estimate, τ held."""
         n = self.nv
-        h = self.dt
         v = self._x[n : 2 * n]
         dyn = self._dyn
         torque = tau if dyn.friction is None else tau - dyn.friction(v)
@@ -293,11 +300,21 @@ class KalmanObserver(Observer):
         if dyn.friction is not None:  # ∂F/∂q̇ is diagonal: viscous + smooth Coulomb slope
             da_dv = da_dv - minv * dyn.friction.derivative(v)
         self._acc[:] = a0 + self._x[2 * n :]
+        self._da_dq[:] = da_dq
+        self._da_dv[:] = da_dv
+
+    def _transition(self, h: float) -> FloatArray:
+        """The Jacobian Φ of the prediction over a step h [s] (derivatives of the last τ)."""
+        n = self.nv
+        da_dq, da_dv = self._da_dq, self._da_dv
         phi = self._phi
         phi[:n, :n] = np.eye(n) + 0.5 * h * h * da_dq
         phi[:n, n : 2 * n] = h * np.eye(n) + 0.5 * h * h * da_dv
+        phi[:n, 2 * n :] = 0.5 * h * h * np.eye(n)
         phi[n : 2 * n, :n] = h * da_dq
         phi[n : 2 * n, n : 2 * n] = np.eye(n) + h * da_dv
+        phi[n : 2 * n, 2 * n :] = h * np.eye(n)
+        return phi
 
     def _observe(
         self,
@@ -312,11 +329,11 @@ class KalmanObserver(Observer):
         n = self.nv
         x = self._x
         if not first:
-            h = self.dt
+            h = self._h
             a = self._acc
             x[:n] += h * x[n : 2 * n] + 0.5 * h * h * a
             x[n : 2 * n] += h * a
-            phi = self._phi
+            phi = self._transition(h)
             p = phi @ self._p @ phi.T + self._q_noise
             # Update with H = [I 0 0]: HPHᵀ + R is the position block.
             s = p[:n, :n] + self._r * np.eye(n)

@@ -18,6 +18,7 @@ from ismo._validation import as_vector, positive_diagonal
 from ismo.errors import InvalidParameterError, ObserverDivergedError
 from ismo.observers.base import FaultSettings, Observer
 from ismo.observers.differentiation import BackwardDifference, DifferentiatorSettings
+from ismo.observers.step import first_order_gain
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -134,9 +135,10 @@ class MomentumObserver(Observer):
         #: K_O per joint [1/s].
         self.gains = positive_diagonal("gains", DEFAULT_MOMENTUM_GAIN if gain is None else gain, n)
         self._diff = BackwardDifference(self.dt, n, self.differentiator)
-        self._a = np.exp(-self.gains * self.dt)
-        self._b = -np.expm1(-self.gains * self.dt)
-        self._inv_dt = 1.0 / self.dt
+        self._a = np.zeros(n)
+        self._b = np.zeros(n)
+        self._inv_dt = 0.0
+        self._set_interval(self.dt)
         # State.
         self._r = np.zeros(n)
         self._p_prev = np.zeros(n)
@@ -193,6 +195,13 @@ class MomentumObserver(Observer):
         if dyn.friction is not None:
             h -= dyn.friction(v)
         return p, h
+
+    def _set_interval(self, interval: float) -> None:
+        """Integrate the next sample over ``interval`` [s]: r's pole and the difference."""
+        self._b[:] = [first_order_gain(interval, 1.0 / k) for k in self.gains]
+        self._a[:] = 1.0 - self._b
+        self._inv_dt = 1.0 / interval
+        self._diff.set_interval(interval)
 
     def _observe(
         self,

@@ -19,7 +19,7 @@ from ismo._validation import nonnegative_scalar, positive_diagonal, positive_sca
 from ismo.errors import InvalidParameterError
 from ismo.observers.base import FaultSettings, Observer
 from ismo.observers.gains import ISMOGains
-from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT, shrink_factor
+from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT, first_order_gain, shrink_factor
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -154,12 +154,8 @@ class SlidingModeObserver(Observer):
         self.filter_time_constant = positive_scalar("filter_time_constant", filter_time_constant)
         self.divergence_threshold = positive_scalar("divergence_threshold", divergence_threshold)
         n = self.nv
-        loop = gains.gamma2 + (gains.eps / gains.delta_u if gains.delta_u > 0 else math.inf)
-        m = 1 if not math.isfinite(loop) else max(1, math.ceil(self.dt * loop / 1.5))
-        self.substeps = m
-        self._h = self.dt / m
-        self._beta = -math.expm1(-self._h / self.filter_time_constant)
-        self._c1 = 1.0 - self._h * gains.gamma1
+        self._loop = gains.gamma2 + (gains.eps / gains.delta_u if gains.delta_u > 0 else math.inf)
+        self._set_interval(self.dt)
         self._g2 = positive_diagonal("gamma2", gains.gamma2, n)
         self._e1 = np.zeros(n)
         self._x1_0 = np.zeros(n)
@@ -191,6 +187,18 @@ class SlidingModeObserver(Observer):
         self._dh[:] = 0.0
         self._acc[:] = 0.0
 
+    def _set_interval(self, interval: float) -> None:
+        """Integrate the next sample over ``interval`` [s] in substeps h·(Γ2 + ε/δ_u) ≤ 1.5."""
+        loop = self._loop
+        m = 1 if not math.isfinite(loop) else max(1, math.ceil(interval * loop / 1.5))
+        if interval == self.dt:
+            #: Internal substeps per sample of the nominal dt.
+            self.substeps = m
+        self._m = m
+        self._h = interval / m
+        self._beta = first_order_gain(self._h, self.filter_time_constant)
+        self._c1 = 1.0 - self._h * self.gains.gamma1
+
     def _observe(
         self,
         index: int,
@@ -205,9 +213,9 @@ class SlidingModeObserver(Observer):
             np.subtract(self._x1_0, q, out=self._e1)
         else:
             dq = q - self._q_prev
-            if self.substeps > 1:
-                dq /= self.substeps
-            for _ in range(self.substeps):
+            if self._m > 1:
+                dq /= self._m
+            for _ in range(self._m):
                 self._substep(dq)
         self._q_prev[:] = q
         out_sliding[:] = self._e1

@@ -27,12 +27,15 @@ __all__ = [
     "SATURATION",
     "compiled",
     "finite",
+    "first_order_gain",
     "have_numba",
     "inject",
     "ismo_sample",
+    "lowpass_transition",
     "output",
     "saturation",
     "screen",
+    "set_interval",
     "shrink_factor",
 ]
 
@@ -90,6 +93,14 @@ PARAMS = (
     "oob_run",  # state: such samples in a row; negative while the start is not checked
     "check_q",  # 1.0: ismo_sample tests q_k for NaN and inf first (the compiled backend)
     "x2_norm",  # output: ‖x̂2‖ at t_k [rad/s]
+    "interval",  # input: t_k − t_{k−1} of this sample [s], set by the caller
+    "interval_used",  # the interval h, substeps, c1, Φ, Γ and out_a were set for [s]
+    "loop_gain",  # Γ2 + ε_s/δ_u [1/s]: the automatic substeps keep h·loop_gain ≤ max_step_gain
+    "max_step_gain",  # largest h·loop_gain of an explicit (sub)step [-] (2)
+    "fixed_substeps",  # > 0: this many substeps whatever the interval; 0: automatic
+    "filter_tc",  # τ of the extraction filter [s]
+    "filter_zeta",  # its damping ratio ζ; 0 for the first-order (25)
+    "out_tc",  # τ_o of the output low-pass on d̂ [s]; 0 for none
 )
 _R = {name: i for i, name in enumerate(ROWS)}
 _X2, _S, _E1, _ACC, _DH, _DH2 = _R["x2"], _R["s"], _R["e1"], _R["acc"], _R["dh"], _R["dh2"]
@@ -107,6 +118,9 @@ _FEEDBACK, _Y_MAX, _U1_NORM = _P["feedback"], _P["y_max"], _P["u1_norm"]
 _OUT_A, _OOB_U1, _OOB_CAP = _P["out_a"], _P["oob_u1"], _P["oob_capacity"]
 _OOB_SAMPLES, _OOB_RUN, _CHECK_Q = _P["oob_samples"], _P["oob_run"], _P["check_q"]
 _X2_NORM = _P["x2_norm"]
+_INTERVAL, _INTERVAL_USED, _LOOP = _P["interval"], _P["interval_used"], _P["loop_gain"]
+_MAX_STEP, _FIXED_M = _P["max_step_gain"], _P["fixed_substeps"]
+_FTC, _FZETA, _OUT_TC = _P["filter_tc"], _P["filter_zeta"], _P["out_tc"]
 _DHO = _R["dh_out"]
 #: Default τ of the sliding-mode observers' extraction filter [s] (docs/theory.md,
 #: "Extraction filter").
@@ -117,6 +131,122 @@ SATURATION = 8
 OUT_OF_BOUNDS = 32
 #: Returned by :func:`saturation` for a torque with a NaN or infinite entry.
 NOT_FINITE = -1
+
+
+def first_order_gain(h: float, time_constant: float) -> float:
+    """The weight β = 1 − e^(−h/τ) of a first-order low-pass 1/(τ s + 1) over a step h.
+
+    y ← y + β (u − y) is exact for an input held over the step (zero-order hold). This
+    is the one definition of the coefficient; every first-order stage of the observers,
+    differentiators and filters takes it from here.
+
+    Args:
+        h: step [s].
+        time_constant: τ [s]; 0 gives β = 1 (no filtering).
+
+    Returns:
+        β in (0, 1].
+    """
+    if time_constant <= 0.0:
+        return 1.0
+    return -math.expm1(-h / time_constant)
+
+
+def lowpass_transition(time_constant: float, zeta: float, h: float, out: Any) -> None:
+    """(Φ, Γ) of a unit-DC-gain low-pass over a step h, exact for a held input.
+
+    The two-state form x ← Φx + Γu, y = x[0], of F(s) = 1/(τ s + 1) for ``zeta`` = 0, and
+    of F(s) = ω²/(s² + 2ζω s + ω²) with ω = 1/τ otherwise: Φ = exp(A h) with
+    A = [[0, 1], [−ω², −2ζω]], written in closed form (critically damped, under- and
+    overdamped), and Γ = (I − Φ)·[1, 0]ᵀ, because the state at rest under a unit input is
+    [1, 0]. The one definition of the extraction filters' coefficients
+    (:mod:`ismo.observers.filters` uses it too).
+
+    Args:
+        time_constant: τ [s].
+        zeta: damping ratio ζ [-]; 0 selects the first-order filter.
+        h: step [s].
+        out: receives (Φ00, Φ01, Φ10, Φ11, Γ0, Γ1), a sequence of 6 floats.
+    """
+    if zeta <= 0.0:
+        b = first_order_gain(h, time_constant)
+        out[0] = 1.0 - b
+        out[1] = 0.0
+        out[2] = 0.0
+        out[3] = 0.0
+        out[4] = b
+        out[5] = 0.0
+        return
+    w = 1.0 / time_constant
+    sg = zeta * w
+    e = math.exp(-sg * h)
+    if zeta == 1.0:
+        # e^(Ah) = e^(−ωh) [[1 + ωh, h], [−ω²h, 1 − ωh]]
+        x = w * h
+        p00 = e * (1.0 + x)
+        p01 = e * h
+        p10 = -e * w * x
+        p11 = e * (1.0 - x)
+        # 1 − e(1 + x) without cancellation: −expm1(−x) − x·e.
+        g0 = -math.expm1(-x) - x * e
+    else:
+        if zeta < 1.0:
+            wd = w * math.sqrt(1.0 - zeta * zeta)
+            c = math.cos(wd * h)
+            sn = math.sin(wd * h) / wd
+        else:
+            wd = w * math.sqrt(zeta * zeta - 1.0)
+            c = math.cosh(wd * h)
+            sn = math.sinh(wd * h) / wd
+        p00 = e * (c + sg * sn)
+        p01 = e * sn
+        p10 = -e * w * w * sn
+        p11 = e * (c - sg * sn)
+        g0 = 1.0 - p00
+    out[0] = p00
+    out[1] = p01
+    out[2] = p10
+    out[3] = p11
+    out[4] = g0
+    out[5] = -p10
+
+
+def set_interval(S: Any, P: Any) -> None:
+    """Set the (sub)step h and every coefficient that depends on it for ``P[interval]``.
+
+    Each sample is integrated over its own interval t_k − t_{k−1} (uneven intervals and
+    dropped ticks are normal input): the implicit scheme splits it into the fewest
+    substeps m with (interval/m)·(Γ2 + ε_s/δ_u) ≤ ``max_step_gain`` (or
+    ``fixed_substeps``), the Euler scheme takes it whole; then c1 = 1 − hΓ1, the
+    extraction filter's (Φ, Γ) for h and the output low-pass pole e^(−interval/τ_o)
+    follow. Cheap to skip: the caller's sample runs it only when the interval changed.
+    """
+    interval = P[_INTERVAL]
+    if P[_EULER] > 0.0:
+        m = 1.0
+    elif P[_FIXED_M] > 0.0:
+        m = P[_FIXED_M]
+    else:
+        need = interval * P[_LOOP] / P[_MAX_STEP]
+        m = 1.0 if not need < math.inf else max(1.0, math.ceil(need))
+    h = interval / m
+    P[_M] = m
+    P[_H] = h
+    c1 = S[_C1]
+    g1 = S[_G1]
+    for i in range(len(c1)):
+        c1[i] = 1.0 - h * g1[i]
+    coef6 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    lowpass_transition(P[_FTC], P[_FZETA], h, coef6)
+    P[_PHI00] = coef6[0]
+    P[_PHI01] = coef6[1]
+    P[_PHI10] = coef6[2]
+    P[_PHI11] = coef6[3]
+    P[_GAM0] = coef6[4]
+    P[_GAM1] = coef6[5]
+    tau_o = P[_OUT_TC]
+    P[_OUT_A] = math.exp(-interval / tau_o) if tau_o > 0.0 else 0.0
+    P[_INTERVAL_USED] = interval
 
 
 def shrink_factor(p: float, g: float, delta: float) -> float:
@@ -444,6 +574,8 @@ def ismo_sample(S: Any, P: Any, q_in: Any, first: bool) -> float:
     """
     if P[_CHECK_Q] > 0.0 and not finite(q_in):
         return float(NOT_FINITE)
+    if P[_INTERVAL] != P[_INTERVAL_USED]:
+        set_interval(S, P)
     history = P[_HISTORY]
     faults = screen(q_in, S[_QP], S[_QP2], history, P[_GLITCH_THR], S[_QU])
     x2 = S[_X2]
@@ -511,6 +643,9 @@ def output(S: Any, P: Any) -> int:
 # -- compilation -----------------------------------------------------------------------------
 #: The functions above, in call order; :func:`compiled` builds numba versions of exactly these.
 _FUNCTIONS = (
+    "first_order_gain",
+    "lowpass_transition",
+    "set_interval",
     "shrink_factor",
     "screen",
     "saturation",

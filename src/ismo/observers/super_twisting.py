@@ -17,7 +17,7 @@ from ismo._types import FloatArray
 from ismo._validation import positive_scalar
 from ismo.errors import InvalidParameterError
 from ismo.observers.base import FaultSettings, Observer
-from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT
+from ismo.observers.step import DEFAULT_FILTER_TIME_CONSTANT, first_order_gain
 
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
@@ -128,10 +128,7 @@ class SuperTwistingObserver(Observer):
         self.filter_time_constant = positive_scalar("filter_time_constant", filter_time_constant)
         self.divergence_threshold = positive_scalar("divergence_threshold", divergence_threshold)
         n = self.nv
-        h = self.dt
-        self._hl = h * gains.lam
-        self._h2a = h * h * gains.alpha
-        self._beta = -math.expm1(-h / self.filter_time_constant)
+        self._set_interval(self.dt)
         self._x1 = np.zeros(n)
         self._x2 = np.zeros(n)
         self._acc = np.zeros(n)
@@ -164,6 +161,14 @@ class SuperTwistingObserver(Observer):
         self._acc[:] = 0.0
         self._xi[:] = 0.0
 
+    def _set_interval(self, interval: float) -> None:
+        """Integrate the next sample over ``interval`` [s] (its own t_k − t_{k−1})."""
+        h = interval
+        self._h = h
+        self._hl = h * self.gains.lam
+        self._h2a = h * h * self.gains.alpha
+        self._beta = first_order_gain(h, self.filter_time_constant)
+
     def _observe(
         self,
         index: int,
@@ -175,7 +180,7 @@ class SuperTwistingObserver(Observer):
         out_sliding: FloatArray,
     ) -> int:
         x1, x2 = self._x1, self._x2
-        h = self.dt
+        h = self._h
         if first:
             np.subtract(q, x1, out=self._e)
         else:
