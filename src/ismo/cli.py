@@ -877,8 +877,14 @@ def _check_output_paths(args: argparse.Namespace, out: Path) -> None:
         check_figure_path(args.plot, what="--plot")
 
 
-def _ismo_gains(args: argparse.Namespace, robot: Robot, dt: float) -> Any:
-    """The ISMO gains of ``estimate`` (``--gains``, or the robot's default), printed."""
+def _ismo_gains(
+    args: argparse.Namespace, robot: Robot, dt: float, log: Log | None = None
+) -> Any:
+    """The ISMO gains of ``estimate`` (``--gains``, or the robot's default), printed.
+
+    The default comes from the robot and the sensor: with ``log``, its position resolution
+    and noise and the residual a first pass measures on it (``default_gains(log=)``).
+    """
     if args.gains is None:
         from ismo.io.gain_cache import default_gains
 
@@ -892,7 +898,7 @@ def _ismo_gains(args: argparse.Namespace, robot: Robot, dt: float) -> Any:
                 )
 
         try:
-            chosen = default_gains(robot, dt, on_design=designing)
+            chosen = default_gains(robot, dt, log=log, on_design=designing)
         except IsmoError as exc:
             raise InvalidParameterError(
                 f"Cannot design default gains for {robot.source}: {_one_line(str(exc))} "
@@ -903,6 +909,12 @@ def _ismo_gains(args: argparse.Namespace, robot: Robot, dt: float) -> Any:
             ) from exc
         more = "" if chosen.design.table_v else "; pass --gains FILE to use others"
         print(f"gains: {chosen.describe()}{more}")
+        if chosen.gains.delay is not None and getattr(args, "delay", None) is None:
+            print(
+                f"bandwidth: delay {1e3 * chosen.gains.delay:.3g} ms to half of a step, chosen "
+                "from the robot's inertia, the log's rate and its position resolution and noise "
+                "(--delay S to choose another)"
+            )
         return chosen.gains
     gains = _load_gains(args.gains)
     if str(args.gains) != GAINS_PAPER:
@@ -920,7 +932,9 @@ def _ismo_gains(args: argparse.Namespace, robot: Robot, dt: float) -> Any:
     return gains
 
 
-def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observer:
+def _make_observer(
+    args: argparse.Namespace, robot: Robot, dt: float, log: Log | None = None
+) -> Observer:
     from ismo.observers.base import FaultSettings
     from ismo.observers.ismo import IntegralSlidingModeObserver
     from ismo.observers.registry import make_observer
@@ -930,7 +944,7 @@ def _make_observer(args: argparse.Namespace, robot: Robot, dt: float) -> Observe
     faults = FaultSettings(check_units=False)
     delay = getattr(args, "delay", None)
     if name == "ismo":
-        gains = _ismo_gains(args, robot, dt)
+        gains = _ismo_gains(args, robot, dt, log)
         return IntegralSlidingModeObserver(
             robot,
             gains,
@@ -1033,7 +1047,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
         print(f"timestamps: {log.repairs.summary()}")
     if log.ignored_columns:
         print(f"ignored: {', '.join(log.ignored_columns)}")
-    observer = _make_observer(args, robot, log.dt)
+    observer = _make_observer(args, robot, log.dt, log)
     show = sys.stderr.isatty() and log.duration > PROGRESS_MIN_DURATION
     result = run_observer(observer, log, progress=show, use_velocity=bool(args.use_log_velocity))
     path = write_estimates(out, result)

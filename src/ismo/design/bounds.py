@@ -408,10 +408,25 @@ def _speed(kind: str, lim: FloatArray) -> float:
     return float(lim[0]) if kind == "ball" else float(np.linalg.norm(lim))
 
 
-def _velocity_set(robot: Robot, velocity_bound: Any) -> tuple[str, FloatArray]:
+def velocity_set(
+    robot: Robot, velocity_bound: Any, *, strict: bool = True
+) -> tuple[str, FloatArray]:
+    """The velocity set of ``velocity_bound``: (``"ball"``, [radius]) or (``"box"``, v_lim).
+
+    None means the URDF velocity limits (a box) [rad/s or m/s]; with ``strict=False`` a
+    joint without a usable limit gets ``inf`` instead of an error.
+    """
+    return _velocity_set(robot, velocity_bound, strict=strict)
+
+
+def _velocity_set(
+    robot: Robot, velocity_bound: Any, *, strict: bool = True
+) -> tuple[str, FloatArray]:
     if velocity_bound is None:
         lim = np.asarray(robot.velocity_limits, dtype=np.float64)
         bad = ~np.isfinite(lim) | (lim <= 0.0)
+        if bad.any() and not strict:
+            return "box", np.where(bad, np.inf, lim)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise InvalidParameterError(

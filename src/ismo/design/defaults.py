@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ismo.design.sampling import DEFAULT_SAMPLES
-from ismo.design.sets import ContactForce
+from ismo.design.sets import Box, ContactForce
 from ismo.errors import InvalidParameterError, UnsupportedModelError
 
 if TYPE_CHECKING:
@@ -63,7 +63,7 @@ DEFAULT_GAIN_SEED = 0
 #: design's margin of 0.25.
 DESIGN_DT_DIGITS = 4
 #: Version of the default design's rule and of its cache key; bump it when either changes.
-DESIGN_FORMAT = 1
+DESIGN_FORMAT = 2
 
 
 def tool_frames(robot: Robot) -> tuple[str, ...]:
@@ -192,10 +192,23 @@ class DefaultDesign:
     samples: int
     seed: int
     key: str
+    quantization: float = 0.0
+    position_noise: float = 0.0
+    residual: tuple[float, ...] | None = None
 
-    def sets(self) -> tuple[ContactForce, ...]:
-        """The disturbance sets of the design: a contact force at each tool frame."""
-        return tuple(ContactForce(self.contact_force, f) for f in self.frames)
+    def sets(self) -> tuple[ContactForce | Box, ...]:
+        """The disturbance sets: a contact force at each tool frame, plus the log's residual.
+
+        The residual box [N m] is what a first pass over the log measured (model error,
+        friction, contacts): the design set has to hold it, or the log is out of bounds
+        throughout (:func:`ismo.io.gain_cache.default_gains`).
+        """
+        contacts: tuple[ContactForce | Box, ...] = tuple(
+            ContactForce(self.contact_force, f) for f in self.frames
+        )
+        if self.residual is None:
+            return contacts
+        return (*contacts, Box(self.residual))
 
     def describe(self) -> str:
         """The disturbance set in words, e.g. ``20 N contact force at 'panda_link8'``."""
@@ -204,7 +217,16 @@ class DefaultDesign:
         names = [repr(f) for f in self.frames]
         where = " and ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else names)
         each = " each" if len(self.frames) > 1 else ""
-        return f"{self.contact_force:g} N contact force{each} at {where}"
+        text = f"{self.contact_force:g} N contact force{each} at {where}"
+        if self.residual is not None:
+            box = ", ".join(f"{x:.3g}" for x in self.residual)
+            text += f" plus the log's residual |d_j| ≤ [{box}] N m"
+        if self.quantization > 0.0 or self.position_noise > 0.0:
+            text += (
+                f"; position resolution {self.quantization:.3g} rad, noise "
+                f"{self.position_noise:.3g} rad"
+            )
+        return text
 
 
 def _pinocchio_version() -> str:
@@ -244,6 +266,9 @@ def design_key(
     contact_force: float,
     samples: int,
     seed: int,
+    quantization: float = 0.0,
+    position_noise: float = 0.0,
+    residual: tuple[float, ...] | None = None,
 ) -> str:
     """Hash of everything that determines the default design [hex SHA-256].
 
@@ -267,6 +292,8 @@ def design_key(
         "contact_force": repr(float(contact_force)),
         "samples": int(samples),
         "seed": int(seed),
+        "sensor": [repr(float(quantization)), repr(float(position_noise))],
+        "residual": None if residual is None else [repr(float(x)) for x in residual],
         "joints": list(robot.joint_names),
         "limits": {
             k: [repr(float(x)) for x in getattr(limits, k)]
@@ -279,10 +306,26 @@ def design_key(
     return h.hexdigest()
 
 
-def default_design(robot: Robot, dt: float) -> DefaultDesign:
+def _rounded(x: float) -> float:
+    """``x`` to :data:`DESIGN_DT_DIGITS` significant digits (logs alike share a design)."""
+    return float(f"{float(x):.{DESIGN_DT_DIGITS}g}")
+
+
+def default_design(
+    robot: Robot,
+    dt: float,
+    *,
+    quantization: float = 0.0,
+    position_noise: float = 0.0,
+    residual: tuple[float, ...] | None = None,
+) -> DefaultDesign:
     """The default design of ``robot`` at sample period ``dt`` [s], not yet run.
 
     The design's dt is ``dt`` rounded to :data:`DESIGN_DT_DIGITS` significant digits.
+    ``quantization`` and ``position_noise`` [rad] are the sensor's (estimated from a log
+    by :func:`ismo.design.sensor.estimate_sensor`): they set the extraction delay.
+    ``residual`` [N m], one bound per joint, is added to the disturbance set as a box
+    (what a first pass over the log measured); the three are rounded like dt.
 
     Raises:
         InvalidParameterError: ``dt`` is not a positive finite number.
@@ -292,12 +335,17 @@ def default_design(robot: Robot, dt: float) -> DefaultDesign:
         raise InvalidParameterError(
             f"dt must be a positive sample period [s], got {dt!r}.", name="dt", value=dt
         )
-    dt_f = float(f"{dt_f:.{DESIGN_DT_DIGITS}g}")
+    dt_f = _rounded(dt_f)
     name = robot.source or str(robot.model.name)
     if is_paper_arm(robot):
         return DefaultDesign(name, dt_f, True, (), 0.0, 0, 0, "")
     frames = tool_frames(robot)
     samples, seed = int(DEFAULT_GAIN_SAMPLES), int(DEFAULT_GAIN_SEED)
+    sensor = {
+        "quantization": _rounded(quantization) if quantization > 0.0 else 0.0,
+        "position_noise": _rounded(position_noise) if position_noise > 0.0 else 0.0,
+        "residual": None if residual is None else tuple(_rounded(x) for x in residual),
+    }
     key = design_key(
         robot,
         dt=dt_f,
@@ -305,8 +353,19 @@ def default_design(robot: Robot, dt: float) -> DefaultDesign:
         contact_force=DEFAULT_CONTACT_FORCE,
         samples=samples,
         seed=seed,
+        **sensor,  # type: ignore[arg-type]
     )
-    return DefaultDesign(name, dt_f, False, frames, DEFAULT_CONTACT_FORCE, samples, seed, key)
+    return DefaultDesign(
+        name,
+        dt_f,
+        False,
+        frames,
+        DEFAULT_CONTACT_FORCE,
+        samples,
+        seed,
+        key,
+        **sensor,  # type: ignore[arg-type]
+    )
 
 
 def run_default_design(robot: Robot, design: DefaultDesign) -> DesignReport:
@@ -330,4 +389,6 @@ def run_default_design(robot: Robot, design: DefaultDesign) -> DesignReport:
         disturbance_bound=list(design.sets()),
         samples=design.samples,
         seed=design.seed,
+        quantization=design.quantization,
+        position_noise=design.position_noise,
     )

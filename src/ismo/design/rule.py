@@ -15,8 +15,14 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from ismo._types import FloatArray
 from ismo._validation import check_keywords, nonnegative_scalar
-from ismo.design.bounds import DynamicsBounds, compute_bounds, speed_of_velocity_set
+from ismo.design.bounds import (
+    DynamicsBounds,
+    compute_bounds,
+    speed_of_velocity_set,
+    velocity_set,
+)
 from ismo.design.conditions import INEQUALITY_UNITS as INEQUALITY_UNITS
 from ismo.design.conditions import Inequality as Inequality
 from ismo.design.conditions import check_conditions as check_conditions
@@ -44,6 +50,8 @@ __all__ = [
     "DEFAULT_STEP_GAIN",
     "design_gains",
     "design_report",
+    "joint_envelope",
+    "minimum_delay",
 ]
 
 
@@ -72,6 +80,9 @@ EXTRACTION_NOISE_GAIN = 1.6
 NOISE_SHARE = 0.05
 #: Shortest delay :func:`design_report` picks [s]: the ISMO's default (3.2 ms at 1 kHz).
 MIN_DESIGN_DELAY = 3.2e-3
+#: ... and in sample periods [-]: the e2 loop alone lags by 1/L2 = dt/step_gain (1.25 dt),
+#: so a delay of a few ticks is all the extraction has (docs/theory.md, "Low sample rates").
+DELAY_TICKS = 5.0
 #: Longest delay :func:`design_report` picks [s].
 MAX_DESIGN_DELAY = 0.1
 #: A joint's disturbance bound in the delay rule is at least this share of the largest [-].
@@ -255,14 +266,19 @@ def design_report(
     l1 = min(l2, l2_dt) / E2_TO_E1_RATIO
     gamma1 = GAMMA1_SHARE * l1
     alpha_s = (1.0 - GAMMA1_SHARE) * l1 * delta_e
-    delay = _noise_delay(robot, sets, sigma_q, samples=min(samples, DELAY_SAMPLES), seed=seed)
-    if delay is not None:
-        notes.append(
-            f"extraction delay {1e3 * delay:.3g} [ms]: the shortest (at least "
-            f"{1e3 * MIN_DESIGN_DELAY:g} [ms]) at which the position noise σ = {sigma_q:.3g} "
-            f"[rad] leaves d̂_ext noise below {100 * NOISE_SHARE:g} % of every joint's "
-            "disturbance bound."
-        )
+    m_diag, envelope = joint_envelope(robot, sets, samples=min(samples, DELAY_SAMPLES), seed=seed)
+    delay = _design_delay(dt, m_diag, envelope, sigma_q)
+    notes.append(
+        f"extraction delay {1e3 * delay:.3g} [ms]: the shortest (at least "
+        f"{1e3 * minimum_delay(dt):.3g} [ms], {DELAY_TICKS:g} sample periods) at which the "
+        f"position noise σ = {sigma_q:.3g} [rad] leaves d̂_ext noise below "
+        f"{100 * NOISE_SHARE:g} % of every joint's disturbance bound."
+    )
+    torque_bound = (
+        tuple(float(x) for x in envelope) if sets and bool(np.all(envelope > 0.0)) else None
+    )
+    vel_kind, vel_lim = velocity_set(robot, velocity_bound, strict=False)
+    velocity_box = np.full(nv, vel_lim[0]) if vel_kind == "ball" else vel_lim
     gains = ISMOGains(
         alpha_s=alpha_s,
         rho_s=rho_s,
@@ -273,6 +289,8 @@ def design_report(
         delta_s=delta_s,
         delta_u=delta_u,
         delay=delay,
+        torque_bound=torque_bound,
+        velocity_bound=tuple(float(x) for x in velocity_box),
     )
     ineqs = check_conditions(
         gains,
@@ -374,19 +392,26 @@ def design_gains(
     ).gains
 
 
-def _noise_delay(
-    robot: Robot, sets: Sequence[DisturbanceSet], sigma_q: float, *, samples: int, seed: int
-) -> float | None:
-    """The extraction delay [s] for position noise σ_q [rad]; None without noise.
+def minimum_delay(dt: float) -> float:
+    """The shortest extraction delay the design picks at sample period ``dt`` [s].
 
-    Joint j's d̂_ext noise is about M_jj · EXTRACTION_NOISE_GAIN · σ_q / D² [N m]; it must
-    stay below NOISE_SHARE times the largest |d_ext,j| of the disturbance sets, A_j. So
-    D = max_j √(M_jj · EXTRACTION_NOISE_GAIN · σ_q / (NOISE_SHARE · A_j)), within
-    [MIN_DESIGN_DELAY, MAX_DESIGN_DELAY], with M_jj the largest diagonal inertia over
-    sampled configurations and A_j at least MIN_BOUND_SHARE of the largest A_j.
+    ``max(MIN_DESIGN_DELAY, DELAY_TICKS·dt)``: 5 ms at 1 kHz, 50 ms at 100 Hz.
     """
-    if sigma_q <= 0.0:
-        return None
+    return max(MIN_DESIGN_DELAY, DELAY_TICKS * dt)
+
+
+def joint_envelope(
+    robot: Robot, sets: Sequence[DisturbanceSet], *, samples: int, seed: int
+) -> tuple[FloatArray, FloatArray]:
+    """Per joint, the largest inertia M_jj and the largest |d_ext,j| of the sets.
+
+    Over ``samples`` sampled configurations: M_jj [kg m²] and A_j [N m] (a contact force
+    through its frame's Jacobian column norms, a ball by its radius, a box by its
+    half-width, a polytope by its largest |vertex_j|; the sets add up).
+
+    Returns:
+        (M_jj, A_j), each of shape (nv,).
+    """
     nv = robot.nv
     qs = sample_configurations(robot, samples, seed=seed)
     dyn = robot.dynamics()
@@ -408,13 +433,27 @@ def _noise_delay(
         elif isinstance(st, Polytope):
             a += np.abs(np.asarray(st.vertices)).max(axis=0)
     a += jac_max
-    if not a.max() > 0.0:
-        return None
+    return m_diag, a
+
+
+def _design_delay(dt: float, m_diag: FloatArray, a: FloatArray, sigma_q: float) -> float:
+    """The extraction delay [s] for position noise σ_q [rad].
+
+    Joint j's d̂_ext noise is about M_jj · EXTRACTION_NOISE_GAIN · σ_q / D² [N m]; it must
+    stay below NOISE_SHARE times A_j, the largest |d_ext,j| of the disturbance sets. So
+    D = max_j √(M_jj · EXTRACTION_NOISE_GAIN · σ_q / (NOISE_SHARE · A_j)), within
+    [:func:`minimum_delay`, MAX_DESIGN_DELAY], with M_jj the largest diagonal inertia over
+    sampled configurations and A_j at least MIN_BOUND_SHARE of the largest A_j. Without
+    noise (σ_q = 0) or a bound, the minimum delay.
+    """
+    low = minimum_delay(dt)
+    if sigma_q <= 0.0 or not a.max() > 0.0:
+        return low
     # A joint the set barely loads (a force along its axis) is held to a share of the
     # largest joint bound instead, so that it does not ask for an endless delay.
     a = np.maximum(a, MIN_BOUND_SHARE * a.max())
     need = m_diag * EXTRACTION_NOISE_GAIN * sigma_q / (NOISE_SHARE * a)
-    return min(MAX_DESIGN_DELAY, max(MIN_DESIGN_DELAY, float(np.sqrt(need.max()))))
+    return min(max(MAX_DESIGN_DELAY, low), max(low, float(np.sqrt(need.max()))))
 
 
 def _positive(name: str, value: Any) -> float:

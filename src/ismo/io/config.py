@@ -182,8 +182,10 @@ def _build(cls: Any, values: dict[str, Any], where: str) -> Any:
 
 def _gains_from(table: Any, where: str) -> ISMOGains:
     # ``delay`` (the designed extraction delay [s]) is written only when the design set it.
-    values = _exact_keys(table, _GAIN_KEYS, where, optional=("delay",))
-    for k in ("gamma1", "gamma2"):
+    values = _exact_keys(
+        table, _GAIN_KEYS, where, optional=("delay", "torque_bound", "velocity_bound")
+    )
+    for k in ("gamma1", "gamma2", "torque_bound", "velocity_bound"):
         if isinstance(values[k], list):
             values[k] = tuple(values[k])
     for k, v in values.items():

@@ -31,15 +31,26 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ismo.design.defaults import DefaultDesign, default_design, run_default_design
+import numpy as np
+
+from ismo.design.defaults import DefaultDesign, default_design, is_paper_arm, run_default_design
+from ismo.design.sensor import estimate_sensor
 from ismo.io.config import load_report, save_report
 from ismo.observers.gains import ISMOGains
 
 if TYPE_CHECKING:
     from ismo.design.report import DesignReport
+    from ismo.io.logs import Log
     from ismo.model.robot import Robot
 
-__all__ = ["CACHE_ENV", "DefaultGains", "cache_dir", "cache_path", "default_gains"]
+__all__ = [
+    "CACHE_ENV",
+    "DefaultGains",
+    "cache_dir",
+    "cache_path",
+    "default_gains",
+    "log_residual",
+]
 
 #: Environment variable naming the cache dir (overrides the platform's user cache dir).
 CACHE_ENV = "ISMO_CACHE_DIR"
@@ -116,10 +127,39 @@ def _atomic_save_report(report: DesignReport, path: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
+#: The first pass's residual bound per joint: this quantile of |r_j| over its valid
+#: samples [-] ...
+RESIDUAL_QUANTILE = 0.999
+#: ... times this margin [-] (the ISMO's estimate lags and rings unlike the first pass's).
+RESIDUAL_MARGIN = 1.25
+
+
+def log_residual(robot: Robot, log: Log) -> tuple[float, ...]:
+    """The first pass of the default design: per joint, the residual torque a log shows.
+
+    The momentum observer (it needs no design) runs on the log at the design's minimum
+    delay (:func:`ismo.design.rule.minimum_delay`), on the log's own timestamps; the bound
+    of joint j is ``RESIDUAL_MARGIN`` × the ``RESIDUAL_QUANTILE`` quantile of |r_j| over
+    its valid samples [N m]: model error, friction and the log's own contacts, which the
+    design set has to hold.
+    """
+    from ismo.design.rule import minimum_delay
+    from ismo.observers.momentum import MomentumObserver
+
+    obs = MomentumObserver(robot, log.dt, delay=minimum_delay(log.dt))
+    res = obs.estimate(log.q, log.tau, t=log.t)
+    r = np.abs(res.tau_ext[res.valid]) if res.valid.any() else np.abs(res.tau_ext)
+    bound = RESIDUAL_MARGIN * np.quantile(r, RESIDUAL_QUANTILE, axis=0)
+    # A joint the log never loads still gets a bound: a hundredth of the largest.
+    bound = np.maximum(bound, 1e-2 * max(float(bound.max()), 1e-3))
+    return tuple(float(x) for x in bound)
+
+
 def default_gains(
     robot: Robot,
     dt: float,
     *,
+    log: Log | None = None,
     directory: str | Path | None = None,
     cache: bool = True,
     on_design: Callable[[DefaultDesign], None] | None = None,
@@ -131,9 +171,18 @@ def default_gains(
     :func:`~ismo.design.defaults.tool_frames`), read from the cache if it holds it, else
     designed and written there (see the module docstring).
 
+    With a ``log``, the defaults come from the robot and the sensor: the position
+    resolution and noise are estimated from ``log.q``
+    (:func:`ismo.design.sensor.estimate_sensor`) and set the extraction delay, and the
+    residual a first pass measures on the log (:func:`log_residual`) is added to the
+    disturbance set, so that a real log is neither out of bounds throughout nor estimated
+    with gains too weak for it.
+
     Args:
         robot: the observer's model (only read).
         dt: sample period [s], e.g. ``log.dt``.
+        log: the log the gains are for (:func:`ismo.io.logs.read_log`); None: a contact
+            force alone, no sensor noise.
         directory: the cache dir (default :func:`cache_dir`).
         cache: False to design anew and write nothing.
         on_design: called with the design just before it runs (not on a cache hit), e.g.
@@ -145,7 +194,17 @@ def default_gains(
     Raises:
         InvalidParameterError: ``dt`` is not a positive number.
     """
-    design = default_design(robot, dt)
+    if log is None or is_paper_arm(robot):
+        design = default_design(robot, dt)
+    else:
+        sensor = estimate_sensor(log.q)
+        design = default_design(
+            robot,
+            dt,
+            quantization=sensor.quantization,
+            position_noise=sensor.position_noise,
+            residual=log_residual(robot, log),
+        )
     if design.table_v:
         return DefaultGains(ISMOGains.paper(), design, None, False, 0.0)
     path = cache_path(robot, design, directory)

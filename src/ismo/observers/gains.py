@@ -120,6 +120,12 @@ class ISMOGains:
             sensor's quantisation and noise. The observer uses it when it is given
             neither ``delay`` nor ``filter_time_constant``; ``None`` (default): the
             observer's own default.
+        torque_bound: per joint, the largest |d_ext,j| of the disturbance set these gains
+            were designed for [N m or N]; an estimate beyond it on any joint is flagged
+            ``Fault.OUT_OF_BOUNDS`` (never valid). ``None``: no such test.
+        velocity_bound: per joint, the largest |q̇_j| of the design's velocity set
+            [rad/s or m/s] (``inf`` where it has none); a velocity estimate beyond it is
+            flagged ``Fault.OUT_OF_BOUNDS``. ``None``: no such test.
 
     A boundary layer of 0 gives the discontinuous unit-vector control of (17).
     """
@@ -133,6 +139,8 @@ class ISMOGains:
     delta_s: float
     delta_u: float
     delay: float | None = None
+    torque_bound: tuple[float, ...] | None = None
+    velocity_bound: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         """Validate every gain; boundary layers may be zero, all other gains must be > 0."""
@@ -150,6 +158,19 @@ class ISMOGains:
             object.__setattr__(
                 self, "delay", _scalar_field("delay", self.delay, strictly_positive=True)
             )
+        for name in ("torque_bound", "velocity_bound"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            arr = np.asarray(value, dtype=float) if not _is_bool(value) else np.array([])
+            if arr.ndim != 1 or arr.size == 0 or np.isnan(arr).any() or (arr <= 0.0).any():
+                raise InvalidParameterError(
+                    f"{name} must be one positive number per joint (inf for none), but got "
+                    f"{value!r}.",
+                    name=name,
+                    value=value,
+                )
+            object.__setattr__(self, name, tuple(float(x) for x in arr))
 
     @classmethod
     def paper(cls) -> ISMOGains:
@@ -190,7 +211,7 @@ class ISMOGains:
         return ISMOGains(**values)
 
     def to_dict(self) -> dict[str, Any]:
-        """Return the gains as a plain mapping (tuples become lists; no ``delay`` if None)."""
+        """Return the gains as a plain mapping (tuples become lists; None fields left out)."""
         out: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)

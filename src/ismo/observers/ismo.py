@@ -39,6 +39,10 @@ __all__ = [
 #: "Disturbance feedback" (the default, from the measurements): delay 3.2 ms at 1 kHz.
 DEFAULT_EXTRACTION_FILTER: Final = "critically_damped"
 DEFAULT_FILTER_TIME_CONSTANT = 1.5e-3
+#: ... at least this many sample periods [-]: 1.5 ms at 1 kHz, 15 ms at 100 Hz. The
+#: feedback loop's stability limit grows with dt (0.45 dt for Table V-like gains,
+#: :func:`feedback_stability_limit`), so a fixed τ diverges at low rates.
+DEFAULT_FILTER_TICKS = 1.5
 #: With ``delay=`` and no ``extraction_filter``: the critically damped filter below this
 #: delay [s] (better damped with feedback), the Butterworth filter from it on (less noise
 #: at equal delay; docs/theory.md).
@@ -74,7 +78,23 @@ _CONSTANT_ROWS = ("c1", "g1", "g2")
 _P_FAULTS = step.PARAMS.index("faults_out")
 _P_OOB_RUN = step.PARAMS.index("oob_run")
 _GLITCH = step.GLITCH
+_OUT_OF_BOUNDS = step.OUT_OF_BOUNDS
 _P_HISTORY = step.PARAMS.index("history")
+
+
+def _per_joint(bound: tuple[float, ...] | None, nv: int, name: str) -> FloatArray | None:
+    """A per-joint bound of the gains as an array, None without one (or with no finite entry)."""
+    if bound is None:
+        return None
+    arr = np.asarray(bound, dtype=float)
+    if arr.shape != (nv,):
+        raise InvalidParameterError(
+            f"gains.{name} has {arr.size} entries but the robot has {nv} joints; design the "
+            "gains for this robot.",
+            name=name,
+            value=bound,
+        )
+    return arr if np.isfinite(arr).any() else None
 
 
 def _choice(name: str, value: object, choices: tuple[str, ...]) -> None:
@@ -91,7 +111,7 @@ class ISMOSettings:
 
     Attributes:
         filter_time_constant: τ of the extraction filter [s]; ``None`` (default): set by
-            ``delay``, else by ``gains.delay``, else 1.5 ms.
+            ``delay``, else by ``gains.delay``, else max(1.5 ms, 1.5·dt).
         discretization: ``"implicit"`` (default) or ``"euler"`` (docs/theory.md).
         substeps: internal substeps per sample of the implicit scheme; ``None`` chooses
             the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2, and refuses
@@ -231,7 +251,7 @@ class IntegralSlidingModeObserver(Observer):
         gains: observer gains, e.g. ``ISMOGains.paper()`` (Table V).
         dt: sample period [s].
         filter_time_constant: τ of the extraction filter [s]; default: from ``delay``,
-            else from ``gains.delay``, else 1.5 ms.
+            else from ``gains.delay``, else max(1.5 ms, 1.5·dt).
         discretization: ``"implicit"`` or ``"euler"``.
         substeps: internal substeps per sample for ``"implicit"``; ``None`` chooses
             the smallest number with dt/substeps·(Γ2 + ε_s/δ_u) ≤ 2, and refuses
@@ -319,6 +339,8 @@ class IntegralSlidingModeObserver(Observer):
                 given.setdefault("filter_time_constant", None)
             settings = dataclasses.replace(settings, **given)
         self.gains = gains
+        self._torque_bound = _per_joint(gains.torque_bound, self.nv, "torque_bound")
+        self._velocity_bound = _per_joint(gains.velocity_bound, self.nv, "velocity_bound")
         #: The observer's options as given (``filter_time_constant`` and
         #: ``extraction_filter`` below are the values in use).
         self.settings = settings
@@ -509,7 +531,15 @@ class IntegralSlidingModeObserver(Observer):
         if out_sliding is not s:
             out_sliding[:] = s
         self._finish(index, q_used, x2, d_out, out_velocity, out_tau_ext, nx2)
-        return int(P[_P_FAULTS])
+        faults = int(P[_P_FAULTS])
+        # Outside the design set (ISMOGains.torque_bound / velocity_bound): never valid.
+        tb = self._torque_bound
+        if tb is not None and np.any(np.abs(out_tau_ext) > tb):
+            faults |= _OUT_OF_BOUNDS
+        vb = self._velocity_bound
+        if vb is not None and np.any(np.abs(out_velocity) > vb):
+            faults |= _OUT_OF_BOUNDS
+        return faults
 
     def _startup_key(self) -> Hashable:
         """Gains and resolved settings decide the start-up envelope."""
@@ -530,7 +560,9 @@ class IntegralSlidingModeObserver(Observer):
         return [
             IntegralSlidingModeObserver(
                 joint,
-                self.gains.replace(gamma1=a, gamma2=b, delay=None),
+                self.gains.replace(
+                    gamma1=a, gamma2=b, delay=None, torque_bound=None, velocity_bound=None
+                ),
                 self.dt,
                 settings=settings,
                 faults=faults,
@@ -557,10 +589,12 @@ class IntegralSlidingModeObserver(Observer):
         kind = settings.extraction_filter
         if delay is None:
             tc = settings.filter_time_constant
+            if tc is None:
+                tc = max(DEFAULT_FILTER_TIME_CONSTANT, DEFAULT_FILTER_TICKS * self.dt)
             return dataclasses.replace(
                 settings,
                 extraction_filter=kind if kind is not None else DEFAULT_EXTRACTION_FILTER,
-                filter_time_constant=tc if tc is not None else DEFAULT_FILTER_TIME_CONSTANT,
+                filter_time_constant=tc,
             )
         if kind is None:
             kind = "butterworth" if delay >= BUTTERWORTH_FROM_DELAY else "critically_damped"
@@ -601,7 +635,7 @@ def _one_joint_gains(gains: ISMOGains) -> ISMOGains:
     """The gains for one joint: the largest Γ1 and Γ2 of per-joint diagonals, no delay."""
     g1 = gains.gamma1 if isinstance(gains.gamma1, float) else max(gains.gamma1)
     g2 = gains.gamma2 if isinstance(gains.gamma2, float) else max(gains.gamma2)
-    return gains.replace(gamma1=g1, gamma2=g2, delay=None)
+    return gains.replace(gamma1=g1, gamma2=g2, delay=None, torque_bound=None, velocity_bound=None)
 
 
 def feedback_stability_limit(
