@@ -582,7 +582,8 @@ def test_franka_log_end_to_end_matches_the_library(bare, panda_run, franka_log, 
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     clean = read_log(clean_csv(tmp_path / "clean.csv", panda_run, bare.joint_names), bare)
-    gains = default_gains(bare, clean.dt).gains  # what estimate uses without --gains
+    # What estimate uses without --gains: the defaults for this robot and this log.
+    gains = default_gains(bare, clean.dt, log=clean).gains
     assert gains != ismo.ISMOGains.paper()
     obs = ismo.IntegralSlidingModeObserver(bare, gains, dt=clean.dt)
     ref = obs.estimate(clean.q, clean.tau, t=clean.t)
@@ -624,17 +625,19 @@ def test_estimate_without_gains_designs_them_for_the_robot_once_and_says_so(
     assert main([*argv, "--out", str(outs[0])]) == 0
     first = _gains_line(capsys.readouterr().out)
     (entry,) = cache.iterdir()
-    assert first == (
+    # The design set: the contact force, plus the residual a first pass measured on the
+    # log, and the sensor read off it (ismo.io.gain_cache.default_gains(log=)).
+    design = (
         "gains: designed for example-robot-data:panda without subtree 'panda_hand' (20 N "
-        f"contact force at 'panda_link8', dt = 1 ms; designed in {first.split('designed in ')[1]}"
+        "contact force at 'panda_link8' plus the log's residual |d_j| ≤ ["
     )
+    assert first.startswith(design)
+    assert " N m; position resolution " in first and ", dt = 1 ms; designed in " in first
     assert first.endswith(f", cached in {entry}); pass --gains FILE to use others")
     assert main([*argv, "--out", str(outs[1])]) == 0
     again = _gains_line(capsys.readouterr().out)
-    assert again == (
-        "gains: designed for example-robot-data:panda without subtree 'panda_hand' (20 N "
-        f"contact force at 'panda_link8', dt = 1 ms; cached in {entry}); pass --gains FILE "
-        "to use others"
+    assert again == first.split(", dt = 1 ms; ")[0] + (
+        f", dt = 1 ms; cached in {entry}); pass --gains FILE to use others"
     )
     assert len(designs) == 1
     # The cached file is an ordinary gains file: --gains with it gives the same output.

@@ -14,7 +14,7 @@ from ismo.errors import InvalidParameterError, ShapeError
 
 FIELDS = ("alpha_s", "rho_s", "eps_s", "gamma1", "gamma2", "delta_e", "delta_s", "delta_u")
 #: Besides Table V: the designed extraction delay, None for the paper's gains.
-EXTRA_FIELDS = ("delay",)
+EXTRA_FIELDS = ("delay", "torque_bound", "velocity_bound")
 TABLE_V = {
     "alpha_s": 10.0,
     "rho_s": 240.0,

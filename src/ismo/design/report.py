@@ -25,6 +25,8 @@ GAIN_UNITS: Mapping[str, str] = MappingProxyType(
         "delta_s": "rad",
         "delta_u": "rad/s",
         "delay": "s",
+        "torque_bound": "N m",
+        "velocity_bound": "rad/s",
     }
 )
 

@@ -186,7 +186,7 @@ def _gains_from(table: Any, where: str) -> ISMOGains:
         table, _GAIN_KEYS, where, optional=("delay", "torque_bound", "velocity_bound")
     )
     for k in ("gamma1", "gamma2", "torque_bound", "velocity_bound"):
-        if isinstance(values[k], list):
+        if isinstance(values.get(k), list):
             values[k] = tuple(values[k])
     for k, v in values.items():
         items = v if isinstance(v, tuple) else (v,)

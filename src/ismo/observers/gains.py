@@ -121,10 +121,10 @@ class ISMOGains:
             neither ``delay`` nor ``filter_time_constant``; ``None`` (default): the
             observer's own default.
         torque_bound: per joint, the largest |d_ext,j| of the disturbance set these gains
-            were designed for [N m or N]; an estimate beyond it on any joint is flagged
+            were designed for [N m]; an estimate beyond it on any joint is flagged
             ``Fault.OUT_OF_BOUNDS`` (never valid). ``None``: no such test.
         velocity_bound: per joint, the largest |q̇_j| of the design's velocity set
-            [rad/s or m/s] (``inf`` where it has none); a velocity estimate beyond it is
+            [rad/s] (``inf`` where it has none); a velocity estimate beyond it is
             flagged ``Fault.OUT_OF_BOUNDS``. ``None``: no such test.
 
     A boundary layer of 0 gives the discontinuous unit-vector control of (17).
