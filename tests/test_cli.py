@@ -902,6 +902,33 @@ def test_design_gains_disturbance_sets(paper_arm, extra, tmp_path, capsys):
     assert _load_gains(toml) == ref.gains
 
 
+@pytest.mark.parametrize(
+    ("flags", "kw"),
+    [
+        (["--quantization", "4.79e-5", "--position-noise", "1e-5"],
+         {"quantization": 4.79e-5, "position_noise": 1e-5}),
+        (["--velocity-bound", "2.5"], {"velocity_bound": 2.5}),
+        (["--velocity-bound", "1", "2", "3"], {"velocity_bound": np.array([1.0, 2.0, 3.0])}),
+        (["--margin", "0.5", "--uncertainty-bound", "3", "--step-gain", "0.5"],
+         {"margin": 0.5, "uncertainty_bound": 3.0, "step_gain": 0.5}),
+        (["--discretization", "euler", "--initial-error", "0.1", "2"],
+         {"discretization": "euler", "initial_error": (0.1, 2.0)}),
+    ],
+)  # fmt: skip
+def test_design_gains_has_a_flag_for_every_design_option(flags, kw, tmp_path, capsys, paper_arm):
+    from ismo.cli import _load_gains
+    from ismo.design.rule import design_report
+
+    toml = tmp_path / "g.toml"
+    argv = ["design-gains", "--urdf", str(URDF), "--dt", "1e-3", "--samples", "64"]
+    rc = main([*argv, "--disturbance-bound", "25", *flags, "--out", str(toml)])
+    assert rc == 0, capsys.readouterr().err
+    ref = design_report(
+        paper_arm, dt=1e-3, samples=64, seed=0, disturbance_bound=ismo.NormBall(25.0), **kw
+    )
+    assert _load_gains(toml) == ref.gains
+
+
 def test_design_gains_refuses_mismatched_sets(capsys):
     argv = ["design-gains", "--urdf", str(URDF), "--dt", "1e-3", "--samples", "64"]
     _fails([*argv, "--box", "1", "2"], capsys, "one bound per joint")

@@ -315,3 +315,51 @@ def test_estimate_reports_progress_and_the_numbers_do_not_change(
     plain = make_observer(name, arm, dt=quiet_run.dt).estimate(quiet_run.q, quiet_run.tau)
     np.testing.assert_array_equal(res.tau_ext, plain.tau_ext)
     np.testing.assert_array_equal(res.faults, plain.faults)
+
+
+@pytest.fixture(scope="module")
+def pulse_run(arm: Robot) -> SimulationResult:
+    """Section IV with the sine pulse at 0.5 s, 1.5 s at 1 kHz."""
+    return paper_scenario("sin", duration=1.5, plant=arm, onsets=(0.5,)).run(substeps=4)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_uneven_intervals_and_dropped_ticks_are_integrated_not_flagged(
+    arm: Robot, pulse_run: SimulationResult, name: str
+) -> None:
+    # Every third sample dropped: intervals alternate 1 and 2 ticks (a logger that drops
+    # ticks); each sample must be integrated over its own interval, without a flag.
+    keep = np.arange(len(pulse_run.t)) % 3 != 2
+    t, q, tau = pulse_run.t[keep], pulse_run.q[keep], pulse_run.tau[keep]
+    truth = pulse_run.tau_ext[keep]
+    # The dropped command is the one the plant held over the first tick of a 2-tick
+    # interval; hold the kept command over both, as a logger that dropped it would.
+    full = make_observer(name, arm, dt=1e-3).estimate(pulse_run.q, pulse_run.tau)
+    res = make_observer(name, arm, dt=1e-3).estimate(q, tau, t=t)
+    assert not np.any(res.faults & int(ismo.Fault.GAP))
+    late = res.t >= 0.3
+    assert res.valid[late].all()
+    err = np.sqrt(np.mean((res.tau_ext[late] - truth[late]) ** 2))
+    ref = np.sqrt(np.mean((full.tau_ext[full.t >= 0.3] - pulse_run.tau_ext[full.t >= 0.3]) ** 2))
+    peak = float(np.abs(pulse_run.tau_ext).max())
+    # Within a few per cent of the pulse, and of the order of the full-rate run's error
+    # (the dropped commands are lost information, bounded by the command's change).
+    assert err <= max(3.0 * ref, 0.03 * peak), (err, ref, peak)
+    # Treating each interval as one tick (what a fixed-dt observer does) is far worse.
+    naive = make_observer(name, arm, dt=1e-3).estimate(q, tau)
+    bad = np.sqrt(np.mean((naive.tau_ext[late] - truth[late]) ** 2))
+    assert bad > 3.0 * err, (bad, err)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_an_interval_of_more_than_three_ticks_is_flagged_gap(
+    arm: Robot, quiet_run: SimulationResult, name: str
+) -> None:
+    keep = np.ones(len(quiet_run.t), dtype=bool)
+    keep[401:404] = False  # 4 ticks between samples 400 and 404
+    keep[601:603] = False  # 3 ticks: integrated without a flag
+    res = make_observer(name, arm, dt=1e-3).estimate(
+        quiet_run.q[keep], quiet_run.tau[keep], t=quiet_run.t[keep]
+    )
+    gap = np.flatnonzero(res.faults & int(ismo.Fault.GAP))
+    assert res.t[gap].tolist() == pytest.approx([0.404])

@@ -480,6 +480,60 @@ def _add_sampling(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed of the sampling")
 
 
+def _add_design_options(p: argparse.ArgumentParser) -> None:
+    """Every option of ``design_report`` besides the disturbance set (design-gains)."""
+    g = p.add_argument_group("design (the keywords of ismo.design_report)")
+    g.add_argument("--quantization", type=float, default=0.0, metavar="RAD",
+                   help="encoder step [rad]: the delta_s floor and, with --position-noise, the "
+                   "extraction delay (e.g. 2*pi/2**17 = 4.79e-5 for a 17-bit encoder)")  # fmt: skip
+    g.add_argument("--position-noise", type=float, default=0.0, metavar="RAD",
+                   help="standard deviation of white position noise besides the "
+                   "quantisation [rad]")  # fmt: skip
+    g.add_argument("--velocity-bound", type=float, nargs="+", default=None, metavar="RAD_S",
+                   help="the joint velocity set [rad/s]: one value for the ball ||v|| <= r, "
+                   "one per joint for a box (default: the URDF velocity limits; needed for a "
+                   "URDF without them)")  # fmt: skip
+    g.add_argument("--uncertainty-bound", type=float, default=0.0, metavar="RAD_S2",
+                   help="h_O of (21), bound of the model uncertainty [rad/s^2]")  # fmt: skip
+    g.add_argument("--margin", type=float, default=0.25, metavar="X",
+                   help="relative margin (> 0) of every gain over its condition [-]")  # fmt: skip
+    g.add_argument("--discretization", choices=("implicit", "euler"), default="implicit",
+                   help="the observer's discretisation")  # fmt: skip
+    g.add_argument("--step-gain", type=float, default=None, metavar="X",
+                   help="target dt*(Gamma2 + eps_s/delta_u) of the e2 loop [-] "
+                   "(default 0.8)")  # fmt: skip
+    g.add_argument("--initial-error", type=float, nargs="+", default=None, metavar="E",
+                   help="||e1(0)|| [rad] and optionally ||e2(t1)|| [rad/s] for the convergence "
+                   "times t1, t2")  # fmt: skip
+
+
+def _design_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The design_report keywords of :func:`_add_design_options`, checked."""
+    kw: dict[str, Any] = {
+        "quantization": args.quantization,
+        "position_noise": args.position_noise,
+        "uncertainty_bound": args.uncertainty_bound,
+        "margin": args.margin,
+        "discretization": args.discretization,
+    }
+    if args.velocity_bound is not None:
+        v = args.velocity_bound
+        kw["velocity_bound"] = v[0] if len(v) == 1 else np.asarray(v, dtype=float)
+    if args.step_gain is not None:
+        kw["step_gain"] = args.step_gain
+    if args.initial_error is not None:
+        e = args.initial_error
+        if len(e) > 2:
+            raise InvalidParameterError(
+                f"--initial-error takes ||e1(0)|| [rad] and optionally ||e2(t1)|| [rad/s], "
+                f"but got {len(e)} values.",
+                name="--initial-error",
+                value=e,
+            )
+        kw["initial_error"] = (e[0], e[1] if len(e) == 2 else None)
+    return kw
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of the ``ismo`` command."""
     parser = argparse.ArgumentParser(
@@ -688,6 +742,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out", type=Path, default=None, metavar="FILE.toml", help="save gains and report (TOML)"
     )
+    _add_design_options(p)
     _add_sampling(p)
     p.set_defaults(func=_cmd_design_gains)
 
@@ -877,9 +932,7 @@ def _check_output_paths(args: argparse.Namespace, out: Path) -> None:
         check_figure_path(args.plot, what="--plot")
 
 
-def _ismo_gains(
-    args: argparse.Namespace, robot: Robot, dt: float, log: Log | None = None
-) -> Any:
+def _ismo_gains(args: argparse.Namespace, robot: Robot, dt: float, log: Log | None = None) -> Any:
     """The ISMO gains of ``estimate`` (``--gains``, or the robot's default), printed.
 
     The default comes from the robot and the sensor: with ``log``, its position resolution
@@ -1266,7 +1319,7 @@ def _cmd_design_gains(args: argparse.Namespace) -> int:
             name="--polytope",
             value=args.polytope,
         )
-    report = design_report(robot, dt=args.dt, **kw, **_bounds_kwargs(args))
+    report = design_report(robot, dt=args.dt, **kw, **_design_kwargs(args), **_bounds_kwargs(args))
     print(report.summary())
     if args.out is not None:
         save_report(report, args.out)

@@ -407,7 +407,8 @@ def joint_envelope(
 
     Over ``samples`` sampled configurations: M_jj [kg m²] and A_j [N m] (a contact force
     through its frame's Jacobian column norms, a ball by its radius, a box by its
-    half-width, a polytope by its largest |vertex_j|; the sets add up).
+    half-width, a polytope by its largest |vertex_j|; the sets add up), at least
+    ``MIN_BOUND_SHARE`` of the largest A_j.
 
     Returns:
         (M_jj, A_j), each of shape (nv,).
@@ -433,7 +434,10 @@ def joint_envelope(
         elif isinstance(st, Polytope):
             a += np.abs(np.asarray(st.vertices)).max(axis=0)
     a += jac_max
-    return m_diag, a
+    # A joint the set barely loads (a force along its axis) is held to a share of the
+    # largest joint bound: its estimate's noise alone would leave a bound of 0, and the
+    # delay rule would ask for an endless delay.
+    return m_diag, np.maximum(a, MIN_BOUND_SHARE * a.max())
 
 
 def _design_delay(dt: float, m_diag: FloatArray, a: FloatArray, sigma_q: float) -> float:
@@ -449,9 +453,6 @@ def _design_delay(dt: float, m_diag: FloatArray, a: FloatArray, sigma_q: float) 
     low = minimum_delay(dt)
     if sigma_q <= 0.0 or not a.max() > 0.0:
         return low
-    # A joint the set barely loads (a force along its axis) is held to a share of the
-    # largest joint bound instead, so that it does not ask for an endless delay.
-    a = np.maximum(a, MIN_BOUND_SHARE * a.max())
     need = m_diag * EXTRACTION_NOISE_GAIN * sigma_q / (NOISE_SHARE * a)
     return min(max(MAX_DESIGN_DELAY, low), max(low, float(np.sqrt(need.max()))))
 

@@ -6,16 +6,22 @@ measurement (:func:`ismo.design.rule.design_report`, ``quantization`` and
 
 * **Resolution.** An encoder (or a logger that writes a fixed number of decimals) reports
   positions on a grid of step Δ, so every change |q_k − q_{k−1}| of a joint is a whole
-  multiple of Δ. The step of joint j is the smallest change of its position above the
-  float noise of the numbers themselves, Δ_j = min |Δq_j| over |Δq_j| > 1e-9·max(1, |q|).
-  A joint that never moves has no estimate. The sensor's step is the largest Δ_j (the
-  joints of one arm usually share an encoder type; the coarsest is what the design must
-  hold).
+  multiple of Δ. The step of joint j starts from the smallest change of its position above
+  the float noise of the numbers themselves, c = min |Δq_j| over |Δq_j| > 1e-9·max(1, |q|);
+  a joint that always moves by more than one step per sample shows only multiples of Δ,
+  so Δ_j is the largest c/k (k = 1 … 8) of which at least 95 % of the changes are whole
+  multiples (within 5 % of the step; a real-valued signal lands there 10 % of the time).
+  Positions on no such grid (a filtered or simulated float signal) have Δ_j = 0, and their
+  noise is all in σ; a joint that never moves has no estimate (NaN). The sensor's step
+  is the largest Δ_j (the joints of one arm usually share an encoder type; the coarsest
+  is what the design must hold).
 * **Noise.** For a smooth motion the third difference Δ³q is dt³·q⃛, far below any sensor
   noise at 100 Hz–1 kHz, while white noise of standard deviation σ gives
   std(Δ³q) = √20·σ. So σ_j = 1.4826·MAD(Δ³q_j)/√20 (robust to the motion's own jerk
-  peaks). The noise beyond quantisation is what is left of σ² after Δ²/12, the variance of
-  a uniform rounding error; it is 0 when quantisation explains all of it.
+  peaks). The noise beyond quantisation is what is left of σ_j² after Δ_j²: a quantised
+  slow motion is a staircase, whose third differences are ±Δ, ±2Δ wherever it steps, so
+  up to about one step of σ_j is the staircase itself, not noise (the design adds the
+  quantisation back as Δ/√12); it is 0 when quantisation explains all of it.
 """
 
 from __future__ import annotations
@@ -55,11 +61,29 @@ class SensorEstimate:
     noise: tuple[float, ...]
 
     def describe(self) -> str:
-        """One line, e.g. ``position resolution 1e-04 rad, noise beyond it 0 rad``."""
+        """One line, e.g. ``position resolution 0.0001 rad (estimated from the log), ...``."""
         return (
             f"position resolution {self.quantization:.3g} rad (estimated from the log), "
             f"noise beyond it {self.position_noise:.3g} rad"
         )
+
+
+#: Divisors of the smallest change tried as the grid step [-].
+_MAX_DIVISOR = 8
+#: Share of the changes that must be whole multiples of a step [-], and the tolerance [-].
+_ON_GRID_SHARE = 0.95
+_ON_GRID_TOL = 0.05
+
+
+def _grid_step(changes: Any) -> float:
+    """The grid step of positive position changes (module docstring, "Resolution")."""
+    c = float(np.min(changes))
+    for k in range(1, _MAX_DIVISOR + 1):
+        step = c / k
+        x = changes / step
+        if np.mean(np.abs(x - np.rint(x)) <= _ON_GRID_TOL) >= _ON_GRID_SHARE:
+            return step
+    return 0.0
 
 
 def estimate_sensor(q: Any) -> SensorEstimate:
@@ -79,7 +103,7 @@ def estimate_sensor(q: Any) -> SensorEstimate:
     for j in range(nv):
         moved = dq[:, j][dq[:, j] > floor[:, j]]
         if moved.size:
-            steps[j] = float(moved.min())
+            steps[j] = _grid_step(moved)
     noise = np.zeros(nv)
     if n >= 4:
         d3 = np.diff(qs, n=3, axis=0)
@@ -87,7 +111,8 @@ def estimate_sensor(q: Any) -> SensorEstimate:
         noise = _MAD_TO_STD * np.median(np.abs(d3 - med), axis=0) / math.sqrt(20.0)
     finite = steps[np.isfinite(steps)]
     quant = float(finite.max()) if finite.size else 0.0
-    beyond = np.sqrt(np.maximum(noise**2 - quant**2 / 12.0, 0.0))
+    grid = np.where(np.isfinite(steps), steps, 0.0)
+    beyond = np.sqrt(np.maximum(noise**2 - grid**2, 0.0))
     return SensorEstimate(
         quantization=quant,
         position_noise=float(beyond.max()) if beyond.size else 0.0,

@@ -52,9 +52,11 @@ __all__ = [
     "ObserverStep",
 ]
 
-#: Largest relative difference between the median interval of explicit times ``t`` and
-#: dt accepted by :meth:`Observer.estimate` [-].
-T_DT_RTOL = 0.25
+#: Largest ratio between the median interval of explicit times ``t`` and dt (either way)
+#: accepted by :meth:`Observer.estimate` [-]. Every sample is integrated over its own
+#: interval, so a log that drops every other tick (median 2 dt) is normal input; a ratio
+#: beyond this is a unit mistake (a time column in ms read as s) or the wrong observer.
+T_DT_RATIO = 4.0
 
 
 #: The float64 dtype (a singleton): the 1 kHz fast path compares it by identity.
@@ -432,8 +434,9 @@ class Observer(FaultStateMachine, abc.ABC):
             v: optional measured joint velocities, shape (N, nv) [rad/s], for observers
                 that use them.
             t: optional sample times, shape (N,) [s], strictly increasing, with a median
-                interval within 25 % of dt; gaps in them are handled by the rules of
-                :class:`FaultSettings`. ``None`` means t_k = t0 + k·dt.
+                interval within a factor 4 of dt; each sample is integrated over its own
+                interval, and gaps are handled by the rules of :class:`FaultSettings`.
+                ``None`` means t_k = t0 + k·dt.
             t0: time of the first sample [s], when ``t`` is not given.
             progress: called with the number of samples processed so far, every
                 :data:`PROGRESS_EVERY` samples and once at the end (for a progress bar);
@@ -525,9 +528,9 @@ class Observer(FaultStateMachine, abc.ABC):
         )
 
     def _check_interval(self, times: FloatArray) -> None:
-        """Refuse sample times whose median interval disagrees with dt by more than 25 %."""
+        """Refuse sample times whose median interval is not within a factor 4 of dt."""
         med = float(np.median(np.diff(times)))
-        if not abs(med - self.dt) <= T_DT_RTOL * self.dt:
+        if not self.dt / T_DT_RATIO <= med <= T_DT_RATIO * self.dt:
             raise InvalidParameterError(
                 f"The sample times t have a median interval of {med:.6g} s, but the observer "
                 f"was built for dt = {self.dt:.6g} s; build it with the log's sample period, "
