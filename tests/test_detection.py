@@ -140,3 +140,14 @@ def test_settings_validation() -> None:
         det.update(np.zeros(3))
     with pytest.raises(ShapeError, match="'t'"):
         det.detect(np.arange(5) * DT, np.zeros((4, 2)))
+
+
+def test_detect_checks_its_times() -> None:
+    det = ContactDetector(DetectorSettings(thresholds=np.array([1.0])), 1e-3)
+    tau = np.zeros((5, 1))
+    with pytest.raises(InvalidParameterError, match="increase strictly"):
+        det.detect(np.array([0.0, 1e-3, 1e-3, 3e-3, 4e-3]), tau)
+    with pytest.raises(InvalidParameterError, match="median interval"):
+        det.detect(np.arange(5) * 1.0, tau)  # times in ms read as s
+    # Uneven intervals (a logger dropping ticks) are normal input.
+    det.detect(np.array([0.0, 1e-3, 3e-3, 4e-3, 6e-3]), tau)

@@ -539,3 +539,22 @@ def test_output_filter_is_a_first_order_low_pass_of_the_extraction():
     assert IntegralSlidingModeObserver(
         joint, ISMOGains.paper(), 1e-3, delay=0.01
     ).output_filter_time_constant == pytest.approx(3.5e-3)
+
+
+def test_a_measured_velocity_enters_the_model_terms(paper_arm, run_1khz):
+    # The model's Ĉ(q, v)v (and F̂(v)) at the measured velocity instead of x̂2: the
+    # estimate changes, and with the true velocity it is no worse.
+    gains = ismo.ISMOGains.paper()
+    obs = ismo.IntegralSlidingModeObserver(paper_arm, gains, dt=run_1khz.dt)
+    plain = obs.estimate(run_1khz.q, run_1khz.tau)
+    given = obs.estimate(run_1khz.q, run_1khz.tau, v=run_1khz.velocity)
+    m = run_1khz.t >= 0.1
+    assert not np.array_equal(plain.tau_ext, given.tau_ext)
+    e_plain = np.sqrt(np.mean((plain.tau_ext[m] - run_1khz.tau_ext[m]) ** 2))
+    e_given = np.sqrt(np.mean((given.tau_ext[m] - run_1khz.tau_ext[m]) ** 2))
+    assert e_given <= 1.05 * e_plain
+    # The streaming path takes it the same way.
+    obs.reset(run_1khz.q[0])
+    for k in range(50):
+        step = obs.update(run_1khz.q[k], run_1khz.tau[k], v=run_1khz.velocity[k])
+    np.testing.assert_array_equal(step.tau_ext, given.tau_ext[49])

@@ -680,7 +680,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--use-log-velocity",
         action="store_true",
         help="use the log's measured velocity (v_<joint>, --v-column, dq with --preset "
-        "franka) instead of differentiating q",
+        "franka): the momentum observer instead of differentiating q, the ISMO in its "
+        "model's velocity terms C(q, v) v and F(v) (docs/theory.md)",
     )
     p.set_defaults(func=_cmd_estimate)
 
@@ -865,12 +866,12 @@ def _load_gains(path: Path) -> Any:
 
 #: Options of ``ismo estimate`` that only one observer uses: (dest, flag, observer).
 _OBSERVER_OPTIONS = (
-    ("gains", "--gains", "ismo"),
-    ("discretization", "--discretization", "ismo"),
-    ("filter_time_constant", "--filter-time-constant", "ismo"),
-    ("extraction_filter", "--extraction-filter", "ismo"),
-    ("momentum_gain", "--momentum-gain", "momentum"),
-    ("use_log_velocity", "--use-log-velocity", "momentum"),
+    ("gains", "--gains", ("ismo",)),
+    ("discretization", "--discretization", ("ismo",)),
+    ("filter_time_constant", "--filter-time-constant", ("ismo",)),
+    ("extraction_filter", "--extraction-filter", ("ismo",)),
+    ("momentum_gain", "--momentum-gain", ("momentum",)),
+    ("use_log_velocity", "--use-log-velocity", ("momentum", "ismo")),
 )
 
 
@@ -885,12 +886,13 @@ def _check_observer_options(args: argparse.Namespace) -> None:
             name="--observer",
             value=args.observer,
         )
-    for dest, flag, owner in _OBSERVER_OPTIONS:
+    for dest, flag, owners in _OBSERVER_OPTIONS:
         value = getattr(args, dest)
-        if value is not None and value is not False and args.observer != owner:
+        if value is not None and value is not False and args.observer not in owners:
+            owner = " or ".join(owners)
             raise InvalidParameterError(
                 f"{flag} applies only to --observer {owner}, not {args.observer!r}; drop it "
-                f"or choose --observer {owner}.",
+                f"or choose --observer {owners[0]}.",
                 name=flag,
                 value=value,
             )

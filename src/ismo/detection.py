@@ -289,6 +289,35 @@ class ContactDetector:
             return self._hold()
         return self._advance(bool((a > self._on).any()), bool((a < self._off).all()))
 
+    def _check_times(self, times: FloatArray) -> None:
+        """Refuse times that do not increase, or whose median interval is not near dt.
+
+        Onset and release count samples (``min_duration``/dt, ``hold_time``/dt), so the
+        times must come at about dt: within a factor 4, as the observers accept.
+        """
+        if times.shape[0] < 2:
+            return
+        d = np.diff(times)
+        back = np.flatnonzero(~(d > 0.0))
+        if back.size:
+            i = int(back[0]) + 1
+            raise InvalidParameterError(
+                f"ContactDetector.detect: t must increase strictly, but t[{i}] = "
+                f"{times[i]!r} s comes after t[{i - 1}] = {times[i - 1]!r} s.",
+                name="t",
+                value=times[i],
+            )
+        med = float(np.median(d))
+        if not self.dt / 4.0 <= med <= 4.0 * self.dt:
+            raise InvalidParameterError(
+                f"ContactDetector.detect: the times have a median interval of {med:.6g} s, "
+                f"but the detector was built for dt = {self.dt:.6g} s; build it with the "
+                "estimates' sample period (min_duration and hold_time count samples of dt), "
+                "or give t in seconds.",
+                name="t",
+                value=med,
+            )
+
     def _hold(self) -> bool:
         # An invalid sample: keep the flag, restart both runs.
         self._run_on = 0
@@ -314,6 +343,7 @@ class ContactDetector:
         times = as_samples("t", np.asarray(t, dtype=np.float64).reshape(-1, 1), 1)[:, 0]
         if times.shape[0] != n:
             raise ShapeError("t", (n,), times.shape, hint="t needs one time per tau_ext row.")
+        self._check_times(times)
         ok = np.ones(n, dtype=bool)
         if valid is not None:
             ok = np.asarray(valid)

@@ -280,6 +280,9 @@ class IntegralSlidingModeObserver(Observer):
     """
 
     name = "ismo"
+    #: A measured velocity, when given, enters the model's velocity terms (docs/theory.md,
+    #: "A measured velocity"); the sliding mode still runs on the positions.
+    accepts_velocity = True
     _label = "ISMO"
     _divergence_hint = "Check that the gains suit dt (ismo.design_gains) and that q is in radians."
 
@@ -456,6 +459,8 @@ class IntegralSlidingModeObserver(Observer):
             self._v = rows[_X2]
             self._s = rows[_S]
         self._acc = np.zeros(n)
+        self._v_meas = np.zeros(n)
+        self._has_v = False
         self._state_rows = [i for i, r in enumerate(step.ROWS) if r not in _CONSTANT_ROWS]
         self._screens_inside = True
         # The compiled sample tests q_k itself (P[check_q]); in Python the base does.
@@ -514,6 +519,9 @@ class IntegralSlidingModeObserver(Observer):
         out_sliding: FloatArray,
     ) -> int:
         P = self._params
+        if v is not None:
+            self._v_meas[:] = v
+        self._has_v = v is not None
         if self._compiled:
             nx2 = self._sample(self._state, P, q, first)
             if nx2 < 0.0:  # step.NOT_FINITE: q_k has a NaN or inf; nothing was changed
@@ -574,7 +582,8 @@ class IntegralSlidingModeObserver(Observer):
         # Step 7: the model acceleration a for the next interval, with τ_k held until
         # t_{k+1}.
         q_used, x2, _, _, acc = self._views
-        self._dyn.forward_dynamics(q_used, x2, tau, acc)
+        # With a measured velocity, the model's velocity terms Ĉ(q, v)v and F̂(v) take it.
+        self._dyn.forward_dynamics(q_used, self._v_meas if self._has_v else x2, tau, acc)
         if not self._compiled:
             self._state[_ACC] = acc.tolist()
 
