@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
 from types import ModuleType
 
 import matplotlib
@@ -127,13 +132,31 @@ def test_paper_arm_example(tmp_path: Path) -> None:
     assert np.isfinite(summary["implicit"]["max_s_norm_after_0.1s"])
 
 
-def test_gain_files_are_reproducible_byte_for_byte(tmp_path: Path) -> None:
-    # The committed examples/gains_*.toml are make_gain_files.py's output, unedited.
+def test_gain_files_are_reproducible(tmp_path: Path) -> None:
+    # The committed examples/gains_*.toml are make_gain_files.py's output: the same keys
+    # and every number within a relative 1e-9 (the design's sampled bounds may differ in
+    # the last digits between platforms and library versions; a decision of the steering).
     make = _load("make_gain_files")
     written = make.main(["--out", str(tmp_path)])
     assert [p.name for p in written] == list(make.FILES)
     for p in written:
         committed = EXAMPLES / p.name
-        assert p.read_bytes() == committed.read_bytes(), (
-            f"{committed} is not what examples/make_gain_files.py writes; rerun it"
-        )
+        fresh = tomllib.loads(p.read_text(encoding="utf-8"))
+        kept = tomllib.loads(committed.read_text(encoding="utf-8"))
+        _assert_close(fresh, kept, f"{committed} (rerun examples/make_gain_files.py)")
+
+
+def _assert_close(a: object, b: object, where: str) -> None:
+    """Equal structure, strings and bools; numbers within a relative 1e-9."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        assert sorted(a) == sorted(b), (where, sorted(set(a) ^ set(b)))
+        for k in a:
+            _assert_close(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list) and isinstance(b, list):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _assert_close(x, y, f"{where}[{i}]")
+    elif isinstance(a, (int, float)) and not isinstance(a, bool) and isinstance(b, (int, float)):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-300), where
+    else:
+        assert a == b, where

@@ -504,17 +504,39 @@ def test_out_of_bounds_flags_three_times_the_design_bound_within_20_ms(paper_arm
     first = float(res.t[flagged][0])
     assert first - 0.3 <= 0.02, first
     assert not res.valid[flagged].any()
-    # It ends with the disturbance (after OUT_OF_BOUNDS_TIME of d̂ back inside the set).
-    assert not flagged[res.t > 0.55].any()
+    # The torque flag ends with the disturbance (after OUT_OF_BOUNDS_TIME of d̂ back inside
+    # the set); but the push left the arm far faster than the design's velocity set, and an
+    # estimate beyond it is never valid (ISMOGains.velocity_bound), so the flag stays
+    # exactly where the velocity estimate is beyond it.
+    late = res.t > 0.55
+    fast = (np.abs(res.velocity) > np.asarray(arm_design.gains.velocity_bound)).any(axis=1)
+    assert fast[late].all()
+    np.testing.assert_array_equal(flagged[late], fast[late])
+    torque_out = (np.abs(res.tau_ext) > np.asarray(arm_design.gains.torque_bound)).any(axis=1)
+    assert not torque_out[late].any()
 
 
 def test_out_of_bounds_never_flags_half_the_design_bound(paper_arm, arm_design):
     # Pulses of ½ d_O, on and off, in 6 s; the 60 s run is in tests/benchmarks/bench_sensors.py.
     windows = ((0.3, 1.3), (2.0, 2.5), (3.0, 4.5), (5.0, 5.2))
     run = _pulses(paper_arm, 0.5 * arm_design.d_max, 6.0, windows)
-    obs = IntegralSlidingModeObserver(paper_arm, arm_design.gains, 1e-3)
+    # The injection's capacity (the d_O norm of (15)) alone: gains without the design
+    # set's per-joint torque and velocity bounds.
+    bare = arm_design.gains.replace(torque_bound=None, velocity_bound=None)
+    obs = IntegralSlidingModeObserver(paper_arm, bare, 1e-3)
     res = obs.estimate(run.q, run.tau, v0_hat=run.velocity[0])
     assert not np.any(res.faults & ismo.Fault.OUT_OF_BOUNDS)
+    # ½ d_O along (1, −1, 1) is M(q)·d: up to 127 N m on joint 1, far outside the box
+    # K_DST the gains were designed for. With the bounds those samples are never valid,
+    # and exactly they (and those beyond the velocity set) are flagged.
+    full = IntegralSlidingModeObserver(paper_arm, arm_design.gains, 1e-3)
+    res = full.estimate(run.q, run.tau, v0_hat=run.velocity[0])
+    g = arm_design.gains
+    outside = (np.abs(res.tau_ext) > np.asarray(g.torque_bound)).any(axis=1) | (
+        np.abs(res.velocity) > np.asarray(g.velocity_bound)
+    ).any(axis=1)
+    assert outside.any()
+    np.testing.assert_array_equal((res.faults & ismo.Fault.OUT_OF_BOUNDS) != 0, outside)
 
 
 def test_output_filter_is_a_first_order_low_pass_of_the_extraction():

@@ -461,6 +461,14 @@ class IntegralSlidingModeObserver(Observer):
         self._acc = np.zeros(n)
         self._v_meas = np.zeros(n)
         self._has_v = False
+        # Friction in the model: its velocity term is stepped linearly implicitly
+        # (docs/theory.md, "Low sample rates"), else dt·(∂F/∂v)/M of a light joint with a
+        # steep smooth Coulomb term makes the explicit model step diverge at 100 Hz.
+        self._friction = self._dyn.friction
+        self._fm = np.zeros((n, n))  # M̂(q_k) of the last command [kg m²]
+        self._fd = np.zeros(n)  # ∂F̂/∂v at x̂2_k [N m s/rad]
+        self._acc_raw = np.zeros(n)  # the explicit model acceleration [rad/s²]
+        self._implicit_ready = False
         self._state_rows = [i for i, r in enumerate(step.ROWS) if r not in _CONSTANT_ROWS]
         self._screens_inside = True
         # The compiled sample tests q_k itself (P[check_q]); in Python the base does.
@@ -489,6 +497,7 @@ class IntegralSlidingModeObserver(Observer):
             self._set_row(i, 0.0)
         self._set_row(_X10, x1)
         self._set_row(_X2, v0)
+        self._implicit_ready = False
         self._params[_P_FAULTS] = 0.0
         self._params[_P_HISTORY] = 0.0
         self._params[_P_OOB_RUN] = float(-self._oob_skip)
@@ -522,6 +531,8 @@ class IntegralSlidingModeObserver(Observer):
         if v is not None:
             self._v_meas[:] = v
         self._has_v = v is not None
+        if self._implicit_ready and not first:
+            self._implicit_model_step(P[_P_INTERVAL])
         if self._compiled:
             nx2 = self._sample(self._state, P, q, first)
             if nx2 < 0.0:  # step.NOT_FINITE: q_k has a NaN or inf; nothing was changed
@@ -584,8 +595,29 @@ class IntegralSlidingModeObserver(Observer):
         q_used, x2, _, _, acc = self._views
         # With a measured velocity, the model's velocity terms Ĉ(q, v)v and F̂(v) take it.
         self._dyn.forward_dynamics(q_used, self._v_meas if self._has_v else x2, tau, acc)
+        if self._friction is not None and not self._has_v:
+            # For the linearly implicit friction step of the next interval.
+            self._fm[:] = self._dyn.mass_matrix(q_used)
+            self._fd[:] = self._friction.derivative(x2)
+            self._acc_raw[:] = acc
+            self._implicit_ready = True
+        else:
+            self._implicit_ready = False
         if not self._compiled:
             self._state[_ACC] = acc.tolist()
+
+    def _implicit_model_step(self, h: float) -> None:
+        """The model acceleration of an interval h [s], friction stepped linearly implicitly.
+
+        x̂2⁺ = x̂2 + h·a with a = M̂⁻¹(τ − Ĉx̂2 − Ĝ − F̂(x̂2⁺)) and F̂(x̂2⁺) ≈ F̂(x̂2) + D h a,
+        D = ∂F̂/∂v (diagonal): (M̂ + h D) a = M̂ a_explicit. Stable for any h·D/M̂.
+        """
+        m = self._fm
+        a = np.linalg.solve(m + h * np.diag(self._fd), m @ self._acc_raw)
+        if self._compiled:
+            self._state[_ACC][:] = a
+        else:
+            self._state[_ACC] = a.tolist()
 
     # -- bandwidth -----------------------------------------------------------------------
     def _resolve_bandwidth(self, settings: ISMOSettings, gains: ISMOGains) -> ISMOSettings:
