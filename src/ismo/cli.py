@@ -1108,6 +1108,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     path = write_estimates(out, result)
     print(f"estimates: {path}")
     _print_validity(result)
+    _print_bounds_hint(observer, result, log)
     if log.tau_ext is not None:
         _print_comparison(result, log)
     if args.plot is not None:
@@ -1139,6 +1140,56 @@ def _print_validity(result: ObserverResult) -> None:
         f"valid: {n - bad} of {n} samples ({100.0 * (n - bad) / n:.2f} %)"
         + (f"; faults: {', '.join(counts)}" if counts else "")
     )
+
+
+#: Share of OUT_OF_BOUNDS samples from which the summary says why [-].
+OUT_OF_BOUNDS_HINT_SHARE = 0.5
+
+
+def _print_bounds_hint(observer: Observer, result: ObserverResult, log: Log) -> None:
+    """One line on why a run is mostly OUT_OF_BOUNDS, and what to try."""
+    from ismo.observers.base import Fault
+
+    oob = (np.asarray(result.faults) & int(Fault.OUT_OF_BOUNDS)) != 0
+    if not oob.mean() >= OUT_OF_BOUNDS_HINT_SHARE:
+        return
+    gains = getattr(observer, "gains", None)
+    names = result.joint_names
+    why = (
+        f"the observer's injection saturates (gains designed for too small a disturbance "
+        f"set, or for another rate than the log's {1e3 * log.dt:.3g} ms, or q not in rad); "
+        "run without --gains for gains designed for this log, or design-gains with a larger "
+        "set"
+    )
+    for field, arr, unit in (
+        ("velocity_bound", result.velocity, "rad/s"),
+        ("torque_bound", result.tau_ext, "N m"),
+    ):
+        bound = getattr(gains, field, None)
+        if bound is None:
+            continue
+        share = (np.abs(arr) > np.asarray(bound)).mean(axis=0)
+        j = int(np.argmax(share))
+        if share[j] < 0.25:
+            continue
+        m_jj = float(observer.robot.mass_matrix(log.q[0])[j, j])
+        if field == "velocity_bound":
+            why = (
+                f"the velocity estimate of {names[j]} exceeds the design's velocity bound "
+                f"{bound[j]:.3g} {unit} on {100 * share[j]:.0f} % of the samples; its model "
+                f"inertia M_jj = {m_jj:.3g} kg m² cannot carry the torque it is given (a URDF "
+                "without rotor inertia or friction): add the joint's rotor inertia and friction "
+                "(ismo identify), or check that q is in rad"
+            )
+        else:
+            why = (
+                f"the torque estimate of {names[j]} exceeds the design set's {bound[j]:.3g} "
+                f"{unit} on {100 * share[j]:.0f} % of the samples: design gains for a larger "
+                "set (run without --gains, or design-gains --box ...), or check tau's unit "
+                "and scale (--tau-scale)"
+            )
+        break
+    print(f"out of bounds: {100 * oob.mean():.0f} % of the samples; {why}")
 
 
 def comparison(result: ObserverResult, reference: Any, *, max_lag: float = 0.1) -> dict[str, Any]:

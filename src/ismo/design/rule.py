@@ -80,9 +80,11 @@ EXTRACTION_NOISE_GAIN = 1.6
 NOISE_SHARE = 0.05
 #: Shortest delay :func:`design_report` picks [s]: the ISMO's default (3.2 ms at 1 kHz).
 MIN_DESIGN_DELAY = 3.2e-3
-#: ... and in sample periods [-]: the e2 loop alone lags by 1/L2 = dt/step_gain (1.25 dt),
-#: so a delay of a few ticks is all the extraction has (docs/theory.md, "Low sample rates").
-DELAY_TICKS = 5.0
+#: ... and in sample periods [-]: the e2 loop alone lags by 1/L2 = dt/step_gain (1.25 dt)
+#: and the feedback loop needs τ above about 0.5 dt, so the extraction needs a few ticks of
+#: its own; 6 is the shortest at which the Panda's MuJoCo pushes meet issue 7's targets
+#: at 1 kHz (docs/theory.md, "Low sample rates", with the figures at 5 and 6 ticks).
+DELAY_TICKS = 6.0
 #: Longest delay :func:`design_report` picks [s].
 MAX_DESIGN_DELAY = 0.1
 #: A joint's disturbance bound in the delay rule is at least this share of the largest [-].
@@ -395,7 +397,7 @@ def design_gains(
 def minimum_delay(dt: float) -> float:
     """The shortest extraction delay the design picks at sample period ``dt`` [s].
 
-    ``max(MIN_DESIGN_DELAY, DELAY_TICKS·dt)``: 5 ms at 1 kHz, 50 ms at 100 Hz.
+    ``max(MIN_DESIGN_DELAY, DELAY_TICKS·dt)``: 6 ms at 1 kHz, 60 ms at 100 Hz.
     """
     return max(MIN_DESIGN_DELAY, DELAY_TICKS * dt)
 
