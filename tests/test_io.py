@@ -638,3 +638,25 @@ def test_complex_arrays_in_npz_are_refused(tmp_path):
     np.savez(path, t=t, q=np.zeros((5, 3)) + 1j, tau=np.zeros((5, 3)))
     with pytest.raises(ismo.LogFormatError, match="complex"):
         read_log(path, robot)
+
+
+def test_repair_auto_times_a_log_from_its_velocity_and_otherwise_snaps(paper_arm, sim, tmp_path):
+    # A logger that stamps late: ±0.3 ms of jitter on a 1 kHz log with a velocity column.
+    rng = np.random.default_rng(7)
+    t = sim.t + rng.uniform(-3e-4, 3e-4, len(sim.t))
+    t[0] = sim.t[0]
+    with_v = write_log(tmp_path / "v.csv", t, sim.q, sim.tau, paper_arm.joint_names, v=sim.velocity)
+    without = write_log(tmp_path / "n.csv", t, sim.q, sim.tau, paper_arm.joint_names)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        auto_v = read_log(with_v, paper_arm, repair_timestamps="auto", resample=False)
+        auto_n = read_log(without, paper_arm, repair_timestamps="auto", resample=False)
+        snap = read_log(with_v, paper_arm, repair_timestamps="snap", resample=False)
+    assert auto_v.repairs is not None and auto_v.repairs.from_velocity
+    assert "rebuilt from the velocity" in auto_v.repairs.summary()
+    assert auto_n.repairs is not None and not auto_n.repairs.from_velocity
+    assert snap.repairs is not None and "snapped" in snap.repairs.summary()
+    # Timed from the velocity, the intervals are the robot's 1 ms ticks again.
+    np.testing.assert_allclose(np.diff(auto_v.t), 1e-3, rtol=0, atol=1e-6)
+    with pytest.raises(InvalidParameterError, match="'auto'"):
+        read_log(with_v, paper_arm, repair_timestamps="sometimes")

@@ -339,10 +339,16 @@ def add_log_options(p: argparse.ArgumentParser) -> None:
     t = p.add_argument_group("timestamps")
     t.add_argument(
         "--repair-timestamps",
-        action="store_true",
+        nargs="?",
+        const="auto",
+        default=None,
+        choices=("auto", "velocity", "snap"),
+        metavar="HOW",
         help="drop exactly repeated samples and samples with stale positions (q unchanged "
-        "while the arm moves) and snap jittered timestamps to the log's tick (the repairs "
-        "are reported)",
+        "while the arm moves) and repair jittered timestamps: 'velocity' rebuilds them from "
+        "the positions and the log's measured velocity, 'snap' snaps them to the log's tick; "
+        "without HOW, 'velocity' when the log has a velocity, else 'snap' (the repair done "
+        "is reported)",
     )
     t.add_argument(
         "--time-from-velocity",
@@ -452,7 +458,9 @@ def read_log_from_args(
         allow_gaps=args.allow_gaps or threshold is None,
         gap_threshold=math.inf if threshold is None else threshold,
         resample=resample,
-        repair_timestamps="velocity" if args.time_from_velocity else args.repair_timestamps,
+        repair_timestamps="velocity"
+        if args.time_from_velocity
+        else (args.repair_timestamps or False),
     )
     max_gap = FaultSettings().max_gap
     if threshold is None and not args.allow_gaps and log.max_interval > max_gap:

@@ -119,6 +119,12 @@ UNIFORM_RTOL = 1e-3
 JOINT_STATE = "sensor_msgs/msg/JointState"
 
 
+#: The named timestamp repairs besides True (snap) and False: "velocity" rebuilds the
+#: times from Δq and the measured velocity, "snap" snaps them to the tick, "auto" takes
+#: "velocity" when the log has a velocity and "snap" otherwise.
+_REPAIRS = ("velocity", "snap", "auto")
+
+
 class ResampledLogWarning(UserWarning):
     """A log with non-uniform timestamps was resampled to its sample period."""
 
@@ -235,7 +241,7 @@ def read_log(
     allow_gaps: bool = False,
     gap_threshold: float = DEFAULT_GAP_THRESHOLD,
     resample: bool = True,
-    repair_timestamps: bool | Literal["velocity"] = False,
+    repair_timestamps: bool | Literal["velocity", "snap", "auto"] = False,
 ) -> Log:
     """Read a recorded log and map its columns to ``robot``'s joints.
 
@@ -281,9 +287,10 @@ def read_log(
             name="gap_threshold",
             value=gap_threshold,
         )
-    if not (isinstance(repair_timestamps, bool) or repair_timestamps == "velocity"):
+    if not (isinstance(repair_timestamps, bool) or repair_timestamps in _REPAIRS):
         raise InvalidParameterError(
-            f"repair_timestamps must be True, False or 'velocity', but got {repair_timestamps!r}.",
+            "repair_timestamps must be True, False, 'velocity', 'snap' or 'auto', but got "
+            f"{repair_timestamps!r}.",
             name="repair_timestamps",
             value=repair_timestamps,
         )
@@ -634,6 +641,12 @@ def _finish(
             "time column's unit."
         )
     check_sample_period(dt, source, fmt.time, fmt.time_unit)
+    if repair == "auto":
+        # A log with velocities is timed from them (the robot's own clock, docs/logs.md);
+        # without, the stamps are snapped to the tick.
+        repair = "velocity" if v is not None else True
+    elif repair == "snap":
+        repair = True
     if repair:
         if repair == "velocity":
             if v is None:
