@@ -23,7 +23,7 @@ from ismo.sim.simulation import simulate
 
 
 def test_presets_are_valid_formats_and_documented():
-    assert set(PRESETS) == {"franka", "gaz"}
+    assert set(PRESETS) == {"franka", "gaz", "ur10e"}
     f = preset("franka")
     assert (f.time, f.time_unit, f.q, f.tau, f.v, f.reference) == (
         "duration",
@@ -38,7 +38,9 @@ def test_presets_are_valid_formats_and_documented():
 
     for field in ("duration", "q[i]", "dq[i]", "tau_J[i]", "tau_ext_hat_filtered[i]"):
         assert f"``{field}``" in formats.__doc__
-    with pytest.raises(InvalidParameterError, match="presets are: franka, gaz"):
+    for field in ("timestamp", "actual_q_{i}", "actual_current_{i}", "target_moment_{i}"):
+        assert f"``{field}``" in formats.__doc__
+    with pytest.raises(InvalidParameterError, match="presets are: franka, ur10e, gaz"):
         preset("kuka")
 
 
@@ -48,6 +50,11 @@ def test_presets_are_valid_formats_and_documented():
         ({"time_unit": "min"}, "not a time unit"),
         ({"q_scale": 0.0}, "finite non-zero"),
         ({"tau_scale": True}, "finite non-zero"),
+        ({"tau_scale": (1.0, 0.0)}, "one per joint"),
+        ({"tau_scale": ()}, "one per joint"),
+        ({"names": ()}, "names must be"),
+        ({"names": ("t", "q{k}")}, "names entry"),
+        ({"names": ("t",), "layout": "files"}, "names must be"),
         ({"q": "q[{k}]"}, "not valid"),
         ({"required": ("q",)}, "only v, reference"),
         ({"v": None, "required": ("v",)}, "pattern is None"),
@@ -418,3 +425,64 @@ def test_read_log_rebuilds_time_from_velocity(bare, tmp_path):
         read_log(no_v, bare, repair_timestamps="velocity", allow_gaps=True)
     with pytest.raises(InvalidParameterError, match="'velocity'"):
         read_log(path, bare, repair_timestamps="yes")
+
+
+def _ur_table(path, run, joint_names, gains, *, header=False):
+    """A UR RTDE log as parseURData.m reads it: t, q, qd, i = τ/K, i_target, τ_target."""
+    n = len(joint_names)
+    v = np.gradient(run.q, run.t, axis=0)
+    cols = [run.t[:, None] + 1017.78, run.q, v, run.tau / np.asarray(gains), run.tau, run.tau]
+    rows = np.hstack(cols)
+    with path.open("w") as fh:
+        if header:
+            fields = ["timestamp"] + [
+                f"{k}_{i}"
+                for k in ("actual_q", "actual_qd", "actual_current", "target_current", "x")
+                for i in range(n)
+            ]
+            fh.write(",".join(fields) + "\n")
+        np.savetxt(fh, rows, delimiter=",", fmt="%.17g")
+    return path
+
+
+def test_ur_layout_without_header_reads_currents_times_the_drive_gains(bare, panda_run, tmp_path):
+    gains = (10.0, 10.6956, 8.4566, 9.0029, 9.48, 10.1232, 7.5)
+    path = _ur_table(tmp_path / "ur.csv", panda_run, bare.joint_names, gains)
+    with pytest.raises(LogFormatError, match="6 tau_scale values but the model has 7 joints"):
+        read_log(path, bare, format="ur10e")
+    fmt = preset("ur10e").replace(tau_scale=gains)
+    log = read_log(path, bare, format=fmt)
+    np.testing.assert_allclose(log.tau, panda_run.tau, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(log.q, panda_run.q, rtol=0, atol=0)
+    np.testing.assert_allclose(log.t, panda_run.t + 1017.78, rtol=0, atol=1e-9)
+    assert log.velocity is not None
+    # A file with other columns than the format names: the counts are named.
+    short = tmp_path / "short.csv"
+    np.savetxt(short, np.loadtxt(path, delimiter=",")[:, :-1], delimiter=",")
+    with pytest.raises(LogFormatError, match="35 columns in its first row.*names 36 for 7"):
+        read_log(short, bare, format=fmt)
+    # A header row where the format says there is none.
+    with_header = _ur_table(tmp_path / "h.csv", panda_run, bare.joint_names, gains, header=True)
+    with pytest.raises(LogFormatError, match="has a header row"):
+        read_log(with_header, bare, format=fmt)
+
+
+def test_per_joint_scale_and_names_round_trip_through_toml(tmp_path):
+    fmt = preset("ur10e").replace(q_scale=(1.0, 2.0, 3.0, 4.0, 5.0, 6.0))
+    from ismo.io.config import dumps
+
+    path = tmp_path / "ur.toml"
+    path.write_text(dumps(fmt.to_dict()))
+    assert load_log_format(path) == fmt
+
+
+def test_cli_takes_one_scale_or_one_per_joint():
+    from ismo.cli import build_parser, log_format_from_args
+
+    base = ["estimate", "--urdf", "x.urdf", "--log", "x.csv", "--preset", "ur10e"]
+    args = build_parser().parse_args([*base, "--tau-scale", "1", "2", "3", "4", "5", "6"])
+    assert log_format_from_args(args).tau_scale == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    args = build_parser().parse_args([*base, "--tau-scale", "2"])
+    assert log_format_from_args(args).tau_scale == 2.0
+    args = build_parser().parse_args(base)
+    assert log_format_from_args(args).tau_scale == ismo.io.formats.UR10E_DRIVE_GAINS

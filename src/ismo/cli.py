@@ -294,8 +294,10 @@ def add_log_options(p: argparse.ArgumentParser) -> None:
         choices=sorted(PRESETS),
         default=None,
         help="a known layout: franka (libfranka RobotState names, time in ms, "
-        "tau_ext_hat_filtered as the reference with its sign flipped) or gaz (a folder "
-        "of *_time/_positions/_velocity/_torques.txt)",
+        "tau_ext_hat_filtered as the reference with its sign flipped), gaz (a folder "
+        "of *_time/_positions/_velocity/_torques.txt) or ur10e (UR e-Series RTDE CSV "
+        "without header: t, q, qd, current, target current, target torque; tau = "
+        "current x the UR10e drive gains, --tau-scale K1..K6 for another arm)",
     )
     g.add_argument(
         "--log-format",
@@ -326,9 +328,13 @@ def add_log_options(p: argparse.ArgumentParser) -> None:
         g.add_argument(
             f"--{sig}-scale",
             type=float,
+            nargs="+",
             default=None,
             metavar="X",
-            help=f"factor applied to the {sig} columns [-] (default: 1, or the preset's)",
+            help=f"factor applied to the {sig} columns [-]: one, or one per joint in the "
+            "model's joint order"
+            + (" (the drive gains K [N m/A] of a log of motor currents)" if sig == "tau" else "")
+            + " (default: 1, or the preset's)",
         )
     g.add_argument(
         "--delimiter",
@@ -412,7 +418,7 @@ def log_format_from_args(args: argparse.Namespace) -> LogFormat | None:
                     required.append(sig)
         scale = getattr(args, f"{sig}_scale")
         if scale is not None:
-            changes[f"{sig}_scale"] = scale
+            changes[f"{sig}_scale"] = scale[0] if len(scale) == 1 else tuple(scale)
     if args.delimiter is not None:
         changes["delimiter"] = _DELIMITERS[args.delimiter]
     if args.preset is not None:

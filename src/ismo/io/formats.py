@@ -13,7 +13,12 @@ Joint column patterns use ``{i}`` for the 0-based joint index in the model's joi
 (``q[{i}]`` → ``q[0]`` … ``q[6]``) or ``{joint}`` for the joint name
 (``q_{joint}`` → ``q_panda_joint1``). Every signal is multiplied by its scale after
 reading, so a reference logged with the opposite sign has ``reference_scale = -1`` and
-positions logged in degrees have ``q_scale = π/180``.
+positions logged in degrees have ``q_scale = π/180``. A scale is one number or one number
+per joint (model joint order): a current-driven arm logs motor currents [A], and its
+per-joint drive gains K [N m/A] as ``tau_scale`` make them joint torques τ = K·i.
+
+A table without a header row names its columns in ``names``, in file order; an entry
+with ``{i}`` (or ``{joint}``) stands for one column per joint.
 
 Two layouts exist: ``"table"`` (one CSV or text table with a header row; patterns are
 column names) and ``"files"`` (a folder with one whitespace-separated text file per
@@ -40,6 +45,25 @@ Presets (:data:`PRESETS`, ``--preset NAME`` on the command line):
                                  with scale −1)
     ===========================  ===========================================================
 
+``ur10e``
+    Universal Robots e-Series logs in the layout of ``parseURData.m`` of
+    ``shamilmamedov/dynamic_calibration`` (RTDE fields, one CSV row per controller tick,
+    **no header row**; the columns are named after the RTDE fields):
+
+    ===========================  ===========================================================
+    ``timestamp``                controller time [s]
+    ``actual_q_{i}``             measured joint position [rad] (6 columns)
+    ``actual_qd_{i}``            measured joint velocity [rad/s] (→ ``v``)
+    ``actual_current_{i}``       measured motor current [A] (→ ``tau``, times ``tau_scale``)
+    ``target_current_{i}``       the controller's target current [A] (not read)
+    ``target_moment_{i}``        the controller's target torque [N m] (not read)
+    ===========================  ===========================================================
+
+    ``tau_scale`` holds the UR10e drive gains K = (10.0, 10.6956, 8.4566, 9.0029, 9.4800,
+    10.1232) N m/A that its authors estimated (``UR10E_parameters.txt``, ``drvGains``),
+    so τ = K·i. For another robot of the series give its own gains
+    (``--tau-scale K1 … K6``, or ``ismo identify --drive-gains``).
+
 ``gaz``
     The free-motion identification logs of Gaz et al. (``FrankaEmikaPandaDynModel``,
     ``rbt_log/``): a folder with ``*_time.txt`` [s], ``*_positions.txt`` [rad],
@@ -64,18 +88,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from ismo.errors import ConfigError, InvalidParameterError
+from ismo.errors import ConfigError, InvalidParameterError, LogFormatError
 
 __all__ = [
     "DEFAULT_FORMAT",
     "PRESETS",
     "SIGNALS",
     "TIME_UNITS",
+    "UR10E_DRIVE_GAINS",
     "VELOCITY_ALIAS",
     "LogFormat",
     "load_log_format",
     "preset",
 ]
+
+#: A signal's scale [-]: one number, or one per joint (the model's joint order).
+Scale = float | tuple[float, ...]
 
 #: Seconds per unit of a time column [s].
 TIME_UNITS: Mapping[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -105,8 +133,10 @@ class LogFormat:
             (:meth:`columns_in`).
         reference: pattern of a reference external torque [N m after
             ``reference_scale``] (an estimate to compare against), or None.
-        q_scale: factor applied to q [-] (π/180 for degrees).
-        tau_scale: factor applied to τ [-].
+        q_scale: factor applied to q [-] (π/180 for degrees): one number, or a tuple of
+            one per joint in the model's joint order (as every scale).
+        tau_scale: factor applied to τ [-], or per joint: the drive gains K [N m/A] of a
+            log of motor currents.
         v_scale: factor applied to v [-].
         reference_scale: factor applied to the reference [-] (−1 for a reference logged
             as the torque the robot exerts instead of the torque acting on it).
@@ -117,6 +147,9 @@ class LogFormat:
             with one text file per signal).
         delimiter: column separator of a table: ``","``, ``";"``, a tab or ``" "``
             (any run of whitespace).
+        names: the column names of a table **without a header row**, in file order (an
+            entry with ``{i}`` or ``{joint}`` stands for one column per joint, in the
+            model's joint order), or None: the first row is the header.
     """
 
     name: str = "ismo"
@@ -126,13 +159,14 @@ class LogFormat:
     tau: str = "tau_{joint}"
     v: str | None = _DEFAULT_V
     reference: str | None = "tau_ext_{joint}"
-    q_scale: float = 1.0
-    tau_scale: float = 1.0
-    v_scale: float = 1.0
-    reference_scale: float = 1.0
+    q_scale: Scale = 1.0
+    tau_scale: Scale = 1.0
+    v_scale: Scale = 1.0
+    reference_scale: Scale = 1.0
     required: tuple[str, ...] = ()
     layout: Literal["table", "files"] = "table"
     delimiter: str = ","
+    names: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         """Validate every field."""
@@ -161,18 +195,23 @@ class LogFormat:
             )
         for key in ("q_scale", "tau_scale", "v_scale", "reference_scale"):
             value = getattr(self, key)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or not math.isfinite(value)
-                or value == 0
+            many = isinstance(value, (tuple, list))
+            entries = tuple(value) if many else (value,)
+            if not entries or any(
+                isinstance(x, bool)
+                or not isinstance(x, (int, float))
+                or not math.isfinite(x)
+                or x == 0
+                for x in entries
             ):
                 raise InvalidParameterError(
-                    f"LogFormat.{key} must be a finite non-zero number, but got {value!r}.",
+                    f"LogFormat.{key} must be a finite non-zero number or a list of one per "
+                    f"joint, but got {value!r}.",
                     name=key,
                     value=value,
                 )
-            object.__setattr__(self, key, float(value))
+            converted = tuple(float(x) for x in entries)
+            object.__setattr__(self, key, converted if many else converted[0])
         req = (self.required,) if isinstance(self.required, str) else tuple(self.required)
         for r in req:
             if r not in _OPTIONAL:
@@ -203,6 +242,32 @@ class LogFormat:
                 name="delimiter",
                 value=self.delimiter,
             )
+        if self.names is not None:
+            names = (self.names,) if isinstance(self.names, str) else tuple(self.names)
+            if (
+                self.layout != "table"
+                or not names
+                or not all(isinstance(n, str) and n.strip() for n in names)
+            ):
+                raise InvalidParameterError(
+                    "LogFormat.names must be a non-empty list of column names (a table "
+                    f"without a header row), but got {self.names!r}"
+                    + ("" if self.layout == "table" else f" with layout {self.layout!r}")
+                    + ".",
+                    name="names",
+                    value=self.names,
+                )
+            for n in names:
+                try:
+                    n.format(i=0, joint="j")
+                except (KeyError, IndexError, ValueError) as exc:
+                    raise InvalidParameterError(
+                        f"LogFormat.names entry {n!r} is not valid: {exc!r}; use {{i}} or "
+                        "{joint} for one column per joint.",
+                        name="names",
+                        value=self.names,
+                    ) from None
+            object.__setattr__(self, "names", names)
         for key in SIGNALS:
             pattern = getattr(self, key)
             if pattern is not None and self.layout == "table":
@@ -221,9 +286,44 @@ class LogFormat:
         """Seconds per unit of the time column [s]."""
         return TIME_UNITS[self.time_unit]
 
-    def scale(self, signal: str) -> float:
-        """Return the scale of ``signal`` (``"q"``, ``"tau"``, ``"v"`` or ``"reference"``)."""
-        return float(getattr(self, f"{signal}_scale"))
+    def scale(self, signal: str) -> float | tuple[float, ...]:
+        """Return the scale of ``signal`` (``"q"``, ``"tau"``, ``"v"`` or ``"reference"``).
+
+        One number, or one per joint (a tuple, the model's joint order).
+        """
+        value: float | tuple[float, ...] = getattr(self, f"{signal}_scale")
+        return value
+
+    def joint_scale(self, signal: str, joint_count: int) -> float | tuple[float, ...]:
+        """The scale of ``signal`` for a model of ``joint_count`` joints [-].
+
+        Raises:
+            LogFormatError: a per-joint scale whose length is not ``joint_count``.
+        """
+        value = self.scale(signal)
+        if isinstance(value, tuple) and len(value) != joint_count:
+            raise LogFormatError(
+                f"The log format {self.name!r} has {len(value)} {signal}_scale values but "
+                f"the model has {joint_count} joints; give one value, or one per joint in "
+                "the model's joint order."
+            )
+        return value
+
+    def header(self, joint_names: tuple[str, ...] | list[str]) -> list[str] | None:
+        """The column names of a table without a header row (:attr:`names` expanded).
+
+        Every entry with ``{i}`` or ``{joint}`` becomes one name per joint. None when
+        the table has its own header row.
+        """
+        if self.names is None:
+            return None
+        out: list[str] = []
+        for n in self.names:
+            if "{" in n:
+                out += [n.format(i=i, joint=j) for i, j in enumerate(joint_names)]
+            else:
+                out.append(n)
+        return out
 
     def columns(self, signal: str, joint_names: tuple[str, ...] | list[str]) -> list[str]:
         """Return the column names of ``signal`` for the given joints (``"table"`` layout)."""
@@ -253,15 +353,25 @@ class LogFormat:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Return the fields as a dict (TOML-ready, None patterns left out)."""
-        out = {}
+        """Return the fields as a dict, TOML-ready.
+
+        :func:`load_log_format` reads it back to an equal format (a None pattern is
+        written ``""``, None names are left out).
+        """
+        out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if value is None:
+                if f.name in _OPTIONAL:
+                    out[f.name] = ""
                 continue
             out[f.name] = list(value) if isinstance(value, tuple) else value
         return out
 
+
+#: The UR10e drive gains K [N m/A] (motor current to joint torque) that the authors of
+#: ``shamilmamedov/dynamic_calibration`` estimated (``UR10E_parameters.txt``, drvGains).
+UR10E_DRIVE_GAINS = (10.0, 10.6956, 8.4566, 9.0029, 9.4800, 10.1232)
 
 #: The layout :func:`ismo.read_log` expects when none is given (see ``ismo.io.logs``).
 DEFAULT_FORMAT = LogFormat()
@@ -277,6 +387,24 @@ PRESETS: Mapping[str, LogFormat] = {
         reference="tau_ext_hat_filtered[{i}]",
         reference_scale=-1.0,
         required=("v", "reference"),
+    ),
+    "ur10e": LogFormat(
+        name="ur10e",
+        names=(
+            "timestamp",
+            "actual_q_{i}",
+            "actual_qd_{i}",
+            "actual_current_{i}",
+            "target_current_{i}",
+            "target_moment_{i}",
+        ),
+        time="timestamp",
+        q="actual_q_{i}",
+        v="actual_qd_{i}",
+        tau="actual_current_{i}",
+        tau_scale=UR10E_DRIVE_GAINS,
+        reference=None,
+        required=("v",),
     ),
     "gaz": LogFormat(
         name="gaz",
@@ -339,8 +467,9 @@ def load_log_format(path: str | Path) -> LogFormat:
     for key in _OPTIONAL:
         if table.get(key) == "":
             table[key] = None
-    if "required" in table and isinstance(table["required"], list):
-        table["required"] = tuple(table["required"])
+    for key in ("required", "names", "q_scale", "tau_scale", "v_scale", "reference_scale"):
+        if key in table and isinstance(table[key], list):
+            table[key] = tuple(table[key])
     try:
         return base.replace(**table)
     except InvalidParameterError as exc:

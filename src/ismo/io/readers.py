@@ -1,6 +1,7 @@
 """Readers of text logs described by a :class:`~ismo.io.formats.LogFormat`.
 
-* :func:`read_table`: one CSV or text table with a header row (``"table"`` layout). The
+* :func:`read_table`: one CSV or text table with a header row, or without one when the
+  format names the columns (``LogFormat.names``) (``"table"`` layout). The
   header is checked in Python; the numbers are parsed by Apache Arrow's columnar C++ CSV
   reader (``pyarrow.csv``), converting only the columns the format uses, so a 320 MB CSV
   costs its used columns in memory, not Python objects per field. Arrow's float parser
@@ -112,9 +113,28 @@ def read_table(path: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawLog
                 "plain text with one header row."
             )
         if not first.strip():
-            raise LogFormatError(f"Log {src!r} is empty; it needs a header row.")
-        header = _split(first.rstrip("\r\n"), fmt.delimiter)
-        if fmt.delimiter == "," and len(header) == 1:
+            raise LogFormatError(
+                f"Log {src!r} is empty; it needs "
+                + ("data rows." if fmt.names is not None else "a header row.")
+            )
+        given = fmt.header(names)
+        header = given if given is not None else _split(first.rstrip("\r\n"), fmt.delimiter)
+        if given is not None:
+            fields = len(_split(first.rstrip("\r\n"), fmt.delimiter))
+            if fields != len(given):
+                raise LogFormatError(
+                    f"Log {src!r} has {fields} columns in its first row, but the format "
+                    f"{fmt.name!r} names {len(given)} for {len(names)} joints "
+                    f"({', '.join(given[:8])}{' ...' if len(given) > 8 else ''}); check the "
+                    "model's joints (--locked-joint), the delimiter and LogFormat.names."
+                )
+            if not all(_is_number(h) for h in _split(first.rstrip("\r\n"), fmt.delimiter)):
+                raise LogFormatError(
+                    f"Log {src!r} has a header row, but the format {fmt.name!r} describes a "
+                    "table without one (LogFormat.names); drop names (the header names the "
+                    "columns) or the header row."
+                )
+        if given is None and fmt.delimiter == "," and len(header) == 1:
             for other, flag in ((";", "';'"), ("\t", "'\\t'")):
                 if other in first:
                     raise LogFormatError(
@@ -122,7 +142,7 @@ def read_table(path: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawLog
                         f"(its header has no ','); pass --delimiter {flag} "
                         f"(LogFormat(delimiter={other!r}))."
                     )
-        if all(_is_number(h) for h in header if h):
+        if given is None and all(_is_number(h) for h in header if h):
             raise LogFormatError(
                 f"Log {src!r} has no header row: its first line is numbers. Add a header "
                 f"naming the columns ({fmt.time}, "
@@ -157,20 +177,25 @@ def read_table(path: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawLog
         use = [s for s in ("time", "q", "tau") if wanted[s]]
         use += [s for s in ("v", "reference") if wanted[s] and all(c in col for c in wanted[s])]
         try:
-            has_rows = any(line.strip() for line in fh)  # stops at the first data row
+            has_rows = given is not None or any(line.strip() for line in fh)
         except UnicodeDecodeError:
             has_rows = True  # not blank: the parser names the field that is not a number
         if not has_rows:
             raise LogFormatError(f"Log {src!r} has a header but no data rows.")
     blocks = _read_columns(
-        path, src, header, [[col[c] for c in wanted[sig]] for sig in use], fmt.delimiter
+        path,
+        src,
+        header,
+        [[col[c] for c in wanted[sig]] for sig in use],
+        fmt.delimiter,
+        skip_rows=0 if given is not None else 1,
     )
     if blocks[0].shape[0] == 0:
         raise LogFormatError(f"Log {src!r} has a header but no data rows.")
     signal = dict(zip(use, blocks, strict=True))
     for sig, a in signal.items():
-        if sig != "time" and fmt.scale(sig) != 1.0:
-            a *= fmt.scale(sig)
+        if sig != "time":
+            _apply_scale(a, fmt.joint_scale(sig, len(names)))
     used = {c for s in use for c in wanted[s]}
     return RawLog(
         t=signal["time"][:, 0] * fmt.seconds_per_unit,
@@ -180,6 +205,14 @@ def read_table(path: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawLog
         v=signal.get("v"),
         ignored=tuple(h for h in header if h and h not in used),
     )
+
+
+def _apply_scale(a: FloatArray, scale: float | tuple[float, ...]) -> None:
+    """Multiply the (N, n) signal ``a`` in place by its scale (one, or one per joint)."""
+    if isinstance(scale, tuple):
+        a *= np.asarray(scale, dtype=np.float64)
+    elif scale != 1.0:
+        a *= scale
 
 
 #: Bytes read per block by the whitespace normalisation.
@@ -192,6 +225,8 @@ def _read_columns(
     header: Sequence[str],
     groups: Sequence[Sequence[int]],
     delimiter: str,
+    *,
+    skip_rows: int = 1,
 ) -> list[FloatArray]:
     """Parse columns of a table below its header row into one array per group.
 
@@ -207,6 +242,7 @@ def _read_columns(
         header: the header row's column names.
         groups: per signal, the 0-based indices of its columns.
         delimiter: the column separator (``fmt.delimiter``).
+        skip_rows: rows above the data: 1 (the header row), 0 for a table without one.
 
     Returns:
         Per group, a C-contiguous array of shape (rows, len(group)).
@@ -233,7 +269,7 @@ def _read_columns(
 
     def read(threads: bool) -> Any:
         source: Any = _Whitespace(path) if delimiter == " " else str(path)
-        options = pacsv.ReadOptions(column_names=names, skip_rows=1, use_threads=threads)
+        options = pacsv.ReadOptions(column_names=names, skip_rows=skip_rows, use_threads=threads)
         try:
             return pacsv.read_csv(
                 source, read_options=options, parse_options=parse, convert_options=convert
@@ -403,7 +439,8 @@ def read_files(folder: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawL
                 "(--locked-joint) and that the files belong together."
             )
         out = a.reshape(count, n)
-        return out * fmt.scale(sig) if fmt.scale(sig) != 1.0 else out
+        _apply_scale(out, fmt.joint_scale(sig, n))
+        return out
 
     q = signal("q", True)
     tau = signal("tau", True)
