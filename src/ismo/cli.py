@@ -158,6 +158,15 @@ def add_robot_options(p: argparse.ArgumentParser) -> None:
         "identify --friction-out",
     )
     g.add_argument(
+        "--model-file",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="what the URDF cannot carry: joint friction, rotor inertia (armature) and "
+        "drive gains (tau = K i, applied to the log's torque unless --tau-scale is given); "
+        "written by ismo identify --model-out (docs/identify.md)",
+    )
+    g.add_argument(
         "--payload",
         type=float,
         default=None,
@@ -269,7 +278,28 @@ def robot_from_args(args: argparse.Namespace) -> Robot:
         from ismo.io.config import load_friction
 
         robot = robot.with_friction(load_friction(args.friction, robot.joint_names))
+    if getattr(args, "model_file", None) is not None:
+        from ismo.io.model_file import load_model_file
+
+        content = load_model_file(args.model_file)
+        if content.friction is not None and getattr(args, "friction", None) is not None:
+            raise InvalidParameterError(
+                "--friction and --model-file both give the joint friction; give one of them "
+                "(a model file's [friction] table is a friction file).",
+                name="--friction",
+                value=args.friction,
+            )
+        robot = content.apply(robot)
     return robot
+
+
+def model_file_gains(args: argparse.Namespace, robot: Robot) -> tuple[float, ...] | None:
+    """The drive gains of ``--model-file`` in ``robot``'s joint order [N m/A], or None."""
+    if getattr(args, "model_file", None) is None:
+        return None
+    from ismo.io.model_file import load_model_file
+
+    return load_model_file(args.model_file).gains_for(robot.joint_names)
 
 
 def add_log_options(p: argparse.ArgumentParser) -> None:
@@ -447,6 +477,12 @@ def read_log_from_args(
     from ismo.io.logs import DEFAULT_GAP_THRESHOLD, read_log
     from ismo.observers.base import FaultSettings
 
+    gains = model_file_gains(args, robot)
+    tabular = fmt is not None or Path(args.log).suffix.lower() in (".csv", ".txt")
+    if gains is not None and getattr(args, "tau_scale", None) is None and tabular:
+        from ismo.io.formats import DEFAULT_FORMAT
+
+        fmt = (fmt or DEFAULT_FORMAT).replace(tau_scale=gains)
     threshold = args.gap_threshold
     if threshold is None and resample:
         threshold = DEFAULT_GAP_THRESHOLD

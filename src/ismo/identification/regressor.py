@@ -30,6 +30,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ismo._types import FloatArray
+from ismo.model.friction import signum
 from ismo.model.robot import Robot
 
 __all__ = [
@@ -102,7 +103,9 @@ def joint_torque_regressor(robot: Robot, q: Any, v: Any, a: Any) -> FloatArray:
     return out
 
 
-def friction_regressor(v: Any, sign_velocity: Any, *, sign: Any = None) -> FloatArray:
+def friction_regressor(
+    v: Any, sign_velocity: Any, *, sign: Any = None, dead_band: Any = 0.0
+) -> FloatArray:
     """Friction columns ``Y_F(q̇)`` (module docstring) for each sample.
 
     Args:
@@ -110,6 +113,8 @@ def friction_regressor(v: Any, sign_velocity: Any, *, sign: Any = None) -> Float
         sign_velocity: ε of the smooth sign [rad/s or m/s], scalar or (nv,); 0 = sign.
         sign: the Coulomb columns if already computed [-], shape (N, nv) (e.g. the
             filtered sign of :func:`ismo.identification.identify.prepare_data`).
+        dead_band: δ of the sign's dead band [rad/s or m/s], scalar or (nv,)
+            (:func:`ismo.model.friction.signum`).
 
     Returns:
         ``Y_F``, shape (N, nv, 3·nv): viscous [rad/s], Coulomb [-] and offset [-] blocks.
@@ -120,7 +125,7 @@ def friction_regressor(v: Any, sign_velocity: Any, *, sign: Any = None) -> Float
     if sign is not None:
         sgn = np.asarray(sign, dtype=np.float64)
     else:
-        sgn = np.where(eps > 0, np.tanh(v / np.where(eps > 0, eps, 1.0)), np.sign(v))
+        sgn = signum(v, eps, dead_band)
     out = np.zeros((n, nv, 3 * nv))
     idx = np.arange(nv)
     out[:, idx, idx] = v

@@ -10,7 +10,8 @@ exactly. A file has a header and up to three tables::
     [bounds]           # the fields of DynamicsBounds (optional)
     [report]           # the scalars of DesignReport (optional; needs [bounds])
     [[report.inequalities]]
-    [friction]         # joints, viscous, coulomb, offset, sign_velocity (ismo.Friction)
+    [friction]         # joints, viscous, coulomb, offset, sign_velocity, dead_band
+    [model]            # joints, armature, drive_gains, urdf (ismo.io.model_file)
 
 Unknown keys, missing keys and non-positive gains are refused with :class:`ConfigError`.
 """
@@ -150,11 +151,11 @@ def _read(path: str | Path) -> dict[str, Any]:
             f'Config file {str(p)!r} must start with format = "{FORMAT}" and version = '
             f"{VERSION}; got format = {data.get('format')!r}, version = {data.get('version')!r}."
         )
-    unknown = set(data) - {"format", "version", "gains", "bounds", "report", "friction"}
+    unknown = set(data) - {"format", "version", "gains", "bounds", "report", "friction", "model"}
     if unknown:
         raise ConfigError(
             f"Config file {str(p)!r} has unknown top-level key(s) {sorted(unknown)}; allowed "
-            "are format, version, [gains], [bounds], [report], [friction]."
+            "are format, version, [gains], [bounds], [report], [friction], [model]."
         )
     return data
 
@@ -308,7 +309,7 @@ def load_report(path: str | Path) -> DesignReport:
     return report
 
 
-_FRICTION_KEYS = ("joints", "viscous", "coulomb", "offset", "sign_velocity")
+_FRICTION_KEYS = ("joints", "viscous", "coulomb", "offset", "sign_velocity", "dead_band")
 
 
 def save_friction(friction: Friction, joint_names: Any, path: str | Path) -> Path:
@@ -316,7 +317,8 @@ def save_friction(friction: Friction, joint_names: Any, path: str | Path) -> Pat
 
     Args:
         friction: the model; its vectors are written in ``joint_names`` order
-            (viscous [N m s/rad], coulomb [N m], offset [N m], sign_velocity [rad/s]).
+            (viscous [N m s/rad], coulomb [N m], offset [N m], sign_velocity [rad/s],
+            dead_band [rad/s]).
         joint_names: the joint of each entry, so the file is checked against the robot.
         path: the output file.
     """
@@ -332,6 +334,7 @@ def save_friction(friction: Friction, joint_names: Any, path: str | Path) -> Pat
         "coulomb": [float(x) for x in friction.coulomb],
         "offset": [float(x) for x in friction.offset],
         "sign_velocity": [float(x) for x in friction.sign_velocity],
+        "dead_band": [float(x) for x in friction.dead_band],
     }
     return _write(path, {**_header(), "friction": table})
 
@@ -351,7 +354,7 @@ def load_friction(path: str | Path, joint_names: Any = None) -> Friction:
     data = _read(path)
     if "friction" not in data:
         raise ConfigError(f"Config file {str(path)!r} has no [friction] table.")
-    table = _exact_keys(data["friction"], _FRICTION_KEYS, "[friction]")
+    table = _exact_keys(data["friction"], _FRICTION_KEYS, "[friction]", optional=("dead_band",))
     names = table.pop("joints")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise ConfigError("[friction].joints must be a list of joint names.")

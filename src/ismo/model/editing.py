@@ -268,8 +268,6 @@ def rebuild(robot: Robot, root: ET.Element, removed_joints: Sequence[str], what:
         removed_joints: joints the edit removed (dropped from the locked joints).
         what: a description of the edit, appended to the source in messages.
     """
-    from ismo.model.friction import Friction
-
     urdf = robot.urdf_info
     locked = tuple(j for j in urdf.locked_joints if j not in set(removed_joints))
     with tempfile.TemporaryDirectory(prefix="ismo-urdf-") as tmp:
@@ -280,6 +278,9 @@ def rebuild(robot: Robot, root: ET.Element, removed_joints: Sequence[str], what:
     fr = robot.friction
     if not fr.is_zero:
         idx = [robot.joint_names.index(j) for j in new.joint_names]
-        new = new.with_friction(Friction(fr.viscous[idx], fr.coulomb[idx]))
+        new = new.with_friction(fr.subset(idx))
+    arm = robot.armature
+    if arm.any():
+        new = new.with_armature(arm[[robot.joint_names.index(j) for j in new.joint_names]])
     new._source = f"{robot.source} {what}"
     return new

@@ -11,9 +11,12 @@ with the viscous + Coulomb + offset model used here::
 
 where ``⊙`` is the element-wise product and ``sgn_ε`` is the sign function, either exact
 (``sign_velocity = 0``, with ``sign(0) = 0``) or smooth,
-``sgn_ε(v) = tanh(v / sign_velocity)``. The constant ``offset`` [N m] absorbs what a
-torque sensor or a motor-current model adds at rest (a calibration bias); fitted by
-:func:`ismo.identify`. With the defaults (no offset, exact sign) this is the plain
+``sgn_ε(v) = tanh(v / sign_velocity)``. A dead band δ (``dead_band`` [rad/s]) makes the
+sign zero while the joint stands still, ``sgn_ε,δ(v) = sgn_ε(sign(v)·max(|v| − δ, 0))``:
+with ε = 0 a hard sign that is 0 for |v| ≤ δ (no Coulomb torque at rest, where a
+sensor's noise would otherwise flip it), with ε > 0 the smooth sign shifted by δ. The
+constant ``offset`` [N m] absorbs what a torque sensor or a motor-current model adds at
+rest (a calibration bias); fitted by :func:`ismo.identify`. With the defaults (no offset, exact sign) this is the plain
 viscous + Coulomb model ``F(q̇) = viscous ⊙ q̇ + coulomb ⊙ sign(q̇)``.
 """
 
@@ -28,7 +31,7 @@ from ismo._types import FloatArray
 from ismo._validation import as_vector, whole_number
 from ismo.errors import InvalidParameterError, ShapeError
 
-__all__ = ["Friction"]
+__all__ = ["Friction", "signum"]
 
 
 def _read_only(name: str, x: Any, *, nonnegative: bool) -> FloatArray:
@@ -79,12 +82,15 @@ class Friction:
             default) means zero for every joint.
         sign_velocity: velocity scale ε of the smooth sign ``tanh(v / ε)`` [rad/s or m/s],
             shape (nv,) or a scalar for every joint; 0 (the default) is the exact sign.
+        dead_band: velocity δ below which the sign is 0 [rad/s or m/s], shape (nv,) or a
+            scalar, ≥ 0; 0 (the default) is no dead band.
     """
 
     viscous: FloatArray
     coulomb: FloatArray
     offset: Any = None
     sign_velocity: Any = 0.0
+    dead_band: Any = 0.0
 
     def __post_init__(self) -> None:
         """Validate and freeze the coefficient arrays."""
@@ -102,6 +108,8 @@ class Friction:
             "offset", 0.0 if self.offset is None else self.offset, n, nonnegative=False
         )
         eps = _per_joint("sign_velocity", self.sign_velocity, n, nonnegative=True)
+        band = _per_joint("dead_band", self.dead_band, n, nonnegative=True)
+        object.__setattr__(self, "dead_band", band)
         object.__setattr__(self, "viscous", viscous)
         object.__setattr__(self, "coulomb", coulomb)
         object.__setattr__(self, "offset", offset)
@@ -130,15 +138,10 @@ class Friction:
             v: joint velocities [rad/s or m/s], shape (nv,) or (N, nv).
 
         Returns:
-            ``tanh(v / ε)`` where ``ε = sign_velocity > 0``, ``sign(v)`` where ``ε = 0``;
-            the shape of ``v``.
+            ``tanh(v / ε)`` where ``ε = sign_velocity > 0``, ``sign(v)`` where ``ε = 0``,
+            of the velocity shifted by the dead band (:func:`signum`); the shape of ``v``.
         """
-        v = np.asarray(v, dtype=np.float64)
-        eps = self.sign_velocity
-        if not eps.any():
-            return np.sign(v)
-        safe = np.where(eps > 0.0, eps, 1.0)
-        return np.where(eps > 0.0, np.tanh(v / safe), np.sign(v))
+        return signum(v, self.sign_velocity, self.dead_band)
 
     def derivative(self, v: Any) -> FloatArray:
         """The slope ``∂F/∂q̇`` per joint (F is per joint, so its Jacobian is diagonal).
@@ -153,7 +156,10 @@ class Friction:
         v = as_vector("v", v, self.nv)
         eps = self.sign_velocity
         safe = np.where(eps > 0.0, eps, 1.0)
-        slope = np.where(eps > 0.0, (1.0 - np.tanh(v / safe) ** 2) / safe, 0.0)
+        u = np.maximum(np.abs(v) - self.dead_band, 0.0)
+        slope = np.where(
+            (eps > 0.0) & (np.abs(v) > self.dead_band), (1.0 - np.tanh(u / safe) ** 2) / safe, 0.0
+        )
         return self.viscous + self.coulomb * slope
 
     def __call__(self, v: Any) -> FloatArray:
@@ -177,6 +183,7 @@ class Friction:
             and np.array_equal(self.coulomb, other.coulomb)
             and np.array_equal(self.offset, other.offset)
             and np.array_equal(self.sign_velocity, other.sign_velocity)
+            and np.array_equal(self.dead_band, other.dead_band)
         )
 
     def __hash__(self) -> int:
@@ -187,6 +194,7 @@ class Friction:
                 self.coulomb.tobytes(),
                 self.offset.tobytes(),
                 self.sign_velocity.tobytes(),
+                self.dead_band.tobytes(),
             )
         )
 
@@ -197,4 +205,43 @@ class Friction:
             text += f", offset={self.offset.tolist()}"
         if self.sign_velocity.any():
             text += f", sign_velocity={self.sign_velocity.tolist()}"
+        if self.dead_band.any():
+            text += f", dead_band={self.dead_band.tolist()}"
         return text + ")"
+
+    def subset(self, index: Any) -> Friction:
+        """The friction of the joints ``index`` (in that order), every coefficient kept."""
+        idx = np.asarray(index, dtype=np.intp)
+        return Friction(
+            self.viscous[idx],
+            self.coulomb[idx],
+            offset=self.offset[idx],
+            sign_velocity=self.sign_velocity[idx],
+            dead_band=self.dead_band[idx],
+        )
+
+
+def signum(v: Any, sign_velocity: Any = 0.0, dead_band: Any = 0.0) -> FloatArray:
+    """The sign function of the Coulomb term, ``sgn_ε,δ(v)`` [-] (module docstring).
+
+    The one definition of the Coulomb sign in ismo: ``tanh(u / ε)`` for ε > 0 and
+    ``sign(u)`` for ε = 0 (``sign(0) = 0``), of the velocity shifted by the dead band,
+    ``u = sign(v)·max(|v| − δ, 0)``.
+
+    Args:
+        v: joint velocities [rad/s or m/s], shape (..., nv).
+        sign_velocity: ε per joint [rad/s], shape (nv,) or a scalar, ≥ 0.
+        dead_band: δ per joint [rad/s], shape (nv,) or a scalar, ≥ 0.
+
+    Returns:
+        The sign, values in [−1, 1], the shape of ``v``.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    eps = np.asarray(sign_velocity, dtype=np.float64)
+    band = np.asarray(dead_band, dtype=np.float64)
+    if band.any():
+        v = np.sign(v) * np.maximum(np.abs(v) - band, 0.0)
+    if not eps.any():
+        return np.sign(v)
+    safe = np.where(eps > 0.0, eps, 1.0)
+    return np.where(eps > 0.0, np.tanh(v / safe), np.sign(v))

@@ -379,6 +379,60 @@ class Robot:
         robot._urdf_info = self._urdf_info
         return robot
 
+    def with_armature(self, armature: Any) -> Robot:
+        """Return a new Robot with rotor inertias (armature) on its joints.
+
+        A geared motor's rotor inertia reflected through the gear, I_rotor·N² [kg m²]
+        (kg for a prismatic joint), adds to the diagonal of the joint-space inertia:
+        ``M(q) = M_links(q) + diag(armature)``. It is held in Pinocchio's
+        ``model.armature``, which CRBA, RNEA and ABA include (and so M(q), M·x, the
+        inverse and forward dynamics and every observer built on them), so this is its
+        one definition in ismo. URDF cannot carry it: it is read from and written to a
+        model file (:mod:`ismo.io.model_file`). This robot is not modified (the new one
+        has its own copy of the Pinocchio model).
+
+        Args:
+            armature: one value per joint [kg m² or kg], ≥ 0, in :attr:`joint_names`
+                order, or a scalar for every joint.
+
+        Raises:
+            InvalidParameterError: a negative or non-finite value.
+            ShapeError: not one value per joint.
+        """
+        import pinocchio as pin
+
+        arr = np.array(armature, dtype=np.float64)
+        if arr.ndim == 0:
+            arr = np.full(self._nv, float(arr))
+        arr = as_vector("armature", arr, self._nv)
+        if (arr < 0.0).any():
+            i = int(np.flatnonzero(arr < 0.0)[0])
+            raise InvalidParameterError(
+                f"armature must be >= 0 on every joint (a rotor inertia), but the entry of "
+                f"{self._joint_names[i]!r} is {float(arr[i])!r} kg m^2.",
+                name="armature",
+                value=armature,
+            )
+        model = pin.Model(self._model)
+        model.armature = arr.copy()
+        robot = Robot(
+            model,
+            joint_limits=self._limits,
+            friction=self._friction,
+            source=self._source,
+            check_inertia=False,  # the links were accepted; armature >= 0 only adds to M
+        )
+        robot._urdf_info = self._urdf_info
+        return robot
+
+    @property
+    def armature(self) -> FloatArray:
+        """Rotor inertia per joint [kg m² or kg], shape (nv,), read-only (zeros if none).
+
+        The constant diagonal ``M(q)`` includes (:meth:`with_armature`).
+        """
+        return _readonly(np.asarray(self._model.armature, dtype=np.float64))
+
     def without_subtree(self, link: str) -> Robot:
         """Return a new Robot without ``link`` and everything below it (a tool, a hand).
 
