@@ -17,7 +17,8 @@ with ε = 0 a hard sign that is 0 for |v| ≤ δ (no Coulomb torque at rest, whe
 sensor's noise would otherwise flip it), with ε > 0 the smooth sign shifted by δ. The
 constant ``offset`` [N m] absorbs what a torque sensor or a motor-current model adds at
 rest (a calibration bias); fitted by :func:`ismo.identify`. With the defaults (no offset,
-exact sign, no dead band) this is the plain viscous + Coulomb model ``F(q̇) = viscous ⊙ q̇ + coulomb ⊙ sign(q̇)``.
+exact sign, no dead band) this is the plain viscous + Coulomb model
+``F(q̇) = viscous ⊙ q̇ + coulomb ⊙ sign(q̇)``.
 """
 
 from __future__ import annotations
