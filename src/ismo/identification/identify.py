@@ -72,7 +72,7 @@ from ismo.identification.regressor import (
     standard_parameters,
 )
 from ismo.io.logs import Log, read_log, resample_uniform
-from ismo.model.friction import Friction
+from ismo.model.friction import Friction, signum
 from ismo.model.robot import Robot
 
 __all__ = [
@@ -115,7 +115,10 @@ class IdentificationSettings:
         cutoff: cut-off frequency of the zero-phase low-pass of q̇ and τ [Hz].
         filter_order: order of the Butterworth low-pass (doubled by the forward-backward
             pass) [-].
-        sign_velocity: ε of the smooth Coulomb sign tanh(q̇/ε) [rad/s].
+        sign_velocity: ε of the smooth Coulomb sign tanh(q̇/ε) [rad/s]; 0 is the hard
+            sign (:func:`ismo.model.friction.signum`).
+        dead_band: δ of the Coulomb sign's dead band [rad/s]: the sign is 0 while
+            |q̇| ≤ δ (:class:`ismo.Friction`); 0 is none.
         prior_weight: λ, the weight of the pull toward the URDF's parameters [-]. With
             the scales s of the module docstring, λ = 1e5 believes the URDF's masses to
             about 0.3 % and its moments to about 0.3 % of m·(0.1 m)²; small λ fits the
@@ -137,6 +140,7 @@ class IdentificationSettings:
     cutoff: float = 5.0
     filter_order: int = 4
     sign_velocity: float = 0.02
+    dead_band: float = 0.0
     prior_weight: float = DEFAULT_PRIOR_WEIGHT
     condition_warning: float = DEFAULT_CONDITION_WARNING
     min_motion: float = 0.05
@@ -148,9 +152,9 @@ class IdentificationSettings:
 
     def __post_init__(self) -> None:
         """Validate every field."""
-        for name in ("cutoff", "sign_velocity", "condition_warning", "min_motion"):
+        for name in ("cutoff", "condition_warning", "min_motion"):
             object.__setattr__(self, name, positive_scalar(name, getattr(self, name)))
-        for name in ("prior_weight", "trim"):
+        for name in ("prior_weight", "trim", "sign_velocity", "dead_band"):
             object.__setattr__(self, name, nonnegative_scalar(name, getattr(self, name)))
         object.__setattr__(self, "filter_order", whole_number("filter_order", self.filter_order))
         if not isinstance(self.torque_hold, bool):
@@ -198,6 +202,7 @@ class PreparedData:
         measured_velocity: True if the log had a velocity column, False if q̇ was
             differentiated from q.
         sign_velocity: the ε of ``sign`` [rad/s] (the settings' ``sign_velocity``).
+        dead_band: the δ of ``sign`` [rad/s] (the settings' ``dead_band``).
     """
 
     t: FloatArray
@@ -208,6 +213,7 @@ class PreparedData:
     sign: FloatArray
     measured_velocity: bool
     sign_velocity: float
+    dead_band: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -467,7 +473,7 @@ def prepare_data(
     if s.torque_hold:
         tau_raw = np.concatenate([tau_raw[:1], 0.5 * (tau_raw[:-1] + tau_raw[1:])])
     tau = scipy.signal.sosfiltfilt(sos, tau_raw, axis=0)
-    sign = scipy.signal.sosfiltfilt(sos, np.tanh(v_raw / s.sign_velocity), axis=0)
+    sign = scipy.signal.sosfiltfilt(sos, signum(v_raw, s.sign_velocity, s.dead_band), axis=0)
     step = max(1, int(math.floor(fs / s.sample_rate)))
     sel = slice(trim, n - trim, step)
     return (
@@ -480,6 +486,7 @@ def prepare_data(
             sign=sign[sel],
             measured_velocity=measured,
             sign_velocity=float(s.sign_velocity),
+            dead_band=float(s.dead_band),
         ),
         notes,
     )
@@ -490,9 +497,10 @@ def model_torque(
 ) -> FloatArray:
     """The torque ``robot`` predicts on prepared samples, as :func:`identify` compares it [N m].
 
-    τ̂_k = Y(q_k, q̇_k, q̈_k) π + Y_F,k φ: Pinocchio's joint-torque regressor times the
-    robot's standard parameters π, plus the friction columns times its viscous, Coulomb
-    and offset coefficients φ. The Coulomb column is ``data.sign``, the smooth sign of the
+    τ̂_k = Y(q_k, q̇_k, q̈_k) π + Y_F,k φ + b ⊙ q̈_k: Pinocchio's joint-torque regressor
+    times the robot's standard parameters π, plus the friction columns times its viscous,
+    Coulomb and offset coefficients φ, plus the rotor inertia b (``robot.armature``) times
+    the joint's own acceleration (the constant diagonal it adds to M(q)). The Coulomb column is ``data.sign``, the smooth sign of the
     unfiltered velocity filtered like τ (:class:`PreparedData`), so a Coulomb switch is as
     smooth as in the filtered τ it is compared with; a joint whose friction has another ε
     than ``data.sign_velocity`` takes tanh(q̇/ε) of the filtered velocity instead. The RMS
@@ -513,7 +521,11 @@ def model_torque(
         if regressor is None
         else regressor
     )
-    return y @ standard_parameters(robot) + _friction_torque(robot.friction, data)
+    tau = y @ standard_parameters(robot) + _friction_torque(robot.friction, data)
+    arm = robot.armature
+    if arm.any():
+        tau += arm * data.acceleration
+    return tau
 
 
 def _friction_torque(friction: Friction, data: PreparedData) -> FloatArray:
@@ -523,9 +535,10 @@ def _friction_torque(friction: Friction, data: PreparedData) -> FloatArray:
     filtered sign, so that joint's Coulomb column is tanh(q̇/ε) of the filtered velocity.
     """
     eps = np.asarray(friction.sign_velocity, dtype=np.float64)
-    v = data.velocity
-    own = np.where(eps > 0.0, np.tanh(v / np.where(eps > 0.0, eps, 1.0)), np.sign(v))
-    sign = np.where(eps == data.sign_velocity, data.sign, own)
+    band = np.asarray(friction.dead_band, dtype=np.float64)
+    own = signum(data.velocity, eps, band)
+    same = (eps == data.sign_velocity) & (band == data.dead_band)
+    sign = np.where(same, data.sign, own)
     phi = np.concatenate([friction.viscous, friction.coulomb, friction.offset])
     return friction_regressor(data.velocity, eps, sign=sign) @ phi
 
@@ -1003,6 +1016,7 @@ def identify(
         sign_velocity=np.full(nv, s.sign_velocity)
         if fit_friction
         else prior_friction.sign_velocity,
+        dead_band=np.full(nv, s.dead_band) if fit_friction else prior_friction.dead_band,
     )
     identified = _robot_with(robot, pi_hat if inertial else None, fric)
     err = data.tau - model_torque(identified, data, regressor=y)

@@ -197,6 +197,36 @@ class Log:
         """Time covered by the log, t_{N-1} − t_0 [s]."""
         return float(self.t[-1] - self.t[0])
 
+    def rows(self, first: int, last: int) -> Log:
+        """The samples ``first`` to ``last`` of the log, **counted from 1, both included**.
+
+        Rows as a person and MATLAB count them (``traj(635:3510, :)`` is
+        ``log.rows(635, 3510)``, the Python slice ``[634:3510]``); ``ismo identify --log
+        FILE:635:3510`` uses this. Every per-sample array is sliced; the rest is kept.
+
+        Raises:
+            InvalidParameterError: ``first < 1``, ``last > len(log)`` or fewer than two rows.
+        """
+        from ismo.errors import InvalidParameterError
+
+        n = len(self)
+        if not (isinstance(first, int) and isinstance(last, int) and 1 <= first < last <= n):
+            raise InvalidParameterError(
+                f"rows {first!r}:{last!r} of {self.source!r} are not a segment of its {n} "
+                f"samples; give 1 <= first < last <= {n} (rows counted from 1, both included).",
+                name="rows",
+                value=(first, last),
+            )
+        sl = slice(first - 1, last)
+        return dataclasses.replace(
+            self,
+            t=self.t[sl],
+            q=self.q[sl],
+            tau=self.tau[sl],
+            tau_ext=None if self.tau_ext is None else self.tau_ext[sl],
+            velocity=None if self.velocity is None else self.velocity[sl],
+        )
+
 
 # -- format detection -----------------------------------------------------------------------
 def log_format(path: str | Path, layout: str = "table") -> str:
