@@ -501,9 +501,10 @@ def model_torque(
     times the robot's standard parameters π, plus the friction columns times its viscous,
     Coulomb and offset coefficients φ, plus the rotor inertia b (``robot.armature``) times
     the joint's own acceleration (the constant diagonal it adds to M(q)). The Coulomb
-    column is ``data.sign``, the smooth sign of the unfiltered velocity filtered like τ (:class:`PreparedData`), so a Coulomb switch is as
-    smooth as in the filtered τ it is compared with; a joint whose friction has another ε
-    than ``data.sign_velocity`` takes tanh(q̇/ε) of the filtered velocity instead. The RMS
+    column is ``data.sign``, the sign of the unfiltered velocity filtered like τ
+    (:class:`PreparedData`), so a Coulomb switch is as smooth as in the filtered τ it is
+    compared with; a joint whose friction has another ε or dead band than the data's
+    takes the sign of the filtered velocity instead. The RMS
     figures of :class:`IdentificationResult` are those of
     ``data.tau − model_torque(result.robot, data)``.
 
