@@ -302,17 +302,30 @@ def model_file_gains(args: argparse.Namespace, robot: Robot) -> tuple[float, ...
     return load_model_file(args.model_file).gains_for(robot.joint_names)
 
 
-def add_log_options(p: argparse.ArgumentParser) -> None:
+def add_log_options(p: argparse.ArgumentParser, *, several: bool = False) -> None:
     """Add the log options: ``--log``, its layout (preset, columns, units) and timestamps.
 
     Read them back with :func:`log_format_from_args` and :func:`read_log_from_args`.
+    With ``several``, ``--log`` may be repeated and takes ``FILE[:FIRST:LAST]`` (a
+    list of strings in ``args.log``; ``ismo.identification.cli``).
     """
     from ismo.io.formats import PRESETS, TIME_UNITS
     from ismo.io.logs import DEFAULT_GAP_THRESHOLD
 
-    p.add_argument(
-        "--log", required=True, type=Path, metavar="FILE", help="recorded log (.csv, .npz, bag)"
-    )
+    if several:
+        p.add_argument(
+            "--log",
+            required=True,
+            action="append",
+            metavar="FILE[:FIRST:LAST]",
+            help="recorded log (.csv, .npz, bag); repeat for several logs in one fit; "
+            ":FIRST:LAST keeps its samples FIRST to LAST (counted from 1, both included, "
+            "as MATLAB's traj(FIRST:LAST, :))",
+        )
+    else:
+        p.add_argument(
+            "--log", required=True, type=Path, metavar="FILE", help="recorded log (.csv, .npz, bag)"
+        )
     g = p.add_argument_group(
         "log layout",
         "Which column holds what (default: t [s], q_<joint>, tau_<joint>, optional "
@@ -757,7 +770,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_robot_options(p)
     _add_sampling(p)
     p.set_defaults(func=_cmd_bounds)
-    _add_identify(sub)
+    from ismo.identification import cli as identification_cli
+
+    identification_cli.add_identify_parser(sub)
+    identification_cli.add_validate_parser(sub)
     _add_excite(sub)
     return parser
 
@@ -1303,141 +1319,6 @@ def _cmd_design_gains(args: argparse.Namespace) -> int:
 
 
 # -- identify and excite (issue 14) ---------------------------------------------------------
-def _add_identify(sub: Any) -> None:
-    p = sub.add_parser(
-        "identify",
-        help="identify a physically consistent model (inertials, friction) from a log",
-        description=(
-            "Fit the robot's inertial base parameters (physically consistent, pulled toward "
-            "the URDF) and per-joint viscous + smooth Coulomb + offset friction to a "
-            "free-motion log, validate on held-out data and write the model as a URDF. "
-            "See docs/identify.md."
-        ),
-        formatter_class=_Formatter,
-    )
-    add_robot_options(p)
-    add_log_options(p)
-    p.add_argument("--out", required=True, type=Path, metavar="FILE.urdf",
-                   help="the identified model (URDF, 6 significant digits)")  # fmt: skip
-    p.add_argument("--friction-out", type=Path, default=None, metavar="FILE.toml",
-                   help="the identified friction (TOML, for --friction)")  # fmt: skip
-    p.add_argument("--report", type=Path, default=None, metavar="FILE.md",
-                   help="a Markdown report: condition number, RMS, parameters")  # fmt: skip
-    p.add_argument("--plot", type=Path, default=None, metavar="FIGURE",
-                   help="measured and predicted torque per joint (needs ismo[plot])")  # fmt: skip
-    p.add_argument(
-        "--validation", default="time", metavar="time|T0,T1|none",
-        help="held-out data: 'time' (last 30 %%), a window T0,T1 [s], or 'none'",
-    )  # fmt: skip
-    p.add_argument("--payload-identify", default=None, metavar="FRAME",
-                   help="identify a payload at this frame instead, model held fixed")  # fmt: skip
-    p.add_argument("--prior-weight", type=float, default=None, metavar="X",
-                   help="weight of the pull toward the URDF [-] (default 1e5)")  # fmt: skip
-    p.set_defaults(func=_cmd_identify)
-
-
-def _cmd_identify(args: argparse.Namespace) -> int:
-    from ismo.identification.identify import IdentificationSettings, identify
-    from ismo.identification.urdf import write_urdf
-    from ismo.io.config import save_friction
-
-    if args.out.suffix.lower() != ".urdf":
-        raise InvalidParameterError(
-            f"--out {str(args.out)!r} must be a .urdf file.", name="--out", value=args.out
-        )
-    if args.plot is not None:  # before any work, like estimate's --plot
-        from ismo.plotting import check_figure_path
-
-        check_figure_path(args.plot, what="--plot")
-    val: Any = args.validation
-    if val == "none":
-        val = None
-    elif val != "time":
-        try:
-            t0, t1 = (float(x) for x in val.split(","))
-        except ValueError:
-            raise InvalidParameterError(
-                f"--validation {val!r} is not 'time', 'none' or a window T0,T1 [s].",
-                name="--validation",
-                value=val,
-            ) from None
-        val = (t0, t1)
-    robot = robot_from_args(args)
-    log = read_log_from_args(args, robot, log_format_from_args(args), resample=True)
-    settings = IdentificationSettings(
-        **({} if args.prior_weight is None else {"prior_weight": args.prior_weight})
-    )
-    res = identify(robot, log, payload_frame=args.payload_identify, validation=val,
-                   settings=settings)  # fmt: skip
-    write_urdf(res.robot, args.out, digits=6)
-    print(f"condition number: {res.condition_number:.4g} [-]")
-    rms = res.rms_validation if res.rms_validation is not None else res.rms_train
-    which = "validation" if res.rms_validation is not None else "train"
-    print(f"{which} RMS per joint [N m]: " + ", ".join(f"{x:.4f}" for x in rms)
-          + f" (mean {rms.mean():.4f})")  # fmt: skip
-    if res.extrapolation is not None:
-        print("extrapolation of the held-out samples per joint [-] (about 1: a replay of the "
-              "fitted motion): " + ", ".join(f"{x:.2f}" for x in res.extrapolation))  # fmt: skip
-    if res.unidentified_joints:
-        print("unidentified joints: " + ", ".join(res.unidentified_joints))
-    print(f"wrote {args.out}")
-    if args.friction_out is not None:
-        save_friction(res.friction, res.robot.joint_names, args.friction_out)
-        print(f"wrote {args.friction_out}")
-    if args.report is not None:
-        args.report.write_text(res.report(), encoding="utf-8")
-        print(f"wrote {args.report}")
-    if args.plot is not None:
-        _plot_identification(res, log, args.plot)
-        print(f"wrote {args.plot}")
-    return 0
-
-
-def _plot_identification(res: Any, log: Any, path: Path) -> None:
-    """Measured and predicted torque per joint (left) and their difference (right).
-
-    The prediction is :func:`ismo.identification.model_torque` of the identified robot on
-    the samples the fit used, so the right column is the error whose RMS the report gives
-    (printed in each panel's title); the held-out window is shaded.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ismo.identification.identify import model_torque, prepare_data
-
-    data, _ = prepare_data(log, res.settings)
-    robot = res.robot
-    pred = model_torque(robot, data)
-    nv = robot.nv
-    fig, axes = plt.subplots(nv, 2, figsize=(11, 1.7 * nv), sharex=True, squeeze=False)
-    for j in range(nv):
-        left, right = axes[j]
-        left.plot(data.t, data.tau[:, j], lw=0.8, label="measured (filtered)")
-        left.plot(data.t, pred[:, j], lw=0.8, label="identified model")
-        left.set_ylabel(f"{robot.joint_names[j]}\n[N m]", fontsize=7)
-        right.plot(data.t, data.tau[:, j] - pred[:, j], lw=0.7, color="C3")
-        right.axhline(0.0, color="0.5", lw=0.5)
-        right.set_ylabel("error [N m]", fontsize=7)
-        title = f"RMS train {res.rms_train[j]:.3f} N m"
-        if res.rms_validation is not None:
-            title += f", validation {res.rms_validation[j]:.3f} N m"
-        right.set_title(title, fontsize=7, loc="right")
-        for ax in (left, right):
-            ax.tick_params(labelsize=7)
-            if res.split.validation is not None:
-                ax.axvspan(*res.split.validation, color="0.9", zorder=0)
-    axes[0, 0].legend(fontsize=7, loc="upper right")
-    axes[0, 0].set_title("torque", fontsize=8, loc="left")
-    axes[0, 1].set_title("measured − model", fontsize=8, loc="left")
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]" + (" (shaded: validation)" if res.split.validation else ""))
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def _add_excite(sub: Any) -> None:
     p = sub.add_parser(
         "excite",

@@ -567,7 +567,17 @@ def _docs(text: str, figures: dict[str, object]) -> str:
 def main() -> int:
     """Measure and print each figure beside its target."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True, help="the Gaz rbt_log folder")
+    parser.add_argument(
+        "--data",
+        type=Path,
+        required=True,
+        help="the Gaz rbt_log folder, or a folder with panda/matlab/data/Exciting_Traj/"
+        "Trajectory_1/rbt_log and/or the UR10e data (dataset_ur10e/, UR10E_parameters.txt, "
+        "URe/urdf/ur10e.urdf; tests/benchmarks/bench_identify_ur10e.py)",
+    )
+    parser.add_argument(
+        "--only", choices=["panda", "ur10e"], default=None, help="run one robot's part only"
+    )
     parser.add_argument("--skip-mujoco", action="store_true", help="skip the MuJoCo check")
     parser.add_argument(
         "--gaz-model",
@@ -586,6 +596,20 @@ def main() -> int:
     docs = args.write_docs or args.check_docs
     if docs and args.sweep:
         parser.error("--sweep prints the table only; --write-docs/--check-docs run everything")
+    if args.only != "panda" and (args.data / "dataset_ur10e").is_dir():
+        import bench_identify_ur10e
+
+        print("| metric | measured | target | met |")
+        print("|---|---|---|---|")
+        bench_identify_ur10e.run(args.data, _row)
+        if args.only == "ur10e":
+            return 0
+    nested = args.data / "panda/matlab/data/Exciting_Traj/Trajectory_1/rbt_log"
+    if nested.is_dir():
+        args.data = nested
+    if args.only == "ur10e":
+        print(f"{args.data} has no dataset_ur10e/ folder", file=sys.stderr)
+        return 2
     if not (args.data / "exciting_traj_time.txt").is_file():
         print(
             f"{args.data} has no exciting_traj_time.txt. Fetch the Gaz et al. log:\n"

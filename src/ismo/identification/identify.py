@@ -76,17 +76,22 @@ from ismo.model.friction import Friction, signum
 from ismo.model.robot import Robot
 
 __all__ = [
+    "CV_BLOCKS",
+    "CV_WEIGHTS",
     "DEFAULT_CONDITION_WARNING",
     "DEFAULT_PRIOR_WEIGHT",
+    "SIGN_CANDIDATES",
     "IdentificationResult",
     "IdentificationSettings",
     "ParameterEstimate",
     "Payload",
     "PreparedData",
+    "Selection",
     "Split",
     "condition_number",
     "identify",
     "model_torque",
+    "prepare_as_fitted",
     "prepare_data",
 ]
 
@@ -103,6 +108,13 @@ PAYLOAD_PRIOR_WEIGHT = 1.0
 _IDENTIFIED_SHARE = 0.5
 #: Bound of the log-Cholesky exponents α, d_i during the fit [-] (e^40 ≈ 2e17).
 _EXP_LIMIT = 20.0
+#: Prior weights λ tried by ``prior_weight="cv"`` or ``"evidence"``: 10^(k/2), 1 … 1e6 [-].
+CV_WEIGHTS = tuple(10.0 ** (k / 2.0) for k in range(13))
+#: Number of contiguous blocks of the fitted samples (of each log) held out in turn [-].
+CV_BLOCKS = 5
+#: Coulomb sign models tried per joint by ``sign_velocity="auto"``: (ε, δ) [rad/s]; the
+#: first is the smooth sign of issue 14, the last the hard sign sign(q̇).
+SIGN_CANDIDATES = ((0.02, 0.0), (0.005, 0.0), (0.001, 0.0), (0.0, 0.0))
 #: What the validation RMS rose to on the Gaz log without measured velocity [N m].
 _NO_VELOCITY_COST = "0.105 -> 0.153 N m mean validation RMS on the Gaz et al. Panda log"
 
@@ -116,13 +128,19 @@ class IdentificationSettings:
         filter_order: order of the Butterworth low-pass (doubled by the forward-backward
             pass) [-].
         sign_velocity: ε of the smooth Coulomb sign tanh(q̇/ε) [rad/s]; 0 is the hard
-            sign (:func:`ismo.model.friction.signum`).
+            sign (:func:`ismo.model.friction.signum`). ``"auto"`` (default): chosen per
+            joint among :data:`SIGN_CANDIDATES` by the same block cross-validation as the
+            prior weight.
         dead_band: δ of the Coulomb sign's dead band [rad/s]: the sign is 0 while
             |q̇| ≤ δ (:class:`ismo.Friction`); 0 is none.
         prior_weight: λ, the weight of the pull toward the URDF's parameters [-]. With
             the scales s of the module docstring, λ = 1e5 believes the URDF's masses to
             about 0.3 % and its moments to about 0.3 % of m·(0.1 m)²; small λ fits the
-            log more closely and extrapolates worse (docs/identify.md).
+            log more closely and extrapolates worse (docs/identify.md). ``"cv"``
+            (default): chosen by the data, the λ of :data:`CV_WEIGHTS` with the least
+            cross-validated error over :data:`CV_BLOCKS` contiguous blocks of the fitted
+            samples (a linear surrogate of the fit); ``"evidence"``: the λ of the same
+            grid that maximises the surrogate's Bayesian evidence.
         condition_warning: condition number above which a poor-excitation warning is
             given [-].
         min_motion: peak-to-peak motion below which a joint counts as not moving [rad].
@@ -134,14 +152,16 @@ class IdentificationSettings:
         torque_hold: τ is a command held over each sample period (zero-order hold, as
             :class:`ismo.Log` documents for commanded torques): it acts on
             [t_k, t_k + dt], so the kinematics at t_k are compared with
-            (τ_{k−1} + τ_k)/2. Leave False for measured (sensor) torques.
+            (τ_{k−1} + τ_k)/2, and a log off the uniform grid is resampled holding τ.
+            Leave False for measured torques (sensor torque, K·i of motor currents):
+            they are resampled linearly, like q.
     """
 
     cutoff: float = 5.0
     filter_order: int = 4
-    sign_velocity: float = 0.02
+    sign_velocity: float | Literal["auto"] = "auto"
     dead_band: float = 0.0
-    prior_weight: float = DEFAULT_PRIOR_WEIGHT
+    prior_weight: float | Literal["cv", "evidence"] = "cv"
     condition_warning: float = DEFAULT_CONDITION_WARNING
     min_motion: float = 0.05
     trim: float = 0.5
@@ -155,7 +175,19 @@ class IdentificationSettings:
         for name in ("cutoff", "condition_warning", "min_motion"):
             object.__setattr__(self, name, positive_scalar(name, getattr(self, name)))
         for name in ("prior_weight", "trim", "sign_velocity", "dead_band"):
-            object.__setattr__(self, name, nonnegative_scalar(name, getattr(self, name)))
+            value = getattr(self, name)
+            if name == "prior_weight" and value in ("cv", "evidence"):
+                continue
+            if name == "sign_velocity" and value == "auto":
+                continue
+            if isinstance(value, str):
+                choices = "'cv', 'evidence'" if name == "prior_weight" else "'auto'"
+                raise InvalidParameterError(
+                    f"{name}={value!r} is not understood; give a number or {choices}.",
+                    name=name,
+                    value=value,
+                )
+            object.__setattr__(self, name, nonnegative_scalar(name, value))
         object.__setattr__(self, "filter_order", whole_number("filter_order", self.filter_order))
         if not isinstance(self.torque_hold, bool):
             raise InvalidParameterError(
@@ -201,8 +233,10 @@ class PreparedData:
             [-], shape (n, nv): the Coulomb column as it appears in the filtered τ.
         measured_velocity: True if the log had a velocity column, False if q̇ was
             differentiated from q.
-        sign_velocity: the ε of ``sign`` [rad/s] (the settings' ``sign_velocity``).
-        dead_band: the δ of ``sign`` [rad/s] (the settings' ``dead_band``).
+        sign_velocity: the ε of ``sign`` [rad/s] (the settings' ``sign_velocity``), a
+            scalar or one per joint.
+        dead_band: the δ of ``sign`` [rad/s] (the settings' ``dead_band``), a scalar or
+            one per joint.
     """
 
     t: FloatArray
@@ -212,8 +246,8 @@ class PreparedData:
     tau: FloatArray
     sign: FloatArray
     measured_velocity: bool
-    sign_velocity: float
-    dead_band: float = 0.0
+    sign_velocity: float | FloatArray
+    dead_band: float | FloatArray = 0.0
 
 
 @dataclass(frozen=True)
@@ -281,6 +315,57 @@ class Payload:
 
 
 @dataclass(frozen=True)
+class Selection:
+    """What :func:`identify` chose from the data: the prior weight and the Coulomb sign.
+
+    Both by cross-validation over :data:`CV_BLOCKS` contiguous blocks of the fitted
+    samples of each log (the held-out samples of the split are never looked at), with a
+    linear surrogate of the fit: weighted least squares on the standard regressor and the
+    friction and rotor columns, the prior λ‖(π − π_URDF)/s‖² as in the fit.
+
+    Attributes:
+        rule: how λ was chosen: ``"cv"`` (least cross-validated error), ``"evidence"``
+            (largest Bayesian evidence of the surrogate on the fitted samples) or
+            ``"fixed"`` (the settings' number).
+        weights: the λ tried [-], shape (k,).
+        scores: per λ, the mean over joints of the cross-validated RMS [N m] (``"cv"``,
+            ``"fixed"``) or the log evidence [-] (``"evidence"``), shape (k,).
+        prior_weight: the λ chosen [-].
+        sign_candidates: the (ε, δ) of the Coulomb sign tried per joint [rad/s].
+        sign_scores: per candidate and joint, the cross-validated RMS [N m] at that
+            candidate's best λ, shape (m, nv); shape (1, nv) when the sign was given.
+        sign_velocity: the ε chosen per joint [rad/s], shape (nv,).
+        dead_band: the δ chosen per joint [rad/s], shape (nv,).
+    """
+
+    rule: str
+    weights: FloatArray
+    scores: FloatArray
+    prior_weight: float
+    sign_candidates: tuple[tuple[float, float], ...]
+    sign_scores: FloatArray
+    sign_velocity: FloatArray
+    dead_band: FloatArray
+
+    def summary(self, joint_names: tuple[str, ...]) -> str:
+        """One line: the λ chosen and how, and each joint's Coulomb sign."""
+        how = {
+            "cv": f"least {CV_BLOCKS}-block cross-validated RMS",
+            "evidence": "largest evidence",
+            "fixed": "given",
+        }[self.rule]
+        signs = ", ".join(
+            f"{n}: {'sign' if e == 0 else f'tanh(v/{e:g})'}" + (f", dead band {d:g}" if d else "")
+            for n, e, d in zip(joint_names, self.sign_velocity, self.dead_band, strict=True)
+        )
+        return (
+            f"Prior weight chosen by the data: lambda = {self.prior_weight:.3g} ({how} over "
+            f"{self.weights[0]:g}..{self.weights[-1]:g}); Coulomb sign per joint (rad/s): "
+            f"{signs}."
+        )
+
+
+@dataclass(frozen=True)
 class IdentificationResult:
     """What :func:`identify` found.
 
@@ -311,7 +396,11 @@ class IdentificationResult:
         settings: the settings used.
         warnings: the warnings that were given, as text.
         joint_names: joint order of every per-joint vector.
-        source: the log the model was identified from.
+        source: the log(s) the model was identified from.
+        prior_weight: the prior weight λ the fit used [-] (the settings' number, or the
+            one ``"cv"`` / ``"evidence"`` chose).
+        selection: what the data chose (λ, the Coulomb sign per joint) and the scores it
+            chose by, or None when nothing was chosen.
     """
 
     robot: Robot
@@ -331,6 +420,8 @@ class IdentificationResult:
     warnings: tuple[str, ...] = field(default=())
     joint_names: tuple[str, ...] = field(default=())
     source: str = ""
+    prior_weight: float = DEFAULT_PRIOR_WEIGHT
+    selection: Selection | None = None
 
     @property
     def extrapolation(self) -> FloatArray | None:
@@ -451,10 +542,14 @@ def prepare_data(
     if np.any(np.abs(np.diff(t_log) - dt) > 1e-3 * dt):
         # A log kept on its own timestamps (read_log(..., resample=False)): put it on the
         # uniform grid the filter needs (q, v linear, τ held), and say so.
-        t_log, (q, tau_log, _, v_log) = resample_uniform(t_log, dt, q, tau_log, None, v_log)
+        t_log, (q, tau_log, _, v_log) = resample_uniform(
+            t_log, dt, q, tau_log, None, v_log, torque="hold" if s.torque_hold else "linear"
+        )
         notes.append(
             f"The log {log.source!r} is not on a uniform grid; it was resampled to dt = "
-            f"{dt:.6g} s for the filter."
+            f"{dt:.6g} s for the filter (q and q̇ linearly, τ "
+            + ("by zero-order hold: torque_hold" if s.torque_hold else "linearly")
+            + ")."
         )
         n = t_log.shape[0]
     if v_log is not None:
@@ -473,7 +568,8 @@ def prepare_data(
     if s.torque_hold:
         tau_raw = np.concatenate([tau_raw[:1], 0.5 * (tau_raw[:-1] + tau_raw[1:])])
     tau = scipy.signal.sosfiltfilt(sos, tau_raw, axis=0)
-    sign = scipy.signal.sosfiltfilt(sos, signum(v_raw, s.sign_velocity, s.dead_band), axis=0)
+    eps = SIGN_CANDIDATES[0][0] if s.sign_velocity == "auto" else float(s.sign_velocity)
+    sign = scipy.signal.sosfiltfilt(sos, signum(v_raw, eps, s.dead_band), axis=0)
     step = max(1, int(math.floor(fs / s.sample_rate)))
     sel = slice(trim, n - trim, step)
     return (
@@ -485,7 +581,7 @@ def prepare_data(
             tau=tau[sel],
             sign=sign[sel],
             measured_velocity=measured,
-            sign_velocity=float(s.sign_velocity),
+            sign_velocity=eps,
             dead_band=float(s.dead_band),
         ),
         notes,
@@ -611,6 +707,296 @@ def _check_log(robot: Robot, log: Log | str | Path) -> Log:
             f"joints; it has q {log.q.shape} and tau {log.tau.shape}."
         )
     return log
+
+
+def rank(columns: FloatArray) -> int:
+    """Numerical rank of a stacked regressor with its columns scaled to unit norm [-]."""
+    x = columns.reshape(-1, columns.shape[-1])
+    g = x.T @ x
+    d = np.sqrt(np.maximum(np.diag(g), 1e-300))
+    eig = np.linalg.eigvalsh(g / np.outer(d, d))
+    return int(np.sum(eig > 1e-10 * max(float(eig[-1]), 1e-300)))
+
+
+def _spanned(base_cols: FloatArray, extra: FloatArray) -> NDArray[np.bool_]:
+    """Per column of ``extra``: True if the base columns and the earlier kept ones span it."""
+    current = base_cols.reshape(-1, base_cols.shape[-1])
+    r0 = rank(current)
+    out = np.zeros(extra.shape[-1], dtype=bool)
+    flat = extra.reshape(-1, extra.shape[-1])
+    for j in range(flat.shape[1]):
+        if not flat[:, j].any():
+            out[j] = True
+            continue
+        trial = np.column_stack([current, flat[:, j]])
+        r = rank(trial)
+        if r > r0:
+            current, r0 = trial, r
+        else:
+            out[j] = True
+    return out
+
+
+def _blocks(train: NDArray[np.bool_], pieces: list[tuple[int, int]], k: int) -> NDArray[np.intp]:
+    """Block number 0..k−1 of every fitted sample (contiguous in time, per log); −1 else."""
+    block = np.full(train.shape, -1, dtype=np.intp)
+    for a, b in pieces:
+        rows = np.flatnonzero(train[a:b]) + a
+        block[rows] = (np.arange(rows.shape[0]) * k) // max(rows.shape[0], 1)
+    return block
+
+
+def _surrogate_terms(
+    a: FloatArray, tgt: FloatArray, w: FloatArray, rows: NDArray[np.bool_]
+) -> tuple[FloatArray, FloatArray, float]:
+    """AᵀA, Aᵀz and zᵀz of the whitened rows (A = a·w, z = τ·w)."""
+    p = a.shape[2]
+    aw = (a[rows] * w[None, :, None]).reshape(-1, p)
+    zw = (tgt[rows] * w).reshape(-1)
+    return aw.T @ aw, aw.T @ zw, float(zw @ zw)
+
+
+def _prior_terms(
+    lam: float, pi0: FloatArray, scales: FloatArray, p: int
+) -> tuple[FloatArray, FloatArray]:
+    """The prior's precision P and P·π0 on the first 10·nb columns (the rest flat)."""
+    npi = pi0.shape[0]
+    prec = np.zeros((p, p))
+    prec[:npi, :npi] = np.diag(lam / scales**2)
+    r = np.zeros(p)
+    r[:npi] = lam * pi0 / scales**2
+    return prec, r
+
+
+def _cv_scores(
+    a: FloatArray,
+    tgt: FloatArray,
+    w: FloatArray,
+    train: NDArray[np.bool_],
+    block: NDArray[np.intp],
+    grid: tuple[float, ...],
+    pi0: FloatArray,
+    scales: FloatArray,
+) -> FloatArray:
+    """Per λ and joint, the block cross-validated RMS of the linear surrogate [N m]."""
+    k = int(block.max()) + 1
+    p = a.shape[2]
+    terms = [_surrogate_terms(a, tgt, w, train & (block == b)) for b in range(k)]
+    g_all = sum(t[0] for t in terms)
+    h_all = sum(t[1] for t in terms)
+    ridge = 1e-10 * max(float(np.max(np.diag(g_all))), 1e-300) * np.eye(p)
+    out = np.zeros((len(grid), tgt.shape[1]))
+    for i, lam in enumerate(grid):
+        prec, r = _prior_terms(lam, pi0, scales, p)
+        sse = np.zeros(tgt.shape[1])
+        count = 0
+        for b, (g_b, h_b, _) in enumerate(terms):
+            theta = np.linalg.solve(g_all - g_b + prec + ridge, h_all - h_b + r)
+            rows = train & (block == b)
+            sse += np.sum((tgt[rows] - a[rows] @ theta) ** 2, axis=0)
+            count += int(rows.sum())
+        out[i] = np.sqrt(sse / max(count, 1))
+    return out
+
+
+def _evidence(
+    a: FloatArray,
+    tgt: FloatArray,
+    w: FloatArray,
+    train: NDArray[np.bool_],
+    grid: tuple[float, ...],
+    pi0: FloatArray,
+    scales: FloatArray,
+) -> FloatArray:
+    """Per λ, the surrogate's log evidence on the fitted samples, up to a constant [-].
+
+    log p(τ | λ) = −½ (χ² + λ‖(θ̂ − π0)/s‖²) − ½ log det(AᵀA + P_λ) + ½·n_π·log λ (the
+    friction and rotor columns with a flat prior, a constant).
+    """
+    p = a.shape[2]
+    g, h, zz = _surrogate_terms(a, tgt, w, train)
+    ridge = 1e-10 * max(float(np.max(np.diag(g))), 1e-300) * np.eye(p)
+    out = np.zeros(len(grid))
+    npi = pi0.shape[0]
+    for i, lam in enumerate(grid):
+        prec, r = _prior_terms(lam, pi0, scales, p)
+        hess = g + prec + ridge
+        theta = np.linalg.solve(hess, h + r)
+        chi2 = zz - 2.0 * float(theta @ h) + float(theta @ g @ theta)
+        chi2 += lam * float(np.sum(((theta[:npi] - pi0) / scales) ** 2))
+        out[i] = -0.5 * chi2 - 0.5 * float(np.linalg.slogdet(hess)[1])
+        out[i] += 0.5 * npi * math.log(lam)
+    return out
+
+
+def _select(
+    s: IdentificationSettings,
+    logs: list[Log],
+    data: PreparedData,
+    train: NDArray[np.bool_],
+    pieces: list[tuple[int, int]],
+    columns: Any,
+    weights: Any,
+    y: FloatArray,
+    active: NDArray[np.intp],
+    pi0: FloatArray,
+    scales: FloatArray,
+    inertial: bool,
+) -> tuple[PreparedData, Selection]:
+    """Choose λ and the Coulomb sign per joint from the fitted samples (:class:`Selection`)."""
+    import dataclasses
+
+    nv = data.q.shape[1]
+    rule = s.prior_weight if isinstance(s.prior_weight, str) else "fixed"
+    if rule != "fixed" and inertial:
+        grid = CV_WEIGHTS
+    else:
+        grid = (DEFAULT_PRIOR_WEIGHT if isinstance(s.prior_weight, str) else s.prior_weight,)
+    candidates: tuple[tuple[float, float], ...]
+    if s.sign_velocity == "auto":
+        candidates = SIGN_CANDIDATES
+    else:
+        candidates = ((float(s.sign_velocity), float(s.dead_band)),)
+    block = _blocks(train, pieces, CV_BLOCKS)
+    prior = pi0 if inertial else pi0[:0]
+    sc = scales if inertial else scales[:0]
+
+    def surrogate(d: PreparedData) -> tuple[FloatArray, FloatArray, FloatArray]:
+        yf, tgt, xb = columns(d)
+        a = np.concatenate([y, yf[:, :, active]], axis=2) if inertial else yf[:, :, active]
+        return a, tgt, weights(tgt, xb)
+
+    signs: list[PreparedData] = []
+    per = np.zeros((len(candidates), nv))
+    for eps, band in candidates:
+        if eps == data.sign_velocity and band == data.dead_band:
+            d = data
+        else:
+            d = dataclasses.replace(
+                data,
+                sign=_prepare_logs(logs, dataclasses.replace(s, sign_velocity=eps, dead_band=band))[
+                    0
+                ].sign,
+                sign_velocity=eps,
+                dead_band=band,
+            )
+        signs.append(d)
+        a, tgt, w = surrogate(d)
+        sc_m = _cv_scores(a, tgt, w, train, block, grid, prior, sc)
+        per[len(signs) - 1] = sc_m[int(np.argmin(sc_m.mean(axis=1)))]
+    pick = np.argmin(per, axis=0)
+    sign = np.column_stack([signs[int(m)].sign[:, j] for j, m in enumerate(pick)])
+    eps_j = np.array([candidates[int(m)][0] for m in pick])
+    band_j = np.array([candidates[int(m)][1] for m in pick])
+    chosen = dataclasses.replace(data, sign=sign, sign_velocity=eps_j, dead_band=band_j)
+    a, tgt, w = surrogate(chosen)
+    if rule == "evidence" and len(grid) > 1:
+        scores = _evidence(a, tgt, w, train, grid, prior, sc)
+        lam = grid[int(np.argmax(scores))]
+    else:
+        scores = _cv_scores(a, tgt, w, train, block, grid, prior, sc).mean(axis=1)
+        lam = grid[int(np.argmin(scores))]
+    return chosen, Selection(
+        rule=rule if len(grid) > 1 else "fixed",
+        weights=np.array(grid, dtype=np.float64),
+        scores=np.asarray(scores, dtype=np.float64),
+        prior_weight=float(lam),
+        sign_candidates=tuple(candidates),
+        sign_scores=per,
+        sign_velocity=eps_j,
+        dead_band=band_j,
+    )
+
+
+def prepare_as_fitted(
+    logs: Log | list[Log], result: IdentificationResult
+) -> tuple[PreparedData, list[tuple[int, int]]]:
+    """The samples of ``logs`` prepared as the fit of ``result`` saw them.
+
+    :func:`prepare_data` of every log (stacked) with ``result.settings``, and the
+    Coulomb sign column of each joint as the fit chose it (:class:`Selection`), so that
+    ``model_torque(result.robot, data)`` reproduces the fit's RMS. Also the rows of each
+    log (start, stop).
+    """
+    import dataclasses
+
+    logs = logs if isinstance(logs, list) else [logs]
+    s = result.settings
+    data, _, pieces = _prepare_logs(logs, s)
+    sel = result.selection
+    if sel is None:
+        return data, pieces
+    cols = []
+    cache: dict[tuple[float, float], FloatArray] = {}
+    for j, (eps, band) in enumerate(zip(sel.sign_velocity, sel.dead_band, strict=True)):
+        key = (float(eps), float(band))
+        if key not in cache:
+            d = _prepare_logs(logs, dataclasses.replace(s, sign_velocity=key[0], dead_band=key[1]))
+            cache[key] = d[0].sign
+        cols.append(cache[key][:, j])
+    return (
+        dataclasses.replace(
+            data,
+            sign=np.column_stack(cols),
+            sign_velocity=np.asarray(sel.sign_velocity, dtype=np.float64),
+            dead_band=np.asarray(sel.dead_band, dtype=np.float64),
+        ),
+        pieces,
+    )
+
+
+def _prepare_logs(
+    logs: list[Log], s: IdentificationSettings
+) -> tuple[PreparedData, list[str], list[tuple[int, int]]]:
+    """:func:`prepare_data` of every log, stacked; the rows of each log (start, stop)."""
+    parts = []
+    notes: list[str] = []
+    for lg in logs:
+        d, n = prepare_data(lg, s)
+        parts.append(d)
+        notes += n
+    if len(parts) == 1:
+        return parts[0], notes, [(0, len(parts[0].t))]
+    pieces = []
+    start = 0
+    for d in parts:
+        pieces.append((start, start + len(d.t)))
+        start += len(d.t)
+    first = parts[0]
+    stacked = PreparedData(
+        t=np.concatenate([d.t for d in parts]),
+        q=np.concatenate([d.q for d in parts]),
+        velocity=np.concatenate([d.velocity for d in parts]),
+        acceleration=np.concatenate([d.acceleration for d in parts]),
+        tau=np.concatenate([d.tau for d in parts]),
+        sign=np.concatenate([d.sign for d in parts]),
+        measured_velocity=all(d.measured_velocity for d in parts),
+        sign_velocity=first.sign_velocity,
+        dead_band=first.dead_band,
+    )
+    return stacked, notes, pieces
+
+
+def _split_logs(
+    t: FloatArray, pieces: list[tuple[int, int]], validation: Any, s: IdentificationSettings
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], str, tuple[float, float] | None]:
+    """:func:`_split_masks` of one log; of several, the time split holds out each one's end."""
+    if len(pieces) == 1:
+        return _split_masks(t, validation, s)
+    if validation is None or validation == "none":
+        return np.ones(t.shape, bool), np.zeros(t.shape, bool), "none", None
+    if validation != "time":
+        raise InvalidParameterError(
+            f"validation={validation!r} with {len(pieces)} logs: a phase window (t0, t1) "
+            "names the times of one log; use 'time' (hold out the end of each log) or None.",
+            name="validation",
+            value=validation,
+        )
+    train = np.ones(t.shape, bool)
+    for a, b in pieces:
+        tr, _, _, _ = _split_masks(t[a:b], "time", s)
+        train[a:b] = tr
+    return train, ~train, "time", None
 
 
 def _split_masks(
@@ -794,26 +1180,34 @@ def _prediction_std(
     return _rms(sd, train), (_rms(sd, val) if val.any() else None)
 
 
-_FRICTION_TERMS = (("viscous", "N m s/rad"), ("coulomb", "N m"), ("offset", "N m"))
+_FRICTION_TERMS = (
+    ("viscous", "N m s/rad"),
+    ("coulomb", "N m"),
+    ("offset", "N m"),
+    ("armature", "kg m^2"),
+)
 
 
 # ---------------------------------------------------------------------- the entry point
 def identify(
     robot: Robot,
-    log: Log | str | Path,
+    log: Log | str | Path | list[Log | str | Path] | tuple[Log | str | Path, ...],
     *,
     friction: Literal["fit", "robot", "none"] | Friction = "fit",
     payload_frame: str | None = None,
     validation: Literal["time"] | tuple[float, float] | None = "time",
     inertial: bool = True,
     settings: IdentificationSettings | None = None,
+    armature: Literal["fit", "robot"] = "fit",
 ) -> IdentificationResult:
     """Identify a physically consistent model from a free-motion log (module docstring).
 
     Args:
         robot: the starting model (URDF values are the prior); not mutated.
         log: the log (an :class:`ismo.Log`, or a path read with :func:`ismo.read_log`),
-            free motion: no contact, no external torque.
+            free motion: no contact, no external torque; or a list of logs fitted
+            together (each prepared on its own timing and filtered on its own; cut a
+            segment with :meth:`ismo.Log.rows`).
         friction: ``"fit"`` (viscous + smooth Coulomb + offset per joint), ``"robot"``
             (hold ``robot.friction`` fixed), ``"none"`` (no friction), or a
             :class:`ismo.Friction` to hold fixed.
@@ -824,6 +1218,10 @@ def identify(
         inertial: fit the inertial parameters; False holds the URDF's and fits friction
             only.
         settings: filter, prior and threshold settings.
+        armature: ``"fit"`` (a rotor inertia b_j ≥ 0 per moving joint, the constant
+            diagonal of M(q) that a motor behind the gear adds, fitted with the inertials;
+            a negative fit is clamped to 0, as friction is) or ``"robot"`` (hold
+            ``robot.armature``). With ``inertial=False`` it is held.
 
     Returns:
         The identified model, its parameters with standard deviations, the condition
@@ -840,7 +1238,11 @@ def identify(
             a joint did not move, or the log had no velocity.
     """
     s = settings or IdentificationSettings()
-    log = _check_log(robot, log)
+    logs = [_check_log(robot, x) for x in (log if isinstance(log, (list, tuple)) else [log])]
+    if not logs:
+        raise InvalidParameterError("identify needs at least one log.", name="log", value=log)
+    source = " + ".join(x.source for x in logs)
+    duration = float(sum(x.duration for x in logs))
     if payload_frame is not None and not robot.model.existFrame(payload_frame):
         frames = [f.name for f in robot.model.frames]
         raise UnknownFrameError(payload_frame, frames, source=robot.source or None)
@@ -857,12 +1259,12 @@ def identify(
             name="friction",
             value=friction,
         )
-    data, notes = prepare_data(log, s)
+    data, notes, pieces = _prepare_logs(logs, s)
     messages: list[str] = []
     for note in notes:
         warnings.warn(note, UserWarning, stacklevel=2)
         messages.append(note)
-    train, val, kind, window = _split_masks(data.t, validation, s)
+    train, val, kind, window = _split_logs(data.t, pieces, validation, s)
     split = Split(kind, window, int(train.sum()), int(val.sum()))
     nv = robot.nv
     names = robot.joint_names
@@ -871,7 +1273,7 @@ def identify(
     if unidentified:
         msg = (
             f"Joints {list(unidentified)} move less than {s.min_motion:g} rad peak-to-peak in "
-            f"{log.source!r}: their friction is not fitted and is reported as unidentified."
+            f"{source!r}: their friction is not fitted and is reported as unidentified."
         )
         warnings.warn(msg, UserWarning, stacklevel=2)
         messages.append(msg)
@@ -879,11 +1281,19 @@ def identify(
     if payload_frame is not None:
         fixed = friction if isinstance(friction, Friction) else robot.friction
         return _identify_payload(
-            robot, log, data, payload_frame, fixed, train, val, split, unidentified, s, messages
+            robot, source, data, payload_frame, fixed, train, val, split, unidentified, s, messages
         )
 
+    if armature not in ("fit", "robot"):
+        raise InvalidParameterError(
+            f"armature={armature!r} is not understood; use 'fit' or 'robot' (hold "
+            "robot.armature, e.g. from a model file).",
+            name="armature",
+            value=armature,
+        )
     y = joint_torque_regressor(robot, data.q, data.velocity, data.acceleration)
     fit_friction = friction == "fit"
+    fit_armature = armature == "fit" and inertial
     if isinstance(friction, Friction):
         prior_friction = friction
     elif friction == "none":
@@ -891,28 +1301,53 @@ def identify(
     else:
         prior_friction = robot.friction
     # Friction columns fitted: every term of every moving joint.
+    # Rotor inertia columns after them: b_j q̈_j (the diagonal b adds to M(q)).
     cols = [k * nv + j for k in range(3) for j in range(nv) if moving[j]] if fit_friction else []
+    cols += [3 * nv + j for j in range(nv) if moving[j]] if fit_armature else []
     active = np.array(cols, dtype=np.intp)
-    yf_all = friction_regressor(data.velocity, s.sign_velocity, sign=data.sign)
-    prior_phi = np.concatenate(
-        [prior_friction.viscous, prior_friction.coulomb, prior_friction.offset]
-    )
-    if fit_friction:
-        fixed_fric = (
-            yf_all[:, :, np.setdiff1d(np.arange(3 * nv), active)]
-            @ prior_phi[np.setdiff1d(np.arange(3 * nv), active)]
-        )
-    else:
-        fixed_fric = _friction_torque(prior_friction, data)
-    target = data.tau - fixed_fric
+    y_arm = np.zeros((len(data.t), nv, nv))
+    y_arm[:, np.arange(nv), np.arange(nv)] = data.acceleration
     pi0 = standard_parameters(robot)
     base = base_parameters(robot) if inertial else None
-    if base is not None:
-        inertial_cols = y[:, :, base.independent]
-    else:
-        target = target - y @ pi0
-        inertial_cols = np.zeros((len(data.t), nv, 0))
-    n_unknown = inertial_cols.shape[2] + active.shape[0]
+    spanned = np.zeros(nv, dtype=bool)
+    if fit_armature and base is not None:
+        # A rotor inertia the base parameters already span (its armature adds to M what a
+        # link inertia adds too) is fitted, since the links' physical consistency may not
+        # hold it, but the data cannot tell it apart: it is left out of the condition
+        # number and reported as unidentified.
+        spanned = _spanned(y[:, :, base.independent], y_arm)
+    prior_phi = np.concatenate(
+        [prior_friction.viscous, prior_friction.coulomb, prior_friction.offset, robot.armature]
+    )
+    held = np.setdiff1d(np.arange(4 * nv), active)
+    scales = _prior_scales(pi0)
+
+    def columns(d: PreparedData) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(all friction + rotor columns, the target τ − held terms, the unknowns' columns)."""
+        yf = friction_regressor(d.velocity, d.sign_velocity, sign=d.sign)
+        yf = np.concatenate([yf, y_arm], axis=2)
+        if fit_friction:
+            fixed = yf[:, :, held] @ prior_phi[held]
+        else:
+            held_arm = held[held >= 3 * nv]
+            fixed = _friction_torque(prior_friction, d) + yf[:, :, held_arm] @ prior_phi[held_arm]
+        tgt = d.tau - fixed
+        if base is not None:
+            inertial_cols = y[:, :, base.independent]
+        else:
+            tgt = tgt - y @ pi0
+            inertial_cols = np.zeros((len(d.t), nv, 0))
+        return yf, tgt, np.concatenate([inertial_cols, yf[:, :, active]], axis=2)
+
+    def weights(tgt: FloatArray, xb: FloatArray) -> FloatArray:
+        """Step 3: per-joint 1/σ_j from an ordinary least-squares fit on the fitted samples."""
+        coef = _solve_gram(xb[train].reshape(-1, xb.shape[2]), tgt[train].reshape(-1))
+        res = tgt[train] - xb[train] @ coef
+        sig = np.sqrt(np.mean(res**2, axis=0))
+        sig = np.maximum(sig, 1e-6 * np.maximum(np.sqrt(np.mean(tgt**2, axis=0)), 1e-3))
+        return np.asarray(1.0 / sig, dtype=np.float64)
+
+    n_unknown = (0 if base is None else base.count) + active.shape[0]
     if n_unknown == 0:
         raise IdentificationError(
             "Nothing to identify: inertial=False, and no friction is fitted (friction is held "
@@ -920,23 +1355,29 @@ def identify(
         )
     if train.sum() * nv < 3 * n_unknown:
         raise IdentificationError(
-            f"The log {log.source!r} gives {int(train.sum()) * nv} equations for {n_unknown} "
-            f"unknowns after filtering and the split ({log.duration:.3g} s); record a longer "
+            f"The log {source!r} gives {int(train.sum()) * nv} equations for {n_unknown} "
+            f"unknowns after filtering and the split ({duration:.3g} s); record a longer "
             "log (at least 3 equations per unknown)."
         )
-    x_b = np.concatenate([inertial_cols, yf_all[:, :, active]], axis=2)
-    # Step 3: per-joint weights from an ordinary least-squares fit on the fitted samples.
-    a_tr = x_b[train].reshape(-1, n_unknown)
-    b_tr = target[train].reshape(-1)
-    x_ols = _solve_gram(a_tr, b_tr)
-    res = target[train] - x_b[train] @ x_ols
-    sigma = np.sqrt(np.mean(res**2, axis=0))
-    sigma = np.maximum(sigma, 1e-6 * np.maximum(np.sqrt(np.mean(target**2, axis=0)), 1e-3))
-    w = 1.0 / sigma
-    cond = condition_number(x_b)
+    selection: Selection | None = None
+    if s.prior_weight in ("cv", "evidence") or (s.sign_velocity == "auto" and fit_friction):
+        data, selection = _select(
+            s, logs, data, train, pieces, columns, weights, y, active, pi0, scales, inertial
+        )
+        messages.append(selection.summary(names))
+    yf_all, target, x_b = columns(data)
+    w = weights(target, x_b)
+    n_inertial = 0 if base is None else base.count
+    distinct = np.array(
+        [k for k in range(x_b.shape[2])
+         if k < n_inertial or not (active[k - n_inertial] >= 3 * nv
+                                   and spanned[active[k - n_inertial] - 3 * nv])],
+        dtype=np.intp,
+    )  # fmt: skip
+    cond = condition_number(x_b[:, :, distinct])
     if not cond <= s.condition_warning:
         msg = (
-            f"The log {log.source!r} excites the parameters poorly: condition number "
+            f"The log {source!r} excites the parameters poorly: condition number "
             f"{cond:.4g} > {s.condition_warning:g} (a well-excited log, such as the Gaz et al. "
             "Panda trajectory, gives about 17). Use an exciting trajectory (ismo excite); "
             "parameters marked unidentified come from the prior."
@@ -946,7 +1387,7 @@ def identify(
     # Standard deviations: the posterior of the weighted least squares with the prior.
     a_w = (x_b[train] * w[None, :, None]).reshape(-1, n_unknown)
     info = a_w.T @ a_w
-    lam_prior = float(s.prior_weight)
+    lam_prior = selection.prior_weight if selection is not None else float(s.prior_weight)
     prior_sd = np.full(n_unknown, np.inf)
     prior_info = np.zeros((n_unknown, n_unknown))
     if base is not None and lam_prior > 0.0:
@@ -986,13 +1427,15 @@ def identify(
             r_mat, z, theta0, prior_phi[free], pi0, scales, lam, s.max_iterations
         )
 
-    lam = float(s.prior_weight)
+    lam = lam_prior
     clamped: set[int] = set()
-    for _ in range(2 * nv + 1):
+    for _ in range(3 * nv + 1):
         free = np.array([c for c in active if c not in clamped], dtype=np.intp)
         pi_hat, phi_free = fit(train, lam, free)
         negative = [
-            int(c) for c, val_ in zip(free, phi_free, strict=True) if c < 2 * nv and val_ < 0.0
+            int(c)
+            for c, val_ in zip(free, phi_free, strict=True)
+            if (c < 2 * nv or c >= 3 * nv) and val_ < 0.0
         ]
         phi = prior_phi.copy()
         phi[free] = phi_free
@@ -1000,7 +1443,19 @@ def identify(
             phi[c] = 0.0
         if not negative:
             break
+        rotors = [c for c in negative if c >= 3 * nv]
+        if rotors:
+            # Expected on a link-side torque sensor (the rotor is behind it): a note.
+            messages.append(
+                "Rotor inertia (armature) fitted negative on "
+                + ", ".join(f"{names[c % nv]!r} ({float(phi[c]):.3g} kg m^2)" for c in rotors)
+                + ": held at 0 (a rotor behind a link-side torque sensor adds nothing to "
+                "the measured torque)."
+            )
         for c in negative:
+            clamped.add(c)
+            if c >= 3 * nv:
+                continue
             term = _FRICTION_TERMS[c // nv][0]
             msg = (
                 f"The fitted {term} friction of joint {names[c % nv]!r} is negative "
@@ -1009,17 +1464,18 @@ def identify(
             )
             warnings.warn(msg, UserWarning, stacklevel=2)
             messages.append(msg)
-            clamped.add(c)
     fric = Friction(
         viscous=phi[:nv],
         coulomb=phi[nv : 2 * nv],
-        offset=phi[2 * nv :],
-        sign_velocity=np.full(nv, s.sign_velocity)
+        offset=phi[2 * nv : 3 * nv],
+        sign_velocity=np.broadcast_to(data.sign_velocity, (nv,))
         if fit_friction
         else prior_friction.sign_velocity,
-        dead_band=np.full(nv, s.dead_band) if fit_friction else prior_friction.dead_band,
+        dead_band=np.broadcast_to(data.dead_band, (nv,))
+        if fit_friction
+        else prior_friction.dead_band,
     )
-    identified = _robot_with(robot, pi_hat if inertial else None, fric)
+    identified = _robot_with(robot, pi_hat if inertial else None, fric).with_armature(phi[3 * nv :])
     err = data.tau - model_torque(identified, data, regressor=y)
     rms_train = _rms(err, train)
     rms_val = _rms(err, val) if val.any() else None
@@ -1073,7 +1529,9 @@ def identify(
         settings=s,
         warnings=tuple(messages),
         joint_names=names,
-        source=log.source,
+        source=source,
+        prior_weight=lam_prior,
+        selection=selection,
     )
 
 
@@ -1107,7 +1565,7 @@ def _payload_map(placement: Any) -> FloatArray:
 
 def _identify_payload(
     robot: Robot,
-    log: Log,
+    source: str,
     data: PreparedData,
     frame: str,
     fixed: Friction,
@@ -1133,7 +1591,11 @@ def _identify_payload(
     body = model.joints[jid].idx_v  # body index = joint order (one body per joint)
     a_map = _payload_map(fr.placement)
     y_p = y[:, :, 10 * body : 10 * body + 10] @ a_map
-    base_tau = y @ standard_parameters(robot) + _friction_torque(fixed, data)
+    base_tau = (
+        y @ standard_parameters(robot)
+        + _friction_torque(fixed, data)
+        + robot.armature * data.acceleration
+    )
     target = data.tau - base_tau
     a_tr = y_p[train].reshape(-1, 10)
     x_ols = _solve_gram(a_tr, target[train].reshape(-1))
@@ -1143,7 +1605,7 @@ def _identify_payload(
     cond = condition_number(y_p)
     if not cond <= s.condition_warning:
         msg = (
-            f"The log {log.source!r} excites the payload parameters poorly: condition number "
+            f"The log {source!r} excites the payload parameters poorly: condition number "
             f"{cond:.4g} > {s.condition_warning:g}; the parameters marked unidentified come "
             "from the prior (a 0.1 kg sphere of 5 cm radius at the frame)."
         )
@@ -1210,5 +1672,6 @@ def _identify_payload(
         settings=s,
         warnings=tuple(messages),
         joint_names=robot.joint_names,
-        source=log.source,
+        source=source,
+        prior_weight=PAYLOAD_PRIOR_WEIGHT,
     )

@@ -763,6 +763,7 @@ def resample_uniform(
     v: FloatArray | None = None,
     *,
     continuous: NDArray[np.bool_] | None = None,
+    torque: Literal["hold", "linear"] = "hold",
 ) -> tuple[FloatArray, tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]]:
     """Resample a log to the uniform grid t_0 + k·dt (see the module docstring).
 
@@ -771,10 +772,13 @@ def resample_uniform(
         dt: the new sample period [s].
         q: joint positions, shape (N, nv) [rad]; linear interpolation (continuous joints
             are unwrapped first).
-        tau: commanded torques, shape (N, nv) [N m]; zero-order hold.
+        tau: joint torques, shape (N, nv) [N m]; zero-order hold (a command held over
+            each period), or linear interpolation with ``torque="linear"`` (a
+            measurement: sensor torque, motor current).
         tau_ext: optional external torque truth (N, nv) [N m]; linear interpolation.
         v: optional velocity truth (N, nv) [rad/s]; linear interpolation.
         continuous: per-joint mask of continuous (unbounded revolute) joints.
+        torque: ``"hold"`` or ``"linear"``, how τ is resampled.
 
     Returns:
         The grid, shape (M,) [s], and the resampled (q, tau, tau_ext, v).
@@ -789,9 +793,10 @@ def resample_uniform(
         return np.column_stack([np.interp(grid, t, a[:, j]) for j in range(a.shape[1])])
 
     hold = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.shape[0] - 1)
+    tau_arr = np.asarray(tau, dtype=float)
     return grid, (
         lin(qq),
-        np.asarray(tau, dtype=float)[hold],
+        lin(tau_arr) if torque == "linear" else tau_arr[hold],
         None if tau_ext is None else lin(tau_ext),
         None if v is None else lin(v),
     )
