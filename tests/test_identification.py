@@ -24,9 +24,11 @@ from ismo.identification.consistency import (
 )
 from ismo.identification.excite import ExcitationSettings, excite, write_trajectory
 from ismo.identification.identify import (
+    SIGN_CANDIDATES,
     IdentificationSettings,
     identify,
     model_torque,
+    prepare_as_fitted,
     prepare_data,
 )
 from ismo.identification.regressor import (
@@ -102,7 +104,9 @@ def arm_case() -> tuple[ismo.Robot, Log, ismo.IdentificationResult]:
     log = _log(truth, t, q, v, a, noise=0.05)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = identify(ismo.Robot.paper_arm(), log, validation=None, settings=WEAK)
+        result = identify(
+            ismo.Robot.paper_arm(), log, validation=None, settings=WEAK, armature="robot"
+        )
     return truth, log, result
 
 
@@ -180,7 +184,9 @@ def test_recovers_parameters_from_noisy_synthetic_data(arm_case) -> None:
     assert np.allclose(fric.viscous, truth.friction.viscous, atol=0.02)
     assert np.allclose(fric.coulomb, truth.friction.coulomb, atol=0.02)
     assert np.allclose(fric.offset, truth.friction.offset, atol=0.02)
-    assert all(p.identified for p in result.parameters)
+    # Base and friction parameters all identified; the rotor inertias were held.
+    assert all(p.identified for p in result.parameters if not p.name.startswith("armature"))
+    assert not any(p.identified for p in result.parameters if p.name.startswith("armature"))
     assert np.isfinite(result.condition_number)
     # Reported standard deviations are honest to within a factor of a few.
     stds = np.array([p.std for p in result.parameters[: base.count]])
@@ -194,7 +200,15 @@ def test_identified_model_is_consistent_and_survives_urdf_rounding(arm_case, tmp
     # J(π) ⪰ 0 for every body (the paper arm's prior bodies are rods: on the boundary).
     assert min(consistency_margin(pi[10 * b : 10 * b + 10]) for b in range(robot.nv)) > -1e-12
     path = write_urdf(robot, tmp_path / "identified.urdf", digits=6)
-    back = ismo.Robot.from_urdf(path, friction="urdf")  # inertia checks on
+    # What URDF cannot carry (rotor inertia, exact friction) goes to the model file.
+    from ismo.io.model_file import load_model_file, save_model_file
+
+    extra = save_model_file(
+        tmp_path / "identified.toml", robot.joint_names, friction=robot.friction,
+        armature=robot.armature,
+    )  # fmt: skip
+    back = load_model_file(extra).apply(ismo.Robot.from_urdf(path))  # inertia checks on
+    assert back.friction == robot.friction
     assert back.joint_names == robot.joint_names
     rng = np.random.default_rng(4)
     for _ in range(3):
@@ -258,7 +272,7 @@ def test_time_and_phase_splits() -> None:
 
 def test_model_torque_is_the_prediction_the_rms_measures(arm_case) -> None:
     _, log, result = arm_case
-    data, _ = prepare_data(log, result.settings)
+    data, _ = prepare_as_fitted(log, result)
     err = data.tau - model_torque(result.robot, data)
     np.testing.assert_allclose(np.sqrt(np.mean(err**2, axis=0)), result.rms_train, rtol=1e-9)
     # held-fixed friction with another ε than the data's sign: tanh of the filtered q̇
@@ -460,3 +474,62 @@ def test_a_log_on_its_own_timestamps_is_resampled_with_a_note() -> None:
     with pytest.warns(UserWarning, match="not on a uniform grid"):
         res = identify(ismo.Robot.paper_arm(), jittered, validation=None, settings=WEAK)
     assert res.rms_train.max() < 0.05
+
+
+def test_rotor_inertia_is_recovered_where_the_links_do_not_span_it() -> None:
+    # The planar arm's joint 1 armature adds to M11 exactly what link 1's Izz adds
+    # (spanned: fitted, not identified); joints 2 and 3 are told apart by M12, M13.
+    arm = np.array([0.0, 0.05, 0.02])
+    truth = _true_arm().with_armature(arm)
+    t, q, v, a = _trajectory(3, 20.0)
+    log = _log(truth, t, q, v, a, noise=0.05)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = identify(ismo.Robot.paper_arm(), log, validation=None, settings=WEAK)
+        held = identify(
+            ismo.Robot.paper_arm(), log, validation=None, settings=WEAK, armature="robot"
+        )
+    got = {p.name: p for p in res.parameters if p.name.startswith("armature")}
+    assert not got["armature[joint1]"].identified
+    for j in (2, 3):
+        p = got[f"armature[joint{j}]"]
+        assert p.identified and abs(p.value - arm[j - 1]) < 0.003, p
+    assert np.all(res.robot.armature >= 0.0)
+    # The torque error with the armature fitted is at the noise floor; held at 0 it is not.
+    assert res.rms_train.max() < 0.02
+    assert held.rms_train.max() > 2 * res.rms_train.max()
+
+
+def test_prior_weight_and_sign_are_chosen_by_cross_validation() -> None:
+    truth = _true_arm()
+    t, q, v, a = _trajectory(3, 12.0)
+    log = _log(truth, t, q, v, a, noise=0.02)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = identify(ismo.Robot.paper_arm(), log, validation="time")
+    sel = res.selection
+    assert sel is not None and sel.rule == "cv"
+    assert res.prior_weight == sel.prior_weight == sel.weights[int(np.argmin(sel.scores))]
+    # The URDF is wrong here (the truth's links differ), so the data ask for a weak prior.
+    assert res.prior_weight <= 1e3
+    assert sel.sign_scores.shape == (len(SIGN_CANDIDATES), 3)
+    picked = [SIGN_CANDIDATES.index((e, d)) for e, d in zip(sel.sign_velocity, sel.dead_band)]
+    assert picked == list(np.argmin(sel.sign_scores, axis=0))
+    assert "Prior weight chosen by the data" in " ".join(res.warnings)
+
+
+def test_several_logs_fit_together_and_rows_cut_segments() -> None:
+    truth = _true_arm()
+    t, q, v, a = _trajectory(3, 12.0)
+    log = _log(truth, t, q, v, a, noise=0.02)
+    first, second = log.rows(1, 6000), log.rows(6001, len(log))
+    assert len(first) == 6000 and first.t[0] == log.t[0] and second.t[0] == log.t[6000]
+    with pytest.raises(ismo.errors.InvalidParameterError, match="counted from 1"):
+        log.rows(0, 10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        both = identify(ismo.Robot.paper_arm(), [first, second], validation="time", settings=WEAK)
+    assert " + " in both.source
+    assert both.rms_validation is not None and both.rms_validation.max() < 0.05
+    with pytest.raises(ismo.errors.InvalidParameterError, match="one log"):
+        identify(ismo.Robot.paper_arm(), [first, second], validation=(1.0, 2.0))

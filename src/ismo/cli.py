@@ -770,12 +770,15 @@ def build_parser() -> argparse.ArgumentParser:
     add_robot_options(p)
     _add_sampling(p)
     p.set_defaults(func=_cmd_bounds)
-    from ismo.identification import cli as identification_cli
-
-    identification_cli.add_identify_parser(sub)
-    identification_cli.add_validate_parser(sub)
+    for name in SUBCOMMAND_MODULES:  # subcommands in their own modules (add_parsers)
+        importlib.import_module(name).add_parsers(sub)
     _add_excite(sub)
     return parser
+
+
+#: Modules that define subcommands next to the code they drive, each with
+#: ``add_parsers(subparsers)``; imported by name, since they build on this module's options.
+SUBCOMMAND_MODULES = ("ismo.identification.cli",)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -34,11 +34,18 @@ from ismo.errors import InvalidParameterError
 
 __all__ = [
     "add_identify_parser",
+    "add_parsers",
     "add_validate_parser",
     "parse_log_spec",
     "run_identify",
     "run_validate",
 ]
+
+
+def add_parsers(sub: Any) -> None:
+    """Register ``ismo identify`` and ``ismo validate`` (:data:`ismo.cli.SUBCOMMAND_MODULES`)."""
+    add_identify_parser(sub)
+    add_validate_parser(sub)
 
 
 def parse_log_spec(spec: str) -> tuple[Path, tuple[int, int] | None]:
