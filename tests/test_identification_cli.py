@@ -95,3 +95,70 @@ def test_excite_writes_a_playable_csv(tmp_path, capsys):
     data = np.loadtxt(out, delimiter=",", skiprows=1)
     assert data.shape == (4001, 1 + 3 * 3)
     assert np.allclose(data[0, 4:], 0.0) and np.allclose(data[-1, 1:4], data[0, 1:4])
+
+
+def test_identify_several_segments_model_file_and_validate(arm_log, tmp_path, capsys):
+    out, model, rep, fig = (tmp_path / n for n in ("m.urdf", "m.toml", "v.md", "v.png"))
+    code = main(["identify", "--urdf", URDF, "--log", f"{arm_log}:1:6000",
+                 "--log", f"{arm_log}:6001:12001", "--out", str(out), "--model-out",
+                 str(model), "--prior-weight", "1", "--sign-velocity", "0.02",
+                 "--armature", "robot", "--cutoff", "5", "--trim", "0.5"])  # fmt: skip
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "prior weight: 1 [-] (given)" in text
+    from ismo.io.model_file import load_model_file
+
+    content = load_model_file(model)
+    assert content.friction is not None and content.urdf == "m.urdf"
+    np.testing.assert_allclose(content.friction.viscous, [0.3, 0.2, 0.1], atol=0.02)
+    # validate: the identified model on the log, both protocols, a table and a figure.
+    for protocol in ("band", "raw"):
+        code = main(["validate", "--urdf", str(out), "--model-file", str(model), "--log",
+                     str(arm_log), "--protocol", protocol, "--report", str(rep), "--plot",
+                     str(fig)])  # fmt: skip
+        assert code == 0
+        table = capsys.readouterr().out
+        assert "| joint | RMS [N m] | relative error [%] |" in table
+        rms = [float(line.split("|")[2]) for line in table.splitlines()
+               if line.startswith("| joint") and "RMS" not in line]  # fmt: skip
+        # raw: the unfiltered torque and the filter's end transients (no trim), as theirs
+        assert rms and max(rms) < (0.05 if protocol == "band" else 0.1), table
+        assert fig.stat().st_size > 0
+    # An output that is an input is refused before any work.
+    assert main(["identify", "--urdf", URDF, "--log", str(arm_log), "--out", str(out),
+                 "--model-out", str(arm_log)]) == 1  # fmt: skip
+    assert "is an input of this command" in capsys.readouterr().err
+    assert main(["identify", "--urdf", URDF, "--log", f"{arm_log}:0:5", "--out", str(out)]) == 1
+    assert "FIRST < LAST" in capsys.readouterr().err
+
+
+def test_drive_gains_from_a_loaded_and_an_unloaded_current_log(tmp_path, capsys):
+    # The paper arm driven by currents i = τ/K, once bare and once with 1.5 kg at link3.
+    k = np.array([8.0, 5.0, 3.0])
+    bare = ismo.Robot.paper_arm()
+    loaded = bare.with_payload("link3", 1.5, com=[0.05, 0.01, 0.0])
+    dt = 2e-3
+    t = np.arange(10001) * dt
+    w = (0.7, 1.3, 2.1)
+    q = np.column_stack([np.sin(w[j] * t + j) + 0.4 * np.sin(2.3 * w[j] * t) for j in range(3)])
+    v = np.column_stack([w[j] * np.cos(w[j] * t + j) + 0.92 * w[j] * np.cos(2.3 * w[j] * t)
+                         for j in range(3)])  # fmt: skip
+    a = np.column_stack([-(w[j] ** 2) * np.sin(w[j] * t + j)
+                         - 2.116 * w[j] ** 2 * np.sin(2.3 * w[j] * t) for j in range(3)])  # fmt: skip
+    paths = []
+    for name, robot in (("bare", bare), ("loaded", loaded)):
+        tau = np.array([robot.inverse_dynamics(q[i], v[i], a[i]) for i in range(t.size)])
+        paths.append(write_log(tmp_path / f"{name}.csv", t, q, tau / k, bare.joint_names, v=v))
+    model = tmp_path / "gains.toml"
+    code = main(["identify", "--urdf", URDF, "--log", str(paths[0]), "--drive-gains",
+                 "--loaded-log", str(paths[1]), "--payload-mass", "1.5",
+                 "--gains-payload-frame", "link3", "--model-out", str(model)])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    from ismo.io.model_file import load_model_file
+
+    gains = load_model_file(model).drive_gains
+    assert gains is not None
+    # Joint 1's gain: only the payload's inertia about a fixed axis tells it; all within 2 %.
+    np.testing.assert_allclose(gains, k, rtol=0.02)
+    assert main(["identify", "--urdf", URDF, "--log", str(paths[0]), "--drive-gains"]) == 1
+    assert "--loaded-log" in capsys.readouterr().err
