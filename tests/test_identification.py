@@ -29,7 +29,6 @@ from ismo.identification.identify import (
     identify,
     model_torque,
     prepare_as_fitted,
-    prepare_data,
 )
 from ismo.identification.regressor import (
     base_parameters,
@@ -513,7 +512,8 @@ def test_prior_weight_and_sign_are_chosen_by_cross_validation() -> None:
     # The URDF is wrong here (the truth's links differ), so the data ask for a weak prior.
     assert res.prior_weight <= 1e3
     assert sel.sign_scores.shape == (len(SIGN_CANDIDATES), 3)
-    picked = [SIGN_CANDIDATES.index((e, d)) for e, d in zip(sel.sign_velocity, sel.dead_band)]
+    pairs = zip(sel.sign_velocity, sel.dead_band, strict=True)
+    picked = [SIGN_CANDIDATES.index((e, d)) for e, d in pairs]
     assert picked == list(np.argmin(sel.sign_scores, axis=0))
     assert "Prior weight chosen by the data" in " ".join(res.warnings)
 
