@@ -143,8 +143,8 @@ def test_drive_gains_from_a_loaded_and_an_unloaded_current_log(tmp_path, capsys)
     q = np.column_stack([np.sin(w[j] * t + j) + 0.4 * np.sin(2.3 * w[j] * t) for j in range(3)])
     v = np.column_stack([w[j] * np.cos(w[j] * t + j) + 0.92 * w[j] * np.cos(2.3 * w[j] * t)
                          for j in range(3)])  # fmt: skip
-    a = np.column_stack([-(w[j] ** 2) * np.sin(w[j] * t + j)
-                         - 2.116 * w[j] ** 2 * np.sin(2.3 * w[j] * t) for j in range(3)])  # fmt: skip
+    a = np.column_stack([-(w[j] ** 2) * (np.sin(w[j] * t + j) + 2.116 * np.sin(2.3 * w[j] * t))
+                         for j in range(3)])  # fmt: skip
     paths = []
     for name, robot in (("bare", bare), ("loaded", loaded)):
         tau = np.array([robot.inverse_dynamics(q[i], v[i], a[i]) for i in range(t.size)])
