@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import math
 from pathlib import Path
 from typing import Any
 
@@ -502,57 +501,84 @@ def _relative(target: Path, beside: Path) -> str:
 
 
 def _plot_identification(res: Any, logs: list[Any], path: Path) -> None:
-    """Measured and predicted torque per joint (left) and their difference (right).
+    """Measured and predicted torque per joint and their difference (:func:`_plot_torques`).
 
     The prediction is :func:`ismo.identification.model_torque` of the identified robot on
     the samples the fit used (the logs one after the other), so the right column is the
     error whose RMS the report gives; the held-out samples are shaded.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from ismo.identification.identify import _split_logs, model_torque, prepare_as_fitted
 
     data, pieces = prepare_as_fitted(logs, res)
-    robot = res.robot
-    pred = model_torque(robot, data)
     _, val, _, _ = _split_logs(
         data.t,
         pieces,
         res.split.validation if res.split.kind == "phase" else res.split.kind,
         res.settings,
     )
-    x = np.arange(len(data.t)) if len(pieces) > 1 else data.t
-    nv = robot.nv
-    fig, axes = plt.subplots(nv, 2, figsize=(11, 1.7 * nv), sharex=True, squeeze=False)
-    for j in range(nv):
-        left, right = axes[j]
-        left.plot(x, data.tau[:, j], lw=0.8, label="measured (filtered)")
-        left.plot(x, pred[:, j], lw=0.8, label="identified model")
-        left.set_ylabel(f"{robot.joint_names[j]}\n[N m]", fontsize=7)
-        right.plot(x, data.tau[:, j] - pred[:, j], lw=0.7, color="C3")
-        right.axhline(0.0, color="0.5", lw=0.5)
-        right.set_ylabel("error [N m]", fontsize=7)
+    titles = []
+    for j in range(res.robot.nv):
         title = f"RMS train {res.rms_train[j]:.3f} N m"
         if res.rms_validation is not None:
             title += f", validation {res.rms_validation[j]:.3f} N m"
-        right.set_title(title, fontsize=7, loc="right")
+        titles.append(title)
+    several = len(pieces) > 1
+    _plot_torques(
+        np.arange(len(data.t)) if several else data.t,
+        data.tau,
+        model_torque(res.robot, data),
+        res.robot.joint_names,
+        titles,
+        path,
+        shade=val,
+        xlabel="sample (logs one after the other)" if several else "t [s]",
+        labels=("measured (filtered)", "identified model"),
+        heading="torque",
+    )
+
+
+def _plot_torques(
+    x: Any,
+    measured: Any,
+    predicted: Any,
+    names: tuple[str, ...],
+    titles: list[str],
+    path: Path,
+    *,
+    shade: Any = None,
+    xlabel: str,
+    labels: tuple[str, str],
+    heading: str,
+) -> None:
+    """Per joint: measured and predicted torque [N m] (left), their difference (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    nv = len(names)
+    fig, axes = plt.subplots(nv, 2, figsize=(11, 1.7 * nv), sharex=True, squeeze=False)
+    for j in range(nv):
+        left, right = axes[j]
+        left.plot(x, measured[:, j], lw=0.7, label=labels[0])
+        left.plot(x, predicted[:, j], lw=0.7, label=labels[1])
+        left.set_ylabel(f"{names[j]}\n[N m]", fontsize=7)
+        right.plot(x, measured[:, j] - predicted[:, j], lw=0.6, color="C3")
+        right.axhline(0.0, color="0.5", lw=0.5)
+        right.set_ylabel("error [N m]", fontsize=7)
+        right.set_title(titles[j], fontsize=7, loc="right")
         for ax in (left, right):
             ax.tick_params(labelsize=7)
-            if val.any():
+            if shade is not None and shade.any():
                 ax.fill_between(
-                    x, 0, 1, where=val, color="0.9", zorder=0, transform=ax.get_xaxis_transform()
+                    x, 0, 1, where=shade, color="0.9", zorder=0, transform=ax.get_xaxis_transform()
                 )
     axes[0, 0].legend(fontsize=7, loc="upper right")
-    axes[0, 0].set_title("torque", fontsize=8, loc="left")
+    axes[0, 0].set_title(heading, fontsize=8, loc="left")
     axes[0, 1].set_title("measured − model", fontsize=8, loc="left")
+    shaded = shade is not None and shade.any()
     for ax in axes[-1]:
-        ax.set_xlabel(
-            ("sample (logs one after the other)" if len(pieces) > 1 else "t [s]")
-            + (" (shaded: validation)" if val.any() else "")
-        )
+        ax.set_xlabel(xlabel + (" (shaded: validation)" if shaded else ""))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -732,44 +758,19 @@ def run_validate(args: argparse.Namespace) -> int:
 
 
 def _plot_validation(results: list[Any], path: Path) -> None:
-    """Measured and predicted torque (left) and their difference (right), per joint."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    nv = len(results[0].joint_names)
-    fig, axes = plt.subplots(nv, 2, figsize=(11, 1.7 * nv), sharex=True, squeeze=False)
-    offset = 0.0
-    for k, res in enumerate(results):
-        t = res.t - res.t[0] + offset
-        offset = float(t[-1]) + (res.t[1] - res.t[0] if len(res.t) > 1 else 0.0)
-        for j in range(nv):
-            left, right = axes[j]
-            left.plot(
-                t, res.measured[:, j], lw=0.6, color="C0", label="measured" if k == 0 else None
-            )
-            left.plot(t, res.predicted[:, j], lw=0.6, color="C1", label="model" if k == 0 else None)
-            right.plot(t, res.measured[:, j] - res.predicted[:, j], lw=0.6, color="C3")
-            if k == 0:
-                left.set_ylabel(f"{res.joint_names[j]}\n[N m]", fontsize=7)
-                right.set_ylabel("error [N m]", fontsize=7)
-                right.axhline(0.0, color="0.5", lw=0.5)
-            rms = math.sqrt(
-                sum(float(np.sum((r.measured[:, j] - r.predicted[:, j]) ** 2)) for r in results)
-                / sum(r.t.shape[0] for r in results)
-            )
-            right.set_title(f"RMS {rms:.3f} N m", fontsize=7, loc="right")
-            for ax in (left, right):
-                ax.tick_params(labelsize=7)
-    axes[0, 0].legend(fontsize=7, loc="upper right")
-    axes[0, 0].set_title(f"torque ({results[0].protocol} protocol)", fontsize=8, loc="left")
-    axes[0, 1].set_title("measured − model", fontsize=8, loc="left")
-    for ax in axes[-1]:
-        ax.set_xlabel(
-            "t [s] from each log's start"
-            + (", logs one after the other" if len(results) > 1 else "")
-        )
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    """Measured and predicted torque and their difference per joint, the logs in a row."""
+    measured = np.concatenate([r.measured for r in results])
+    predicted = np.concatenate([r.predicted for r in results])
+    rms = np.sqrt(np.mean((measured - predicted) ** 2, axis=0))
+    x = results[0].t - results[0].t[0] if len(results) == 1 else np.arange(measured.shape[0])
+    _plot_torques(
+        x,
+        measured,
+        predicted,
+        results[0].joint_names,
+        [f"RMS {v:.3f} N m" for v in rms],
+        path,
+        xlabel="sample (logs one after the other)" if len(results) > 1 else "t [s]",
+        labels=("measured", "model"),
+        heading=f"torque ({results[0].protocol} protocol)",
+    )
