@@ -100,7 +100,9 @@ __all__ = [
 DEFAULT_CONDITION_WARNING = 1000.0
 #: Length scale of the prior's first and second moments [m].
 PRIOR_LENGTH = 0.1
-#: Default weight λ of the pull toward the URDF (docs/identify.md: chosen on the Gaz log) [-].
+#: The weight λ of the pull toward the URDF that was the default until issue 23 (chosen on
+#: the Gaz log, docs/identify.md); now the data choose it (``prior_weight="cv"``). Used
+#: where a number is needed and the settings ask for none (a fit without inertials) [-].
 DEFAULT_PRIOR_WEIGHT = 1e5
 #: Weight of the payload's prior (a 0.1 kg sphere of 5 cm radius, scales 1 kg, 0.1 m) [-].
 PAYLOAD_PRIOR_WEIGHT = 1.0
