@@ -472,6 +472,20 @@ class IdentificationResult:
             lines.append(f"| {name} | {self.rms_train[j]:.4f} | {val} | {ext} |")
         mean_val = "-" if self.rms_validation is None else f"{self.rms_validation.mean():.4f}"
         lines.append(f"| mean | {self.rms_train.mean():.4f} | {mean_val} | |")
+        sel = self.selection
+        lines += ["", f"## Prior weight: λ = {self.prior_weight:.4g}", ""]
+        if sel is not None:
+            lines += [sel.summary(self.joint_names), ""]
+            what = "log evidence [-]" if sel.rule == "evidence" else "CV mean RMS [N m]"
+            lines += [f"| λ | {what} |", "|---|---|"]
+            lines += [
+                f"| {w:.4g}{' (chosen)' if w == sel.prior_weight else ''} | {v:.5g} |"
+                for w, v in zip(sel.weights, sel.scores, strict=True)
+            ]
+            lines += ["", "| Coulomb sign (ε, δ) [rad/s] | " + " | ".join(self.joint_names)
+                      + " |", "|---|" + "---|" * len(self.joint_names)]  # fmt: skip
+            for (e, d), row in zip(sel.sign_candidates, sel.sign_scores, strict=True):
+                lines.append(f"| ({e:g}, {d:g}) | " + " | ".join(f"{x:.4f}" for x in row) + " |")
         lines += [
             "",
             "## Parameters",
