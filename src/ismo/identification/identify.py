@@ -858,6 +858,8 @@ def _select(
     pi0: FloatArray,
     scales: FloatArray,
     inertial: bool,
+    *,
+    choose_sign: bool = True,
 ) -> tuple[PreparedData, Selection]:
     """Choose λ and the Coulomb sign per joint from the fitted samples (:class:`Selection`)."""
     import dataclasses
@@ -869,10 +871,11 @@ def _select(
     else:
         grid = (DEFAULT_PRIOR_WEIGHT if isinstance(s.prior_weight, str) else s.prior_weight,)
     candidates: tuple[tuple[float, float], ...]
-    if s.sign_velocity == "auto":
+    if s.sign_velocity == "auto" and choose_sign:
         candidates = SIGN_CANDIDATES
-    else:
-        candidates = ((float(s.sign_velocity), float(s.dead_band)),)
+    else:  # the given sign, or the data's when the friction is held (its own sign rules)
+        eps0 = float(np.asarray(data.sign_velocity).flat[0])
+        candidates = ((eps0, float(np.asarray(data.dead_band).flat[0])),)
     block = _blocks(train, pieces, CV_BLOCKS)
     prior = pi0 if inertial else pi0[:0]
     sc = scales if inertial else scales[:0]
@@ -1378,8 +1381,9 @@ def identify(
     selection: Selection | None = None
     if s.prior_weight in ("cv", "evidence") or (s.sign_velocity == "auto" and fit_friction):
         data, selection = _select(
-            s, logs, data, train, pieces, columns, weights, y, active, pi0, scales, inertial
-        )
+            s, logs, data, train, pieces, columns, weights, y, active, pi0, scales, inertial,
+            choose_sign=fit_friction,
+        )  # fmt: skip
         messages.append(selection.summary(names))
     yf_all, target, x_b = columns(data)
     w = weights(target, x_b)
