@@ -203,6 +203,36 @@ class Log:
         """Time covered by the log, t_{N-1} − t_0 [s]."""
         return float(self.t[-1] - self.t[0])
 
+    def rows(self, first: int, last: int) -> Log:
+        """The samples ``first`` to ``last`` of the log, **counted from 1, both included**.
+
+        Rows as a person and MATLAB count them (``traj(635:3510, :)`` is
+        ``log.rows(635, 3510)``, the Python slice ``[634:3510]``); ``ismo identify --log
+        FILE:635:3510`` uses this. Every per-sample array is sliced; the rest is kept.
+
+        Raises:
+            InvalidParameterError: ``first < 1``, ``last > len(log)`` or fewer than two rows.
+        """
+        from ismo.errors import InvalidParameterError
+
+        n = len(self)
+        if not (isinstance(first, int) and isinstance(last, int) and 1 <= first < last <= n):
+            raise InvalidParameterError(
+                f"rows {first!r}:{last!r} of {self.source!r} are not a segment of its {n} "
+                f"samples; give 1 <= first < last <= {n} (rows counted from 1, both included).",
+                name="rows",
+                value=(first, last),
+            )
+        sl = slice(first - 1, last)
+        return dataclasses.replace(
+            self,
+            t=self.t[sl],
+            q=self.q[sl],
+            tau=self.tau[sl],
+            tau_ext=None if self.tau_ext is None else self.tau_ext[sl],
+            velocity=None if self.velocity is None else self.velocity[sl],
+        )
+
 
 # -- format detection -----------------------------------------------------------------------
 def log_format(path: str | Path, layout: str = "table") -> str:
@@ -746,6 +776,7 @@ def resample_uniform(
     v: FloatArray | None = None,
     *,
     continuous: NDArray[np.bool_] | None = None,
+    torque: Literal["hold", "linear"] = "hold",
 ) -> tuple[FloatArray, tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]]:
     """Resample a log to the uniform grid t_0 + k·dt (see the module docstring).
 
@@ -754,10 +785,13 @@ def resample_uniform(
         dt: the new sample period [s].
         q: joint positions, shape (N, nv) [rad]; linear interpolation (continuous joints
             are unwrapped first).
-        tau: commanded torques, shape (N, nv) [N m]; zero-order hold.
+        tau: joint torques, shape (N, nv) [N m]; zero-order hold (a command held over
+            each period), or linear interpolation with ``torque="linear"`` (a
+            measurement: sensor torque, motor current).
         tau_ext: optional external torque truth (N, nv) [N m]; linear interpolation.
         v: optional velocity truth (N, nv) [rad/s]; linear interpolation.
         continuous: per-joint mask of continuous (unbounded revolute) joints.
+        torque: ``"hold"`` or ``"linear"``, how τ is resampled.
 
     Returns:
         The grid, shape (M,) [s], and the resampled (q, tau, tau_ext, v).
@@ -772,9 +806,10 @@ def resample_uniform(
         return np.column_stack([np.interp(grid, t, a[:, j]) for j in range(a.shape[1])])
 
     hold = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.shape[0] - 1)
+    tau_arr = np.asarray(tau, dtype=float)
     return grid, (
         lin(qq),
-        np.asarray(tau, dtype=float)[hold],
+        lin(tau_arr) if torque == "linear" else tau_arr[hold],
         None if tau_ext is None else lin(tau_ext),
         None if v is None else lin(v),
     )
