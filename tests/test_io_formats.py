@@ -135,11 +135,12 @@ def test_messy_franka_log_repaired_gives_the_clean_numbers(bare, panda_run, tmp_
     b = obs.estimate(clean.q, clean.tau, t=clean.t)
     np.testing.assert_allclose(a.tau_ext, b.tau_ext, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(a.faults, b.faults)
-    # each gap of m missing samples costs m + 1 invalid samples (<= 5 per gap), after the
-    # start-up window (RECOVERING from sample 0; this log starts nearly at rest)
+    # Intervals of 2 and 3 ticks (1 and 2 missing samples) are integrated without a flag;
+    # the 4-tick one (3 missing, GAP_FLAG_TICKS = 3) costs the GAP sample and 3 RECOVERING,
+    # after the start-up window (RECOVERING from sample 0; this log starts nearly at rest)
     start = int(np.argmax(a.valid))
     assert 0 < start <= 5 and (a.faults[:start] == int(ismo.Fault.RECOVERING)).all()
-    assert int((~a.valid[start:]).sum()) == (1 + 1) + (1 + 2) + (1 + 3)
+    assert int((~a.valid[start:]).sum()) == 1 + 3
 
 
 def test_time_in_ms_without_a_unit_is_refused_with_the_hint(bare, panda_run, tmp_path):
@@ -233,7 +234,8 @@ def test_stale_positions_warned_then_dropped_and_the_transient_goes(bare, panda_
     err_logged = np.abs(as_logged[after] - clean[after]).max()
     err_repaired = np.abs(repaired.tau_ext[after] - np.delete(clean, k0, axis=0)[after]).max()
     assert err_repaired < 0.05 * err_logged
-    assert repaired.faults[k0] & int(ismo.Fault.GAP)
+    # The dropped sample leaves a 2-tick interval: integrated over its length, not flagged.
+    assert not repaired.faults[k0] & int(ismo.Fault.GAP)
 
 
 def test_nan_reference_voids_that_sample_only(bare, panda_run, tmp_path):
