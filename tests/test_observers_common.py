@@ -122,7 +122,8 @@ def test_bad_dt_is_clear(arm: Robot, name: str, dt: float) -> None:
         make_observer(name, arm, dt=dt)
 
 
-@pytest.mark.parametrize("name", ["ismo", "smo", "super_twisting", "kalman"])
+# The ISMO takes a measured velocity into its model terms (test_ismo.py).
+@pytest.mark.parametrize("name", ["smo", "super_twisting", "kalman"])
 def test_position_only_observers_refuse_v(
     arm: Robot, quiet_run: SimulationResult, name: str
 ) -> None:

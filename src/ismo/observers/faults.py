@@ -254,7 +254,7 @@ class FaultStateMachine:
         faults = 0
         try:
             if self._kl:
-                faults = self._interval_rules(tk, gap, q)
+                faults = self._interval_rules(k, tk, gap, q)
             elif self._interval_used != self.dt:
                 # A first sample (after a (re)set) has no interval: the nominal one.
                 self._set_interval(self.dt)
@@ -321,14 +321,18 @@ class FaultStateMachine:
         self._command(tau)
         return int(faults)
 
-    def _interval_rules(self, tk: float, gap: int, q: FloatArray) -> int:
+    def _interval_rules(self, k: int, tk: float, gap: int, q: FloatArray) -> int:
         """Integrate the interval since the last sample, or reset after a long gap.
 
-        Every interval up to ``max_gap`` is integrated by the observer over its own
-        length t_k − t_{k−1} (:meth:`_set_interval`): uneven intervals, jitter and
-        dropped ticks are normal input. An interval of more than
-        :data:`GAP_FLAG_TICKS` ticks is flagged ``GAP`` (the positions in between were not
-        seen); a longer one than ``max_gap`` re-initialises the observer at q_k.
+        Every interval up to ``max_gap`` is integrated over its own length
+        t_k − t_{k−1}: uneven intervals, jitter and dropped ticks are normal input. An
+        interval of ``gap`` = round((t_k − t_{k−1})/dt) ticks is run as ``gap`` steps of
+        (t_k − t_{k−1})/gap each (:meth:`_set_interval`), the ones in between on q
+        interpolated linearly with τ held (what was not logged), so that the model is
+        evaluated at the tick rate. An interval of more than :data:`GAP_FLAG_TICKS` ticks
+        is flagged ``GAP`` (the positions in between were not seen); one longer than
+        ``max_gap`` re-initialises the observer at q_k. The caller has stored the last
+        sample's q and τ in ``_q_last``/``_tau_last`` when ``gap`` > 1.
         """
         interval = tk - self._t_last
         if interval > self.fault_settings.max_gap:
@@ -337,13 +341,25 @@ class FaultStateMachine:
             self._reset(q, **self._initial_for_restart())
             self._arm_startup()
             return int(Fault.RESET)
+        n = max(1, gap)
+        h = interval / n
         dt = self.dt
-        if abs(interval - dt) <= _SAME_INTERVAL * dt:
-            interval = dt  # a uniform log's rounding noise is not a new interval
-        if interval != self._interval_used:
-            self._set_interval(interval)
-            self._interval_used = interval
-        return int(Fault.GAP) if gap > GAP_FLAG_TICKS else 0
+        if abs(h - dt) <= _SAME_INTERVAL * dt:
+            h = dt  # a uniform log's rounding noise is not a new interval
+        if h != self._interval_used:
+            self._set_interval(h)
+            self._interval_used = h
+        if n > 1:
+            buf = self._scratch
+            q0 = self._q_last.copy()
+            for j in range(1, n):
+                qj = q0 + (j / n) * (q - q0)
+                if not self._screens_inside:
+                    qj = self._screen(qj)[0]
+                self._observe(k, self._kl == 0, qj, None, buf[0], buf[1], buf[2])
+                self._command(self._tau_last)
+                self._kl += 1
+        return int(Fault.GAP) if n > GAP_FLAG_TICKS else 0
 
     def _set_interval(self, interval: float) -> None:
         """Make the next ``_observe`` integrate over ``interval`` [s] (observers override)."""
