@@ -618,13 +618,13 @@ def test_estimate_without_gains_designs_them_for_the_robot_once_and_says_so(
     designs: list[object] = []
     run_design = gc.run_default_design
     monkeypatch.setattr(
-        gc, "run_default_design", lambda r, d: designs.append(d) or run_design(r, d)
+        gc, "run_default_design", lambda r, d, b=None: designs.append(d) or run_design(r, d, b)
     )
     argv = ["estimate", *PANDA, "--preset", "franka", "--log", str(franka_log)]
     outs = [tmp_path / f"{k}.csv" for k in ("first", "again", "file", "paper")]
     assert main([*argv, "--out", str(outs[0])]) == 0
     first = _gains_line(capsys.readouterr().out)
-    (entry,) = cache.iterdir()
+    (entry,) = cache.glob("gains-*")
     # The design set: the contact force, plus the residual a first pass measured on the
     # log, and the sensor read off it (ismo.io.gain_cache.default_gains(log=)).
     design = (
@@ -824,7 +824,9 @@ def test_repaired_log_and_momentum_options(bare, panda_run, tmp_path, capsys):
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert "timestamps: dropped 1 repeated sample(s)" in cap.out
-    log = read_log(dup, bare, resample=False, repair_timestamps=True)
+    # Without HOW the repair of a log with velocities times it from them (and says so).
+    assert "rebuilt from the velocity" in cap.out
+    log = read_log(dup, bare, resample=False, repair_timestamps="auto")
     obs = ismo.make_observer("momentum", bare, dt=log.dt, gains=50.0)
     ref = obs.estimate(log.q, log.tau, t=log.t, v=log.velocity)
     with np.load(out) as z:

@@ -25,9 +25,9 @@ def designs(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> list[str]:
     monkeypatch.setenv(gc.CACHE_ENV, str(tmp_path / "cache"))
     calls: list[str] = []
 
-    def counted(robot, design):  # type: ignore[no-untyped-def]
+    def counted(robot, design, bounds=None):  # type: ignore[no-untyped-def]
         calls.append(design.key)
-        return run_default_design(robot, design)
+        return run_default_design(robot, design, bounds)
 
     monkeypatch.setattr(gc, "run_default_design", counted)
     return calls
@@ -63,7 +63,9 @@ def test_cache_hit_returns_the_same_gains_without_designing(
     assert first.path.name == f"gains-paper_arm-{first.design.key[:16]}.toml"
     assert load_report(first.path).gains == first.gains == load_gains(first.path)
     assert first.design.frames == ("payload",)
-    assert not [p for p in first.path.parent.iterdir() if p != first.path]  # no temporary
+    # No temporary: the gains and the robot's bounds (shared by its designs) only.
+    others = [p for p in first.path.parent.iterdir() if p != first.path]
+    assert [p.name.split("-")[0] for p in others] == ["bounds"]
     second = gc.default_gains(arm, 1e-3)
     assert len(designs) == 1 and second.cached and second.path == first.path
     assert second.gains == first.gains
@@ -137,7 +139,9 @@ def test_interrupted_write_leaves_no_entry(
     monkeypatch.setattr(gc, "save_report", interrupted)
     with pytest.raises(KeyboardInterrupt):
         gc.default_gains(arm, 1e-3)
-    assert list((tmp_path / "cache").iterdir()) == []
+    # No gains entry (the bounds, written whole before the design, may stay).
+    assert not list((tmp_path / "cache").glob("gains-*"))
+    assert not [p for p in (tmp_path / "cache").iterdir() if not p.name.startswith("bounds-")]
 
 
 def test_cache_false_designs_and_writes_nothing(
@@ -170,3 +174,30 @@ def test_a_directory_argument_overrides_the_environment(
 ) -> None:
     res = gc.default_gains(arm, 1e-3, directory=tmp_path / "here")
     assert res.path is not None and res.path.parent == tmp_path / "here"
+
+
+def test_designs_of_one_robot_share_its_cached_bounds(
+    arm: Robot, designs: list[str], tmp_path
+) -> None:
+    import ismo.design.bounds as db
+
+    computed: list[int] = []
+    real = db.compute_bounds
+
+    def counting(*a, **k):  # type: ignore[no-untyped-def]
+        computed.append(1)
+        return real(*a, **k)
+
+    import pytest as _pytest
+
+    with _pytest.MonkeyPatch.context() as mp:
+        mp.setattr(db, "compute_bounds", counting)
+        a = gc.default_gains(arm, 1e-3)
+        b = gc.default_gains(arm, 2e-3)  # another design (dt), the same bounds
+    assert len(designs) == 2 and a.gains != b.gains
+    assert len(computed) == 1
+    (entry,) = (tmp_path / "cache").glob("bounds-*.toml")
+    from ismo.design.bounds import compute_bounds
+    from ismo.io.config import load_bounds
+
+    assert load_bounds(entry) == compute_bounds(arm, samples=a.design.samples, seed=a.design.seed)

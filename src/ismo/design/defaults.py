@@ -34,6 +34,7 @@ from ismo.design.sets import Box, ContactForce
 from ismo.errors import InvalidParameterError, UnsupportedModelError
 
 if TYPE_CHECKING:
+    from ismo.design.bounds import DynamicsBounds
     from ismo.design.report import DesignReport
     from ismo.model.robot import Robot
 
@@ -43,6 +44,7 @@ __all__ = [
     "DESIGN_DT_DIGITS",
     "DESIGN_FORMAT",
     "DefaultDesign",
+    "bounds_key",
     "default_design",
     "design_key",
     "is_paper_arm",
@@ -368,8 +370,25 @@ def default_design(
     )
 
 
-def run_default_design(robot: Robot, design: DefaultDesign) -> DesignReport:
+def bounds_key(robot: Robot, design: DefaultDesign) -> str:
+    """Hash of what the design's dynamics bounds depend on [hex SHA-256].
+
+    The design key without dt, the disturbance set and the sensor: the model, its
+    limits, the sampling, the design code and the versions. Logs of one robot share the
+    bounds (the slow part of a design: about 5 s on a Panda) even where their residual
+    boxes give each its own gains.
+    """
+    return design_key(
+        robot, dt=0.0, frames=(), contact_force=0.0, samples=design.samples, seed=design.seed
+    )
+
+
+def run_default_design(
+    robot: Robot, design: DefaultDesign, bounds: DynamicsBounds | None = None
+) -> DesignReport:
     """Run ``design`` (not Table V) on ``robot``: :func:`~ismo.design.rule.design_report`.
+
+    ``bounds``: the dynamics bounds of the design's sampling, if already computed.
 
     Raises:
         InvalidParameterError: ``design`` is Table V, which is not designed.
@@ -391,4 +410,5 @@ def run_default_design(robot: Robot, design: DefaultDesign) -> DesignReport:
         seed=design.seed,
         quantization=design.quantization,
         position_noise=design.position_noise,
+        bounds=bounds,
     )

@@ -33,12 +33,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ismo.design.defaults import DefaultDesign, default_design, is_paper_arm, run_default_design
+from ismo.design.defaults import (
+    DefaultDesign,
+    bounds_key,
+    default_design,
+    is_paper_arm,
+    run_default_design,
+)
 from ismo.design.sensor import estimate_sensor
-from ismo.io.config import load_report, save_report
+from ismo.io.config import load_bounds, load_report, save_bounds, save_report
 from ismo.observers.gains import ISMOGains
 
 if TYPE_CHECKING:
+    from ismo.design.bounds import DynamicsBounds
     from ismo.design.report import DesignReport
     from ismo.io.logs import Log
     from ismo.model.robot import Robot
@@ -114,6 +121,41 @@ class DefaultGains:
         else:
             parts.append(f"designed in {self.seconds:.1f} s, {self.note}")
         return f"designed for {d.robot} ({'; '.join(parts)})"
+
+
+def _bounds(
+    robot: Robot, design: DefaultDesign, directory: str | Path | None, cache: bool
+) -> DynamicsBounds:
+    """The design's dynamics bounds, from the cache (``bounds-<model>-<key>.toml``) or new.
+
+    They depend on the model and the sampling only (:func:`~ismo.design.defaults.bounds_key`),
+    so every log of a robot shares them; unreadable entries are computed and written again.
+    """
+    from ismo.design.bounds import compute_bounds
+
+    slug = cache_path(robot, design, directory).name.split("-")[1]
+    where = Path(directory) if directory is not None else cache_dir()
+    path = where / f"bounds-{slug}-{bounds_key(robot, design)[:16]}.toml"
+    if cache:
+        try:
+            return load_bounds(path)
+        except Exception:  # noqa: BLE001 - as for the gains: compute and write again
+            pass
+    bounds = compute_bounds(robot, samples=design.samples, seed=design.seed)
+    if cache:
+        from ismo.io.logs import _temporary
+
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = _temporary(path)
+            try:
+                save_bounds(bounds, tmp)
+                os.replace(tmp, path)
+            finally:
+                tmp.unlink(missing_ok=True)
+        except OSError:
+            pass  # the gains' own write reports an unwritable cache
+    return bounds
 
 
 def _atomic_save_report(report: DesignReport, path: Path) -> None:
@@ -216,7 +258,7 @@ def default_gains(
     if on_design is not None:
         on_design(design)
     start = time.perf_counter()
-    report = run_default_design(robot, design)
+    report = run_default_design(robot, design, _bounds(robot, design, directory, cache))
     seconds = time.perf_counter() - start
     if not cache:
         return DefaultGains(report.gains, design, None, False, seconds, "not cached (cache=False)")
