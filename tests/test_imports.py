@@ -31,7 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("ismo.sim",),
     ("ismo.io",),
     ("ismo.identification",),
-    ("ismo.reproduce",),
+    ("ismo.reproduce", "ismo.batch"),
     ("ismo",),
     ("ismo.cli", "ismo.__main__"),
 )

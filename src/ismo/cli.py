@@ -717,6 +717,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bounds)
     _add_identify(sub)
     _add_excite(sub)
+    from ismo.batch.cli import add_parser as add_batch_parser
+
+    add_batch_parser(sub)
     return parser
 
 
@@ -731,7 +734,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     try:
-        args = parser.parse_args(None if argv is None else list(argv))
+        args, extra = parser.parse_known_args(None if argv is None else list(argv))
+        if hasattr(args, "forwarded"):  # ismo batch hands the single-log options on
+            args.forwarded = extra
+        elif extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # argparse: 0 for --help/--version, 2 for bad usage
         return int(exc.code) if isinstance(exc.code, int) else 2
     try:
@@ -1002,6 +1009,16 @@ def _default_out(log_path: Path) -> Path:
 
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
+    estimate_from_args(args)
+    return 0
+
+
+def estimate_from_args(args: argparse.Namespace) -> tuple[ObserverResult, Log, Path]:
+    """Do what ``ismo estimate`` does with its parsed options; ``ismo batch`` runs this.
+
+    Returns:
+        The estimates, the log they were made from and the output file written.
+    """
     from ismo.io.logs import write_estimates
 
     # Cheap checks first: a typo must not cost reading a large log.
@@ -1052,7 +1069,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
             title=f"{observer.name or type(observer).__name__} estimates from {args.log.name}",
         )
         print(f"figure: {fig}")
-    return 0
+    return result, log, path
 
 
 def _print_validity(result: ObserverResult) -> None:
@@ -1295,6 +1312,16 @@ def _add_identify(sub: Any) -> None:
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
+    identify_from_args(args)
+    return 0
+
+
+def identify_from_args(args: argparse.Namespace) -> Any:
+    """Do what ``ismo identify`` does with its parsed options; ``ismo batch`` runs this.
+
+    Returns:
+        The :class:`ismo.identification.identify.IdentificationResult` written.
+    """
     from ismo.identification.identify import IdentificationSettings, identify
     from ismo.identification.urdf import write_urdf
     from ismo.io.config import save_friction
@@ -1348,7 +1375,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if args.plot is not None:
         _plot_identification(res, log, args.plot)
         print(f"wrote {args.plot}")
-    return 0
+    return res
 
 
 def _plot_identification(res: Any, log: Any, path: Path) -> None:
