@@ -52,44 +52,107 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         allow_abbrev=False,
     )
     p.add_argument("task", choices=[*TASKS, "report"], help="the task, or report")
-    p.add_argument("folder", nargs="?", default=None, metavar="DIR",
-                   help="report: the batch's output folder")  # fmt: skip
-    p.add_argument("--logs", default=None, metavar="PATTERN|LISTFILE",
-                   help="the logs: a glob pattern (quoted) or fsspec URL pattern "
-                   "(memory://, s3://...), or a list file (.lst, .list, .txt; one per line)")  # fmt: skip
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="output folder (path or fsspec URL)")  # fmt: skip
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
-                   "(default: a LocalCluster on this machine)")  # fmt: skip
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes, one thread each (default: the CPU count)")  # fmt: skip
-    p.add_argument("--robots", default=None, metavar="TABLE.toml",
-                   help="robot per log: [robot.NAME] tables with logs = 'PATTERN' and "
-                   "options = '--robot panda ...' (first match wins)")  # fmt: skip
-    p.add_argument("--strict", action="store_true",
-                   help="exit 1 if any log failed (default: 0; the errors are in the summary)")  # fmt: skip
-    p.add_argument("--format", default="csv", choices=["csv", "npz"], dest="output_format",
-                   help="format of the estimates (default: csv)")  # fmt: skip
-    p.add_argument("--observers", nargs="+", default=None, metavar="NAME",
-                   help="sweep: the observers (ismo, momentum, ...)")  # fmt: skip
-    p.add_argument("--delays", nargs="+", type=float, default=None, metavar="S",
-                   help="sweep: the delays [s] (default: each observer's own)")  # fmt: skip
-    p.add_argument("--free-motion", default=None, metavar="PATTERN",
-                   help="identify: each robot's free-motion logs (default: all its logs)")  # fmt: skip
-    p.add_argument("--contact-free", default=None, metavar="PATTERN",
-                   help="detect: the contact-free logs the thresholds are calibrated on "
-                   "(default: all the robot's logs)")  # fmt: skip
-    p.add_argument("--k", type=float, default=5.0, metavar="X",
-                   help="detect: threshold in multiples of the contact-free RMS [-] (default: 5)")  # fmt: skip
-    p.add_argument("--skip", type=float, default=0.5, metavar="S",
-                   help="detect: start-up time of each log left out of the calibration [s] "
-                   "(default: 0.5)")  # fmt: skip
-    p.add_argument("--floor", type=float, default=0.1, metavar="NM",
-                   help="detect: smallest threshold [N m] (default: 0.1)")  # fmt: skip
-    p.add_argument("--plot", default=None, metavar="FIGURE",
-                   help="report: the fleet figure (default DIR/fleet.png); a task: each "
-                   "log's figure, named DIR/<log>_estimates with this suffix")  # fmt: skip
+    p.add_argument(
+        "folder", nargs="?", default=None, metavar="DIR", help="report: the batch's output folder"
+    )
+    p.add_argument(
+        "--logs",
+        default=None,
+        metavar="PATTERN|LISTFILE",
+        help="the logs: a glob pattern (quoted) or fsspec URL pattern "
+        "(memory://, s3://...), or a list file (.lst, .list, .txt; one per "
+        "line)",
+    )
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (path or fsspec URL)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
+        "(default: a LocalCluster on this machine)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="local worker processes, one thread each (default: the CPU count)",
+    )
+    p.add_argument(
+        "--robots",
+        default=None,
+        metavar="TABLE.toml",
+        help="robot per log: [robot.NAME] tables with logs = 'PATTERN' and "
+        "options = '--robot panda ...' (first match wins)",
+    )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 if any log failed (default: 0; the errors are in the summary)",
+    )
+    p.add_argument(
+        "--format",
+        default="csv",
+        choices=["csv", "npz"],
+        dest="output_format",
+        help="format of the estimates (default: csv)",
+    )
+    p.add_argument(
+        "--observers",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="sweep: the observers (ismo, momentum, ...)",
+    )
+    p.add_argument(
+        "--delays",
+        nargs="+",
+        type=float,
+        default=None,
+        metavar="S",
+        help="sweep: the delays [s] (default: each observer's own)",
+    )
+    p.add_argument(
+        "--free-motion",
+        default=None,
+        metavar="PATTERN",
+        help="identify: each robot's free-motion logs (default: all its logs)",
+    )
+    p.add_argument(
+        "--contact-free",
+        default=None,
+        metavar="PATTERN",
+        help="detect: the contact-free logs the thresholds are calibrated on "
+        "(default: all the robot's logs)",
+    )
+    p.add_argument(
+        "--k",
+        type=float,
+        default=5.0,
+        metavar="X",
+        help="detect: threshold in multiples of the contact-free RMS [-] (default: 5)",
+    )
+    p.add_argument(
+        "--skip",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="detect: start-up time of each log left out of the calibration [s] (default: 0.5)",
+    )
+    p.add_argument(
+        "--floor",
+        type=float,
+        default=0.1,
+        metavar="NM",
+        help="detect: smallest threshold [N m] (default: 0.1)",
+    )
+    p.add_argument(
+        "--plot",
+        default=None,
+        metavar="FIGURE",
+        help="report: the fleet figure (default DIR/fleet.png); a task: each "
+        "log's figure, named DIR/<log>_estimates with this suffix",
+    )
     p.set_defaults(func=run, forwarded=[])
     return p
 
@@ -133,7 +196,8 @@ def run(args: argparse.Namespace) -> int:
             name="--workers",
             value=args.workers,
         )
-    from ismo.batch.engine import SUMMARY_FILE, _join, run as run_batch
+    from ismo.batch.engine import SUMMARY_FILE, join_url
+    from ismo.batch.engine import run as run_batch
 
     forwarded = list(args.forwarded)
     if args.plot is not None:
@@ -160,6 +224,8 @@ def run(args: argparse.Namespace) -> int:
     failed = logs[logs["status"] != "ok"]
     for _, row in failed.iterrows():
         print(f"failed: {row['log']}: {row['error']}")
-    print(f"summary: {_join(args.out, SUMMARY_FILE)} ({len(logs) - len(failed)} ok, "
-          f"{len(failed)} failed)")  # fmt: skip
+    print(
+        f"summary: {join_url(args.out, SUMMARY_FILE)} ({len(logs) - len(failed)} ok, "
+        f"{len(failed)} failed)"
+    )
     return 1 if args.strict and len(failed) else 0

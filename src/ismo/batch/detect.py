@@ -1,8 +1,8 @@
 """Contacts in a batch's estimates: thresholds calibrated per robot, then detection per log.
 
 Both steps run on Dask workers on the estimate files the batch wrote, with
-:class:`ismo.detection.ContactDetector` (:meth:`~ismo.detection.ContactDetector.from_contact_free_run`
-for the thresholds, :meth:`~ismo.detection.ContactDetector.detect` for the contacts).
+:class:`ismo.detection.ContactDetector`: ``from_contact_free_run`` for the thresholds,
+``detect`` for the contacts.
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ __all__ = ["calibrate", "contacts_path", "detect_contacts"]
 
 
 def _read(url: str) -> Any:
-    from ismo.batch.engine import _fs, _is_local
+    from ismo.batch.files import fs_of, is_local
     from ismo.io.logs import read_estimates
 
-    fs, path = _fs(url)
-    if _is_local(fs):
+    fs, path = fs_of(url)
+    if is_local(fs):
         return read_estimates(path)
     import tempfile
 
@@ -73,7 +73,7 @@ def detect_contacts(output: str, calibration: dict[str, Any]) -> tuple[int, dict
     Returns:
         The number of contacts and each joint's threshold [N m].
     """
-    from ismo.batch.engine import _write_atomic
+    from ismo.batch.files import write_atomic
     from ismo.detection import ContactDetector
 
     res = _read(output)
@@ -86,8 +86,6 @@ def detect_contacts(output: str, calibration: dict[str, Any]) -> tuple[int, dict
     for (start, end), onset, joints in zip(
         report.intervals, report.onsets, report.joints, strict=True
     ):
-        lines.append(
-            f"{start!r},{end!r},{onset!r},{';'.join(names[j] for j in joints)}"
-        )
-    _write_atomic(contacts_path(output), ("\n".join(lines) + "\n").encode())
+        lines.append(f"{start!r},{end!r},{onset!r},{';'.join(names[j] for j in joints)}")
+    write_atomic(contacts_path(output), ("\n".join(lines) + "\n").encode())
     return len(report.intervals), {n: float(x) for n, x in zip(names, thr, strict=True)}

@@ -36,14 +36,21 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from ismo.batch.files import (
+    SUMMARY_FILE,
+    fs_of,
+    input_hash,
+    is_local,
+    join_url,
+    url_of,
+    write_atomic,
+)
 from ismo.errors import InvalidParameterError, IsmoError, MissingDependencyError
 
 __all__ = ["COMMAND_MODULE", "SUMMARY_FILE", "TASKS", "Job", "Progress", "run", "run_job"]
 
 #: The module of the ``ismo`` console script, whose functions the jobs run.
 COMMAND_MODULE = "ismo.cli"
-#: The summary's file name inside the output folder.
-SUMMARY_FILE = "summary.parquet"
 #: The folder of the per-job records (input and settings hash, summary rows).
 RECORDS = ".ismo-batch"
 #: The batch's tasks and the single-log command whose options each takes.
@@ -55,35 +62,6 @@ TASKS: Mapping[str, str] = {
 }
 #: Suffixes of a list file (one log per line) rather than a log.
 LIST_SUFFIXES = (".lst", ".list", ".txt")
-_CHUNK = 1 << 22
-
-
-def _fsspec() -> Any:
-    try:
-        import fsspec
-    except ModuleNotFoundError:
-        raise MissingDependencyError(
-            "ismo batch needs fsspec and dask[distributed]; pip install 'ismo[batch]'."
-        ) from None
-    return fsspec
-
-
-def _fs(url: str) -> tuple[Any, str]:
-    """The fsspec file system of ``url`` and the path on it."""
-    fs, path = _fsspec().core.url_to_fs(url)
-    return fs, path
-
-
-def _is_local(fs: Any) -> bool:
-    return "file" in (fs.protocol if isinstance(fs.protocol, tuple) else (fs.protocol,))
-
-
-def _url(fs: Any, path: str) -> str:
-    return path if _is_local(fs) else str(fs.unstrip_protocol(path))
-
-
-def _join(url: str, *parts: str) -> str:
-    return "/".join([url.rstrip("/"), *parts])
 
 
 # -- jobs -------------------------------------------------------------------------------------
@@ -127,7 +105,7 @@ class Job:
     def record(self) -> str:
         """URL of this job's record: input and settings hash and its summary rows."""
         rel = self.output[len(self.out) :].lstrip("/")
-        return _join(self.out, RECORDS, f"{rel}.json")
+        return join_url(self.out, RECORDS, f"{rel}.json")
 
 
 def settings_hash(task: str, command: str, argv: Sequence[str], version: str) -> str:
@@ -136,27 +114,6 @@ def settings_hash(task: str, command: str, argv: Sequence[str], version: str) ->
         {"task": task, "command": command, "argv": list(argv), "ismo": version}, sort_keys=True
     )
     return hashlib.sha256(blob.encode()).hexdigest()
-
-
-def input_hash(url: str) -> str:
-    """SHA-256 [hex] of a log's bytes (of every file, and its name, in a log folder)."""
-    fs, path = _fs(url)
-    h = hashlib.sha256()
-    if fs.isdir(path):
-        files = sorted(p for p in fs.find(path) if not fs.isdir(p))
-        for p in files:
-            h.update(PurePosixPath(p).relative_to(PurePosixPath(path)).as_posix().encode())
-            h.update(b"\0")
-            _hash_file(fs, p, h)
-    else:
-        _hash_file(fs, path, h)
-    return h.hexdigest()
-
-
-def _hash_file(fs: Any, path: str, h: Any) -> None:
-    with fs.open(path, "rb") as f:
-        while chunk := f.read(_CHUNK):
-            h.update(chunk)
 
 
 # -- capture of the command's printing, per thread --------------------------------------------
@@ -252,8 +209,8 @@ class Outcome:
 
 
 def _read_record(job: Job, digest: str) -> list[dict[str, Any]] | None:
-    fs, path = _fs(job.record)
-    out_fs, out_path = _fs(job.output)
+    fs, path = fs_of(job.record)
+    out_fs, out_path = fs_of(job.output)
     try:
         if not (fs.exists(path) and out_fs.exists(out_path)):
             return None
@@ -268,16 +225,6 @@ def _read_record(job: Job, digest: str) -> list[dict[str, Any]] | None:
     return list(record["rows"])
 
 
-def _write_atomic(url: str, data: bytes) -> None:
-    fs, path = _fs(url)
-    parent = path.rsplit("/", 1)[0]
-    fs.makedirs(parent, exist_ok=True)
-    tmp = f"{path}.{os.getpid()}.{threading.get_ident()}.tmp"
-    with fs.open(tmp, "wb") as f:
-        f.write(data)
-    fs.mv(tmp, path)
-
-
 @contextlib.contextmanager
 def _staged(job: Job) -> Iterator[tuple[Path, Path, Path | None, dict[str, Path]]]:
     """Local paths for the command: the log, the output, the figure and extra outputs.
@@ -286,9 +233,10 @@ def _staged(job: Job) -> Iterator[tuple[Path, Path, Path | None, dict[str, Path]
     temporary folder and the outputs written there are put in place at the end (each
     under a temporary name, then moved: an interrupted upload leaves no partial file).
     """
-    fs, path = _fs(job.log)
-    if _is_local(fs):
+    fs, path = fs_of(job.log)
+    if is_local(fs):
         extra = {opt: Path(u) for opt, u in job.extra_outputs}
+        Path(job.output).parent.mkdir(parents=True, exist_ok=True)
         yield Path(path), Path(job.output), (Path(job.plot) if job.plot else None), extra
         return
     with tempfile.TemporaryDirectory(prefix="ismo-batch-") as tmp:
@@ -308,7 +256,7 @@ def _staged(job: Job) -> Iterator[tuple[Path, Path, Path | None, dict[str, Path]
         yield local_log, targets["out"][1], plot, extra
         for url, local in targets.values():
             if local.exists():
-                _write_atomic(url, local.read_bytes())
+                write_atomic(url, local.read_bytes())
 
 
 def run_job(job: Job) -> Outcome:
@@ -364,7 +312,7 @@ def run_job(job: Job) -> Outcome:
             row["run_time"] = elapsed
             row["input_hash"] = digest
         record = {"input_hash": digest, "settings_hash": job.settings_hash, "rows": rows}
-        _write_atomic(job.record, json.dumps(record, allow_nan=True).encode())
+        write_atomic(job.record, json.dumps(record, allow_nan=True).encode())
         return Outcome(rows)
     except Exception as exc:  # a bad log is a summary row, never the batch's end
         row = {
@@ -393,17 +341,17 @@ def expand_logs(logs: str | Sequence[str]) -> tuple[list[str], str]:
     """
     if isinstance(logs, (str, os.PathLike)):
         text = os.fspath(logs)
-        fs, path = _fs(text)
+        fs, path = fs_of(text)
         if path.endswith(LIST_SUFFIXES) and fs.isfile(path):
             with fs.open(path, "r") as f:
                 listed = [ln.strip() for ln in f.read().splitlines()]
             found = [ln for ln in listed if ln and not ln.startswith("#")]
             root = None
         else:
-            found = [_url(fs, p) for p in sorted(fs.glob(path))] if _has_magic(path) else [text]
+            found = [url_of(fs, p) for p in sorted(fs.glob(path))] if _has_magic(path) else [text]
             if not _has_magic(path) and not fs.exists(path):
                 found = []
-            root = _url(fs, _static_root(path)) if _has_magic(path) else None
+            root = url_of(fs, _static_root(path)) if _has_magic(path) else None
     else:
         found, root = [os.fspath(x) for x in logs], None
     found = sorted(dict.fromkeys(found))
@@ -415,9 +363,9 @@ def expand_logs(logs: str | Sequence[str]) -> tuple[list[str], str]:
             value=logs,
         )
     if root is None:
-        parents = [PurePosixPath(_fs(u)[1]).parent.as_posix() for u in found]
+        parents = [PurePosixPath(fs_of(u)[1]).parent.as_posix() for u in found]
         common = os.path.commonpath(parents) if len(set(parents)) > 1 else parents[0]
-        root = _url(_fs(found[0])[0], common)
+        root = url_of(fs_of(found[0])[0], common)
     return found, root
 
 
@@ -436,8 +384,8 @@ def _static_root(pattern: str) -> str:
 
 
 def _key(log: str, root: str) -> str:
-    path = PurePosixPath(_fs(log)[1])
-    base = PurePosixPath(_fs(root)[1])
+    path = PurePosixPath(fs_of(log)[1])
+    base = PurePosixPath(fs_of(root)[1])
     try:
         rel = path.relative_to(base)
     except ValueError:
@@ -463,7 +411,7 @@ def robot_options(
         else:
             pattern, options = entry["logs"], entry["options"]
         opts = shlex.split(options) if isinstance(options, str) else [str(o) for o in options]
-        targets = (key, log, PurePosixPath(_fs(log)[1]).name)
+        targets = (key, log, PurePosixPath(fs_of(log)[1]).name)
         if any(fnmatch.fnmatch(t, pattern) for t in targets):
             return (name if not isinstance(entry, str) else _robot_name(opts)), opts
     return None, []
@@ -485,7 +433,7 @@ def load_robot_table(url: str) -> dict[str, Any]:
     """
     import tomllib
 
-    fs, path = _fs(url)
+    fs, path = fs_of(url)
     with fs.open(path, "rb") as f:
         data = tomllib.load(f)
     table = data.get("robot")
@@ -557,8 +505,9 @@ def plan(
     output_format: str = "csv",
     free_motion: str | None = None,
 ) -> list[Job]:
-    """The jobs of a batch: one per log (per observer × delay for ``sweep``; per robot for
-    ``identify``), each with its options checked by the command's own parser.
+    """The jobs of a batch, each with its options checked by the command's own parser.
+
+    One job per log; per log, observer and delay for ``sweep``; per robot for ``identify``.
 
     Raises:
         InvalidParameterError: an unknown task, no logs, or options the command refuses.
@@ -625,8 +574,19 @@ def plan(
             if delay is not None:
                 job_argv += ["--delay", repr(float(delay))]
             jobs.append(
-                _job(task, command, log, key, name, job_argv, out, stem, output_format,
-                     plot_suffix, __version__)  # fmt: skip
+                _job(
+                    task,
+                    command,
+                    log,
+                    key,
+                    name,
+                    job_argv,
+                    out,
+                    stem,
+                    output_format,
+                    plot_suffix,
+                    __version__,
+                )  # fmt: skip
             )
     if task == "identify":
         for name, members in by_robot.items():
@@ -634,14 +594,23 @@ def plan(
             if not chosen:
                 continue
             log, key, opts = chosen[0]
-            out_file = _join(out, f"{name}.urdf")
-            extra = ((("--friction-out", _join(out, f"{name}_friction.toml")),)
+            out_file = join_url(out, f"{name}.urdf")
+            extra = ((("--friction-out", join_url(out, f"{name}_friction.toml")),)
                      if friction is not None else ())  # fmt: skip
             shash = settings_hash(task, command, [*opts, *(e[0] for e in extra)], __version__)
             jobs.append(
-                Job(task, log, key, name, tuple(opts), out, out_file,
-                    _join(out, f"{name}_fit{plot_suffix}") if plot_suffix else None, shash,
-                    extra)  # fmt: skip
+                Job(
+                    task,
+                    log,
+                    key,
+                    name,
+                    tuple(opts),
+                    out,
+                    out_file,
+                    join_url(out, f"{name}_fit{plot_suffix}") if plot_suffix else None,
+                    shash,
+                    extra,
+                )  # fmt: skip
             )
     for job in jobs:
         probe = list(job.argv)
@@ -682,8 +651,8 @@ def _job(
         robot=robot,
         argv=tuple(argv),
         out=out,
-        output=_join(out, f"{stem}_estimates.{output_format}"),
-        plot=_join(out, f"{stem}_estimates{plot_suffix}") if plot_suffix else None,
+        output=join_url(out, f"{stem}_estimates.{output_format}"),
+        plot=join_url(out, f"{stem}_estimates{plot_suffix}") if plot_suffix else None,
         settings_hash=shash,
     )
 
@@ -839,12 +808,12 @@ def run(
             client.close()
             if cluster is not None:
                 cluster.close()
-    result = summary.write_summary(rows, _join(out_url, SUMMARY_FILE))
+    result = summary.write_summary(rows, join_url(out_url, SUMMARY_FILE))
     failed = sum(o.failed for o in outcomes)
     if strict and failed:
         raise IsmoError(
             f"{failed} of {len(jobs)} jobs failed (--strict); their errors are in "
-            f"{_join(out_url, SUMMARY_FILE)}."
+            f"{join_url(out_url, SUMMARY_FILE)}."
         )
     return result if as_arrow else result.to_pandas()
 
@@ -899,8 +868,10 @@ def _detect(
             detect.calibrate, [j.output for j in free or members], k, skip, floor, pure=False
         )
     counted = client.gather(
-        [client.submit(detect.detect_contacts, j.output, thresholds[j.robot], pure=False)
-         for j in ok]  # fmt: skip
+        [
+            client.submit(detect.detect_contacts, j.output, thresholds[j.robot], pure=False)
+            for j in ok
+        ]  # fmt: skip
     )
     found = {j.output: c for j, c in zip(ok, counted, strict=True)}
     for row in rows:
@@ -909,4 +880,3 @@ def _detect(
             row["contacts"] = count
             row["threshold"] = per_joint.get(row.get("joint"))
     return rows
-

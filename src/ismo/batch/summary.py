@@ -50,8 +50,12 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     *((name, "int64", "samples with this fault bit set [-]") for name in FAULT_COLUMNS),
     ("reference_samples", "int64", "valid samples compared with the reference [-]"),
     ("bias", "float64", "mean of estimate - reference [N m]; NaN without a reference"),
-    ("rms", "float64", "RMS of estimate - reference without the bias [N m]; identify: the "
-     "validation (else train) RMS of the fit"),  # fmt: skip
+    (
+        "rms",
+        "float64",
+        "RMS of estimate - reference without the bias [N m]; identify: the "
+        "validation (else train) RMS of the fit",
+    ),  # fmt: skip
     ("contacts", "int64", "contacts found in the log (detect) [-]"),
     ("threshold", "float64", "the joint's contact threshold (detect) [N m]"),
     ("output", "string", "the output file"),
@@ -143,12 +147,12 @@ def write_summary(rows: Sequence[dict[str, Any]], url: str) -> Any:
     """Write the summary (Parquet, atomically) and return it as a ``pyarrow.Table``."""
     import pyarrow.parquet as pq
 
-    from ismo.batch.engine import _write_atomic
+    from ismo.batch.files import write_atomic
 
     t = table(rows)
     sink = _buffer()
     pq.write_table(t, sink)
-    _write_atomic(url, sink.getvalue().to_pybytes())
+    write_atomic(url, sink.getvalue().to_pybytes())
     return t
 
 
@@ -166,9 +170,9 @@ def read_summary(folder: str, *, as_arrow: bool = False) -> Any:
     """
     import pyarrow.parquet as pq
 
-    from ismo.batch.engine import SUMMARY_FILE, _fs, _join
+    from ismo.batch.files import SUMMARY_FILE, fs_of, join_url
 
-    fs, path = _fs(_join(folder, SUMMARY_FILE))
+    fs, path = fs_of(join_url(folder, SUMMARY_FILE))
     if not fs.exists(path):
         raise FileNotFoundError(
             f"{folder!r} has no {SUMMARY_FILE}; run `ismo batch TASK --logs ... --out "
@@ -214,17 +218,17 @@ def report(folder: str, *, plot: str | None = None, print_fn: Callable[[str], No
     Returns:
         The per-robot table (a pandas DataFrame).
     """
-    from ismo.batch.engine import _join
+    from ismo.batch.files import join_url
 
     df = read_summary(folder)
     fleet = fleet_table(df)
-    print_fn(f"summary: {_join(folder, 'summary.parquet')}: {len(df)} rows")
+    print_fn(f"summary: {join_url(folder, 'summary.parquet')}: {len(df)} rows")
     print_fn(fleet.to_string(float_format=lambda x: f"{x:.4g}"))
     failed = df[df["status"] != "ok"]
     for _, row in failed.iterrows():
         print_fn(f"failed: {row['key']}: {row['error']}")
     if plot != "":
-        path = plot or _join(folder, "fleet.png")
+        path = plot or join_url(folder, "fleet.png")
         _plot_fleet(df, path)
         print_fn(f"figure: {path}")
     return fleet
@@ -238,7 +242,7 @@ def _plot_fleet(df: Any, url: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ismo.batch.engine import _write_atomic
+    from ismo.batch.files import write_atomic
 
     ok = df[df["status"] == "ok"]
     logs = ok.drop_duplicates(["key", "observer", "delay"])
@@ -272,4 +276,4 @@ def _plot_fleet(df: Any, url: str) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format=url.rsplit(".", 1)[-1] if "." in url else "png", dpi=110)
     plt.close(fig)
-    _write_atomic(url, buf.getvalue())
+    write_atomic(url, buf.getvalue())
