@@ -152,15 +152,15 @@ def _captured() -> Iterator[io.StringIO]:
             if not isinstance(getattr(sys, name), _PerThread):
                 setattr(sys, name, _PerThread(getattr(sys, name)))
     buffer = io.StringIO()
-    streams = [sys.stdout, sys.stderr]
-    before = [getattr(s.local, "buffer", None) for s in streams]  # type: ignore[attr-defined]
+    streams: list[Any] = [sys.stdout, sys.stderr]
+    before = [getattr(s.local, "buffer", None) for s in streams]
     for s in streams:
-        s.local.buffer = buffer  # type: ignore[attr-defined]
+        s.local.buffer = buffer
     try:
         yield buffer
     finally:
         for s, b in zip(streams, before, strict=True):
-            s.local.buffer = b  # type: ignore[attr-defined]
+            s.local.buffer = b
 
 
 @functools.lru_cache(maxsize=1)
@@ -431,11 +431,16 @@ def load_robot_table(url: str) -> dict[str, Any]:
     Raises:
         InvalidParameterError: a missing key or no ``[robot.*]`` table.
     """
-    import tomllib
+    from ismo.errors import ConfigError
+    from ismo.io.config import tomllib
 
     fs, path = fs_of(url)
     with fs.open(path, "rb") as f:
-        data = tomllib.load(f)
+        raw = f.read()
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"--robots {url!r} is not valid UTF-8 TOML: {exc}.") from exc
     table = data.get("robot")
     if not isinstance(table, dict) or not table:
         raise InvalidParameterError(
