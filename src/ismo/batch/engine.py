@@ -201,11 +201,19 @@ class Outcome:
         rows: the summary rows (dicts of :data:`ismo.batch.summary.COLUMNS`).
         skipped: True when the record showed the job done with the same hashes.
         failed: True when the job's row carries an error.
+        started: wall-clock time the job started on its worker [s since the epoch].
+        finished: wall-clock time it ended [s since the epoch].
+        command_time: time in the single-log command's function [s] (0 if skipped).
+        worker: the worker process and thread, ``pid:thread``.
     """
 
     rows: list[dict[str, Any]]
     skipped: bool = False
     failed: bool = False
+    started: float = 0.0
+    finished: float = 0.0
+    command_time: float = 0.0
+    worker: str = ""
 
 
 def _read_record(job: Job, digest: str) -> list[dict[str, Any]] | None:
@@ -270,7 +278,10 @@ def run_job(job: Job) -> Outcome:
 
     __version__ = _version()
 
+    started = time.time()
+    worker = f"{os.getpid()}:{threading.get_ident()}"
     start = time.perf_counter()
+    command_time = 0.0
     base = {
         "log": job.log,
         "key": job.key,
@@ -285,7 +296,8 @@ def run_job(job: Job) -> Outcome:
         digest = input_hash(job.log)
         done = _read_record(job, digest)
         if done is not None:
-            return Outcome(done, skipped=True)
+            return Outcome(done, skipped=True, started=started, finished=time.time(),
+                           worker=worker)  # fmt: skip
         with _staged(job) as (log_path, out_path, plot_path, extra), _captured() as text:
             argv = [*job.argv, "--log", str(log_path), "--out", str(out_path)]
             if plot_path is not None:
@@ -295,11 +307,14 @@ def run_job(job: Job) -> Outcome:
             args = _parse(job.command, argv)
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
+                t0 = time.perf_counter()
                 if job.command == "estimate":
                     result, log, _ = _command().estimate_from_args(args)
+                    command_time = time.perf_counter() - t0
                     measured = summary.estimate_rows(result, log, args, _command().comparison)
                 else:
                     res = _command().identify_from_args(args)
+                    command_time = time.perf_counter() - t0
                     measured = summary.identify_rows(res, args)
         notes = "; ".join(dict.fromkeys(" ".join(str(w.message).split()) for w in caught))
         del text
@@ -313,7 +328,8 @@ def run_job(job: Job) -> Outcome:
             row["input_hash"] = digest
         record = {"input_hash": digest, "settings_hash": job.settings_hash, "rows": rows}
         write_atomic(job.record, json.dumps(record, allow_nan=True).encode())
-        return Outcome(rows)
+        return Outcome(rows, started=started, finished=time.time(), command_time=command_time,
+                       worker=worker)  # fmt: skip
     except Exception as exc:  # a bad log is a summary row, never the batch's end
         row = {
             **base,
@@ -322,7 +338,8 @@ def run_job(job: Job) -> Outcome:
             "run_time": time.perf_counter() - start,
             "input_hash": digest or None,
         }
-        return Outcome([row], failed=True)
+        return Outcome([row], failed=True, started=started, finished=time.time(),
+                       command_time=command_time, worker=worker)  # fmt: skip
 
 
 # -- building the jobs ------------------------------------------------------------------------
@@ -744,6 +761,7 @@ def run(
     strict: bool = False,
     as_arrow: bool = False,
     progress: Callable[[Progress], None] | None = None,
+    outcomes: list[Outcome] | None = None,
     **options: Any,
 ) -> Any:
     """Run a task over many logs on Dask and return the summary (also written to ``out``).
@@ -773,6 +791,7 @@ def run(
             any job failed.
         as_arrow: return a ``pyarrow.Table`` instead of a pandas DataFrame.
         progress: called with a :class:`Progress` after each job.
+        outcomes: if a list, the jobs' :class:`Outcome` (timing included) are appended.
         **options: more of the command's options by keyword (``robot="panda"``,
             ``observer="momentum"``, ``allow_gaps=True``), after ``argv``.
 
@@ -803,10 +822,12 @@ def run(
         link = dashboard(client)
         if progress is not None and link:
             print(f"batch: Dask dashboard at {link}", flush=True)
-        outcomes = _gather(client, jobs, state, progress)
-        rows = [r for o in outcomes for r in o.rows]
+        done = _gather(client, jobs, state, progress)
+        if outcomes is not None:
+            outcomes.extend(done)
+        rows = [r for o in done for r in o.rows]
         if task == "detect":
-            rows = _detect(client, jobs, outcomes, rows, contact_free, k, skip, floor)
+            rows = _detect(client, jobs, done, rows, contact_free, k, skip, floor)
     finally:
         if own:
             cluster = getattr(client, "cluster", None)
@@ -814,7 +835,7 @@ def run(
             if cluster is not None:
                 cluster.close()
     result = summary.write_summary(rows, join_url(out_url, SUMMARY_FILE))
-    failed = sum(o.failed for o in outcomes)
+    failed = sum(o.failed for o in done)
     if strict and failed:
         raise IsmoError(
             f"{failed} of {len(jobs)} jobs failed (--strict); their errors are in "
