@@ -244,6 +244,7 @@ def test_mistakes_are_refused_before_any_work(client, fleet, tmp_path):
         (dict(nosuch_option=1), "--nosuch-option"),
         (dict(log="x.csv"), "--log is set by ismo batch"),
         (dict(task="sweep"), "--observers"),
+        (dict(workers=2), "--workers sizes the local cluster"),
     ]
     for change, fragment in cases:
         kw = {"logs": pattern, "task": "estimate", "urdf": URDF, **change}

@@ -101,6 +101,7 @@ def make_fleet(folder: Path, n: int, duration: float) -> list[tuple[str, Path]]:
 def serial_loop(logs: list[tuple[str, Path]], out: Path) -> tuple[float, dict[str, bytes]]:
     """The single-log command over every log, one after the other, in this process."""
     outputs = {}
+    cpu = time.process_time()
     start = time.perf_counter()
     for name, path in logs:
         target = out / name / f"{path.stem}_estimates.csv"
@@ -113,7 +114,12 @@ def serial_loop(logs: list[tuple[str, Path]], out: Path) -> tuple[float, dict[st
                 sys.stdout, sys.stderr = old, olderr
         if code == 0:
             outputs[f"{name}/{path.stem}"] = target.read_bytes()
+    SERIAL_CPU.append(time.process_time() - cpu)
     return time.perf_counter() - start, outputs
+
+
+#: CPU time [s] of each serial loop (this process), for the load-independent figure.
+SERIAL_CPU: list[float] = []
 
 
 def comparable(df, out: Path):
@@ -280,8 +286,9 @@ def memory(work: Path, duration: float) -> dict[str, float]:
     return {str(k): float(v) for k, v in peaks.items()}
 
 
-def line(name: str, figure: str, target: str, met: bool) -> None:
-    print(f"  {name:<58} {figure:>26}   target {target:<22} {'met' if met else 'NOT MET'}")
+def line(name: str, figure: str, target: str, met: bool | None) -> None:
+    verdict = "" if met is None else "met" if met else "NOT MET"
+    print(f"  {name:<58} {figure:>26}   target {target:<22} {verdict}")
 
 
 def main_bench() -> int:
@@ -323,15 +330,22 @@ def main_bench() -> int:
         for name in ROBOTS:
             first = next(p for n, p in logs if n == name and p.stem.startswith("day"))
             serial_loop([(name, first)], work / "warm")
+        load0 = os.getloadavg()[0]
         t_serial, serial = serial_loop(logs, work / "serial")
-        print(f"serial loop: {t_serial:.1f} s ({len(serial)} outputs)")
+        print(f"serial loop: {t_serial:.1f} s ({len(serial)} outputs); load average "
+              f"{load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")  # fmt: skip
         client, cluster = local_client(2)
         outcomes: list = []
         try:
+            cpu0 = client.run(time.process_time)
+            load0 = os.getloadavg()[0]
             start = time.perf_counter()
             df = run(pattern, "estimate", client, out=work / "batch", robots=str(table),
                      outcomes=outcomes)  # fmt: skip
             t_batch = time.perf_counter() - start
+            cpu1 = client.run(time.process_time)
+            batch_cpu = sum(cpu1[k] - cpu0[k] for k in cpu1)
+            print(f"    load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
         finally:
             client.close()
             cluster.close()
@@ -356,6 +370,9 @@ def main_bench() -> int:
             ("2 local workers vs the serial loop",
              f"{t_serial:.0f} s / {t_batch:.0f} s = {t_serial / t_batch:.2f}x", ">= 1.7x",
              t_serial / t_batch >= 1.7),
+            ("  CPU time: serial loop / the 2 workers together",
+             f"{SERIAL_CPU[-1]:.0f} s / {batch_cpu:.0f} s = {SERIAL_CPU[-1] / batch_cpu:.2f}",
+             "(2 x this: idle-machine bound)", None),
             ("scheduler overhead per log / its estimate time",
              f"{1e3 * cost['steady']:.0f} ms / {1e3 * cost['command']:.0f} ms = "
              f"{100 * cost['steady'] / cost['command']:.1f} %", "<= 5 %",

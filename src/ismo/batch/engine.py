@@ -719,6 +719,14 @@ def _client(client: Any, scheduler: str | None, workers: int | None) -> tuple[An
         raise MissingDependencyError(
             "ismo batch needs dask[distributed]; pip install 'ismo[batch]'."
         ) from None
+    if client is not None or scheduler is not None:
+        if workers is not None:
+            raise InvalidParameterError(
+                "--workers sizes the local cluster; with --scheduler (or a client) the "
+                "cluster's own workers run the batch: start them with `dask worker`.",
+                name="--workers",
+                value=workers,
+            )
     if client is not None:
         return client, False
     if scheduler is not None:
@@ -855,7 +863,12 @@ def _gather(
     outcomes: list[Outcome | None] = [None] * len(jobs)
     ran = 0
     for fut in as_completed(futures):
-        o = fut.result()
+        job = jobs[index[fut.key]]
+        try:
+            o = fut.result()
+        except Exception as exc:  # the worker died (out of memory, killed): a failed row
+            o = Outcome([_failed_row(job, f"the worker running it was lost: {one_line(exc)}")],
+                        failed=True)  # fmt: skip
         outcomes[index[fut.key]] = o
         fut.release()
         state.done += 1
@@ -869,6 +882,12 @@ def _gather(
         if progress is not None:
             progress(state)
     return [o for o in outcomes if o is not None]
+
+
+def _failed_row(job: Job, error: str) -> dict[str, Any]:
+    return {"log": job.log, "key": job.key, "robot": job.robot, "task": job.task,
+            "output": job.output, "settings_hash": job.settings_hash, "status": "failed",
+            "error": error}  # fmt: skip
 
 
 def _detect(
