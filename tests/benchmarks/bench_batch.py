@@ -130,11 +130,12 @@ def comparable(df, out: Path):
 
 
 def local_client(workers: int):
-    from distributed import Client, LocalCluster
+    """The cluster `ismo batch` starts without --scheduler (ismo.batch.engine.local_cluster)."""
+    from distributed import Client
 
-    cluster = LocalCluster(
-        n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
-    )
+    from ismo.batch.engine import local_cluster
+
+    cluster = local_cluster(workers, dashboard_address=None)
     return Client(cluster), cluster
 
 

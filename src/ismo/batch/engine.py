@@ -714,7 +714,7 @@ class Progress:
 
 def _client(client: Any, scheduler: str | None, workers: int | None) -> tuple[Any, bool]:
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ModuleNotFoundError:
         raise MissingDependencyError(
             "ismo batch needs dask[distributed]; pip install 'ismo[batch]'."
@@ -731,12 +731,28 @@ def _client(client: Any, scheduler: str | None, workers: int | None) -> tuple[An
         return client, False
     if scheduler is not None:
         return Client(scheduler), True
-    n = workers or os.cpu_count() or 1
+    return Client(local_cluster(workers or os.cpu_count() or 1)), True
+
+
+def local_cluster(workers: int, **kwargs: Any) -> Any:
+    """The batch's ``LocalCluster``: ``workers`` single-threaded processes.
+
+    The jobs are independent and each takes seconds, so the scheduler hands every worker
+    its next jobs ahead (``distributed.scheduler.worker-saturation`` = inf) instead of one
+    at a time: a worker starts its next job without waiting for a round trip.
+    """
+    import dask
+    from distributed import LocalCluster
+
     dashboard = ":0" if importlib.util.find_spec("bokeh") is not None else None
-    cluster = LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=dashboard
-    )
-    return Client(cluster), True
+    with dask.config.set({"distributed.scheduler.worker-saturation": float("inf")}):
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=kwargs.pop("dashboard_address", dashboard),
+            **kwargs,
+        )
 
 
 def dashboard(client: Any) -> str | None:
