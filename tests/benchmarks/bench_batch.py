@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -163,6 +164,7 @@ def overhead(outcomes) -> dict[str, float]:
 
 def killed_and_rerun(table: Path, pattern: str, out: Path, total: int) -> dict[str, object]:
     """Start the CLI batch, SIGKILL its process group at ~half way, rerun it in-process."""
+    shutil.rmtree(out, ignore_errors=True)
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     cmd = [sys.executable, "-m", "ismo", "batch", "estimate", "--logs", pattern, "--out",
            str(out), "--robots", str(table), "--workers", "2"]  # fmt: skip
@@ -197,6 +199,8 @@ def real_scheduler(table: Path, pattern: str, out: Path, work: Path) -> tuple[ob
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     dask = str(Path(sys.executable).with_name("dask"))
     sched_file = work / "scheduler.json"
+    shutil.rmtree(out, ignore_errors=True)
+    sched_file.unlink(missing_ok=True)
     procs = [
         subprocess.Popen(
             [
@@ -269,6 +273,7 @@ def memory(work: Path, duration: float) -> dict[str, float]:
         r = robot(name)
         write_fleet_log(folder / name / "long.csv", r, trajectory(r, duration, 1e-3), seed=i)
     table = robot_table(work / "robots_long.toml")
+    shutil.rmtree(work / "long_out", ignore_errors=True)
     client, cluster = local_client(2)
     try:
         df = run(str(folder / "*" / "*.csv"), "estimate", client, out=work / "long_out",
@@ -335,6 +340,7 @@ def main_bench() -> int:
         t_serial, serial = serial_loop(logs, work / "serial")
         print(f"serial loop: {t_serial:.1f} s ({len(serial)} outputs); load average "
               f"{load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")  # fmt: skip
+        shutil.rmtree(work / "batch", ignore_errors=True)  # a batch there would be skipped
         client, cluster = local_client(2)
         outcomes: list = []
         try:
