@@ -739,13 +739,19 @@ def local_cluster(workers: int, **kwargs: Any) -> Any:
 
     The jobs are independent and each takes seconds, so the scheduler hands every worker
     its next jobs ahead (``distributed.scheduler.worker-saturation`` = inf) instead of one
-    at a time: a worker starts its next job without waiting for a round trip.
+    at a time: a worker starts its next job without waiting for a round trip. The
+    workers' statistical profiler (a thread sampling every 10 ms, for the dashboard's
+    profile page) is off: it takes CPU time from the jobs.
     """
     import dask
     from distributed import LocalCluster
 
     dashboard = ":0" if importlib.util.find_spec("bokeh") is not None else None
-    with dask.config.set({"distributed.scheduler.worker-saturation": float("inf")}):
+    settings = {
+        "distributed.scheduler.worker-saturation": float("inf"),
+        "distributed.worker.profile.enabled": False,
+    }
+    with dask.config.set(settings):
         return LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
