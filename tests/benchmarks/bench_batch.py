@@ -201,23 +201,13 @@ def real_scheduler(table: Path, pattern: str, out: Path, work: Path) -> tuple[ob
     sched_file = work / "scheduler.json"
     shutil.rmtree(out, ignore_errors=True)
     sched_file.unlink(missing_ok=True)
-    procs = [
-        subprocess.Popen(
-            [
-                dask,
-                "scheduler",
-                "--scheduler-file",
-                str(sched_file),
-                "--port",
-                "0",
-                "--no-dashboard",
-            ],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )  # fmt: skip
-    ]
+
+    def spawn(*args: str) -> subprocess.Popen:
+        return subprocess.Popen([dask, *args], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+
+    procs = [spawn("scheduler", "--scheduler-file", str(sched_file), "--port", "0",
+                   "--no-dashboard")]  # fmt: skip
     try:
         for _ in range(100):
             if sched_file.exists() and sched_file.stat().st_size:
@@ -225,24 +215,8 @@ def real_scheduler(table: Path, pattern: str, out: Path, work: Path) -> tuple[ob
             time.sleep(0.2)
         address = json.loads(sched_file.read_text())["address"]
         for _ in range(2):
-            procs.append(
-                subprocess.Popen(
-                    [
-                        dask,
-                        "worker",
-                        address,
-                        "--nthreads",
-                        "1",
-                        "--nworkers",
-                        "1",
-                        "--no-dashboard",
-                    ],
-                    env=env,
-                    stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL,
-                    start_new_session=True,
-                )  # fmt: skip
-            )
+            procs.append(spawn("worker", address, "--nthreads", "1", "--nworkers", "1",
+                               "--no-dashboard"))  # fmt: skip
         from distributed import Client
 
         with Client(address) as c:
