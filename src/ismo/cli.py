@@ -837,6 +837,9 @@ def build_parser() -> argparse.ArgumentParser:
     for name in SUBCOMMAND_MODULES:  # subcommands in their own modules (add_parsers)
         importlib.import_module(name).add_parsers(sub)
     _add_excite(sub)
+    from ismo.batch.cli import add_parser as add_batch_parser
+
+    add_batch_parser(sub)
     return parser
 
 
@@ -856,7 +859,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     try:
-        args = parser.parse_args(None if argv is None else list(argv))
+        args, extra = parser.parse_known_args(None if argv is None else list(argv))
+        if hasattr(args, "forwarded"):  # ismo batch hands the single-log options on
+            args.forwarded = extra
+        elif extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # argparse: 0 for --help/--version, 2 for bad usage
         return int(exc.code) if isinstance(exc.code, int) else 2
     try:
@@ -1140,6 +1147,16 @@ def _default_out(log_path: Path) -> Path:
 
 
 def _cmd_estimate(args: argparse.Namespace) -> int:
+    estimate_from_args(args)
+    return 0
+
+
+def estimate_from_args(args: argparse.Namespace) -> tuple[ObserverResult, Log, Path]:
+    """Do what ``ismo estimate`` does with its parsed options; ``ismo batch`` runs this.
+
+    Returns:
+        The estimates, the log they were made from and the output file written.
+    """
     from ismo.io.logs import write_estimates
 
     # Cheap checks first: a typo must not cost reading a large log.
@@ -1191,7 +1208,7 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
             title=f"{observer.name or type(observer).__name__} estimates from {args.log.name}",
         )
         print(f"figure: {fig}")
-    return 0
+    return result, log, path
 
 
 def _print_validity(result: ObserverResult) -> None:

@@ -374,14 +374,24 @@ def _validation(text: str) -> Any:
 
 def run_identify(args: argparse.Namespace) -> int:
     """Run ``ismo identify``; return the exit code."""
+    if args.drive_gains:
+        return _run_drive_gains(args, _settings(args))
+    identify_from_args(args)
+    return 0
+
+
+def identify_from_args(args: argparse.Namespace) -> Any:
+    """Do what ``ismo identify`` does with its parsed options (``ismo batch`` runs this).
+
+    Returns:
+        The :class:`ismo.identification.identify.IdentificationResult` written.
+    """
     from ismo.identification.identify import identify
     from ismo.identification.urdf import write_urdf
     from ismo.io.config import save_friction
     from ismo.io.model_file import save_model_file
 
     settings = _settings(args)  # option errors before any work
-    if args.drive_gains:
-        return _run_drive_gains(args, settings)
     if args.out is None:
         raise InvalidParameterError(
             "ismo identify needs --out FILE.urdf (the identified model), or --drive-gains.",
@@ -481,7 +491,7 @@ def run_identify(args: argparse.Namespace) -> int:
     if args.plot is not None:
         _plot_identification(res, logs, args.plot)
         print(f"wrote {args.plot}")
-    return 0
+    return res
 
 
 def _format_gains(fmt: Any, nv: int) -> tuple[float, ...] | None:
