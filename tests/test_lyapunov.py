@@ -149,7 +149,9 @@ def test_breaking_26_breaks_sliding_from_start(
     paper_arm: Robot, arm_design: DesignReport, arm_bounds, arm_run
 ) -> None:
     # A large initial velocity error needs ϱ_s + ‖x̂2‖ > ‖e2‖ (31); ϱ_s = 0.05 breaks (26).
-    bad = arm_design.gains.replace(rho_s=0.05)
+    # (The designed delay belongs to the designed gains: the broken ones run at the
+    # observer's own default bandwidth.)
+    bad = arm_design.gains.replace(rho_s=0.05, delay=None)
     assert [i.equation for i in bad.check(arm_bounds)] == ["(26)"]
     init = {"q0_hat": arm_run.q[0], "v0_hat": -3.0 * arm_run.velocity[0]}
     assert check_sliding_from_start(_trace(paper_arm, arm_design.gains, arm_run, **init))
@@ -160,7 +162,7 @@ def test_breaking_26_breaks_sliding_from_start(
 def test_breaking_35_lets_e2_leave_its_layer(
     paper_arm: Robot, arm_design: DesignReport, arm_bounds, arm_run
 ) -> None:
-    bad = arm_design.gains.replace(eps_s=0.1 * arm_design.d_max, gamma2=1.0)
+    bad = arm_design.gains.replace(eps_s=0.1 * arm_design.d_max, gamma2=1.0, delay=None)
     eqs = {
         i.equation
         for i in bad.check(arm_bounds, disturbance_bound=POLY_SET, robot=paper_arm, samples=128)
