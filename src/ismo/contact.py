@@ -172,14 +172,12 @@ def frame_jacobians(
         UnknownFrameError: ``frame`` is not a frame of the model (lists the valid ones).
     """
     fid = _frame_id(robot, frame)
-    ref = _reference(reference)
+    ref = "world" if _reference(reference) == _REFERENCE_FRAMES["world"] else "local"
     qs = _samples("q", q, robot.nv, robot.nq)
-    model = robot.model
-    data = model.createData()
+    dyn = robot.dynamics()  # the model layer's one definition of a frame Jacobian
     out = np.empty((qs.shape[0], 6, robot.nv))
-    to_pin = robot.to_pinocchio
     for k in range(qs.shape[0]):
-        out[k] = pin.computeFrameJacobian(model, data, to_pin(qs[k]), fid, ref)
+        out[k] = dyn.frame_jacobian(qs[k], fid, ref)
     return out
 
 

@@ -28,7 +28,7 @@ from ismo._types import FloatArray
 if TYPE_CHECKING:
     from ismo.model.friction import Friction
 
-__all__ = ["Dynamics", "symmetric_crba"]
+__all__ = ["Dynamics", "point_map", "symmetric_crba"]
 
 
 _REFERENCES = {
@@ -55,6 +55,31 @@ def symmetric_crba(model: Any, data: Any, q_pin: FloatArray) -> FloatArray:
     return upper + np.triu(upper, 1).T
 
 
+def point_map(offset: Any) -> FloatArray:
+    """E(r) = [I₃, −[r]×], shape (..., 3, 6): the point Jacobian and its dual, one definition.
+
+    For a point at offset r [m] from a frame origin (world-aligned axes) and that frame's
+    Jacobian J = [J_v; J_ω] (Pinocchio's ``LOCAL_WORLD_ALIGNED``, shape (6, nv)), the
+    linear Jacobian of the point is J_p = E(r) J (v_p = v_o + ω × r), and a force f [N]
+    at the point is the wrench Eᵀ f = [f; r × f] [N, N m] at the origin, whose joint
+    torque is J_pᵀ f = Jᵀ Eᵀ f.
+
+    Args:
+        offset: r [m], shape (..., 3).
+
+    Returns:
+        E(r), shape (..., 3, 6), a new array.
+    """
+    r = np.asarray(offset, dtype=np.float64)
+    out = np.zeros((*r.shape[:-1], 3, 6))
+    out[..., 0, 0] = out[..., 1, 1] = out[..., 2, 2] = 1.0
+    # −[r]× = [[0, r_z, −r_y], [−r_z, 0, r_x], [r_y, −r_x, 0]]
+    out[..., 0, 4], out[..., 0, 5] = r[..., 2], -r[..., 1]
+    out[..., 1, 3], out[..., 1, 5] = -r[..., 2], r[..., 0]
+    out[..., 2, 3], out[..., 2, 4] = r[..., 1], -r[..., 0]
+    return out
+
+
 class Dynamics:
     """Fast, unvalidated dynamics of one robot with its own ``pinocchio.Data``.
 
@@ -77,7 +102,18 @@ class Dynamics:
         friction: the friction model ``F(q̇)``, ``None`` when it is zero.
     """
 
-    __slots__ = ("_maps", "_model0", "_data0", "_zero", "data", "friction", "model", "nq", "nv")
+    __slots__ = (
+        "_maps",
+        "_masks",
+        "_model0",
+        "_data0",
+        "_zero",
+        "data",
+        "friction",
+        "model",
+        "nq",
+        "nv",
+    )
 
     def __init__(
         self,
@@ -95,6 +131,7 @@ class Dynamics:
         self._model0: Any = None
         self._data0: Any = None
         self._zero = np.zeros(self.nv)
+        self._masks: dict[tuple[int, ...], FloatArray] = {}
 
     # -- configuration -----------------------------------------------------------------
     def configuration(self, q: FloatArray) -> FloatArray:
@@ -205,3 +242,41 @@ class Dynamics:
                 self.model, self.data, self.configuration(q), frame_id, _REFERENCES[reference]
             )
         )
+
+    def joint_jacobians(
+        self, q: FloatArray, joint_ids: NDArray[np.intp]
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """World placements and Jacobians of joints, in one kinematics pass.
+
+        Args:
+            q: joint positions [rad or m], shape (nv,).
+            joint_ids: Pinocchio joint indices, shape (K,).
+
+        Returns:
+            ``(rotation, translation, jacobian)``: each joint frame's orientation in the
+            world, shape (K, 3, 3); its origin [m], shape (K, 3); and its Jacobian at the
+            origin in world-aligned axes (as :meth:`frame_jacobian` with ``"world"``),
+            shape (K, 6, nv), linear rows [m/rad] first. New arrays.
+        """
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, self.configuration(q))
+        world = np.array(data.J)  # WORLD: linear rows are the velocity at the world origin
+        ids = tuple(int(j) for j in joint_ids)
+        mask = self._masks.get(ids)
+        if mask is None:  # the velocity columns that move each joint
+            mask = np.zeros((len(ids), self.nv))
+            for i, jid in enumerate(ids):
+                for sup in model.supports[jid][1:]:
+                    joint = model.joints[int(sup)]
+                    mask[i, joint.idx_v : joint.idx_v + joint.nv] = 1.0
+            self._masks[ids] = mask
+        rot = np.empty((len(ids), 3, 3))
+        pos = np.empty((len(ids), 3))
+        for i, jid in enumerate(ids):
+            placement = data.oMi[jid]
+            rot[i] = placement.rotation
+            pos[i] = placement.translation
+        jac = world[None, :, :] * mask[:, None, :]
+        # The origin's velocity: v_o = v_0 + ω × o, i.e. the point map E(o) of the world rows.
+        jac[:, :3, :] = point_map(pos) @ jac
+        return rot, pos, jac
