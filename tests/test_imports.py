@@ -27,7 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("ismo.model",),
     ("ismo.observers",),
     ("ismo.design",),
-    ("ismo.contact", "ismo.detection", "ismo.metrics", "ismo.plotting"),
+    ("ismo.contact", "ismo.localization", "ismo.detection", "ismo.metrics", "ismo.plotting"),
     ("ismo.sim",),
     ("ismo.io",),
     ("ismo.identification",),

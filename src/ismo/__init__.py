@@ -4,7 +4,12 @@ Implements the integral sliding mode observer (ISMO) of Zhang, Leibold and Wollh
 of Pinocchio rigid-body dynamics for any fixed-base URDF robot.
 """
 
-from ismo.contact import WrenchEstimate, contact_wrench, joint_torque_from_wrench
+from ismo.contact import (
+    WrenchEstimate,
+    contact_wrench,
+    frame_jacobians,
+    joint_torque_from_wrench,
+)
 from ismo.design.bounds import DynamicsBounds, compute_bounds
 from ismo.design.defaults import DEFAULT_CONTACT_FORCE, tool_frames
 from ismo.design.lyapunov import (
@@ -56,6 +61,13 @@ from ismo.identification import (
     IdentificationSettings,
     identify,
 )
+from ismo.localization import (
+    ContactEstimate,
+    ContactLocalizer,
+    ContactSurface,
+    LocalizationResult,
+    LocalizerSettings,
+)
 from ismo.io.config import (
     load_bounds,
     load_gains,
@@ -99,6 +111,9 @@ __all__ = [
     "AdmittanceSettings",
     "ConfigError",
     "ContactDetector",
+    "ContactEstimate",
+    "ContactLocalizer",
+    "ContactSurface",
     "ContactReport",
     "DEFAULT_CONTACT_FORCE",
     "DefaultGains",
@@ -127,6 +142,8 @@ __all__ = [
     "JointLimits",
     "KalmanObserver",
     "KalmanSettings",
+    "LocalizationResult",
+    "LocalizerSettings",
     "Log",
     "LogFormatError",
     "LyapunovTrace",
@@ -172,6 +189,7 @@ __all__ = [
     "design_gains",
     "design_report",
     "detection_metrics",
+    "frame_jacobians",
     "identify",
     "joint_torque_from_wrench",
     "load_bounds",

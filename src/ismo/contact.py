@@ -27,6 +27,7 @@ Conventions:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, TypeAlias
 
@@ -42,7 +43,9 @@ if TYPE_CHECKING:
     from ismo.model.robot import Robot
 
 __all__ = [
+    "DEFAULT_FORCE_SCALE",
     "DEFAULT_OBSERVABILITY_THRESHOLD",
+    "Component",
     "Reference",
     "WrenchEstimate",
     "contact_wrench",
@@ -56,6 +59,13 @@ Reference: TypeAlias = Literal["world", "local", "LOCAL_WORLD_ALIGNED", "LOCAL"]
 #: Smallest singular value of J below which a wrench direction counts as unobservable.
 #: J mixes units (linear rows [m/rad], angular rows [1]); 1e-2 is 1 cm of lever arm.
 DEFAULT_OBSERVABILITY_THRESHOLD = 1e-2
+#: Scale s of the force prior of the noise-weighted solve [N]: a firm push.
+DEFAULT_FORCE_SCALE = 50.0
+_LEVER = 0.1  # moment prior scale per unit force [m]
+
+#: What :func:`contact_wrench` solves for.
+Component: TypeAlias = Literal["wrench", "force", "moment"]
+_COMPONENTS = {"wrench": [0, 1, 2, 3, 4, 5], "force": [0, 1, 2], "moment": [3, 4, 5]}
 
 _REFERENCE_FRAMES = {
     "world": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
@@ -84,7 +94,12 @@ class WrenchEstimate:
         reference: ``"world"`` or ``"local"`` (ismo's name also when Pinocchio's was
             given), see the module docstring.
         threshold: the singular value threshold used for ``rank`` and ``observable``.
-        damping: λ of the damped least squares [same unit as J].
+        damping: λ of the damped least squares [same unit as J] (NaN with ``noise``).
+        component: ``"wrench"``, ``"force"`` (a pure force at the frame origin, moment
+            zero) or ``"moment"`` (a pure moment, force zero): what was solved for.
+        noise_floor: RMS of the force that the joint-torque noise alone produces, per
+            sample, shape (N,) [N] (``√trace`` of the force's covariance; for
+            ``component="moment"`` the moment's [N m]); NaN when no ``noise`` was given.
     """
 
     wrench: FloatArray
@@ -95,6 +110,8 @@ class WrenchEstimate:
     reference: str
     threshold: float
     damping: float
+    component: str = "wrench"
+    noise_floor: FloatArray | None = None
 
     @property
     def force(self) -> FloatArray:
@@ -229,6 +246,9 @@ def contact_wrench(
     damping: float = 1e-3,
     reference: Reference = "world",
     threshold: float = DEFAULT_OBSERVABILITY_THRESHOLD,
+    component: Component = "wrench",
+    noise: Any = None,
+    force_scale: float = DEFAULT_FORCE_SCALE,
 ) -> WrenchEstimate:
     """Wrench at ``frame`` that explains joint torques τ_ext = Jᵀ(q) F, by damped least squares.
 
@@ -244,6 +264,22 @@ def contact_wrench(
     τ_ext = Jᵀ F gives F back to round-off;
     towards a singularity the damping rises smoothly to λ, which keeps
     ‖F‖ ≤ ‖τ_ext‖ / (2λ √(1 − λ²/ε²)), as in KDL's and libfranka's damped pseudo-inverses.
+
+    **With** ``noise`` (σ of τ_ext per joint [N m], e.g. the RMS of a contact-free estimate)
+    the solve is the noise-weighted one with a Gaussian prior of scale ``force_scale``
+    (moments ``force_scale`` × 0.1 m),
+
+        F = (Mᵀ M + P⁻¹)⁻¹ Mᵀ Σ^{-1/2} τ_ext,   M = Σ^{-1/2} Jᵀ,   P = diag(s²),
+
+    so a direction the torques do not see (a singular pose) shrinks to zero instead of
+    amplifying noise: the force noise in any direction is at most s/2 whatever σ_min, and
+    ``noise_floor`` gives the per-sample RMS of the force that noise alone produces. A
+    force well above its noise floor is a contact; in free motion the force stays within
+    a few noise floors everywhere, singular poses included (tests/benchmarks/bench_localize.py).
+
+    ``component="force"`` solves for a pure force at the frame origin (3 unknowns, the
+    moment zero, better conditioned than the wrench), ``component="moment"`` for a pure
+    moment.
 
     The whole τ_ext is attributed to a single contact at ``frame``: torques from contacts
     elsewhere on the arm, or from model error, appear as a spurious wrench.
@@ -261,6 +297,11 @@ def contact_wrench(
             names and ``pinocchio.ReferenceFrame`` values are accepted too.
         threshold: ε, singular value of J below which a wrench direction counts as
             unobservable, and below which the damping starts.
+        component: ``"wrench"`` (default), ``"force"`` or ``"moment"``; the other part of
+            the returned wrench is zero.
+        noise: σ of τ_ext per joint [N m], scalar or (nv,); switches to the noise-weighted
+            solve above and fills ``noise_floor``.
+        force_scale: s, the prior's scale of the force [N] (with ``noise`` only).
 
     Returns:
         The wrenches (always 2-D, shape (N, 6)), σ_min and the observability flags.
@@ -287,27 +328,67 @@ def contact_wrench(
         raise ShapeError(
             "tau_ext", qs.shape, taus.shape, hint="q and tau_ext need one row per sample."
         )
-    jac = frame_jacobians(robot, qs, frame, reference=reference)
-    u, s, vh = np.linalg.svd(jac, full_matrices=False)  # u (N,6,k), s (N,k), vh (N,k,nv)
-    if s.shape[1] < 6:
-        sigma_min = np.zeros(qs.shape[0])
-    else:
-        sigma_min = s[:, -1].copy()
+    if component not in _COMPONENTS:
+        raise InvalidParameterError(
+            f"component must be one of {tuple(_COMPONENTS)}, but got {component!r}.",
+            name="component",
+            value=component,
+        )
+    rows = _COMPONENTS[component]
+    full = frame_jacobians(robot, qs, frame, reference=reference)
+    jac = full[:, rows, :]
+    ref_name = "world" if _reference(reference) == _REFERENCE_FRAMES["world"] else "local"
+    u, s, vh = np.linalg.svd(jac, full_matrices=False)  # u (N,m,k), s (N,k), vh (N,k,nv)
+    m = len(rows)
+    sigma_min = np.zeros(qs.shape[0]) if s.shape[1] < m else s[:, -1].copy()
+    rank = np.count_nonzero(s > thr, axis=1)
+    if noise is not None:
+        sig = np.broadcast_to(np.asarray(noise, dtype=np.float64), (nv,))
+        if not np.all(np.isfinite(sig)) or np.any(sig <= 0.0):
+            raise InvalidParameterError(
+                f"noise must be > 0 [N m] per joint, but got {sig.tolist()!r}.",
+                name="noise",
+                value=noise,
+            )
+        scale = positive_scalar("force_scale", force_scale)
+        prior = np.array([scale if r < 3 else scale * _LEVER for r in rows])
+        mw = np.swapaxes(jac, 1, 2) / sig[None, :, None]  # Σ^{-1/2} Jᵀ, (N, nv, m)
+        normal = np.swapaxes(mw, 1, 2) @ mw + np.diag(1.0 / prior**2)
+        gain = np.linalg.solve(normal, np.swapaxes(mw, 1, 2))  # (N, m, nv)
+        part = np.einsum("nij,nj->ni", gain, taus / sig)
+        first = slice(0, 3) if m == 6 else slice(0, m)
+        floor = np.sqrt(np.einsum("nij,nij->n", gain[:, first], gain[:, first]))
+        wrench = np.zeros((qs.shape[0], 6))
+        wrench[:, rows] = part
+        return WrenchEstimate(
+            wrench=wrench,
+            sigma_min=sigma_min,
+            rank=rank,
+            observable=sigma_min > thr,
+            frame=frame,
+            reference=ref_name,
+            threshold=thr,
+            damping=math.nan,
+            component=component,
+            noise_floor=floor,
+        )
     # Variable damping: none where observable, rising to λ² at a singularity. It looks at
     # the smallest singular value J has (with nv < 6 the missing directions carry nothing).
     lam2 = lam * lam * np.clip(1.0 - (s[:, -1] / thr) ** 2, 0.0, None)
     den = s * s + lam2[:, None]
     gain = np.divide(s, den, out=np.zeros_like(s), where=den > 0.0)
     coeff = gain * np.einsum("nkj,nj->nk", vh, taus)
-    wrench = np.einsum("nik,nk->ni", u, coeff)
-    rank = np.count_nonzero(s > thr, axis=1)
+    wrench = np.zeros((qs.shape[0], 6))
+    wrench[:, rows] = np.einsum("nik,nk->ni", u, coeff)
     return WrenchEstimate(
         wrench=wrench,
         sigma_min=sigma_min,
         rank=rank,
         observable=sigma_min > thr,
         frame=frame,
-        reference="world" if _reference(reference) == _REFERENCE_FRAMES["world"] else "local",
+        reference=ref_name,
         threshold=thr,
         damping=lam,
+        component=component,
+        noise_floor=np.full(qs.shape[0], np.nan),
     )

@@ -44,9 +44,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ismo._types import FloatArray
-from ismo._validation import as_samples, as_vector, positive_scalar, whole_number
+from ismo._validation import (
+    as_samples,
+    as_vector,
+    nonnegative_scalar,
+    positive_scalar,
+    whole_number,
+)
 from ismo.errors import InvalidParameterError, ShapeError
 from ismo.model.dynamics import point_map
+from ismo.observers.filters import FirstOrderLowPass, filter_samples
 
 if TYPE_CHECKING:
     from ismo.localization.geometry import ContactSurface
@@ -87,6 +94,12 @@ class LocalizerSettings:
         misfit: mean whitened residual of the best single point above which a second
             simultaneous contact is searched [-].
         min_force: contacts with a smaller estimated force are not reported [N].
+        smoothing: time constant of the first-order low-pass applied to τ̂ before
+            everything else [s] (0: none); the noise is measured through the same filter.
+            The observer's estimate carries quantisation noise far above a contact's
+            bandwidth (0.5 N m RMS on the Panda's shoulder with the paper's encoder,
+            3–4 N m with a 17-bit encoder); a contact held for tenths of a second loses
+            nothing to 30 ms.
     """
 
     friction: float = 0.8
@@ -100,6 +113,7 @@ class LocalizerSettings:
     ambiguity_radius: float = 0.05
     misfit: float = 25.0
     min_force: float = 1.0
+    smoothing: float = 0.03
 
     def __post_init__(self) -> None:
         """Validate every field."""
@@ -107,6 +121,7 @@ class LocalizerSettings:
             positive_scalar(name, getattr(self, name))
         for name in ("ambiguity_margin", "ambiguity_radius", "misfit", "min_force"):
             positive_scalar(name, getattr(self, name))
+        nonnegative_scalar("smoothing", self.smoothing, unit="[s]")
         whole_number("stride", self.stride)
         whole_number("candidates", self.candidates)
         if not self.release < self.threshold:
@@ -281,6 +296,9 @@ class ContactLocalizer:
         self._lam = math.exp(-self.dt / cfg.memory)
         self._last = 0
         self._debounce = max(1, int(round(cfg.debounce / self.dt)))
+        self._filter = (
+            FirstOrderLowPass(cfg.smoothing, self.dt, robot.nv) if cfg.smoothing > 0 else None
+        )
         self.reset()
 
     @classmethod
@@ -297,11 +315,21 @@ class ContactLocalizer:
             **kwargs: ``surface`` and ``settings`` as for the constructor.
         """
         tau = as_samples("tau_ext", tau_ext, robot.nv)
+        cfg = kwargs.get("settings") or LocalizerSettings()
+        if cfg.smoothing > 0:  # the noise the localizer sees: through its own filter
+            filt = FirstOrderLowPass(cfg.smoothing, positive_scalar("dt", dt), robot.nv)
+            filt.reset(tau[0])
+            tau = filter_samples(filt, tau)
         rms = np.sqrt(np.mean(tau * tau, axis=0))
         return cls(robot, np.maximum(rms, _NOISE_FLOOR), dt, **kwargs)
 
     def reset(self) -> None:
-        """Forget every contact (as at the start of a run)."""
+        """Forget every contact and the filter's state (as at the start of a run)."""
+        self._release()
+        if self._filter is not None:
+            self._filter.reset(0.0)
+
+    def _release(self) -> None:
         self._state = _State(score=np.zeros(len(self.surface)))
 
     # -- per-sample kinematics ---------------------------------------------------------
@@ -434,6 +462,8 @@ class ContactLocalizer:
         st = self._state
         if not valid:
             return []
+        if self._filter is not None:
+            tau = np.array(self._filter.update(tau))
         cfg = self.settings
         level = float(np.linalg.norm(tau / self.noise))
         if not st.active:
@@ -442,7 +472,7 @@ class ContactLocalizer:
                 return []
             st.active, st.k_since, st.second = True, 0, -1
         elif level < cfg.release:
-            self.reset()
+            self._release()
             return []
         terms = self._terms(qv, tau)
         every = np.arange(len(self.surface))
