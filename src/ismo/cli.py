@@ -717,6 +717,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bounds)
     _add_identify(sub)
     _add_excite(sub)
+    from ismo.localization import cli as localization_cli  # issue 25: its own module
+
+    localization_cli.add_parser(sub, sys.modules[__name__])
     return parser
 
 

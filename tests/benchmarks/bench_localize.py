@@ -126,42 +126,52 @@ def make_contact(rng, robot, truth, links, q_at_start, start):
     return {"push": push, "link": link, "point_link": p_link, "force": f}
 
 
+SPREAD = np.array([0.8, 0.4, 0.8, 0.5, 1.0, 0.5, 1.0])  # random poses around Q_HOME [rad]
+MOVE, SETTLE, GAP = 0.8, 0.3, 0.25  # rest schedule [s]
+
+
 def random_config(rng, robot):
     lo, hi = robot.position_limits
-    mid, half = (lo + hi) / 2, (hi - lo) / 2
-    return mid + 0.7 * half * rng.uniform(-1, 1, robot.nv)
+    q = Q_HOME + SPREAD * rng.uniform(-1, 1, robot.nv)
+    return np.clip(q, lo + 0.1, hi - 0.1)
 
 
 def schedule(rng, robot, truth, n, moving, links, pair=False):
-    """Contacts (one or two at once) and the reference of one run."""
-    period = 0.8 if not moving else 0.65
-    t0 = 0.6
+    """Contacts (one, or two on different links 0.1 s apart) and the reference of a run.
+
+    At rest: a 0.8 s min-jerk move to a new random pose, 0.3 s to settle, then two
+    contacts held 0.3 s with 0.25 s between them. Moving: a contact every 0.65 s while the
+    arm follows the multi-sine.
+    """
     contacts = []
     stops_t, stops_q = [0.0], [Q_HOME]
     amp = np.array([0.3, 0.15, 0.2, 0.2, 0.3, 0.2, 0.4])
+    extra = 0.1 if pair else 0.0
+    t = 0.6
     for i in range(n):
-        slot = t0 + i * period
         if moving:
-            start = slot + 0.15
+            start = t + 0.15
             q_start = multisine(start, Q_HOME, amp)[0]
+            t += 0.65 + extra
         else:
-            q_new = random_config(rng, robot)
-            stops_t.append(slot)
-            stops_q.append(q_new)
-            start = slot + 0.4
-            q_start = q_new
+            if i % 2 == 0:
+                stops_t.append(t)
+                stops_q.append(random_config(rng, robot))
+                t += MOVE + SETTLE
+            start = t
+            q_start = stops_q[-1]
+            t += HOLD + GAP + extra
         first = make_contact(rng, robot, truth, links, q_start, start)
         group = [first]
         if pair:
-            others = [x for x in links if x != first["link"]]
-            second = make_contact(rng, robot, truth, others, q_start, start + 0.1)
-            group.append(second)
+            others = tuple(x for x in links if x != first["link"])
+            group.append(make_contact(rng, robot, truth, others, q_start, start + 0.1))
         contacts.append(group)
-    duration = t0 + n * period + 0.3
+    duration = t + 0.3
     ref = (
         Reference(Q_HOME, amp=amp)
         if moving
-        else Reference(Q_HOME, stops=(np.array(stops_t), np.array(stops_q)))
+        else Reference(Q_HOME, stops=(np.array(stops_t), np.array(stops_q)), move=MOVE)
     )
     return contacts, ref, duration
 
@@ -178,7 +188,8 @@ def evaluate(result, run_t, contacts, robot):
     """Per contact group: the localizer's estimate at the last sample where all are held."""
     rows = []
     for group in contacts:
-        t_end = min(c["push"].start + c["push"].duration for c in group) - DT
+        # The end of the plateau (the ramp down starts RAMP before the end).
+        t_end = min(c["push"].start + c["push"].duration for c in group) - RAMP - DT
         k = int(round(t_end / DT))
         est = []
         for slot in range(2):

@@ -67,7 +67,7 @@ def add_parser(subparsers: Any, shared: Any) -> argparse.ArgumentParser:
             "Output CSV, one row per sample and contact (contact 0, and 1 for a second "
             "simultaneous one; link empty where there is none): " + ", ".join(COLUMNS) + "."
         ),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=getattr(shared, "_Formatter", argparse.HelpFormatter),
     )
     shared.add_robot_options(p)
     shared.add_log_options(p)

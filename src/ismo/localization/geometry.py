@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 __all__ = ["ContactSurface", "LinkMesh", "urdf_path"]
 
 #: Default spacing of the surface points [m].
-DEFAULT_SPACING = 0.01
+DEFAULT_SPACING = 0.008
 #: Neighbours of each point kept for the local search [-].
 NEIGHBOURS = 8
 
@@ -174,8 +174,13 @@ class ContactSurface:
                 missing.append(link.name)
                 continue
             mesh = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
-            count = max(8, int(round(float(mesh.area) / (h * h))))
-            p, faces = trimesh.sample.sample_surface_even(mesh, count, radius=0.8 * h, seed=rng)
+            count = max(8, int(round(2.0 * float(mesh.area) / (h * h))))
+            # Poisson-disk sampling: rejects candidates closer than 0.8 h (so fewer than
+            # ``count`` points come back, about one per h² of area).
+            with _quiet(trimesh):
+                p, faces = trimesh.sample.sample_surface_even(
+                    mesh, count, radius=0.8 * h, seed=rng
+                )
             if len(p) < 4:
                 p, faces = trimesh.sample.sample_surface(mesh, count, seed=rng)
             idx = len(links)
@@ -238,6 +243,24 @@ class ContactSurface:
                 value=name,
             )
         return self.links.index(name)
+
+
+class _quiet:
+    """Silence trimesh's logger (its "only got N/M samples" is expected here)."""
+
+    def __init__(self, trimesh: Any) -> None:
+        import logging
+
+        self._log = logging.getLogger("trimesh")
+        self._level = self._log.level
+
+    def __enter__(self) -> None:
+        import logging
+
+        self._log.setLevel(logging.ERROR)
+
+    def __exit__(self, *exc: object) -> None:
+        self._log.setLevel(self._level)
 
 
 def urdf_path(robot: Robot) -> Path:

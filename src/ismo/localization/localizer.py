@@ -79,7 +79,8 @@ class LocalizerSettings:
 
     Attributes:
         friction: μ, the friction cone's half-angle is atan μ around the inward normal
-            [-] (0.8: 38.7°).
+            [-] (1: 45°; wide enough for a finger on a plastic cover plus the normal's
+            error on a coarse collision mesh, whose facets turn by tens of degrees).
         threshold: whitened torque norm ‖Σ^{-1/2} τ̂‖ that starts a contact [-].
         release: whitened norm below which the contact ends [-] (< threshold).
         debounce: time above ``threshold`` before a contact is declared [s].
@@ -92,7 +93,10 @@ class LocalizerSettings:
         ambiguity_radius: an equally good point farther than this flags the estimate
             ambiguous [m].
         misfit: mean whitened residual of the best single point above which a second
-            simultaneous contact is searched [-].
+            simultaneous contact is searched [-], if it is also above ``misfit_fraction``
+            of the whitened torque's energy ‖Σ^{-1/2} τ̂‖² (the surface's discretisation
+            alone leaves a residual that grows with the force).
+        misfit_fraction: see ``misfit`` [-].
         min_force: contacts with a smaller estimated force are not reported [N].
         smoothing: time constant of the first-order low-pass applied to τ̂ before
             everything else [s] (0: none); the noise is measured through the same filter.
@@ -102,7 +106,7 @@ class LocalizerSettings:
             nothing to 30 ms.
     """
 
-    friction: float = 0.8
+    friction: float = 1.0
     threshold: float = 6.0
     release: float = 4.0
     debounce: float = 0.005
@@ -112,14 +116,21 @@ class LocalizerSettings:
     ambiguity_margin: float = 1.0
     ambiguity_radius: float = 0.05
     misfit: float = 25.0
-    min_force: float = 1.0
+    misfit_fraction: float = 0.003
+    min_force: float = 2.0
     smoothing: float = 0.03
 
     def __post_init__(self) -> None:
         """Validate every field."""
         for name in ("friction", "threshold", "release", "debounce", "memory"):
             positive_scalar(name, getattr(self, name))
-        for name in ("ambiguity_margin", "ambiguity_radius", "misfit", "min_force"):
+        for name in (
+            "ambiguity_margin",
+            "ambiguity_radius",
+            "misfit",
+            "misfit_fraction",
+            "min_force",
+        ):
             positive_scalar(name, getattr(self, name))
         nonnegative_scalar("smoothing", self.smoothing, unit="[s]")
         whole_number("stride", self.stride)
@@ -236,7 +247,10 @@ class _State:
     k_since: int = 0
     score: FloatArray = field(default_factory=lambda: np.zeros(0))
     cand: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp))
+    first: int = -1
     second: int = -1
+    settled: int = -1
+    energy: float = 0.0
     ambiguity: tuple[float, float] = (math.nan, math.nan)
     ambiguous: tuple[bool, bool] = (False, False)
 
@@ -477,34 +491,40 @@ class ContactLocalizer:
         terms = self._terms(qv, tau)
         every = np.arange(len(self.surface))
         if st.k_since == 0:
-            res, _, _ = self._single(terms, every)
+            res, f_all, x_all = self._single(terms, every)
             st.score = res.copy()
             self._last = 0
+            self._ambiguity(x_all, f_all)
             self._choose_candidates()
-            self._ambiguity()
         elif self._rescore(st.k_since):
-            res, _, _ = self._single(terms, every)
+            res, f_all, x_all = self._single(terms, every)
             rest = np.ones(len(every), bool)
             rest[st.cand] = False
             lam = math.exp(-self.dt * max(1, st.k_since - self._last) / self.settings.memory)
             st.score[rest] = lam * st.score[rest] + (1 - lam) * res[rest]
             self._last = st.k_since
+            self._ambiguity(x_all, f_all)
             self._choose_candidates()
-            self._ambiguity()
         st.k_since += 1
         res_c, f_c, x_c = self._single(terms, st.cand)
         st.score[st.cand] = self._lam * st.score[st.cand] + (1 - self._lam) * res_c
         best_pos = int(np.argmin(st.score[st.cand]))
         best = int(st.cand[best_pos])
         # A second contact where one point cannot explain the torque.
-        if st.score[best] > cfg.misfit and (st.second < 0 or self._rescore(st.k_since - 1)):
-            self._search_pair(terms, best)
+        st.energy = terms["c"] if st.k_since == 1 else self._lam * st.energy + (
+            1 - self._lam
+        ) * terms["c"]
+        misfit = st.score[best] > max(cfg.misfit, cfg.misfit_fraction * st.energy)
+        if not misfit:
+            st.settled = best  # the contact as it was while one point explained τ̂
+        elif st.second < 0 or self._rescore(st.k_since - 1):
+            self._search_pair(terms, best, f_c[best_pos])
         if st.second >= 0:
-            res2, f1, f2 = self._pair(terms, best, np.array([st.second]))
-            if res2[0] * 2.0 > res_c[best_pos] and st.score[best] <= cfg.misfit:
+            if not misfit:
                 st.second = -1  # one contact explains it again
             else:
-                return self._report(terms, [best, st.second], [f1[0], f2[0]], tau)
+                res2, f1, f2 = self._pair(terms, st.first, np.array([st.second]))
+                return self._report(terms, [st.first, st.second], [f1[0], f2[0]], tau)
         return self._report(terms, [best], [f_c[best_pos]], tau)
 
     def _rescore(self, k: int) -> bool:
@@ -523,10 +543,23 @@ class ContactLocalizer:
         near = self.surface.neighbours[top[: max(1, m // 8)]].reshape(-1)
         st.cand = np.unique(np.concatenate([top, near]))
 
-    def _ambiguity(self) -> None:
+    def _ambiguity(self, x: FloatArray, f: FloatArray) -> None:
+        """Measure the equally good set; put its most upstream point first.
+
+        A pure force is seen through its line of action, so the points where that line
+        enters the robot explain the torque equally well; the one reached first along the
+        force (the most upstream, min x·f̂) is the one a pusher from outside can touch
+        without passing through the robot, and is made the best.
+        """
         st, cfg, s = self._state, self.settings, self.surface
         best = int(np.argmin(st.score))
         good = np.flatnonzero(st.score <= st.score[best] + cfg.ambiguity_margin)
+        norm = float(np.linalg.norm(f[best]))
+        if good.size > 1 and norm > 0.0:
+            first = int(good[np.argmin(x[good] @ (f[best] / norm))])
+            if first != best:
+                st.score[first] = st.score[best] - 1e-9
+                best = first
         same = s.link_of[good] == s.link_of[best]
         # Distances in the joint frame of the best point's link (world-invariant there);
         # points on other links that fit as well make the link itself ambiguous.
@@ -536,23 +569,51 @@ class ContactLocalizer:
         st.ambiguity = (math.inf if other else spread, st.ambiguity[1])
         st.ambiguous = (other or spread > cfg.ambiguity_radius, st.ambiguous[1])
 
-    def _search_pair(self, terms: dict[str, Any], best: int) -> None:
-        st, s = self._state, self.surface
-        every = np.arange(len(s))
-        others = every[s.link_of != s.link_of[best]]
-        if others.size == 0:
-            return
-        res2, _, f2 = self._pair(terms, best, others)
-        # Both forces must be real pushes, not the projection of pulls onto the cone.
-        res2 = np.where(np.linalg.norm(f2, axis=1) >= self.settings.min_force, res2, np.inf)
+    def _best_partner(
+        self, terms: dict[str, Any], first: int, cap: float
+    ) -> tuple[int, float, NDArray[np.intp], FloatArray]:
+        """The second point on another link that best explains τ̂ with ``first``."""
+        s = self.surface
+        others = np.flatnonzero(s.link_of != s.link_of[first])
+        res2, f1, f2 = self._pair(terms, first, others)
+        # Both forces must be real pushes (not the projection of pulls onto the cone) and
+        # the pair must not explain the torque by two large opposing forces.
+        n1, n2 = np.linalg.norm(f1, axis=1), np.linalg.norm(f2, axis=1)
+        fmin = self.settings.min_force
+        res2 = np.where((n1 >= fmin) & (n2 >= fmin) & (n1 + n2 <= cap), res2, np.inf)
         k = int(np.argmin(res2))
-        single = float(terms["c"]) if st.score.size == 0 else float(st.score[best])
-        if np.isfinite(res2[k]) and res2[k] * 3.0 < single:
-            st.second = int(others[k])
+        return int(others[k]), float(res2[k]), others, res2
+
+    def _search_pair(self, terms: dict[str, Any], best: int, f_single: FloatArray) -> None:
+        """A second contact: the partner of the contact held before the misfit began.
+
+        Two point contacts have 10 unknowns (4 surface coordinates, 6 force components)
+        for nv = 7 joint torques, so a pair is not determined by one sample; what makes it
+        so is that contacts rarely begin at the same instant: the first one is kept where
+        it was located alone, and only the second one is searched. Where there was no
+        such first contact, the search alternates (partner of the best single point,
+        then partner of that partner).
+        """
+        st, s = self._state, self.surface
+        if np.all(s.link_of == s.link_of[best]):
+            return
+        cap = 4.0 * float(np.linalg.norm(f_single)) + 20.0
+        first = st.settled if st.settled >= 0 else best
+        second, res, others, res2 = self._best_partner(terms, first, cap)
+        for _ in range(2 if st.settled < 0 else 0):
+            if not math.isfinite(res):
+                break
+            cand, res_c, others_c, res2_c = self._best_partner(terms, second, cap)
+            if res_c >= res:
+                break
+            first, second, res, others, res2 = second, cand, res_c, others_c, res2_c
+        single = float(st.score[best])
+        if math.isfinite(res) and res * 4.0 < single:
+            st.first, st.second = first, second
             # The second contact's ambiguity: pair fits within the margin.
-            good = others[res2 <= res2[k] + self.settings.ambiguity_margin]
-            same = s.link_of[good] == s.link_of[st.second]
-            d = np.linalg.norm(s.points_joint[good[same]] - s.points_joint[st.second], axis=1)
+            good = others[res2 <= res + self.settings.ambiguity_margin]
+            same = s.link_of[good] == s.link_of[second]
+            d = np.linalg.norm(s.points_joint[good[same]] - s.points_joint[second], axis=1)
             spread = float(d.max()) if d.size else 0.0
             other = bool(np.any(~same))
             st.ambiguity = (st.ambiguity[0], math.inf if other else spread)
