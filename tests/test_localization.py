@@ -110,15 +110,16 @@ def test_release_and_a_second_contact(panda: Robot, surface: ContactSurface) -> 
     loc = ContactLocalizer(panda, 0.02, DT, surface=surface)
     t1, _, _ = _push(panda, surface, "panda_link4", Q, 25.0, k=40)
     t2, _, _ = _push(panda, surface, "panda_hand", Q, 20.0, k=3)
-    tau = np.zeros((400, 7))
+    tau = np.zeros((700, 7))
     tau[20:300] += t1
     tau[150:300] += t2
-    res = loc.localize(np.tile(Q, (400, 1)), tau)
+    res = loc.localize(np.tile(Q, (700, 1)), tau)
     assert res.n_contacts[140] == 1
     assert res.links[res.link_index[140, 0]] == "panda_link4"
     both = sorted(res.links[i] for i in res.link_index[290])
     assert both == ["panda_hand", "panda_link4"]
-    assert not res.in_contact[-20:].any()  # released
+    assert not res.in_contact[-100:].any()  # released (after the 30 ms filter's decay)
+    assert not loc._state.active
 
 
 def test_a_push_near_the_base_is_flagged_ambiguous(panda: Robot, surface: ContactSurface) -> None:

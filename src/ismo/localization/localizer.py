@@ -97,6 +97,8 @@ class LocalizerSettings:
             of the whitened torque's energy ‖Σ^{-1/2} τ̂‖² (the surface's discretisation
             alone leaves a residual that grows with the force).
         misfit_fraction: see ``misfit`` [-].
+        second_after: how long the misfit must last before a second contact is searched
+            [s] (then again every ``stride`` samples while it lasts).
         min_force: contacts with a smaller estimated force are not reported [N].
         smoothing: time constant of the first-order low-pass applied to τ̂ before
             everything else [s] (0: none); the noise is measured through the same filter.
@@ -119,6 +121,7 @@ class LocalizerSettings:
     misfit_fraction: float = 0.003
     min_force: float = 2.0
     smoothing: float = 0.03
+    second_after: float = 0.03
 
     def __post_init__(self) -> None:
         """Validate every field."""
@@ -133,6 +136,7 @@ class LocalizerSettings:
         ):
             positive_scalar(name, getattr(self, name))
         nonnegative_scalar("smoothing", self.smoothing, unit="[s]")
+        positive_scalar("second_after", self.second_after)
         whole_number("stride", self.stride)
         whole_number("candidates", self.candidates)
         if not self.release < self.threshold:
@@ -250,6 +254,7 @@ class _State:
     first: int = -1
     second: int = -1
     settled: int = -1
+    misfit: int = 0
     energy: float = 0.0
     ambiguity: tuple[float, float] = (math.nan, math.nan)
     ambiguous: tuple[bool, bool] = (False, False)
@@ -310,6 +315,7 @@ class ContactLocalizer:
         self._lam = math.exp(-self.dt / cfg.memory)
         self._last = 0
         self._debounce = max(1, int(round(cfg.debounce / self.dt)))
+        self._persist = max(1, int(round(cfg.second_after / self.dt)))
         self._filter = (
             FirstOrderLowPass(cfg.smoothing, self.dt, robot.nv) if cfg.smoothing > 0 else None
         )
@@ -515,9 +521,11 @@ class ContactLocalizer:
             1 - self._lam
         ) * terms["c"]
         misfit = st.score[best] > max(cfg.misfit, cfg.misfit_fraction * st.energy)
+        st.misfit = st.misfit + 1 if misfit else 0
         if not misfit:
             st.settled = best  # the contact as it was while one point explained τ̂
-        elif st.second < 0 or self._rescore(st.k_since - 1):
+        elif st.misfit >= self._persist and (st.misfit - self._persist) % cfg.stride == 0:
+            # A misfit that persists (not a transient of the observer) is a second contact.
             self._search_pair(terms, best, f_c[best_pos])
         if st.second >= 0:
             if not misfit:
@@ -579,7 +587,7 @@ class ContactLocalizer:
         # Both forces must be real pushes (not the projection of pulls onto the cone) and
         # the pair must not explain the torque by two large opposing forces.
         n1, n2 = np.linalg.norm(f1, axis=1), np.linalg.norm(f2, axis=1)
-        fmin = self.settings.min_force
+        fmin = max(self.settings.min_force, 0.1 * (cap - 20.0) / 4.0)
         res2 = np.where((n1 >= fmin) & (n2 >= fmin) & (n1 + n2 <= cap), res2, np.inf)
         k = int(np.argmin(res2))
         return int(others[k]), float(res2[k]), others, res2
