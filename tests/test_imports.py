@@ -33,7 +33,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("ismo.identification",),
     ("ismo.reproduce",),
     ("ismo",),
-    ("ismo.cli", "ismo.__main__"),
+    ("ismo.cli", "ismo.localization.cli", "ismo.__main__"),
 )
 
 

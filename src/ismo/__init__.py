@@ -61,13 +61,6 @@ from ismo.identification import (
     IdentificationSettings,
     identify,
 )
-from ismo.localization import (
-    ContactEstimate,
-    ContactLocalizer,
-    ContactSurface,
-    LocalizationResult,
-    LocalizerSettings,
-)
 from ismo.io.config import (
     load_bounds,
     load_gains,
@@ -78,6 +71,13 @@ from ismo.io.config import (
 )
 from ismo.io.gain_cache import DefaultGains, default_gains
 from ismo.io.logs import Log, read_estimates, read_log, write_estimates
+from ismo.localization import (
+    ContactEstimate,
+    ContactLocalizer,
+    ContactSurface,
+    LocalizationResult,
+    LocalizerSettings,
+)
 from ismo.model.friction import Friction
 from ismo.model.plausibility import check_positions_plausible
 from ismo.model.robot import JointLimits, Robot

@@ -272,8 +272,12 @@ def main() -> int:
     ap.add_argument("--base-contacts", type=int, default=100)
     ap.add_argument("--part", choices=("single", "base", "pairs", "free", "all"), default="all",
                     help="run one part (each stays under 10 minutes)")  # fmt: skip
-    ap.add_argument("--friction-loss", type=float, default=0.1,
-                    help="the plant's dry friction per joint [N m] (bench_contact: 0.1)")  # fmt: skip
+    ap.add_argument(
+        "--friction-loss",
+        type=float,
+        default=0.1,
+        help="the plant's dry friction per joint [N m] (bench_contact: 0.1)",
+    )
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
     if args.quick:
@@ -290,9 +294,7 @@ def main() -> int:
     )
     gains = ismo.default_gains(robot, DT).gains
     truth = ContactSurface.from_robot(robot, seed=12345)
-    plant = MujocoPlant(
-        robot, timestep=5e-4, joint_damping=0.05, friction_loss=args.friction_loss
-    )
+    plant = MujocoPlant(robot, timestep=5e-4, joint_damping=0.05, friction_loss=args.friction_loss)
     rng = np.random.default_rng(25)
     amp = np.array([0.3, 0.15, 0.2, 0.2, 0.3, 0.2, 0.4])
     free_ref = Reference(Q_HOME, amp=amp)
@@ -428,7 +430,7 @@ def tracking_cost(robot, loc, run_entry):
     v = np.zeros(robot.nv)
     n = 3000
     t0 = time.perf_counter()
-    for k in range(n):
+    for _ in range(n):
         pin.rnea(model, data, q[k0], v, v)
     rnea = (time.perf_counter() - t0) / n
     print(f"tracking {1e6 * per:.0f} µs per sample, rnea {1e6 * rnea:.2f} µs")

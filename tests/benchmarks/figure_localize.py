@@ -40,12 +40,18 @@ def main() -> int:
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, Q)
     pushes = []
-    for start, link, k in ((1.5, "panda_link5", 100), (2.3, "panda_hand", 60), (3.1, "panda_link3", 30)):  # fmt: skip
+    for start, link, k in (
+        (1.5, "panda_link5", 100),
+        (2.3, "panda_hand", 60),
+        (3.1, "panda_link3", 30),
+    ):
         li = surface.link_index(link)
         idx = int(np.flatnonzero(surface.link_of == li)[k])
         rot = data.oMf[robot.model.getFrameId(link)].rotation
         force = -20.0 * (rot @ surface.normals_link[idx])
-        pushes.append(Push(start, 0.4, force, frame=link, point=surface.points_link[idx], ramp=0.02))
+        pushes.append(
+            Push(start, 0.4, force, frame=link, point=surface.points_link[idx], ramp=0.02)
+        )
         print(f"push {link} at {start} s: {np.round(force, 1)} N")
 
     def hold(t, q, v):
@@ -53,7 +59,9 @@ def main() -> int:
 
     run = plant.simulate(hold, q0=Q, v0=np.zeros(7), duration=4.0, dt=DT, pushes=pushes)
     q = EncoderQuantization.paper().apply(run.q_true)
-    est = IntegralSlidingModeObserver(robot, default_gains(robot, DT).gains, DT).estimate(q, run.tau)
+    est = IntegralSlidingModeObserver(robot, default_gains(robot, DT).gains, DT).estimate(
+        q, run.tau
+    )
     # The noise as bench_localize measures it: 10 s of contact-free multi-sine motion (a
     # window at rest would miss the dry friction the plant has and the model has not).
     from bench_localize import Q_HOME, Reference, controller
@@ -66,13 +74,22 @@ def main() -> int:
     loc = ContactLocalizer.from_contact_free_run(robot, est_free.tau_ext[free.t >= 0.5], DT)
     res = loc.localize(q, est.tau_ext, t=run.t, valid=est.valid)
     k = int(round(2.65 / DT))
-    path = plot_contacts(robot, loc.surface, q, res, args.out, sample=k,
-                         title="Panda at rest, three 20 N pushes (paper encoder, default ISMO)")  # fmt: skip
+    path = plot_contacts(
+        robot,
+        loc.surface,
+        q,
+        res,
+        args.out,
+        sample=k,
+        title="Panda at rest, three 20 N pushes (paper encoder, default ISMO)",
+    )
     for t_probe in (1.85, 2.65, 3.45):
         i = int(round(t_probe / DT))
         names = [res.links[j] for j in res.link_index[i] if j >= 0]
-        print(f"t = {t_probe} s: {names}, ambiguous {res.ambiguous[i].tolist()}, "
-              f"|f| = {np.linalg.norm(np.nan_to_num(res.force[i]), axis=1).round(1)} N")  # fmt: skip
+        print(
+            f"t = {t_probe} s: {names}, ambiguous {res.ambiguous[i].tolist()}, "
+            f"|f| = {np.linalg.norm(np.nan_to_num(res.force[i]), axis=1).round(1)} N"
+        )
     print(f"figure: {path}")
     return 0
 

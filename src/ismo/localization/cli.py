@@ -79,8 +79,14 @@ def add_parser(subparsers: Any, shared: Any) -> argparse.ArgumentParser:
     p.add_argument("--calibration", default="0,1", metavar="T0,T1",
                    help="contact-free window of the log [s] whose estimate gives the noise "
                    "(default 0,1: the first second)")  # fmt: skip
-    p.add_argument("--noise", type=float, nargs="+", default=None, metavar="NM",
-                   help="noise of the estimate per joint [N m] instead of --calibration")  # fmt: skip
+    p.add_argument(
+        "--noise",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="NM",
+        help="noise of the estimate per joint [N m] instead of --calibration",
+    )
     p.add_argument("--urdf-collision", type=Path, default=None, metavar="FILE.urdf",
                    help="URDF whose collision geometry is used (default: the robot's)")  # fmt: skip
     p.set_defaults(func=lambda args: run(args, shared))

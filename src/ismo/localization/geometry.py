@@ -159,8 +159,14 @@ class ContactSurface:
             raise URDFError(f"Cannot read URDF {str(path)!r}: {exc}") from exc
         model = robot.model
         rng = np.random.default_rng(seed)
-        links, joints, placements, meshes, missing = [], [], [], [], []
-        pts, nrm, owner = [], [], []
+        links: list[str] = []
+        joints: list[int] = []
+        placements: list[FloatArray] = []
+        meshes: list[LinkMesh] = []
+        missing: list[str] = []
+        pts: list[FloatArray] = []
+        nrm: list[FloatArray] = []
+        owner: list[NDArray[np.intp]] = []
         for link in model_urdf.robot.links:
             if not model.existFrame(link.name):
                 continue  # removed with a subtree
@@ -173,14 +179,12 @@ class ContactSurface:
             if not parts:
                 missing.append(link.name)
                 continue
-            mesh = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
+            mesh: Any = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
             count = max(8, int(round(2.0 * float(mesh.area) / (h * h))))
             # Poisson-disk sampling: rejects candidates closer than 0.8 h (so fewer than
             # ``count`` points come back, about one per h² of area).
             with _quiet(trimesh):
-                p, faces = trimesh.sample.sample_surface_even(
-                    mesh, count, radius=0.8 * h, seed=rng
-                )
+                p, faces = trimesh.sample.sample_surface_even(mesh, count, radius=0.8 * h, seed=rng)
             if len(p) < 4:
                 p, faces = trimesh.sample.sample_surface(mesh, count, seed=rng)
             idx = len(links)
@@ -188,7 +192,7 @@ class ContactSurface:
             joints.append(jid)
             placements.append(np.asarray(frame.placement.homogeneous, dtype=np.float64))
             meshes.append(
-                LinkMesh(link.name, np.asarray(mesh.vertices, float), np.asarray(mesh.faces))
+                LinkMesh(link.name, np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces))
             )
             pts.append(np.asarray(p, dtype=np.float64))
             nrm.append(np.asarray(mesh.face_normals[faces], dtype=np.float64))

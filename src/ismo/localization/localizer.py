@@ -389,7 +389,7 @@ class ContactLocalizer:
         return np.maximum(res, 0.0), f, r + terms["pos"][slot]
 
     def _cone_solve(self, a: FloatArray, b: FloatArray, d: FloatArray) -> FloatArray:
-        """argmin fᵀ A f − 2 bᵀ f over the friction cone around d, per row."""
+        """Argmin fᵀ A f − 2 bᵀ f over the friction cone around d, per row."""
         f = _solve3(a, b)
         axial = np.sum(f * d, axis=1)
         inside = axial >= self._cos * np.sqrt(np.sum(f * f, axis=1))
@@ -517,9 +517,9 @@ class ContactLocalizer:
         best_pos = int(np.argmin(st.score[st.cand]))
         best = int(st.cand[best_pos])
         # A second contact where one point cannot explain the torque.
-        st.energy = terms["c"] if st.k_since == 1 else self._lam * st.energy + (
-            1 - self._lam
-        ) * terms["c"]
+        st.energy = (
+            terms["c"] if st.k_since == 1 else self._lam * st.energy + (1 - self._lam) * terms["c"]
+        )
         misfit = st.score[best] > max(cfg.misfit, cfg.misfit_fraction * st.energy)
         st.misfit = st.misfit + 1 if misfit else 0
         if not misfit:
@@ -639,9 +639,7 @@ class ContactLocalizer:
         arr = np.asarray(idx, dtype=np.intp)
         slot, r, n, e = self._geometry(terms, arr)
         jac = terms["jac"][slot]  # (m, 6, nv)
-        pred = sum(
-            (e[i] @ jac[i]).T @ forces[i] for i in range(len(idx))
-        )  # Σ J_pᵀ f [N m]
+        pred = sum((e[i] @ jac[i]).T @ forces[i] for i in range(len(idx)))  # Σ J_pᵀ f [N m]
         residual = float(np.linalg.norm(tau - pred))
         out = []
         for i, p in enumerate(idx):
@@ -683,7 +681,11 @@ class ContactLocalizer:
         n = qs.shape[0]
         if taus.shape[0] != n:
             raise ShapeError("tau_ext", qs.shape, taus.shape, hint="One row per sample of q.")
-        ts = np.arange(n) * self.dt if t is None else np.asarray(t, dtype=np.float64)
+        ts: FloatArray = (
+            np.arange(n, dtype=np.float64) * self.dt
+            if t is None
+            else np.asarray(t, dtype=np.float64)
+        )
         ok = np.ones(n, bool) if valid is None else np.asarray(valid, dtype=bool)
         if ts.shape != (n,) or ok.shape != (n,):
             raise ShapeError("t", (n,), ts.shape, hint="t and valid need one entry per sample.")

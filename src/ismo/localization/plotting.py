@@ -54,7 +54,7 @@ def plot_contacts(
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # type: ignore[import-untyped]
     except ImportError as exc:  # pragma: no cover - the plot extra is missing
         raise MissingDependencyError(
             "The figure needs matplotlib; pip install 'ismo[plot]'."
