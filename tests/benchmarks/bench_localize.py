@@ -270,8 +270,12 @@ def main() -> int:
     ap.add_argument("--contacts", type=int, default=500)
     ap.add_argument("--pairs", type=int, default=100)
     ap.add_argument("--base-contacts", type=int, default=100)
-    ap.add_argument("--part", choices=("single", "base", "pairs", "free", "all"), default="all",
-                    help="run one part (each stays under 10 minutes)")  # fmt: skip
+    ap.add_argument(
+        "--part",
+        choices=("single", "base", "pairs", "free", "cost", "all"),
+        default="all",
+        help="run one part (each stays under 10 minutes)",
+    )
     ap.add_argument(
         "--friction-loss",
         type=float,
@@ -282,7 +286,7 @@ def main() -> int:
     args = ap.parse_args()
     if args.quick:
         args.contacts, args.pairs, args.base_contacts = 60, 20, 20
-    parts = ("single", "base", "pairs", "free") if args.part == "all" else (args.part,)
+    parts = ("single", "base", "pairs", "free", "cost") if args.part == "all" else (args.part,)
     t_start = time.perf_counter()
     robot = Robot.from_example_robot_data(
         "panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2")
@@ -308,6 +312,7 @@ def main() -> int:
         ("moving", args.contacts - half, True, TARGET_LINKS, False, "single"),
         ("base", args.base_contacts, False, BASE_LINKS, False, "base"),
         ("pairs", args.pairs, False, TARGET_LINKS, True, "pairs"),
+        ("cost", 2, False, ("panda_link5",), False, "cost"),
     ):
         if part not in parts:
             continue
@@ -326,7 +331,7 @@ def main() -> int:
         print(f"{case}: noise [N m] " + ", ".join(f"{x:.3f}" for x in loc.noise))
         figures = {}
         for name, (contacts, run) in runs.items():
-            if case != "paper encoder" and name == "pairs":
+            if name == "cost" or (case != "paper encoder" and name == "pairs"):
                 continue
             q = sensor.apply(run.q_true)
             est = run_observer(robot, gains, q, run.tau)
@@ -358,8 +363,8 @@ def main() -> int:
                  "first), both links right", f"{100 * np.mean(both):.0f} %", "≥ 80 %",
                  "yes" if np.mean(both) >= 0.8 else "**NO**")
             )  # fmt: skip
-        if strict and "rest" in runs:
-            cost_ratio = tracking_cost(robot, loc, runs["rest"])
+        if strict and "cost" in runs:
+            cost_ratio = tracking_cost(robot, loc, runs["cost"])
             rows_out.append(
                 (case, "per-sample cost of tracking a held contact / pinocchio.rnea",
                  f"{cost_ratio:.0f}×", "≤ 200×", "yes" if cost_ratio <= 200 else "**NO**")

@@ -307,6 +307,7 @@ class ContactLocalizer:
         self._joints, self._link_slot = np.unique(s.link_joint, return_inverse=True)
         self._point_slot = self._link_slot[s.link_of]
         self._dyn = robot.dynamics()
+        self._point_maps = point_map(s.points_joint)
         cfg = self.settings
         self._cos = 1.0 / math.sqrt(1.0 + cfg.friction**2)
         self._sin = cfg.friction * self._cos
@@ -358,13 +359,23 @@ class ContactLocalizer:
         w = 1.0 / self.noise
         jw = jac * w  # whitened Jacobians (J Σ^{-1/2}), (Kj, 6, nv)
         z = tau * w
+        h = jw @ np.swapaxes(jw, 1, 2)  # J Σ⁻¹ Jᵀ per joint, (Kj, 6, 6)
+        g = jw @ z  # J Σ⁻¹ τ, (Kj, 6)
+        # The same in each joint's own axes (blockdiag(R, R)ᵀ), where the surface points
+        # and their point maps E(p) are constant.
+        rb = np.zeros((len(rot), 6, 6))
+        rb[:, :3, :3] = rot
+        rb[:, 3:, 3:] = rot
+        rbt = np.swapaxes(rb, 1, 2)
         return {
             "rot": rot,
             "pos": pos,
             "jac": jac,
             "jw": jw,
-            "h": jw @ np.swapaxes(jw, 1, 2),  # J Σ⁻¹ Jᵀ per joint, (Kj, 6, 6)
-            "g": jw @ z,  # J Σ⁻¹ τ, (Kj, 6)
+            "h": h,
+            "g": g,
+            "h_joint": rbt @ h @ rb,
+            "g_joint": (rbt @ g[..., None])[..., 0],
             "c": float(z @ z),
             "tau": tau,
         }
@@ -379,14 +390,20 @@ class ContactLocalizer:
     def _single(
         self, terms: dict[str, Any], idx: NDArray[np.intp]
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Whitened residual, force and world point of single contacts at points ``idx``."""
-        slot, r, n, e = self._geometry(terms, idx)
-        a = e @ terms["h"][slot] @ np.swapaxes(e, 1, 2)  # J_p Σ⁻¹ J_pᵀ, (K, 3, 3)
-        b = (e @ terms["g"][slot][..., None])[..., 0]
-        f = self._cone_solve(a, b, -n)
+        """Whitened residual, world force and world point of single contacts at ``idx``.
+
+        Solved in each point's joint frame (the residual does not depend on the axes).
+        """
+        slot = self._point_slot[idx]
+        e = self._point_maps[idx]  # E(p) in the joint frame, constant
+        a = e @ terms["h_joint"][slot] @ np.swapaxes(e, 1, 2)  # J_p Σ⁻¹ J_pᵀ, (K, 3, 3)
+        b = (e @ terms["g_joint"][slot][..., None])[..., 0]
+        f = self._cone_solve(a, b, -self.surface.normals_joint[idx])
         af = (a @ f[..., None])[..., 0]
         res = terms["c"] - np.sum(f * (2.0 * b - af), axis=1)
-        return np.maximum(res, 0.0), f, r + terms["pos"][slot]
+        rot = terms["rot"][slot]
+        x = (rot @ self.surface.points_joint[idx][..., None])[..., 0] + terms["pos"][slot]
+        return np.maximum(res, 0.0), (rot @ f[..., None])[..., 0], x
 
     def _cone_solve(self, a: FloatArray, b: FloatArray, d: FloatArray) -> FloatArray:
         """Argmin fᵀ A f − 2 bᵀ f over the friction cone around d, per row."""
