@@ -360,26 +360,11 @@ def contact_wrench(
         floor = np.sqrt(np.einsum("nij,nij->n", gain[:, first], gain[:, first]))
         wrench = np.zeros((qs.shape[0], 6))
         wrench[:, rows] = part
-        return WrenchEstimate(
-            wrench=wrench,
-            sigma_min=sigma_min,
-            rank=rank,
-            observable=sigma_min > thr,
-            frame=frame,
-            reference=ref_name,
-            threshold=thr,
-            damping=math.nan,
-            component=component,
-            noise_floor=floor,
-        )
-    # Variable damping: none where observable, rising to λ² at a singularity. It looks at
-    # the smallest singular value J has (with nv < 6 the missing directions carry nothing).
-    lam2 = lam * lam * np.clip(1.0 - (s[:, -1] / thr) ** 2, 0.0, None)
-    den = s * s + lam2[:, None]
-    gain = np.divide(s, den, out=np.zeros_like(s), where=den > 0.0)
-    coeff = gain * np.einsum("nkj,nj->nk", vh, taus)
-    wrench = np.zeros((qs.shape[0], 6))
-    wrench[:, rows] = np.einsum("nik,nk->ni", u, coeff)
+        damping_used = math.nan
+    else:
+        floor = np.full(qs.shape[0], np.nan)
+        damping_used = lam
+        wrench = _damped_solve(u, s, vh, taus, lam, thr, rows)
     return WrenchEstimate(
         wrench=wrench,
         sigma_min=sigma_min,
@@ -388,7 +373,28 @@ def contact_wrench(
         frame=frame,
         reference=ref_name,
         threshold=thr,
-        damping=lam,
+        damping=damping_used,
         component=component,
-        noise_floor=np.full(qs.shape[0], np.nan),
+        noise_floor=floor,
     )
+
+
+def _damped_solve(
+    u: FloatArray,
+    s: FloatArray,
+    vh: FloatArray,
+    taus: FloatArray,
+    lam: float,
+    thr: float,
+    rows: list[int],
+) -> FloatArray:
+    """The variable-damping least squares of :func:`contact_wrench`, shape (N, 6)."""
+    # Variable damping: none where observable, rising to λ² at a singularity. It looks at
+    # the smallest singular value J has (with nv < 6 the missing directions carry nothing).
+    lam2 = lam * lam * np.clip(1.0 - (s[:, -1] / thr) ** 2, 0.0, None)
+    den = s * s + lam2[:, None]
+    gain = np.divide(s, den, out=np.zeros_like(s), where=den > 0.0)
+    coeff = gain * np.einsum("nkj,nj->nk", vh, taus)
+    wrench = np.zeros((taus.shape[0], 6))
+    wrench[:, rows] = np.einsum("nik,nk->ni", u, coeff)
+    return wrench
