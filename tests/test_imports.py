@@ -27,13 +27,13 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("ismo.model",),
     ("ismo.observers",),
     ("ismo.design",),
-    ("ismo.contact", "ismo.detection", "ismo.metrics", "ismo.plotting"),
+    ("ismo.contact", "ismo.localization", "ismo.detection", "ismo.metrics", "ismo.plotting"),
     ("ismo.sim",),
     ("ismo.io",),
     ("ismo.identification",),
     ("ismo.reproduce", "ismo.batch"),
     ("ismo",),
-    ("ismo.cli", "ismo.__main__", "ismo.identification.cli"),
+    ("ismo.cli", "ismo.__main__", "ismo.identification.cli", "ismo.localization.cli"),
 )
 
 

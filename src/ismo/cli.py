@@ -840,6 +840,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ismo.batch.cli import add_parser as add_batch_parser
 
     add_batch_parser(sub)
+    from ismo.localization import cli as localization_cli  # issue 25: its own module
+
+    localization_cli.add_parser(sub, sys.modules[__name__])
     return parser
 
 
