@@ -4,7 +4,8 @@
    and its ``UR10E_parameters.txt`` and ``URe/urdf/ur10e.urdf``): every CSV written in the
    plain layout (t, q_, tau_ = K·i, v_) to a temporary folder, ``ismo estimate`` at its
    defaults with the CAD URDF and with a model identified by ``ismo identify`` on the
-   authors' estimation run: exit 0, no divergence, ≥ 95 % of the samples valid after the
+   authors' estimation run (rigid bodies, rotor inertia and friction, ``--model-out``):
+   exit 0, no divergence, ≥ 95 % of the samples valid after the
    start-up (RECOVERING samples of the start-up window are not counted).
 2. UR10e validation run (samples 700–4200), identified model: free-motion residual RMS
    per joint, the ISMO at its default against the momentum observer differentiating q at
@@ -328,7 +329,7 @@ def ur10e_targets(data: Path) -> None:
         t0 = time.perf_counter()
         rc, text = run_cli([
             "identify", "--urdf", str(urdf), "--log", str(est), "--validation", "none",
-            "--out", str(folder / "ident.urdf"), "--friction-out", str(folder / "fr.toml"),
+            "--out", str(folder / "ident.urdf"), "--model-out", str(folder / "model.toml"),
         ])  # fmt: skip
         row(
             "UR10e: ismo identify on the estimation run",
@@ -336,7 +337,13 @@ def ur10e_targets(data: Path) -> None:
             "exit 0",
             rc == 0,
         )
-        identified = ["--urdf", str(folder / "ident.urdf"), "--friction", str(folder / "fr.toml")]
+        # The identified model: rigid bodies, rotor inertia and friction (issue 23).
+        identified = [
+            "--urdf",
+            str(folder / "ident.urdf"),
+            "--model-file",
+            str(folder / "model.toml"),
+        ]
         models = {"CAD URDF": ["--urdf", str(urdf)], "identified": identified}
         logs = sorted(base.glob("*/*.csv"))
         plain = {}
