@@ -45,8 +45,10 @@ which. ``--gains paper`` asks for Table V on any robot. Other observers never de
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import math
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -61,6 +63,7 @@ from ismo.errors import (
     LogFormatError,
     MissingDependencyError,
 )
+from ismo.io.output import OutputPlan, add_force_option, atomic_path
 from ismo.observers.ismo import (
     DEFAULT_EXTRACTION_FILTER,
     DEFAULT_FILTER_TIME_CONSTANT,
@@ -518,6 +521,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=float, default=6.0, metavar="S", help="simulated time per run [s]"
     )
     p.add_argument("--no-plot", action="store_true", help="write the metrics table only")
+    add_force_option(p)
     p.set_defaults(func=_cmd_reproduce)
 
     # -- estimate -------------------------------------------------------------------------
@@ -628,6 +632,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="use the log's measured velocity (v_<joint>, --v-column, dq with --preset "
         "franka) instead of differentiating q",
     )
+    add_force_option(p)
     p.set_defaults(func=_cmd_estimate)
 
     # -- design-gains ---------------------------------------------------------------------
@@ -689,6 +694,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=None, metavar="FILE.toml", help="save gains and report (TOML)"
     )
     _add_sampling(p)
+    add_force_option(p)
     p.set_defaults(func=_cmd_design_gains)
 
     # -- bounds ---------------------------------------------------------------------------
@@ -735,6 +741,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # argparse: 0 for --help/--version, 2 for bad usage
         return int(exc.code) if isinstance(exc.code, int) else 2
     try:
+        check_ranges(args)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             code = int(args.func(args))
@@ -742,15 +749,98 @@ def main(argv: Sequence[str] | None = None) -> int:
             _warn(str(w.message))
         return code
     except (IsmoError, OSError) as exc:
-        _error(str(exc) or type(exc).__name__)
+        _error(_os_message(exc) if isinstance(exc, OSError) else str(exc) or type(exc).__name__)
         return 1
     except KeyboardInterrupt:
-        _error("interrupted.")
+        _error("interrupted; no output was replaced by a partial file.")
         return 130
+    except MemoryError:
+        _error(
+            f"ran out of memory running `ismo {args.command}`; reduce the size arguments "
+            "(--samples, --duration, --harmonics, ...) or split the log. Nothing was replaced."
+        )
+        return 1
+    except RecursionError:
+        _error(
+            f"`ismo {args.command}`: an input is nested too deeply to read (a TOML or XML "
+            "file with thousands of nested tables or elements); check the input files."
+        )
+        return 1
+    except Exception as exc:  # the last resort: one line, never a traceback
+        if os.environ.get("ISMO_TRACEBACK"):
+            raise
+        _error(
+            f"internal error in `ismo {args.command}` ({type(exc).__name__}: {exc}); this is "
+            "a bug in ismo: please report it with the command line (ISMO_TRACEBACK=1 shows "
+            "the traceback). No output was replaced by a partial file."
+        )
+        return 1
 
 
 def _one_line(msg: str) -> str:
     return " ".join(msg.split())
+
+
+def _os_message(exc: OSError) -> str:
+    """An OSError as one sentence naming the file and what to do."""
+    text = str(exc)
+    if exc.filename is not None and exc.strerror:
+        text = f"{exc.filename!s}: {exc.strerror}"
+        if exc.errno == errno.ELOOP:
+            text += " (a symbolic link loop); point the link at a real file"
+        elif exc.errno in (errno.ENOENT, errno.ENOTDIR):
+            text += "; check the path"
+        elif exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+            text += "; check the permissions or choose another file"
+        elif exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+            text += "; free space or raise the file size limit"
+        else:
+            text += "; check the file"
+    return text or type(exc).__name__
+
+
+#: Sane ranges of the numeric options, checked before any work: dest -> (flag, lowest,
+#: highest, unit, whether the lowest is allowed). A value outside is refused naming the
+#: limit; the limits bound the time and memory a typo can cost (a sample period of 1e-8 s,
+#: 1e9 configurations).
+RANGES: dict[str, tuple[str, float, float, str, bool]] = {
+    "dt": ("--dt", 1e-5, 0.1, "s", True),
+    "samples": ("--samples", 1, 1_000_000, "configurations", True),
+    "delay": ("--delay", 0.0, 1.0, "s", False),
+    "duration": ("--duration", 0.0, 3600.0, "s", False),
+    "period": ("--period", 0.0, 3600.0, "s", False),
+    "harmonics": ("--harmonics", 1, 100, "harmonics", True),
+    "iterations": ("--iterations", 1, 1_000_000, "cost evaluations", True),
+    "filter_time_constant": ("--filter-time-constant", 0.0, 10.0, "s", False),
+    "gap_threshold": ("--gap-threshold", 1.0, 1e6, "ticks", False),
+    "payload": ("--payload", 0.0, 1e4, "kg", False),
+    "disturbance_bound": ("--disturbance-bound", 0.0, 1e7, "N m", False),
+    "contact_force_bound": ("--contact-force-bound", 0.0, 1e7, "N", False),
+    "prior_weight": ("--prior-weight", 0.0, 1e15, "", False),
+}
+
+
+def check_ranges(args: argparse.Namespace) -> None:
+    """Refuse numeric options outside :data:`RANGES`, naming the limit (before any work).
+
+    Raises:
+        InvalidParameterError: a value outside its range, or not finite.
+    """
+    for dest, (flag, lo, hi, unit, closed) in RANGES.items():
+        value = getattr(args, dest, None)
+        values = value if isinstance(value, list) else [value]
+        for x in values:
+            if x is None or isinstance(x, bool) or not isinstance(x, (int, float)):
+                continue
+            low_ok = x >= lo if closed else x > lo
+            if not (low_ok and x <= hi and math.isfinite(x)):
+                sign = ">=" if closed else ">"
+                raise InvalidParameterError(
+                    f"{flag} must be {sign} {lo:g} and <= {hi:g} {unit}, but got {x!r}; the "
+                    "limits keep a typo from costing hours or gigabytes.",
+                    name=flag,
+                    value=x,
+                )
 
 
 def _error(msg: str) -> None:
@@ -778,6 +868,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     def progress(msg: str) -> None:
         print(f"  {msg} ...", flush=True)
 
+    OutputPlan.for_inputs([], force=args.force).add_folder(args.out, "--out")
     print(f"Reproducing the paper into {args.out}/", flush=True)
     report = reproduce_paper(
         args.out, duration=args.duration, plot=not args.no_plot, progress=progress
@@ -849,32 +940,50 @@ def _check_output_paths(args: argparse.Namespace, out: Path) -> None:
             name="--out",
             value=out,
         )
-    if out.is_dir():
-        raise InvalidParameterError(
-            f"--out {str(out)!r} is a folder; give a file name.", name="--out", value=out
-        )
-    log = args.log
-    same = out.resolve() == log.resolve() or (out.exists() and log.exists() and out.samefile(log))
-    if same:
-        raise InvalidParameterError(
-            f"--out {str(out)!r} is the log itself; writing there would overwrite the "
-            "recording. Choose another output file.",
-            name="--out",
-            value=out,
-        )
     if args.plot is not None:
-        if args.plot.resolve() in (log.resolve(), out.resolve()):
-            raise InvalidParameterError(
-                f"--plot {str(args.plot)!r} is the log or the output file; choose another "
-                "figure file.",
-                name="--plot",
-                value=args.plot,
-            )
         # Before any work: a figure format matplotlib cannot write (or no matplotlib) must
         # not surface only after the estimates were written. Imports matplotlib only here.
         from ismo.plotting import check_figure_path
 
         check_figure_path(args.plot, what="--plot")
+
+
+#: The output options of each command: (dest, flag, kind of :data:`ismo.io.output.OUTPUT_KINDS`).
+OUTPUTS: dict[str, tuple[tuple[str, str, str], ...]] = {
+    "estimate": (("out", "--out", "estimates"), ("plot", "--plot", "figure")),
+    "design-gains": (("out", "--out", "toml"),),
+    "identify": (
+        ("out", "--out", "urdf"),
+        ("friction_out", "--friction-out", "toml"),
+        ("report", "--report", "report"),
+        ("plot", "--plot", "figure"),
+    ),
+    "excite": (("out", "--out", "trajectory"),),
+}
+
+
+def plan_outputs(args: argparse.Namespace) -> OutputPlan:
+    """Check every output of the command before any work (:class:`ismo.io.output.OutputPlan`).
+
+    The inputs are every other path option of the command (``--log``, ``--urdf``,
+    ``--gains``, ``--friction``, ``--polytope``, ``--log-format``, ...), so an output that
+    is any of them, by device and inode, is refused; so are two outputs naming one file.
+    """
+    outs = OUTPUTS.get(args.command, ())
+    dests = {d for d, _, _ in outs}
+    inputs: list[tuple[str, Any]] = []
+    for dest, value in vars(args).items():
+        if dest in dests:
+            continue
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, Path):
+                inputs.append((f"--{dest.replace('_', '-')}", v))
+    plan = OutputPlan.for_inputs(inputs, force=getattr(args, "force", False))
+    for dest, flag, kind in outs:
+        value = getattr(args, dest, None)
+        if value is not None:
+            plan.add(value, flag, kind)
+    return plan
 
 
 def _ismo_gains(args: argparse.Namespace, robot: Robot, dt: float) -> Any:
@@ -1006,7 +1115,9 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
 
     # Cheap checks first: a typo must not cost reading a large log.
     out = args.out if args.out is not None else _default_out(args.log)
+    args.out = out
     _check_output_paths(args, out)
+    plan_outputs(args)
     _check_observer_options(args)
     if args.gains is not None:
         _load_gains(args.gains)
@@ -1044,14 +1155,15 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from ismo.plotting import plot_estimates
 
-        fig = plot_estimates(
-            result,
-            args.plot,
-            tau_ext_true=log.tau_ext,
-            velocity_true=log.velocity,
-            title=f"{observer.name or type(observer).__name__} estimates from {args.log.name}",
-        )
-        print(f"figure: {fig}")
+        with atomic_path(args.plot) as tmp:
+            plot_estimates(
+                result,
+                tmp,
+                tau_ext_true=log.tau_ext,
+                velocity_true=log.velocity,
+                title=f"{observer.name or type(observer).__name__} estimates from {args.log.name}",
+            )
+        print(f"figure: {args.plot}")
     return 0
 
 
@@ -1236,6 +1348,7 @@ def _cmd_design_gains(args: argparse.Namespace) -> int:
         )
     kw = _disturbance_args(args)
     check_robot_args(args)
+    plan_outputs(args)
     robot = robot_from_args(args)
     if args.box is not None and len(args.box) != robot.nv:
         raise InvalidParameterError(
@@ -1291,6 +1404,7 @@ def _add_identify(sub: Any) -> None:
                    help="identify a payload at this frame instead, model held fixed")  # fmt: skip
     p.add_argument("--prior-weight", type=float, default=None, metavar="X",
                    help="weight of the pull toward the URDF [-] (default 1e5)")  # fmt: skip
+    add_force_option(p)
     p.set_defaults(func=_cmd_identify)
 
 
@@ -1320,6 +1434,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
                 value=val,
             ) from None
         val = (t0, t1)
+    plan_outputs(args)
     robot = robot_from_args(args)
     log = read_log_from_args(args, robot, log_format_from_args(args), resample=True)
     settings = IdentificationSettings(
@@ -1343,10 +1458,12 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         save_friction(res.friction, res.robot.joint_names, args.friction_out)
         print(f"wrote {args.friction_out}")
     if args.report is not None:
-        args.report.write_text(res.report(), encoding="utf-8")
+        with atomic_path(args.report) as tmp:
+            tmp.write_text(res.report(), encoding="utf-8")
         print(f"wrote {args.report}")
     if args.plot is not None:
-        _plot_identification(res, log, args.plot)
+        with atomic_path(args.plot) as tmp:
+            _plot_identification(res, log, tmp)
         print(f"wrote {args.plot}")
     return 0
 
@@ -1419,6 +1536,7 @@ def _add_excite(sub: Any) -> None:
                    "(default 3 x the velocity limit)")  # fmt: skip
     p.add_argument("--iterations", type=int, default=1000, metavar="N",
                    help="optimiser steps (cost evaluations)")  # fmt: skip
+    add_force_option(p)
     p.set_defaults(func=_cmd_excite)
 
 
@@ -1433,6 +1551,7 @@ def _cmd_excite(args: argparse.Namespace) -> int:
         duration=args.duration, period=args.period, harmonics=args.harmonics,
         acceleration_limits=args.max_acceleration, iterations=args.iterations,
     )  # fmt: skip
+    plan_outputs(args)
     robot = robot_from_args(args)
     traj = excite(robot, settings=settings)
     write_trajectory(traj, args.out)

@@ -145,6 +145,8 @@ def reproduce_paper(
     """
     duration = positive_scalar("duration", duration)
     start = time.perf_counter()
+    from ismo.io.output import atomic_path
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     gains = ISMOGains.paper()
@@ -195,17 +197,19 @@ def reproduce_paper(
             if plot:
                 from ismo.plotting import plot_estimates
 
-                figure = plot_estimates(
-                    res,
-                    out / FIGURES[(waveform, disc, eq)],
-                    tau_ext_true=sim.tau_ext,
-                    velocity_true=sim.velocity,
-                    transient=SKIP,
-                    title=(
-                        f"Paper arm, disturbance ({eq}) ({waveform}), {disc} discretisation, "
-                        f"Table V gains, dt = {sim.dt * 1e3:g} ms"
-                    ),
-                )
+                figure = out / FIGURES[(waveform, disc, eq)]
+                with atomic_path(figure) as tmp:
+                    plot_estimates(
+                        res,
+                        tmp,
+                        tau_ext_true=sim.tau_ext,
+                        velocity_true=sim.velocity,
+                        transient=SKIP,
+                        title=(
+                            f"Paper arm, disturbance ({eq}) ({waveform}), {disc} discretisation, "
+                            f"Table V gains, dt = {sim.dt * 1e3:g} ms"
+                        ),
+                    )
             runs.append(
                 RunMetrics(
                     name=f"({eq}) {disc}",
@@ -225,7 +229,9 @@ def reproduce_paper(
             )
     table = out / "metrics.md"
     elapsed = time.perf_counter() - start
-    table.write_text(metrics_table(runs, duration=duration, elapsed=elapsed))
+    text = metrics_table(runs, duration=duration, elapsed=elapsed)
+    with atomic_path(table) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return ReproductionReport(
         out_dir=out,
         runs=tuple(runs),

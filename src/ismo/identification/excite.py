@@ -297,7 +297,9 @@ def write_trajectory(trajectory: ExcitingTrajectory, path: str | Path) -> Path:
     table = np.column_stack(
         [trajectory.t, trajectory.q, trajectory.velocity, trajectory.acceleration]
     )
-    with out.open("w", newline="", encoding="utf-8") as fh:
+    from ismo.io.output import atomic_path
+
+    with atomic_path(out) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(header)
         writer.writerows([[repr(float(x)) for x in row] for row in table])

@@ -176,7 +176,11 @@ def urdf_text(robot: Robot, *, digits: int = 6, name: str | None = None) -> str:
         ET.SubElement(el, "child", link=link)
         _origin(el, placement, digits)
     ET.indent(root)
-    return '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+    return (
+        '<?xml version="1.0"?>\n<!-- written by ismo (ismo.identification.write_urdf) -->\n'
+        + ET.tostring(root, encoding="unicode")
+        + "\n"
+    )
 
 
 def write_urdf(robot: Robot, path: str | Path, *, digits: int = 6) -> Path:
@@ -190,6 +194,10 @@ def write_urdf(robot: Robot, path: str | Path, *, digits: int = 6) -> Path:
     Returns:
         The path written.
     """
+    from ismo.io.output import atomic_path
+
     out = Path(path)
-    out.write_text(urdf_text(robot, digits=digits, name=out.stem), encoding="utf-8")
+    text = urdf_text(robot, digits=digits, name=out.stem)
+    with atomic_path(out) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return out

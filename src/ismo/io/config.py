@@ -217,8 +217,12 @@ def _bounds_from(table: Any, where: str) -> DynamicsBounds:
 
 # ------------------------------------------------------------------ public API
 def _write(path: str | Path, data: Mapping[str, Any]) -> Path:
+    from ismo.io.output import atomic_path
+
     p = Path(path)
-    p.write_text(dumps(data), encoding="utf-8")
+    text = dumps(data)
+    with atomic_path(p) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return p
 
 

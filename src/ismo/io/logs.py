@@ -60,7 +60,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import warnings
 import zipfile
 from collections.abc import Callable, Sequence
@@ -74,6 +73,7 @@ from numpy.typing import NDArray
 from ismo._types import FloatArray
 from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
 from ismo.io.formats import DEFAULT_FORMAT, LogFormat, preset
+from ismo.io.output import atomic_path
 from ismo.io.readers import RawLog, _read_columns, read_table
 from ismo.io.readers import read_files as read_files
 from ismo.io.timestamps import (
@@ -981,18 +981,9 @@ def _fault_words(path: Path, faults: NDArray[Any]) -> NDArray[np.uint8]:
 
 
 # -- writing --------------------------------------------------------------------------------
-def _temporary(path: Path) -> Path:
-    return path.with_name(f".{path.name}.{os.getpid()}.partial")
-
-
 def _atomic_savez(path: Path, arrays: dict[str, Any]) -> None:
-    tmp = _temporary(path)
-    try:
-        with tmp.open("wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        np.savez(fh, **arrays)
 
 
 def write_log(
@@ -1088,14 +1079,31 @@ def _write_csv(
     )
     options = pacsv.WriteOptions(include_header=False, quoting_style="none")
     rows = columns[0].shape[0] if columns else 0
-    tmp = _temporary(path)
-    try:
-        with tmp.open("wb") as fh:
-            fh.write((",".join(header) + "\n").encode("utf-8"))
-            with pacsv.CSVWriter(fh, schema, write_options=options) as writer:
-                for start in range(0, rows, _WRITE_CHUNK):
-                    part = [np.ascontiguousarray(c[start : start + _WRITE_CHUNK]) for c in columns]
-                    writer.write_batch(pa.record_batch(part, schema=schema))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    _check_csv_names(path, header)
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        fh.write((",".join(header) + "\n").encode("utf-8"))
+        with pacsv.CSVWriter(fh, schema, write_options=options) as writer:
+            for start in range(0, rows, _WRITE_CHUNK):
+                part = [np.ascontiguousarray(c[start : start + _WRITE_CHUNK]) for c in columns]
+                writer.write_batch(pa.record_batch(part, schema=schema))
+
+
+#: Characters a CSV column name may not hold: the reader splits on them (no quoting).
+_CSV_UNSAFE = frozenset(',"\r\n')
+
+
+def _check_csv_names(path: Path, header: Sequence[str]) -> None:
+    """Refuse column names the CSV cannot hold unquoted (ismo's CSVs use no quoting).
+
+    A name with a delimiter, a quote, a line break or leading/trailing white space would
+    shift every column after it on reading, so it is refused, naming the NPZ format
+    (which stores names as data) as the way out.
+    """
+    for name in header:
+        if not name or name != name.strip() or any(c in _CSV_UNSAFE for c in name):
+            raise LogFormatError(
+                f"Cannot write {str(path)!r} as CSV: the column name {name!r} (from a joint "
+                "name) holds a delimiter, quote, line break or surrounding space, which an "
+                "unquoted CSV header cannot hold. Write .npz instead, or rename the joint "
+                "in the URDF."
+            )
