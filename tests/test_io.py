@@ -600,6 +600,7 @@ def test_rosbag_topic_option_and_errors(paper_arm, sim, tmp_path):
 
 def test_rosbag_without_rosbags_asks_for_the_extra(paper_arm, tmp_path, monkeypatch):
     (tmp_path / "bag").mkdir()
+    (tmp_path / "bag" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
     monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)
     with pytest.raises(MissingDependencyError, match=r"pip install 'ismo\[ros\]'"):
         read_log(tmp_path / "bag", paper_arm)

@@ -183,7 +183,11 @@ def test_bytes_that_are_not_utf8_get_a_message(tmp_path):
     # deep in the file: the parser names the field
     with pytest.raises(LogFormatError, match=r"data row 4322 \(line 4323\), column 'tau_joint3'"):
         read_table(path, NAMES, DEFAULT_FORMAT)
-    # in the first block the header check already sees it
+    # near the top too (only the header line is decoded by Python)
     path.write_bytes(_table([GOOD, rows[4321]]).encode("latin-1"))
+    with pytest.raises(LogFormatError, match=r"data row 2 \(line 3\), column 'tau_joint3'"):
+        read_table(path, NAMES, DEFAULT_FORMAT)
+    # in the header, Python's decoder names it
+    path.write_bytes(("t,q_\xb0\n" + GOOD + "\n").encode("latin-1"))
     with pytest.raises(LogFormatError, match="is not a text CSV file"):
         read_table(path, NAMES, DEFAULT_FORMAT)

@@ -805,18 +805,14 @@ def _os_message(exc: OSError) -> str:
 #: 1e9 configurations).
 RANGES: dict[str, tuple[str, float, float, str, bool]] = {
     "dt": ("--dt", 1e-5, 0.1, "s", True),
-    "samples": ("--samples", 1, 1_000_000, "configurations", True),
+    "samples": ("--samples", 1, 1_000_000, "", True),
     "delay": ("--delay", 0.0, 1.0, "s", False),
     "duration": ("--duration", 0.0, 3600.0, "s", False),
     "period": ("--period", 0.0, 3600.0, "s", False),
-    "harmonics": ("--harmonics", 1, 100, "harmonics", True),
-    "iterations": ("--iterations", 1, 1_000_000, "cost evaluations", True),
+    "harmonics": ("--harmonics", 1, 100, "", True),
+    "iterations": ("--iterations", 1, 1_000_000, "", True),
     "filter_time_constant": ("--filter-time-constant", 0.0, 10.0, "s", False),
-    "gap_threshold": ("--gap-threshold", 1.0, 1e6, "ticks", False),
-    "payload": ("--payload", 0.0, 1e4, "kg", False),
-    "disturbance_bound": ("--disturbance-bound", 0.0, 1e7, "N m", False),
-    "contact_force_bound": ("--contact-force-bound", 0.0, 1e7, "N", False),
-    "prior_weight": ("--prior-weight", 0.0, 1e15, "", False),
+    "gap_threshold": ("--gap-threshold", 1.0, 1e6, "-", False),
 }
 
 
@@ -836,8 +832,8 @@ def check_ranges(args: argparse.Namespace) -> None:
             if not (low_ok and x <= hi and math.isfinite(x)):
                 sign = ">=" if closed else ">"
                 raise InvalidParameterError(
-                    f"{flag} must be {sign} {lo:g} and <= {hi:g} {unit}, but got {x!r}; the "
-                    "limits keep a typo from costing hours or gigabytes.",
+                    f"{flag} must be {sign} {lo:g} and <= {hi:g}{f' [{unit}]' if unit else ''}, "
+                    f"but got {x!r}; the limits keep a typo from costing hours or gigabytes.",
                     name=flag,
                     value=x,
                 )

@@ -106,14 +106,10 @@ class DefaultGains:
 
 
 def _atomic_save_report(report: DesignReport, path: Path) -> None:
-    from ismo.io.logs import _temporary
+    from ismo.io.output import atomic_path
 
-    tmp = _temporary(path)
-    try:
+    with atomic_path(path) as tmp:
         save_report(report, tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def default_gains(

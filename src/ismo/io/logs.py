@@ -59,7 +59,10 @@ written to a temporary file and renamed. :func:`read_estimates` reads either bac
 from __future__ import annotations
 
 import dataclasses
+import errno
 import math
+import os
+import stat
 import warnings
 import zipfile
 from collections.abc import Callable, Sequence
@@ -74,7 +77,7 @@ from ismo._types import FloatArray
 from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
 from ismo.io.formats import DEFAULT_FORMAT, LogFormat, preset
 from ismo.io.output import atomic_path
-from ismo.io.readers import RawLog, _read_columns, read_table
+from ismo.io.readers import RawLog, _read_columns, open_regular, read_table
 from ismo.io.readers import read_files as read_files
 from ismo.io.timestamps import (
     TimestampRepairs,
@@ -211,7 +214,15 @@ def log_format(path: str | Path, layout: str = "table") -> str:
     p = Path(path)
     suffix = p.suffix.lower()
     if p.is_dir():
-        return "files" if layout == "files" else "rosbag"
+        if layout == "files":
+            return "files"
+        if not (p / "metadata.yaml").is_file():
+            raise LogFormatError(
+                f"Log {str(p)!r} is a folder but not a ROS 2 bag (it has no metadata.yaml); "
+                "give a .csv or .npz file, a bag folder, or for a folder of one text file per "
+                "signal --preset gaz or a --log-format with layout = 'files'."
+            )
+        return "rosbag"
     if suffix in (".db3", ".mcap"):
         return "rosbag"
     if suffix == ".csv":
@@ -301,8 +312,7 @@ def read_log(
             value=format,
         )
     p = Path(path)
-    if not p.exists():
-        raise _LogNotFoundError(f"Log {str(p)!r} does not exist; check the path.")
+    _check_log_path(p)
     kind = log_format(p, fmt.layout)
     if topic is not None and kind != "rosbag":
         raise InvalidParameterError(
@@ -347,6 +357,28 @@ class _LogNotFoundError(LogFormatError, FileNotFoundError):
     """The log path does not exist."""
 
 
+def _check_log_path(p: Path) -> None:
+    """Refuse a missing path, a link loop, and anything but a regular file or a folder."""
+    try:
+        mode = os.stat(p).st_mode
+    except OSError as exc:
+        if exc.errno == errno.ENOENT:
+            raise _LogNotFoundError(f"Log {str(p)!r} does not exist; check the path.") from None
+        if exc.errno == errno.ELOOP:
+            raise LogFormatError(
+                f"Log {str(p)!r} is a symbolic link loop; point the link at a real file."
+            ) from None
+        raise LogFormatError(
+            f"Log {str(p)!r} cannot be read ({exc.strerror or exc}); check the path."
+        ) from None
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        kind = "a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a device or socket"
+        raise LogFormatError(
+            f"Log {str(p)!r} is {kind}; ismo reads regular files and folders only (a pipe "
+            "or device could block or never end). Save the data to a file and pass that."
+        )
+
+
 _Raw = RawLog
 
 
@@ -358,9 +390,15 @@ def _missing(kind: str, source: Path, missing: Sequence[str], expected: Sequence
     )
 
 
+#: The keys of an NPZ log that are read; every other array is listed, never decompressed.
+_NPZ_LOG_KEYS = ("t", "q", "tau", "tau_ext", "v", "velocity", "joint_names")
+
+
 def _read_npz(path: Path, robot: Robot) -> _Raw:
     names = robot.joint_names
-    arrays = _load_npz(path, "Log", "; write it with numpy.savez(path, t=..., q=..., tau=...)")
+    arrays, others = _load_npz(
+        path, "Log", "; write it with numpy.savez(path, t=..., q=..., tau=...)", _NPZ_LOG_KEYS
+    )
     missing = [k for k in ("t", "q", "tau") if k not in arrays]
     if missing:
         raise LogFormatError(
@@ -373,7 +411,7 @@ def _read_npz(path: Path, robot: Robot) -> _Raw:
     vkey = "v" if "v" in arrays or "velocity" not in arrays else "velocity"
     ignored: list[str] = [
         k for k in arrays if k not in ("t", "q", "tau", "tau_ext", vkey, "joint_names")
-    ]
+    ] + list(others)
     if "joint_names" in arrays:
         file_names = [str(x) for x in np.asarray(arrays["joint_names"]).reshape(-1)]
         missing_j = [j for j in names if j not in file_names]
@@ -407,16 +445,81 @@ def _read_npz(path: Path, robot: Robot) -> _Raw:
     )
 
 
-def _load_npz(path: Path, what: str, hint: str) -> dict[str, NDArray[Any]]:
-    """Every array of an NPZ file; a damaged file is a LogFormatError (``what``, ``hint``)."""
+#: Largest array read from an NPZ file, decompressed [bytes] (ten hours of a 7-joint
+#: arm at 1 kHz in float64 is 2 GB); a larger header is refused before anything is read.
+MAX_NPZ_ARRAY_BYTES = 1 << 31
+
+
+def _load_npz(
+    path: Path, what: str, hint: str, keys: Sequence[str]
+) -> tuple[dict[str, NDArray[Any]], tuple[str, ...]]:
+    """The arrays ``keys`` of an NPZ file (those it has), and the names of the others.
+
+    The file is opened once; each used array's ``.npy`` header is read first, and an array
+    whose shape and dtype need more than :data:`MAX_NPZ_ARRAY_BYTES`, or whose dtype holds
+    Python objects, is refused before it is decompressed; arrays not in ``keys`` are never
+    decompressed (a compression bomb among them costs nothing). A damaged file is a
+    LogFormatError naming ``what`` and ``hint``.
+    """
+    fh = open_regular(path, what)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k]) for k in z.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        # numpy raises all of these for truncated or corrupted archives
+        with fh:
+            magic = fh.read(6)
+            fh.seek(0)
+            if magic == b"\x93NUMPY":
+                raise LogFormatError(
+                    f"{what} {str(path)!r} is a single .npy array, not an .npz archive of "
+                    f"named arrays{hint}."
+                )
+            with zipfile.ZipFile(fh) as z:
+                members = {i.filename[:-4]: i for i in z.infolist() if i.filename.endswith(".npy")}
+                out = {k: _npy_member(z, members[k], path, what) for k in keys if k in members}
+                return out, tuple(k for k in members if k not in keys)
+    except LogFormatError:
+        raise
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError, RuntimeError) as exc:
+        # zipfile and numpy raise all of these for truncated or corrupted archives
         raise LogFormatError(
             f"{what} {str(path)!r} is not a readable .npz file ({type(exc).__name__}: {exc}){hint}."
-        ) from exc
+        ) from None
+
+
+def _npy_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path, what: str) -> NDArray[Any]:
+    """One ``.npy`` member of an archive, its size checked from its header first."""
+    fmt = np.lib.format
+    key = info.filename[:-4]
+    with z.open(info) as f:
+        version = fmt.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dtype = fmt.read_array_header_1_0(f, max_header_size=10000)
+        else:
+            shape, fortran, dtype = fmt.read_array_header_2_0(f, max_header_size=10000)
+        if dtype.hasobject:
+            raise LogFormatError(
+                f"{what} {str(path)!r}: array {key!r} holds Python objects (dtype {dtype}); "
+                "save numbers (and joint names as a string array)."
+            )
+        count = math.prod(int(x) for x in shape)
+        size = count * dtype.itemsize
+        if size > MAX_NPZ_ARRAY_BYTES:
+            raise LogFormatError(
+                f"{what} {str(path)!r}: array {key!r} claims shape {shape} of {dtype} "
+                f"({size:.3g} bytes), more than the {MAX_NPZ_ARRAY_BYTES:.3g} bytes ismo reads "
+                "from one array; split the log."
+            )
+        data = f.read(size)
+    if len(data) != size:
+        raise LogFormatError(
+            f"{what} {str(path)!r}: array {key!r} is truncated ({len(data)} of {size} bytes); "
+            "write the file again."
+        )
+    a = np.frombuffer(data, dtype=dtype, count=count) if count else np.empty(0, dtype=dtype)
+    return a.reshape(shape, order="F" if fortran else "C")
+
+
+#: Largest magnitude accepted in a log's columns; beyond it a value is a broken cell,
+#: not a joint position [rad], torque [N m], velocity [rad/s] or time [s].
+MAX_LOG_VALUE = 1e9
 
 
 def _float_array(path: Path, key: str, a: NDArray[Any]) -> FloatArray:
@@ -424,6 +527,20 @@ def _float_array(path: Path, key: str, a: NDArray[Any]) -> FloatArray:
         raise LogFormatError(
             f"Log {str(path)!r}: array {key!r} is complex (dtype {a.dtype}); positions, "
             "torques and times must be real numbers."
+        )
+    if key != "joint_names" and (
+        a.dtype.kind not in "fiu" or (a.dtype.kind == "f" and a.dtype.itemsize < 4)
+    ):
+        raise LogFormatError(
+            f"Log {str(path)!r}: array {key!r} has dtype {a.dtype}; times, positions and "
+            "torques must be numbers stored as float32 or wider (float16 keeps 3 digits: a "
+            "position error of milliradians), or integers for times and torques. Convert "
+            "with a.astype(numpy.float64)."
+        )
+    if key in ("q", "v", "velocity") and a.dtype.kind != "f":
+        raise LogFormatError(
+            f"Log {str(path)!r}: array {key!r} has the integer dtype {a.dtype}; positions "
+            "[rad] and velocities [rad/s] must be float32 or wider."
         )
     try:
         return np.asarray(a, dtype=np.float64)
@@ -564,6 +681,16 @@ def _finish(
             raise LogFormatError(
                 f"Log {source!r}: sample {row} of {what!r} is {float(a[row, c])!r}; remove "
                 "or interpolate non-finite values first."
+            )
+        if key == "t":
+            continue  # epoch times in ns are large; the sample-period check bounds t
+        big = np.abs(a) > MAX_LOG_VALUE
+        if big.any():
+            row, c = divmod(int(np.flatnonzero(big)[0]), a.shape[1])
+            raise LogFormatError(
+                f"Log {source!r}: sample {row} of {key}_{names[c]!r} is {float(a[row, c])!r}, "
+                f"beyond {MAX_LOG_VALUE:g} in magnitude, which no joint position, torque or "
+                "velocity reaches: a broken cell. Fix or remove that row."
             )
     t, q, tau, text, v = raw.t, raw.q, raw.tau, raw.tau_ext, raw.v
     row = np.arange(t.shape[0])  # each kept sample's row in the log
@@ -946,7 +1073,12 @@ def _read_estimates_csv(
 def _read_estimates_npz(
     path: Path,
 ) -> tuple[list[str], FloatArray, dict[str, FloatArray], FloatArray, NDArray[np.uint8]]:
-    arrays = _load_npz(path, "Estimates file", "")
+    arrays, _ = _load_npz(
+        path,
+        "Estimates file",
+        "",
+        ("t", "joint_names", "valid", "faults", *ESTIMATE_FIELDS, *_OLD_ESTIMATE_NAMES.values()),
+    )
     for k in ("t", "joint_names", "valid", "faults"):
         if k not in arrays:
             raise LogFormatError(

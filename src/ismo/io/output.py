@@ -286,10 +286,11 @@ class OutputPlan:
         shown = str(out)
         for in_flag, src in self.inputs:
             if same_file(out, src):
+                what = "the recording" if in_flag == "--log" else "that input"
                 raise InvalidParameterError(
                     f"{flag} {shown!r} is the input {in_flag} {str(src)!r} (the same file, "
-                    "through a link or another path); writing there would destroy it. Choose "
-                    "another output file.",
+                    f"through a link or another path); writing there would overwrite {what}. "
+                    "Choose another output file.",
                     name=flag,
                     value=path,
                 )

@@ -20,7 +20,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -28,7 +28,62 @@ from ismo._types import FloatArray
 from ismo.errors import LogFormatError
 from ismo.io.formats import PRESETS, SIGNALS, LogFormat
 
-__all__ = ["RawLog", "read_files", "read_table"]
+__all__ = ["MAX_HEADER_BYTES", "RawLog", "open_regular", "read_files", "read_table"]
+
+#: Longest header row accepted [bytes]; 1 MiB holds 10⁴ columns of 100 characters.
+MAX_HEADER_BYTES = 1 << 20
+
+
+def open_regular(path: Path, what: str) -> BinaryIO:
+    """Open ``path`` for reading in binary, once; refuse anything but a regular file.
+
+    The file is opened without blocking and checked on the open descriptor, so a FIFO, a
+    device (``/dev/zero``), a socket or a folder is refused before anything is read, and
+    the file checked is the file read.
+
+    Raises:
+        LogFormatError: not a regular file, a symbolic link loop, or unreadable.
+    """
+    import os
+    import stat
+
+    src = str(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise LogFormatError(_os_reason(what, src, exc)) from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = (
+                "a folder"
+                if stat.S_ISDIR(mode)
+                else "a FIFO (named pipe)"
+                if stat.S_ISFIFO(mode)
+                else "a device"
+                if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+                else "not a regular file"
+            )
+            raise LogFormatError(
+                f"{what} {src!r} is {kind}; ismo reads regular files only (a pipe or device "
+                "could block or never end). Save the data to a file and pass that."
+            )
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def _os_reason(what: str, src: str, exc: OSError) -> str:
+    import errno
+
+    if exc.errno == errno.ELOOP:
+        return f"{what} {src!r} is a symbolic link loop; point the link at a real file."
+    if exc.errno == errno.ENOENT:
+        return f"{what} {src!r} does not exist; check the path."
+    return f"{what} {src!r} cannot be read ({exc.strerror or exc}); check the file."
 
 
 @dataclass
@@ -97,13 +152,17 @@ def read_table(path: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawLog
     """
     names = list(joint_names)
     src = str(path)
-    try:
-        fh = path.open("r", encoding="utf-8-sig", newline="")
-    except UnicodeDecodeError as exc:  # pragma: no cover - open does not decode
-        raise LogFormatError(f"Log {src!r} is not a text file ({exc}).") from exc
-    with fh:
+    raw = open_regular(path, "Log")
+    with raw:
+        line = raw.readline(MAX_HEADER_BYTES + 1)
+        if len(line) > MAX_HEADER_BYTES:
+            raise LogFormatError(
+                f"Log {src!r}: its first line is longer than {MAX_HEADER_BYTES} bytes "
+                "(the limit of a header row), so it is no CSV header; give a CSV file "
+                "with one header row naming the columns."
+            )
         try:
-            first = fh.readline()
+            first = line.decode("utf-8-sig")
         except UnicodeDecodeError as exc:
             raise LogFormatError(f"Log {src!r} is not a text CSV file ({exc}).") from exc
         if "\x00" in first:
@@ -156,15 +215,20 @@ def read_table(path: Path, joint_names: Sequence[str], fmt: LogFormat) -> RawLog
             )
         use = [s for s in ("time", "q", "tau") if wanted[s]]
         use += [s for s in ("v", "reference") if wanted[s] and all(c in col for c in wanted[s])]
-        try:
-            has_rows = any(line.strip() for line in fh)  # stops at the first data row
-        except UnicodeDecodeError:
-            has_rows = True  # not blank: the parser names the field that is not a number
+        has_rows = False
+        while True:  # stops at the first data row; each line read bounded
+            row = raw.readline(_BLOCK)
+            if not row:
+                break
+            if row.strip():
+                has_rows = True
+                break
         if not has_rows:
             raise LogFormatError(f"Log {src!r} has a header but no data rows.")
-    blocks = _read_columns(
-        path, src, header, [[col[c] for c in wanted[sig]] for sig in use], fmt.delimiter
-    )
+        raw.seek(0)
+        blocks = _read_columns(
+            raw, src, header, [[col[c] for c in wanted[sig]] for sig in use], fmt.delimiter
+        )
     if blocks[0].shape[0] == 0:
         raise LogFormatError(f"Log {src!r} has a header but no data rows.")
     signal = dict(zip(use, blocks, strict=True))
@@ -187,7 +251,7 @@ _BLOCK = 1 << 20  # [bytes]
 
 
 def _read_columns(
-    path: Path,
+    path: Path | BinaryIO,
     src: str,
     header: Sequence[str],
     groups: Sequence[Sequence[int]],
@@ -202,7 +266,8 @@ def _read_columns(
     delimiter means any run of spaces or tabs.
 
     Args:
-        path: the table.
+        path: the table, or the open file (binary, any position: it is read from the
+            start), so that the file is opened once.
         src: the log's name for messages.
         header: the header row's column names.
         groups: per signal, the 0-based indices of its columns.
@@ -231,27 +296,31 @@ def _read_columns(
     )
     parse = pacsv.ParseOptions(delimiter=delimiter, quote_char=False)
 
+    own = isinstance(path, Path)
+    fh: BinaryIO = open_regular(path, "Log") if isinstance(path, Path) else path
+
     def read(threads: bool) -> Any:
-        source: Any = _Whitespace(path) if delimiter == " " else str(path)
+        fh.seek(0)
+        source: Any = _Whitespace(fh) if delimiter == " " else _Unclosed(fh)
         options = pacsv.ReadOptions(column_names=names, skip_rows=1, use_threads=threads)
-        try:
-            return pacsv.read_csv(
-                source, read_options=options, parse_options=parse, convert_options=convert
-            )
-        finally:
-            if not isinstance(source, str):
-                source.close()
+        return pacsv.read_csv(
+            source, read_options=options, parse_options=parse, convert_options=convert
+        )
 
     try:
-        table = read(True)
-    except pa.ArrowInvalid as first:
-        # Arrow's parallel reader does not know row numbers; the serial one names the row.
-        detail = str(first)
         try:
-            read(False)
-        except pa.ArrowInvalid as exc:
-            detail = str(exc)
-        raise LogFormatError(_arrow_message(path, src, detail, header, delimiter)) from None
+            table = read(True)
+        except pa.ArrowInvalid as first:
+            # Arrow's parallel reader does not know row numbers; the serial one names it.
+            detail = str(first)
+            try:
+                read(False)
+            except pa.ArrowInvalid as exc:
+                detail = str(exc)
+            raise LogFormatError(_arrow_message(fh, src, detail, header, delimiter)) from None
+    finally:
+        if own:
+            fh.close()
     out = []
     for group in groups:
         a = np.empty((table.num_rows, len(group)), dtype=np.float64)
@@ -274,9 +343,9 @@ class _Whitespace(io.RawIOBase):
     in blocks of whole lines, so memory stays at a few blocks.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, fh: BinaryIO) -> None:
         super().__init__()
-        self._fh: io.BufferedReader | None = path.open("rb")
+        self._fh: BinaryIO | None = fh
         self._out = b""
         self._rest = b""
 
@@ -294,7 +363,6 @@ class _Whitespace(io.RawIOBase):
                 text, self._rest = text[:cut], text[cut:]
             else:
                 text, self._rest = self._rest, b""
-                self._fh.close()
                 self._fh = None
             self._out += b"\n".join(b" ".join(line.split()) for line in text.split(b"\n"))
         n = min(len(buffer), len(self._out))
@@ -303,30 +371,62 @@ class _Whitespace(io.RawIOBase):
         return n
 
     def close(self) -> None:
-        """Close the file."""
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+        """Stop reading (the file itself stays open: its opener closes it)."""
+        self._fh = None
         super().close()
+
+
+class _Unclosed(io.RawIOBase):
+    """A view of an open binary file that Arrow may close without closing the file."""
+
+    def __init__(self, fh: BinaryIO) -> None:
+        super().__init__()
+        self._fh = fh
+
+    def readable(self) -> bool:
+        """Return True (a stream to read)."""
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        """Read into ``buffer``; return how many bytes (0 at the end)."""
+        data = self._fh.read(len(buffer))
+        buffer[: len(data)] = data
+        return len(data)
 
 
 _CONVERSION = re.compile(r"column #(\d+): Row #(\d+): .*invalid value '(.*)'", re.DOTALL)
 _RAGGED = re.compile(r"Row #(\d+): Expected (\d+) columns, got (\d+)")
 
 
-def _line_number(path: Path, row: int, delimiter: str) -> int:
-    """The 1-based line of the ``row``-th non-empty line (Arrow's row count) of ``path``."""
-    seen = 0
-    with path.open("rb") as fh:
-        for number, line in enumerate(fh, start=1):
-            empty = not line.split() if delimiter == " " else line in (b"\n", b"\r\n", b"\r")
-            seen += not empty
+def _line_number(fh: BinaryIO, row: int, delimiter: str) -> int:
+    """The 1-based line of the ``row``-th non-empty line (Arrow's row count) of ``fh``.
+
+    Lines are read in bounded pieces, so a file without line breaks costs no memory.
+    """
+    fh.seek(0)
+    seen = number = 0
+    start, content = True, False
+    while True:
+        piece = fh.readline(_BLOCK)
+        if not piece:
+            break
+        number += start
+        if delimiter == " ":
+            content = content or bool(piece.split())
+        else:
+            content = content or piece.strip(b"\r\n") != b""
+        start = piece.endswith(b"\n")
+        if start:
+            seen += content
+            content = False
             if seen == row:
                 return number
-    return row  # pragma: no cover - Arrow counted a row the file does not have
+    return row if seen + content != row else number
 
 
-def _arrow_message(path: Path, src: str, text: str, header: Sequence[str], delimiter: str) -> str:
+def _arrow_message(
+    path: BinaryIO, src: str, text: str, header: Sequence[str], delimiter: str
+) -> str:
     """Turn pyarrow's parse error into a message naming the data row, line and column."""
     m = _CONVERSION.search(text)
     if m:
@@ -365,7 +465,8 @@ def _one_file(folder: Path, pattern: str, what: str) -> Path:
 
 def _numbers(path: Path) -> FloatArray:
     try:
-        return np.loadtxt(path, dtype=np.float64, ndmin=1, comments=None).reshape(-1)
+        with open_regular(path, "Log file") as fh:
+            return np.loadtxt(fh, dtype=np.float64, ndmin=1, comments=None).reshape(-1)
     except ValueError as exc:
         raise LogFormatError(
             f"Log file {str(path)!r} could not be read as numbers ({exc})."
