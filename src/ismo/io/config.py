@@ -131,10 +131,26 @@ def _table(data: Mapping[str, Any], path: tuple[str, ...], lines: list[str]) -> 
 
 # ------------------------------------------------------------------ reading helpers
 def _read(path: str | Path) -> dict[str, Any]:
+    from ismo.errors import LogFormatError
+    from ismo.io.files import MAX_CONFIG_BYTES, open_regular
+
     p = Path(path)
     try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
+        with open_regular(p, "Config file") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
+        if len(raw) > MAX_CONFIG_BYTES:
+            raise ConfigError(
+                f"Config file {str(p)!r} is larger than {MAX_CONFIG_BYTES} bytes; an ismo "
+                "TOML file (gains, bounds, friction) is a few kilobytes."
+            )
+        data = tomllib.loads(raw.decode("utf-8"))
+    except LogFormatError as exc:  # missing, a FIFO, a device, a folder, a link loop
+        raise ConfigError(str(exc).replace("Config file", "Config file", 1)) from None
+    except RecursionError:
+        raise ConfigError(
+            f"Config file {str(p)!r} nests tables or arrays too deeply to read; an ismo "
+            "TOML file has at most two levels."
+        ) from None
     except FileNotFoundError as exc:
         raise ConfigError(f"Config file {str(p)!r} does not exist.") from exc
     except tomllib.TOMLDecodeError as exc:

@@ -59,12 +59,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from ismo.errors import ConfigError, InvalidParameterError
+from ismo.errors import ConfigError, InvalidParameterError, LogFormatError
 
 __all__ = [
     "DEFAULT_FORMAT",
@@ -87,6 +88,63 @@ _OPTIONAL = ("v", "reference")
 #: velocity (:meth:`LogFormat.columns_in`).
 _DEFAULT_V = "v_{joint}"
 VELOCITY_ALIAS = "velocity_{joint}"
+
+
+#: Longest column pattern accepted [characters].
+MAX_PATTERN_LENGTH = 256
+#: Widest format field of a pattern (``{i:>3}``) [characters].
+MAX_FIELD_WIDTH = 32
+
+
+def _check_pattern(key: str, pattern: str) -> None:
+    """Refuse a pattern that names other fields than {i}/{joint} or asks for a huge width.
+
+    Formatting ``{i:>2000000000}`` would build a 2 GB string per column, and
+    ``{joint.__class__}`` reaches attributes: the pattern is parsed first, each field must
+    be ``i`` or ``joint`` and any number in its format spec at most
+    :data:`MAX_FIELD_WIDTH`.
+
+    Raises:
+        InvalidParameterError: the pattern is too long, or a field is not allowed.
+    """
+    import string
+
+    if len(pattern) > MAX_PATTERN_LENGTH:
+        raise InvalidParameterError(
+            f"LogFormat.{key} pattern is {len(pattern)} characters long, more than the "
+            f"{MAX_PATTERN_LENGTH} a column name may have.",
+            name=key,
+            value=pattern[:40] + "...",
+        )
+    try:
+        fields = list(string.Formatter().parse(pattern))
+    except ValueError as exc:
+        raise InvalidParameterError(
+            f"LogFormat.{key} pattern {pattern!r} is not valid: {exc}; use {{i}} for the "
+            "0-based joint index or {joint} for the joint name.",
+            name=key,
+            value=pattern,
+        ) from None
+    for _, name, spec, _ in fields:
+        if name is None:
+            continue
+        if name not in ("i", "joint"):
+            raise InvalidParameterError(
+                f"LogFormat.{key} pattern {pattern!r} is not valid: it has the field "
+                f"{{{name}}}; only {{i}} (the 0-based joint index) and {{joint}} (the joint "
+                "name) are allowed.",
+                name=key,
+                value=pattern,
+            )
+        widths = [int(w) for w in re.findall(r"\d+", spec or "")]
+        if any(w > MAX_FIELD_WIDTH for w in widths) or "{" in (spec or ""):
+            raise InvalidParameterError(
+                f"LogFormat.{key} pattern {pattern!r} asks for a field width beyond "
+                f"{MAX_FIELD_WIDTH} characters (or a nested field); use e.g. {{i}} or "
+                "{i:02d}.",
+                name=key,
+                value=pattern,
+            )
 
 
 @dataclass(frozen=True)
@@ -173,6 +231,13 @@ class LogFormat:
                     value=value,
                 )
             object.__setattr__(self, key, float(value))
+        if not isinstance(self.required, (str, list, tuple)):
+            raise InvalidParameterError(
+                f"LogFormat.required must be a list of signal names ({', '.join(_OPTIONAL)}), "
+                f"but got {self.required!r}.",
+                name="required",
+                value=self.required,
+            )
         req = (self.required,) if isinstance(self.required, str) else tuple(self.required)
         for r in req:
             if r not in _OPTIONAL:
@@ -206,6 +271,7 @@ class LogFormat:
         for key in SIGNALS:
             pattern = getattr(self, key)
             if pattern is not None and self.layout == "table":
+                _check_pattern(key, pattern)
                 try:
                     pattern.format(i=0, joint="j")
                 except (KeyError, IndexError, ValueError) as exc:
@@ -318,12 +384,31 @@ def load_log_format(path: str | Path) -> LogFormat:
         ConfigError: unreadable TOML, an unknown key or an invalid value.
     """
     from ismo.io.config import tomllib
+    from ismo.io.files import MAX_CONFIG_BYTES, open_regular
 
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        with open_regular(p, "Log format file") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
+        if len(raw) > MAX_CONFIG_BYTES:
+            raise ConfigError(
+                f"Log format file {str(p)!r} is larger than {MAX_CONFIG_BYTES} bytes; a log "
+                "format is a few lines of TOML."
+            )
+        data = tomllib.loads(raw.decode("utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"Log format file {str(p)!r} is not valid TOML: {exc}.") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"Log format file {str(p)!r} is not UTF-8 text ({exc}); save it as UTF-8."
+        ) from None
+    except RecursionError:
+        raise ConfigError(
+            f"Log format file {str(p)!r} nests tables or arrays too deeply to read; a log "
+            "format is a flat table of keys."
+        ) from None
+    except LogFormatError as exc:
+        raise ConfigError(str(exc)) from None
     table = data.get("format", data)
     if not isinstance(table, dict):
         raise ConfigError(f"Log format file {str(p)!r}: [format] must be a table.")

@@ -75,9 +75,10 @@ from numpy.typing import NDArray
 
 from ismo._types import FloatArray
 from ismo.errors import InvalidParameterError, LogFormatError, MissingDependencyError
+from ismo.io.files import open_regular
 from ismo.io.formats import DEFAULT_FORMAT, LogFormat, preset
 from ismo.io.output import atomic_path
-from ismo.io.readers import RawLog, _read_columns, open_regular, read_table
+from ismo.io.readers import RawLog, _read_columns, read_table
 from ismo.io.readers import read_files as read_files
 from ismo.io.timestamps import (
     TimestampRepairs,

@@ -26,64 +26,13 @@ import numpy as np
 
 from ismo._types import FloatArray
 from ismo.errors import LogFormatError
+from ismo.io.files import open_regular
 from ismo.io.formats import PRESETS, SIGNALS, LogFormat
 
 __all__ = ["MAX_HEADER_BYTES", "RawLog", "open_regular", "read_files", "read_table"]
 
 #: Longest header row accepted [bytes]; 1 MiB holds 10⁴ columns of 100 characters.
 MAX_HEADER_BYTES = 1 << 20
-
-
-def open_regular(path: Path, what: str) -> BinaryIO:
-    """Open ``path`` for reading in binary, once; refuse anything but a regular file.
-
-    The file is opened without blocking and checked on the open descriptor, so a FIFO, a
-    device (``/dev/zero``), a socket or a folder is refused before anything is read, and
-    the file checked is the file read.
-
-    Raises:
-        LogFormatError: not a regular file, a symbolic link loop, or unreadable.
-    """
-    import os
-    import stat
-
-    src = str(path)
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-    except OSError as exc:
-        raise LogFormatError(_os_reason(what, src, exc)) from None
-    try:
-        mode = os.fstat(fd).st_mode
-        if not stat.S_ISREG(mode):
-            kind = (
-                "a folder"
-                if stat.S_ISDIR(mode)
-                else "a FIFO (named pipe)"
-                if stat.S_ISFIFO(mode)
-                else "a device"
-                if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
-                else "not a regular file"
-            )
-            raise LogFormatError(
-                f"{what} {src!r} is {kind}; ismo reads regular files only (a pipe or device "
-                "could block or never end). Save the data to a file and pass that."
-            )
-        if hasattr(os, "set_blocking"):
-            os.set_blocking(fd, True)
-        return os.fdopen(fd, "rb")
-    except BaseException:
-        os.close(fd)
-        raise
-
-
-def _os_reason(what: str, src: str, exc: OSError) -> str:
-    import errno
-
-    if exc.errno == errno.ELOOP:
-        return f"{what} {src!r} is a symbolic link loop; point the link at a real file."
-    if exc.errno == errno.ENOENT:
-        return f"{what} {src!r} does not exist; check the path."
-    return f"{what} {src!r} cannot be read ({exc.strerror or exc}); check the file."
 
 
 @dataclass
