@@ -157,7 +157,13 @@ def test_torque_saturation_is_flagged(run, backend):
     saturated = np.any(np.abs(run.tau) >= 10.0, axis=1)
     assert saturated.any() and not saturated.all()
     np.testing.assert_array_equal((res.faults & Fault.SATURATION) != 0, saturated)
-    np.testing.assert_array_equal(res.valid, ~saturated)
+    # A saturated sample is invalid, and so are the samples its effect lasts for (the
+    # applied torque is unknown there): each sample right after one is RECOVERING.
+    assert not res.valid[saturated].any()
+    after = np.flatnonzero(saturated[:-1] & ~saturated[1:]) + 1
+    assert (res.faults[after] & Fault.RECOVERING).all()
+    # ... measured, not forever: the log has clean estimates again between saturations.
+    assert res.valid.sum() > 0.2 * len(res.valid)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -199,6 +199,8 @@ class Observer(FaultStateMachine, abc.ABC):
         else:
             tk, gap = self._time(t, k)
         faults = self._observe_sample(k, tk, gap, q, v, self._v, self._tau, self._s)
+        if saturated & Fault.SATURATION:  # its effect lasts beyond this sample
+            self._note_saturation(tk, self._q_effect, tau)
         self._command(tau)
         faults |= saturated
         if t is not None:  # what a gap before the next sample bridges from
@@ -261,6 +263,8 @@ class Observer(FaultStateMachine, abc.ABC):
                 f"call observe(q) for sample {k} first."
             )
         tau, faults = self._checked_tau(tau, k)
+        if faults & Fault.SATURATION:  # its effect lasts beyond this sample
+            self._note_saturation(self._t_last, self._q_effect, tau)
         self._command(tau)
         if self._open_timed:
             self._tau_last[:] = tau

@@ -27,7 +27,16 @@ from ismo.observers import step as _step
 if TYPE_CHECKING:
     from ismo.model.robot import Robot
 
-__all__ = ["UNLIMITED_SPEED", "Fault", "FaultSettings", "FaultStateMachine"]
+__all__ = [
+    "SPIKE_FACTOR",
+    "SPIKE_NOISE_SAMPLES",
+    "UNLIMITED_SPEED",
+    "Fault",
+    "FaultSettings",
+    "FaultStateMachine",
+    "effect_samples",
+    "spike_step",
+]
 
 
 class Fault(enum.IntFlag):
@@ -59,6 +68,34 @@ _RESET = int(Fault.RESET)
 #: Speed assumed for the first-difference test of a joint without a velocity limit
 #: [rad/s or m/s] (:class:`FaultSettings`).
 UNLIMITED_SPEED = 20.0
+#: The noise-scaled spike test: a third difference of q beyond this many times the
+#: joint's running mean |third difference| is a candidate spike [-]
+#: (:meth:`FaultStateMachine._spike_test`). For Gaussian noise the mean |x| is 0.8 σ, so
+#: 8 is 6.4 σ: one false candidate in ~10⁹ samples per joint.
+SPIKE_FACTOR = 8.0
+#: Samples over which the running mean |third difference| of q is averaged [-].
+SPIKE_NOISE_SAMPLES = 100
+#: Samples after a (re)set that only learn the noise level, without testing [-].
+SPIKE_LEARN_SAMPLES = 8
+#: Tolerance of the effect windows when the start-up rule is off [N m].
+EFFECT_TOLERANCE = 1e-2
+
+
+def effect_samples(envelope: FloatArray, size: float, tolerance: float) -> int:
+    """Samples for which an effect of ``size`` stays above ``tolerance`` under ``envelope``.
+
+    Args:
+        envelope: G, the observer's start-up envelope per sample, non-increasing
+            [N m per (rad/s) per kg m²] (:func:`ismo.observers.bandwidth.startup_envelope`).
+        size: ‖M‖₂ · Δv, the size of the disturbance of the state [N m per unit G].
+        tolerance: the error still accepted on a valid sample [N m].
+
+    Returns:
+        The first sample index i with size · G_i ≤ tolerance (the window's length), or
+        the envelope's length when it never falls that far.
+    """
+    above = np.flatnonzero(size * np.asarray(envelope) > tolerance)
+    return int(above[-1]) + 1 if above.size else 0
 
 
 @dataclass(frozen=True)
@@ -125,6 +162,104 @@ class FaultSettings:
                 )
 
 
+def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: Any) -> int:
+    """One sample of the noise-scaled spike test (docs/reliability.md, "Spikes").
+
+    The third difference e_k = Δ³q_k is the innovation of a constant-acceleration
+    prediction: white noise of σ gives |e| ≈ 3.6 σ, smooth motion dt³·|d³q/dt³|. Per joint
+    a running mean of |e| over :data:`SPIKE_NOISE_SAMPLES` samples scales the test, which
+    therefore follows the sensor's noise (and the motion's own jerk). A sample with
+    |e| > :data:`SPIKE_FACTOR` × that mean, and above 4 × the joint's position resolution
+    (the smallest non-zero |Δq| seen), is a candidate. On the next sample a spike (or a
+    position step) shows as e_{k+1} of the opposite sign and at least 1.5 times as large
+    (a spike a gives a, −3a; a step a, −2a), while a real change of the acceleration (a
+    contact) gives e_{k+1} ≈ 0: only then is it confirmed. The four samples whose e a
+    spike enters are kept out of the running mean.
+
+    Args:
+        q: q_k [rad or m], shape (nv,).
+        h1: q_{k−1}, updated in place.
+        h2: q_{k−2}, updated in place.
+        r: the previous second difference, updated in place.
+        noise: running mean |e| per joint, updated in place.
+        floor: smallest non-zero |Δq| per joint so far (inf before), updated in place.
+        state: [samples seen, samples held out, candidate joint or −1, the candidate's e,
+            the confirmed spike's e], updated in place.
+
+    Returns:
+        0: nothing; 1: a candidate at this sample; 2: the previous sample's candidate is
+        confirmed (its e in ``state[4]``); 3: confirmed, and a new candidate here.
+    """
+    n = int(state[0])
+    code = 0
+    nv = len(q)
+    if n >= 1:
+        for i in range(nv):
+            d = abs(q[i] - h1[i])
+            if d > 0.0 and d < floor[i]:
+                floor[i] = d
+    if n >= 2:
+        if n >= 3:
+            cand = int(state[2])
+            if cand >= 0:
+                e0 = state[3]
+                ej = q[cand] - 2.0 * h1[cand] + h2[cand] - r[cand]
+                state[2] = -1.0
+                if ej * e0 < 0.0 and abs(ej) >= 1.5 * abs(e0):
+                    state[4] = e0
+                    code = 2
+            hold = int(state[1])
+            best = 0.0
+            jbest = -1
+            if n >= SPIKE_LEARN_SAMPLES and hold == 0:
+                for i in range(nv):
+                    e = q[i] - 2.0 * h1[i] + h2[i] - r[i]
+                    res = floor[i] if floor[i] < math.inf else 0.0
+                    over = abs(e) - (SPIKE_FACTOR * noise[i] + 4.0 * res)
+                    if over > best:
+                        best = over
+                        jbest = i
+                if jbest >= 0:
+                    state[2] = float(jbest)
+                    state[3] = q[jbest] - 2.0 * h1[jbest] + h2[jbest] - r[jbest]
+                    state[1] = 4.0
+                    hold = 4
+                    code = 3 if code == 2 else 1
+            if hold > 0:
+                state[1] = float(hold - 1)
+            else:
+                m = n - 2
+                w = 1.0 / (m if m < SPIKE_NOISE_SAMPLES else SPIKE_NOISE_SAMPLES)
+                for i in range(nv):
+                    e = q[i] - 2.0 * h1[i] + h2[i] - r[i]
+                    noise[i] += w * (abs(e) - noise[i])
+        for i in range(nv):
+            r[i] = q[i] - 2.0 * h1[i] + h2[i]
+    for i in range(nv):
+        h2[i] = h1[i]
+        h1[i] = q[i]
+    state[0] = float(n + 1)
+    return code
+
+
+_SPIKE_FN: list[Any] = []
+
+
+def _compiled_spike_step() -> Any:
+    """:func:`spike_step`, compiled by numba when it is installed (once per process)."""
+    if not _SPIKE_FN:
+        fn: Any = spike_step
+        if _step.have_numba():
+            try:
+                import numba
+
+                fn = numba.njit(cache=True, nogil=True)(spike_step)
+            except Exception:  # pragma: no cover - numba present but unusable
+                fn = spike_step
+        _SPIKE_FN.append(fn)
+    return _SPIKE_FN[0]
+
+
 class FaultStateMachine:
     """The fault rules of :class:`FaultSettings`, run on every sample (a mixin).
 
@@ -141,6 +276,7 @@ class FaultStateMachine:
     fault_settings: FaultSettings
     _screens_inside: bool
     _k: int
+    _dyn: Any
 
     def _init_fault_state(self, robot: Robot) -> None:
         """Precompute the limits the rules use and allocate their buffers."""
@@ -168,6 +304,7 @@ class FaultStateMachine:
         self._q1 = np.zeros(n)
         self._q2 = np.zeros(n)
         self._q_last = np.zeros(n)
+        self._q_effect = self._q_last
         self._tau_last = np.zeros(n)
         self._scratch = np.zeros((3, n))
         # The screen, compiled when numba is installed (the same source either way).
@@ -180,6 +317,19 @@ class FaultStateMachine:
         self._settle_v0 = np.zeros(n)  # x̂2 at the (re)set
         self._settle_m = 0.0  # ‖M(q_0)‖₂
         self._settle_dv = 0.0  # Δv so far
+        # The noise-scaled spike test and the effect windows (saturation, spikes).
+        self._inv_effort_or_zero = self._inv_effort
+        self._effort = np.where(usable, lim, 0.0)
+        self._sp_h1 = np.zeros(n)  # q_{k−1}, q_{k−2} and the second difference r_{k−1}
+        self._sp_h2 = np.zeros(n)
+        self._sp_r = np.zeros(n)
+        self._sp_noise = np.zeros(n)  # running mean |third difference| [rad or m]
+        self._sp_floor = np.full(n, np.inf)  # resolution: smallest non-zero |Δq| seen
+        # [samples seen, samples held out, candidate joint or -1, its e, the confirmed e]
+        self._sp_state = np.zeros(5)
+        self._sp_t = 0.0
+        self._sp_test = faults.glitch_threshold is not None
+        self._spike_fn = _compiled_spike_step()
         self._clear_fault_state(0.0)
 
     def _clear_fault_state(self, t0: float) -> None:
@@ -191,6 +341,71 @@ class FaultStateMachine:
         self._early_restarts = 0
         self._n_hist = 0
         self._arm_startup()
+        self._clear_effects()
+
+    # -- effect windows: a screened sample invalidates what its effect lasts for ----------
+    def _clear_effects(self) -> None:
+        self._effect_until = -math.inf
+        self._sp_state[:] = (0.0, 0.0, -1.0, 0.0, 0.0)
+        self._sp_noise[:] = 0.0
+        self._sp_floor[:] = np.inf
+
+    def _arm_effect(self, tk: float, q: FloatArray, dv: float) -> None:
+        """Flag RECOVERING from t_k while an error Δv = ``dv`` [rad/s] of the state lasts.
+
+        The window is measured, not a fixed count: it lasts while ‖M(q)‖₂ · Δv · G(t − t_k)
+        exceeds the start-up tolerance, G being the observer's own start-up envelope (the
+        decay of its response to a unit velocity error, with its margin), so a larger
+        disturbance, or a slower observer, gets a longer window.
+        """
+        if not dv > 0.0:
+            return
+        if self._envelope is None:
+            self._envelope = self._startup_envelope()
+        tol = self.fault_settings.startup_tolerance or EFFECT_TOLERANCE
+        size = self._mass_norm(q) * dv if math.isfinite(dv) else math.inf
+        n = (
+            effect_samples(self._envelope, size, tol)
+            if math.isfinite(size)
+            else len(self._envelope)
+        )
+        self._effect_until = max(self._effect_until, tk + (n + 0.5) * self.dt)
+
+    def _note_saturation(self, tk: float, q: FloatArray, tau: FloatArray) -> None:
+        """A saturated τ_k: its effect on the state lasts for the window of :meth:`_arm_effect`.
+
+        The applied torque is unknown (anywhere within the effort limit), so the observer's
+        τ may be wrong by up to |τ_i| + limit_i on each saturated joint for one sample: a
+        velocity error of Δv = dt · ‖Δτ‖ / λ_min(M(q)).
+        """
+        over = np.abs(tau) * self._inv_effort_or_zero >= 1.0
+        dtau = float(np.linalg.norm(np.where(over, np.abs(tau) + self._effort, 0.0)))
+        try:
+            lam = float(np.linalg.eigvalsh(self._dyn.mass_matrix(q))[0])
+        except Exception:  # an observer without a dynamics model: use ‖M‖
+            lam = self._mass_norm(q)
+        self._arm_effect(tk, q, self.dt * dtau / max(lam, 1e-12))
+
+    def _spike_test(self, tk: float, q: FloatArray) -> int:
+        """The noise-scaled spike test of q_k (:func:`spike_step`); its fault bits.
+
+        ``RECOVERING`` on a candidate spike; once the next sample confirms it, the spike's
+        effect window is armed from the spike's time (:meth:`_arm_effect`, Δv = 2a/dt, the
+        doublet of a spike a in the velocity).
+        """
+        st = self._sp_state
+        code = self._spike_fn(
+            q, self._sp_h1, self._sp_h2, self._sp_r, self._sp_noise, self._sp_floor, st
+        )
+        if code == 0:
+            return 0
+        if code == 1:
+            self._sp_t = tk
+            return _RECOVERING
+        self._arm_effect(self._sp_t, q, 2.0 * abs(float(st[4])) / self.dt)
+        if code == 3:  # confirmed, and a new candidate at this sample
+            self._sp_t = tk
+        return _RECOVERING
 
     # -- the start-up rule ---------------------------------------------------------------
     def _arm_startup(self) -> None:
@@ -282,10 +497,20 @@ class FaultStateMachine:
             raise
         if faults & _RESTARTED:
             self._recover_until = max(self._recover_until, tk + self._recovery(faults, gap))
+            self._clear_effects()
         elif tk < self._recover_until:
             faults |= _RECOVERING
         if self._settling:
             faults |= self._startup(tk, q, out_v)
+        if self._sp_test:
+            if faults & _GLITCH:  # rejected: the observer used the linear extrapolation
+                q_used = 2.0 * self._sp_h1 - self._sp_h2
+                self._spike_test(tk, q_used)
+            else:
+                faults |= self._spike_test(tk, q)
+        if tk < self._effect_until:
+            faults |= _RECOVERING
+        self._q_effect = q
         self._t_last = tk
         return faults
 
@@ -304,8 +529,14 @@ class FaultStateMachine:
         return min(settings.recovery_time, (gap - 1 + 0.5) * self.dt)
 
     def _command_sample(self, tau: FloatArray) -> int:
-        """Flag a saturated (finite) τ_k and hand it to the observer's ``_command``; its bits."""
+        """Flag a saturated (finite) τ_k and hand it to the observer's ``_command``; its bits.
+
+        A saturated τ_k also invalidates the samples its effect lasts for
+        (:meth:`_note_saturation`).
+        """
         faults = self._saturation_fn(tau, self._inv_saturation)
+        if faults & _SATURATION:
+            self._note_saturation(self._t_last, self._q_effect, tau)
         self._command(tau)
         return int(faults)
 
