@@ -23,7 +23,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: module or package names; a package entry covers everything inside it.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("ismo.errors",),
-    ("ismo._validation", "ismo._types"),
+    ("ismo._validation", "ismo._types", "ismo._timegrid"),
     ("ismo.model",),
     ("ismo.observers",),
     ("ismo.design",),

@@ -23,10 +23,12 @@ Real loggers rarely write a clean ``t_k = t_0 + k·dt``:
       q repeats, have none.
     * **Jitter.** A timestamp taken by the logging computer scatters around the robot's
       regular tick. :func:`tick` estimates the tick robustly: each interval counts as
-      m_k = max(1, round(Δt_k / Δt_med)) ticks (Δt_med the median interval), and the tick
-      is the span over the number of ticks, (t_{N−1} − t_0) / Σ m_k. The jitter of single
-      intervals cancels (only the two end stamps enter), and a dropped sample counts as the
-      two ticks it spans instead of pulling a median or mean up.
+      m_k = max(1, round(Δt_k / Δt_med)) ticks (Δt_med the median interval), or, when some
+      interval is ambiguous (jitter beyond a quarter of a tick), m_k from the stamps' places
+      on the grid (:func:`ismo._timegrid.grid_ticks`: jitter up to half a tick stays
+      jitter), and the tick is the span over the number of ticks, (t_{N−1} − t_0) / Σ m_k.
+      The jitter of single intervals cancels (only the two end stamps enter), and a dropped
+      sample counts as the two ticks it spans instead of pulling a median or mean up.
     * **Snapping.** :func:`snap_to_tick` moves every timestamp to the nearest tick
       t_0 + n_k·tick, keeping the order (n_k ≥ n_{k−1} + 1), so jitter disappears and real
       gaps (n_k − n_{k−1} > 1) stay gaps.
@@ -55,6 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ismo._timegrid import grid_ticks, sample_ticks
 from ismo._types import FloatArray
 from ismo.errors import LogFormatError
 from ismo.io.formats import TIME_UNITS
@@ -165,7 +168,7 @@ def tick(t: FloatArray) -> float:
         med = float(np.median(d))
         if not (math.isfinite(med) and med > 0.0):
             return med
-        ticks = np.maximum(1.0, np.rint(d / med))
+        ticks = sample_ticks(t, med)
         return float(t[-1] - t[0]) / float(np.sum(ticks))
 
 
@@ -275,11 +278,16 @@ def snap_to_tick(t: FloatArray) -> tuple[FloatArray, TimestampRepairs]:
         The snapped times, shape (N,) [s], and what was changed.
     """
     h = tick(t)
-    n = np.rint((t - t[0]) / h).astype(np.int64)
-    k = np.arange(n.shape[0], dtype=np.int64)
-    # keep the order: n_k ≥ n_{k−1} + 1
-    n = np.maximum.accumulate(n - k) + k
-    snapped = t[0] + h * n.astype(np.float64)
+    grid = grid_ticks(t, h) if t.shape[0] >= 3 else None
+    if grid is not None:  # jitter within half a tick: every stamp on its own grid point
+        n, h, origin = grid
+    else:
+        origin = float(t[0])
+        n = np.rint((t - t[0]) / h).astype(np.int64)
+        k = np.arange(n.shape[0], dtype=np.int64)
+        # keep the order: n_k ≥ n_{k−1} + 1
+        n = np.maximum.accumulate(n - k) + k
+    snapped = origin + h * n.astype(np.float64)
     shift = np.abs(snapped - t)
     repairs = TimestampRepairs(
         snapped=int(np.count_nonzero(shift > 1e-9 * h)),

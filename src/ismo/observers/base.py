@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from ismo._timegrid import sample_ticks
 from ismo._types import FloatArray
 from ismo._validation import as_samples, as_vector, check_keywords, positive_scalar
 from ismo.errors import (
@@ -484,8 +485,8 @@ class Observer(FaultStateMachine, abc.ABC):
             times = self._check_times(t, n)
             self._check_interval(times)
             t0 = float(times[0])
-            steps = np.rint(np.diff(times) / self.dt).astype(np.int64)
-            gaps = np.concatenate(([1], np.maximum(steps, 1)))
+            # Jitter up to half a tick is jitter, not a gap (ismo._timegrid.sample_ticks).
+            gaps = np.concatenate(([1], sample_ticks(times, self.dt)))
         vel = np.empty((n, self.nv))
         text = np.empty((n, self.nv))
         sl = np.empty((n, self.nv))
