@@ -83,8 +83,9 @@ def _refine(x: FloatArray, h: float, origin: float) -> tuple[float, float]:
     block phases gives H and the origin.
     """
     z = np.exp((2j * np.pi) * ((x - origin) / h))
-    m = max(1, x.shape[0] // _BLOCK)
-    size = m * _BLOCK if x.shape[0] >= _BLOCK else x.shape[0]
+    block = min(_BLOCK, max(128, x.shape[0] // 32))
+    m = max(1, x.shape[0] // block)
+    size = m * block if x.shape[0] >= block else x.shape[0]
     blocks = z[:size].reshape(m, -1).sum(axis=1)
     centre = x[:size].reshape(m, -1).mean(axis=1)
     weight = np.abs(blocks)
@@ -148,8 +149,48 @@ def grid_ticks(t: FloatArray, h: float) -> tuple[NDArray[np.int64], float, float
         tick = float(np.dot(nf - nm, rel - tm)) / var
         origin = tm - tick * nm
     if not float(np.max(np.abs(rel - origin - tick * nf))) < GRID_TOLERANCE * tick:
-        return None
+        if size > _MINIMAX_SIZE:
+            return None
+        polished = _minimax(rel, tick, origin)
+        if polished is None:
+            return None
+        n, tick, origin = polished
     return n, tick, float(t[0] + origin)
+
+
+#: Largest log whose grid is polished by the minimax fit when least squares misses.
+_MINIMAX_SIZE = 50_000
+
+
+def _minimax(
+    x: FloatArray, h: float, origin: float
+) -> tuple[NDArray[np.int64], float, float] | None:
+    """The line t0 + h·n with the smallest largest distance to the stamps (a linear program).
+
+    Least squares weighs every stamp; the question is whether all of them lie within half a
+    tick of one grid, which the minimax (Chebyshev) line answers directly. Rounded again
+    with each new line until the ticks stop changing (at most 5 rounds).
+    """
+    from scipy.optimize import linprog
+
+    n = _ordered((x - origin) / h)
+    for _ in range(5):
+        nf = n.astype(np.float64)
+        ones = np.ones_like(nf)
+        # variables (origin, h, r): minimise r with |x − origin − h·n| ≤ r
+        a = np.block([[-ones[:, None], -nf[:, None], -ones[:, None]],
+                      [ones[:, None], nf[:, None], -ones[:, None]]])  # fmt: skip
+        b = np.concatenate([-x, x])
+        res = linprog([0.0, 0.0, 1.0], A_ub=a, b_ub=b, bounds=[(None, None), (0.0, None),
+                      (0.0, None)], method="highs")  # fmt: skip
+        if not res.success:
+            return None
+        origin, h, r = (float(v) for v in res.x)
+        new = _ordered((x - origin) / h)
+        if np.array_equal(new, n):
+            return (n, h, origin) if r < GRID_TOLERANCE * h else None
+        n = new
+    return None
 
 
 def sample_ticks(t: FloatArray, h: float) -> NDArray[np.int64]:

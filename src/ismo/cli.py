@@ -1120,9 +1120,13 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     check_robot_args(args)
     fmt = log_format_from_args(args)
     if not args.log.exists():
-        raise InvalidParameterError(
-            f"--log {str(args.log)!r} does not exist; check the path.", name="--log", value=args.log
+        why = (
+            "is a symbolic link that leads nowhere (a symbolic link loop or a missing "
+            "target); point it at the log"
+            if args.log.is_symlink()
+            else "does not exist; check the path"
         )
+        raise InvalidParameterError(f"--log {str(args.log)!r} {why}.", name="--log", value=args.log)
 
     robot = robot_from_args(args)
     log = read_log_from_args(args, robot, fmt)

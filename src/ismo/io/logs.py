@@ -689,9 +689,9 @@ def _finish(
         if big.any():
             row, c = divmod(int(np.flatnonzero(big)[0]), a.shape[1])
             raise LogFormatError(
-                f"Log {source!r}: sample {row} of {key}_{names[c]!r} is {float(a[row, c])!r}, "
-                f"beyond {MAX_LOG_VALUE:g} in magnitude, which no joint position, torque or "
-                "velocity reaches: a broken cell. Fix or remove that row."
+                f"Log {source!r}: sample {row} of {key + '_' + names[c]!r} is "
+                f"{float(a[row, c])!r}, beyond {MAX_LOG_VALUE:g} in magnitude, which no joint "
+                "position, torque or velocity reaches: a broken cell. Fix or remove that row."
             )
     t, q, tau, text, v = raw.t, raw.q, raw.tau, raw.tau_ext, raw.v
     row = np.arange(t.shape[0])  # each kept sample's row in the log

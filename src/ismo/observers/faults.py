@@ -169,12 +169,14 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
     prediction: white noise of σ gives |e| ≈ 3.6 σ, smooth motion dt³·|d³q/dt³|. Per joint
     a running mean of |e| over :data:`SPIKE_NOISE_SAMPLES` samples scales the test, which
     therefore follows the sensor's noise (and the motion's own jerk). A sample with
-    |e| > :data:`SPIKE_FACTOR` × that mean, and above 4 × the joint's position resolution
-    (the smallest non-zero |Δq| seen), is a candidate. On the next sample a spike (or a
+    |e| > :data:`SPIKE_FACTOR` × that mean, and above 4 × the joint's resolution (the
+    smallest non-zero |e| seen: an encoder's quantum, whose toggling gives |e| ≤ 3 quanta),
+    is a candidate. On the next sample a spike (or a
     position step) shows as e_{k+1} of the opposite sign and at least 1.5 times as large
     (a spike a gives a, −3a; a step a, −2a), while a real change of the acceleration (a
     contact) gives e_{k+1} ≈ 0: only then is it confirmed. The four samples whose e a
-    spike enters are kept out of the running mean.
+    spike enters are kept out of the running mean; an unconfirmed candidate lifts the
+    joint's mean to |e|/2 at once (a new level of the motion's jerk).
 
     Args:
         q: q_k [rad or m], shape (nv,).
@@ -182,7 +184,7 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
         h2: q_{k−2}, updated in place.
         r: the previous second difference, updated in place.
         noise: running mean |e| per joint, updated in place.
-        floor: smallest non-zero |Δq| per joint so far (inf before), updated in place.
+        floor: smallest non-zero |e| per joint so far (inf before), updated in place.
         state: [samples seen, samples held out, candidate joint or −1, the candidate's e,
             the confirmed spike's e], updated in place.
 
@@ -193,11 +195,6 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
     n = int(state[0])
     code = 0
     nv = len(q)
-    if n >= 1:
-        for i in range(nv):
-            d = abs(q[i] - h1[i])
-            if d > 0.0 and d < floor[i]:
-                floor[i] = d
     if n >= 2:
         if n >= 3:
             cand = int(state[2])
@@ -208,6 +205,13 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
                 if ej * e0 < 0.0 and abs(ej) >= 1.5 * abs(e0):
                     state[4] = e0
                     code = 2
+                else:
+                    # not a spike: the motion's own jerk changed (a contact, a pulse). Take
+                    # the new level at once, so that it is not flagged again and again.
+                    state[1] = 0.0
+                    lift = 0.5 * abs(e0)
+                    if noise[cand] < lift:
+                        noise[cand] = lift
             hold = int(state[1])
             best = 0.0
             jbest = -1
@@ -225,6 +229,10 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
                     state[1] = 4.0
                     hold = 4
                     code = 3 if code == 2 else 1
+            for i in range(nv):  # the resolution: the smallest non-zero |e| so far
+                d = abs(q[i] - 2.0 * h1[i] + h2[i] - r[i])
+                if d > 0.0 and d < floor[i]:
+                    floor[i] = d
             if hold > 0:
                 state[1] = float(hold - 1)
             else:
@@ -243,6 +251,8 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
 
 
 _SPIKE_FN: list[Any] = []
+#: Non-empty while an observer builds its start-up envelope (which runs observers).
+_BUILDING_ENVELOPE: list[bool] = []
 
 
 def _compiled_spike_step() -> Any:
@@ -324,7 +334,7 @@ class FaultStateMachine:
         self._sp_h2 = np.zeros(n)
         self._sp_r = np.zeros(n)
         self._sp_noise = np.zeros(n)  # running mean |third difference| [rad or m]
-        self._sp_floor = np.full(n, np.inf)  # resolution: smallest non-zero |Δq| seen
+        self._sp_floor = np.full(n, np.inf)  # resolution: smallest non-zero |Δ³q| seen
         # [samples seen, samples held out, candidate joint or -1, its e, the confirmed e]
         self._sp_state = np.zeros(5)
         self._sp_t = 0.0
@@ -361,7 +371,13 @@ class FaultStateMachine:
         if not dv > 0.0:
             return
         if self._envelope is None:
-            self._envelope = self._startup_envelope()
+            if _BUILDING_ENVELOPE:  # the envelope's own calibration run: no windows there
+                return
+            _BUILDING_ENVELOPE.append(True)
+            try:
+                self._envelope = self._startup_envelope()
+            finally:
+                _BUILDING_ENVELOPE.pop()
         tol = self.fault_settings.startup_tolerance or EFFECT_TOLERANCE
         size = self._mass_norm(q) * dv if math.isfinite(dv) else math.inf
         n = (
