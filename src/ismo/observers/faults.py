@@ -77,6 +77,11 @@ SPIKE_FACTOR = 8.0
 SPIKE_NOISE_SAMPLES = 100
 #: Samples after a (re)set that only learn the noise level, without testing [-].
 SPIKE_LEARN_SAMPLES = 8
+#: The error of a one-sample position spike a at its own sample, bounded like a velocity
+#: error of a/(dt·this) under the start-up envelope [-]. Measured on the paper arm (ISMO,
+#: Table V): a 10 µrad spike gives 0.46 N m at its sample, the envelope bound with a/dt
+#: 8.4 N m, 18 times more; 10 keeps a margin of 1.8.
+CANDIDATE_BOUND_RATIO = 10.0
 #: Tolerance of the effect windows when the start-up rule is off [N m].
 EFFECT_TOLERANCE = 1e-2
 
@@ -176,7 +181,8 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
     (a spike a gives a, −3a; a step a, −2a), while a real change of the acceleration (a
     contact) gives e_{k+1} ≈ 0: only then is it confirmed. The four samples whose e a
     spike enters are kept out of the running mean; an unconfirmed candidate lifts the
-    joint's mean to |e|/2 at once (a new level of the motion's jerk).
+    joint's mean, and every joint's to its next |e|, at once (a new level of the motion's
+    jerk).
 
     Args:
         q: q_k [rad or m], shape (nv,).
@@ -185,8 +191,10 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
         r: the previous second difference, updated in place.
         noise: running mean |e| per joint, updated in place.
         floor: smallest non-zero |e| per joint so far (inf before), updated in place.
-        state: [samples seen, samples held out, candidate joint or −1, the candidate's e,
-            the confirmed spike's e], updated in place.
+        state: [samples seen since the differences (re)started, samples held out,
+            candidate joint or −1, the candidate's e, the confirmed spike's e, 1 once the
+            noise level is learned (after a bridged gap the differences start again but
+            the level is kept)], updated in place.
 
     Returns:
         0: nothing; 1: a candidate at this sample; 2: the previous sample's candidate is
@@ -209,13 +217,16 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
                     # not a spike: the motion's own jerk changed (a contact, a pulse). Take
                     # the new level at once, so that it is not flagged again and again.
                     state[1] = 0.0
-                    lift = 0.5 * abs(e0)
-                    if noise[cand] < lift:
-                        noise[cand] = lift
+                    if noise[cand] < abs(e0):
+                        noise[cand] = abs(e0)
+                    for i in range(nv):  # every joint's jerk changes with the dynamics
+                        lift = abs(q[i] - 2.0 * h1[i] + h2[i] - r[i])
+                        if noise[i] < lift:
+                            noise[i] = lift
             hold = int(state[1])
             best = 0.0
             jbest = -1
-            if n >= SPIKE_LEARN_SAMPLES and hold == 0:
+            if (n >= SPIKE_LEARN_SAMPLES or state[5] > 0.0) and hold == 0:
                 for i in range(nv):
                     e = q[i] - 2.0 * h1[i] + h2[i] - r[i]
                     res = floor[i] if floor[i] < math.inf else 0.0
@@ -233,10 +244,12 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
                 d = abs(q[i] - 2.0 * h1[i] + h2[i] - r[i])
                 if d > 0.0 and d < floor[i]:
                     floor[i] = d
+            if n >= SPIKE_LEARN_SAMPLES:
+                state[5] = 1.0
             if hold > 0:
                 state[1] = float(hold - 1)
             else:
-                m = n - 2
+                m = n - 2 if state[5] == 0.0 else SPIKE_NOISE_SAMPLES
                 w = 1.0 / (m if m < SPIKE_NOISE_SAMPLES else SPIKE_NOISE_SAMPLES)
                 for i in range(nv):
                     e = q[i] - 2.0 * h1[i] + h2[i] - r[i]
@@ -335,8 +348,9 @@ class FaultStateMachine:
         self._sp_r = np.zeros(n)
         self._sp_noise = np.zeros(n)  # running mean |third difference| [rad or m]
         self._sp_floor = np.full(n, np.inf)  # resolution: smallest non-zero |Δ³q| seen
-        # [samples seen, samples held out, candidate joint or -1, its e, the confirmed e]
-        self._sp_state = np.zeros(5)
+        # [samples seen, samples held out, candidate joint or -1, its e, the confirmed e,
+        #  1 once the noise level is learned]
+        self._sp_state = np.zeros(6)
         self._sp_t = 0.0
         self._sp_test = faults.glitch_threshold is not None
         self._spike_fn = _compiled_spike_step()
@@ -356,7 +370,7 @@ class FaultStateMachine:
     # -- effect windows: a screened sample invalidates what its effect lasts for ----------
     def _clear_effects(self) -> None:
         self._effect_until = -math.inf
-        self._sp_state[:] = (0.0, 0.0, -1.0, 0.0, 0.0)
+        self._sp_state[:] = (0.0, 0.0, -1.0, 0.0, 0.0, 0.0)
         self._sp_noise[:] = 0.0
         self._sp_floor[:] = np.inf
 
@@ -368,11 +382,21 @@ class FaultStateMachine:
         decay of its response to a unit velocity error, with its margin), so a larger
         disturbance, or a slower observer, gets a longer window.
         """
+        n = self._effect_length(q, dv)
+        if n > 0:
+            self._effect_until = max(self._effect_until, tk + (n + 0.5) * self.dt)
+
+    def _effect_length(self, q: FloatArray, dv: float) -> int:
+        """Samples for which a velocity error ``dv`` [rad/s] of the state exceeds the tolerance.
+
+        ‖M(q)‖₂ · Δv · G_i > tolerance (:func:`effect_samples`); 0 inside the start-up
+        envelope's own calibration run, which has no windows.
+        """
         if not dv > 0.0:
-            return
+            return 0
         if self._envelope is None:
             if _BUILDING_ENVELOPE:  # the envelope's own calibration run: no windows there
-                return
+                return 0
             _BUILDING_ENVELOPE.append(True)
             try:
                 self._envelope = self._startup_envelope()
@@ -380,12 +404,9 @@ class FaultStateMachine:
                 _BUILDING_ENVELOPE.pop()
         tol = self.fault_settings.startup_tolerance or EFFECT_TOLERANCE
         size = self._mass_norm(q) * dv if math.isfinite(dv) else math.inf
-        n = (
-            effect_samples(self._envelope, size, tol)
-            if math.isfinite(size)
-            else len(self._envelope)
-        )
-        self._effect_until = max(self._effect_until, tk + (n + 0.5) * self.dt)
+        if not math.isfinite(size):
+            return len(self._envelope)
+        return effect_samples(self._envelope, size, tol)
 
     def _note_saturation(self, tk: float, q: FloatArray, tau: FloatArray) -> None:
         """A saturated τ_k: its effect on the state lasts for the window of :meth:`_arm_effect`.
@@ -415,13 +436,19 @@ class FaultStateMachine:
         )
         if code == 0:
             return 0
-        if code == 1:
+        bits = 0
+        if code >= 2:  # the previous sample's candidate is confirmed: arm its window
+            self._arm_effect(self._sp_t, q, 2.0 * abs(float(st[4])) / self.dt)
+            bits = _RECOVERING
+        if code in (1, 3):
+            # A candidate's own estimate already carries a spike's error, so it is flagged
+            # now, if that error can exceed the tolerance (CANDIDATE_BOUND_RATIO). A kink of
+            # a smooth disturbance on noise-free data (|e| ≈ 1e-8 rad) stays below it.
             self._sp_t = tk
-            return _RECOVERING
-        self._arm_effect(self._sp_t, q, 2.0 * abs(float(st[4])) / self.dt)
-        if code == 3:  # confirmed, and a new candidate at this sample
-            self._sp_t = tk
-        return _RECOVERING
+            dv = abs(float(st[3])) / (self.dt * CANDIDATE_BOUND_RATIO)
+            if self._effect_length(q, dv) > 0:
+                bits = _RECOVERING
+        return bits
 
     # -- the start-up rule ---------------------------------------------------------------
     def _arm_startup(self) -> None:
@@ -513,14 +540,20 @@ class FaultStateMachine:
             raise
         if faults & _RESTARTED:
             self._recover_until = max(self._recover_until, tk + self._recovery(faults, gap))
-            self._clear_effects()
+            if faults & _RESET:
+                self._clear_effects()
+            else:  # a bridged gap: the differences start again, the noise level is kept
+                self._sp_state[0] = 0.0
+                self._sp_state[2] = -1.0
         elif tk < self._recover_until:
             faults |= _RECOVERING
         if self._settling:
             faults |= self._startup(tk, q, out_v)
         if self._sp_test:
-            if faults & _GLITCH:  # rejected: the observer used the linear extrapolation
-                q_used = 2.0 * self._sp_h1 - self._sp_h2
+            if faults & _GLITCH:
+                # Rejected: the history goes on with the constant-acceleration prediction
+                # (e = 0), so the spike does not enter the test's differences.
+                q_used = 2.0 * self._sp_h1 - self._sp_h2 + self._sp_r
                 self._spike_test(tk, q_used)
             else:
                 faults |= self._spike_test(tk, q)
