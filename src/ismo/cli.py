@@ -1127,6 +1127,9 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
             else "does not exist; check the path"
         )
         raise InvalidParameterError(f"--log {str(args.log)!r} {why}.", name="--log", value=args.log)
+    from ismo.io.logs import check_log_file
+
+    check_log_file(args.log, fmt.layout if fmt is not None else "table")  # before the model
 
     robot = robot_from_args(args)
     log = read_log_from_args(args, robot, fmt)

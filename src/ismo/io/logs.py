@@ -103,6 +103,7 @@ __all__ = [
     "RepeatedSamplesWarning",
     "ResampledLogWarning",
     "TimestampRepairWarning",
+    "check_log_file",
     "estimates_columns",
     "log_format",
     "read_estimates",
@@ -354,6 +355,35 @@ def read_log(
     )
 
 
+def check_log_file(path: str | Path, layout: str = "table") -> None:
+    """Refuse a log that cannot be read, before any model is loaded (cheap, bounded).
+
+    The checks of :func:`read_log` that need no robot: the path exists and is a regular
+    file or a folder (not a FIFO, a device or a link loop), its format is known, a table's
+    first line is at most :data:`ismo.io.readers.MAX_HEADER_BYTES`, and an NPZ's used
+    arrays have readable headers within :data:`MAX_NPZ_ARRAY_BYTES` (read from the
+    archive's directory and each array's header, nothing decompressed beyond them).
+
+    Raises:
+        LogFormatError: as :func:`read_log` would for these.
+    """
+    from ismo.io.readers import MAX_HEADER_BYTES
+
+    p = Path(path)
+    _check_log_path(p)
+    kind = log_format(p, layout)
+    if kind == "csv":
+        with open_regular(p, "Log") as fh:
+            if len(fh.readline(MAX_HEADER_BYTES + 1)) > MAX_HEADER_BYTES:
+                raise LogFormatError(
+                    f"Log {str(p)!r}: its first line is longer than {MAX_HEADER_BYTES} bytes "
+                    "(the limit of a header row), so it is no CSV header; give a CSV file "
+                    "with one header row naming the columns."
+                )
+    elif kind == "npz":
+        _load_npz(p, "Log", "", (), headers=_NPZ_LOG_KEYS)
+
+
 class _LogNotFoundError(LogFormatError, FileNotFoundError):
     """The log path does not exist."""
 
@@ -452,7 +482,7 @@ MAX_NPZ_ARRAY_BYTES = 1 << 31
 
 
 def _load_npz(
-    path: Path, what: str, hint: str, keys: Sequence[str]
+    path: Path, what: str, hint: str, keys: Sequence[str], *, headers: Sequence[str] = ()
 ) -> tuple[dict[str, NDArray[Any]], tuple[str, ...]]:
     """The arrays ``keys`` of an NPZ file (those it has), and the names of the others.
 
@@ -474,6 +504,9 @@ def _load_npz(
                 )
             with zipfile.ZipFile(fh) as z:
                 members = {i.filename[:-4]: i for i in z.infolist() if i.filename.endswith(".npy")}
+                for k in headers:  # only checked: shape, dtype and size from the header
+                    if k in members:
+                        _npy_member(z, members[k], path, what, read=False)
                 out = {k: _npy_member(z, members[k], path, what) for k in keys if k in members}
                 return out, tuple(k for k in members if k not in keys)
     except LogFormatError:
@@ -485,7 +518,9 @@ def _load_npz(
         ) from None
 
 
-def _npy_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path, what: str) -> NDArray[Any]:
+def _npy_member(
+    z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path, what: str, *, read: bool = True
+) -> NDArray[Any]:
     """One ``.npy`` member of an archive, its size checked from its header first."""
     fmt = np.lib.format
     key = info.filename[:-4]
@@ -508,6 +543,8 @@ def _npy_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path, what: str
                 f"({size:.3g} bytes), more than the {MAX_NPZ_ARRAY_BYTES:.3g} bytes ismo reads "
                 "from one array; split the log."
             )
+        if not read:
+            return np.empty(0, dtype=dtype)
         data = f.read(size)
     if len(data) != size:
         raise LogFormatError(
