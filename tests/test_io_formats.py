@@ -363,9 +363,12 @@ def test_ticks_from_velocity_recovers_the_robot_clock():
     assert np.max(np.abs(np.diff(rebuilt) - np.diff(t_true))) < 1e-6
     assert rep.missing_ticks == int(round((t_true[-1] - t_true[0]) / 1e-3)) - (t_true.size - 1)
     assert "rebuilt from the velocity" in rep.summary()
-    # snapping the jittered stamps instead misses gaps a 0.3 ms jitter hides less well
+    # snapping the jittered stamps counts every tick right too since issue 26 (jitter below
+    # half a tick is placed on the grid), but its tick comes from the jittered end stamps:
+    # the velocity's clock stays closer to the truth
     snapped, _ = snap_to_tick(t_log)
-    assert np.max(np.abs(snapped - t_true)) > 10 * np.max(np.abs(rebuilt - t_true))
+    np.testing.assert_array_equal(np.rint(np.diff(snapped) / 1e-3), np.rint(np.diff(t_true) / 1e-3))
+    assert np.max(np.abs(snapped - t_true)) > 2 * np.max(np.abs(rebuilt - t_true))
 
 
 def test_ticks_from_velocity_keeps_the_stamps_where_the_robot_rests():

@@ -57,7 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ismo._timegrid import grid_ticks, sample_ticks
+from ismo._timegrid import sample_ticks
 from ismo._types import FloatArray
 from ismo.errors import LogFormatError
 from ismo.io.formats import TIME_UNITS
@@ -278,16 +278,11 @@ def snap_to_tick(t: FloatArray) -> tuple[FloatArray, TimestampRepairs]:
         The snapped times, shape (N,) [s], and what was changed.
     """
     h = tick(t)
-    grid = grid_ticks(t, h) if t.shape[0] >= 3 else None
-    if grid is not None:  # jitter within half a tick: every stamp on its own grid point
-        n, h, origin = grid
-    else:
-        origin = float(t[0])
-        n = np.rint((t - t[0]) / h).astype(np.int64)
-        k = np.arange(n.shape[0], dtype=np.int64)
-        # keep the order: n_k ≥ n_{k−1} + 1
-        n = np.maximum.accumulate(n - k) + k
-    snapped = origin + h * n.astype(np.float64)
+    n = np.rint((t - t[0]) / h).astype(np.int64)
+    k = np.arange(n.shape[0], dtype=np.int64)
+    # keep the order: n_k ≥ n_{k−1} + 1
+    n = np.maximum.accumulate(n - k) + k
+    snapped = t[0] + h * n.astype(np.float64)
     shift = np.abs(snapped - t)
     repairs = TimestampRepairs(
         snapped=int(np.count_nonzero(shift > 1e-9 * h)),
