@@ -408,14 +408,23 @@ def test_read_log_rebuilds_time_from_velocity(bare, tmp_path):
     err = np.max(np.abs(log.q[:, 0] - truth))
     err_plain = np.max(np.abs(plain.q[:, 0] - np.interp(plain.t, t_true, q[:, 0])))
     assert err < 2e-6 < err_plain
-    # snapping the same stamps: the velocity contradicts it, and the repair says so
-    with pytest.warns(TimestampRepairWarning, match="--time-from-velocity"):
+    # snapping the same stamps: a ±0.3 ms jitter is below half a tick, so since issue 26
+    # the tick is counted on the grid and the velocity agrees with every snapped interval
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TimestampRepairWarning)
         snapped = read_log(path, bare, repair_timestamps=True, allow_gaps=True, resample=False)
     rep = snapped.repairs
-    assert rep is not None and rep.snap_unreliable and rep.intervals == t_log.size - 1
+    assert rep is not None and not rep.snap_unreliable and rep.intervals == t_log.size - 1
     n_true = np.rint(np.diff(t_true) / 1e-3)
     n_snap = np.rint(np.diff(snap_to_tick(t_log)[0]) / rep.tick)
     assert rep.velocity_disagreements == int(np.count_nonzero(n_true != n_snap))
+    # a jitter beyond half a tick: snapping miscounts, the velocity says so, and the repair too
+    rng = np.random.default_rng(5)
+    wide = np.sort(t_true + rng.uniform(-6e-4, 6e-4, t_true.shape)) + 1e-7 * np.arange(t_true.size)
+    path2 = write_log(tmp_path / "wide.csv", wide, q, tau, bare.joint_names, v=v)
+    with pytest.warns(TimestampRepairWarning, match="--time-from-velocity"):
+        loose = read_log(path2, bare, repair_timestamps=True, allow_gaps=True, resample=False)
+    assert loose.repairs is not None and loose.repairs.snap_unreliable
     no_v = write_log(tmp_path / "no_v.csv", t_log, q, tau, bare.joint_names)
     with pytest.raises(LogFormatError, match="no velocity column"):
         read_log(no_v, bare, repair_timestamps="velocity", allow_gaps=True)
