@@ -132,7 +132,16 @@ def test_messy_franka_log_repaired_gives_the_clean_numbers(bare, panda_run, tmp_
     # start-up window (RECOVERING from sample 0; this log starts nearly at rest)
     start = int(np.argmax(a.valid))
     assert 0 < start <= 5 and (a.faults[:start] == int(ismo.Fault.RECOVERING)).all()
-    assert int((~a.valid[start:]).sum()) == (1 + 1) + (1 + 2) + (1 + 3)
+    # and, since issue 26, one sample where the push starts and one where it ends: on
+    # noise-free data the jump of the jerk there is a candidate of the noise-scaled spike
+    # test (docs/reliability.md, "Effect windows"), RECOVERING, never confirmed
+    ext = np.abs(clean.tau_ext).sum(axis=1)
+    d2 = np.abs(np.diff(ext, 2))
+    kinks = set(np.flatnonzero(d2 > 100.0 * np.median(d2) + 1e-12) + 1)
+    kinks |= {k + 1 for k in kinks} | {k + 2 for k in kinks}
+    extra = [int(k) for k in np.flatnonzero(~a.valid[start:]) + start if k in kinks]
+    assert len(extra) <= 2 and all(a.faults[k] == int(ismo.Fault.RECOVERING) for k in extra)
+    assert int((~a.valid[start:]).sum()) == (1 + 1) + (1 + 2) + (1 + 3) + len(extra)
 
 
 def test_time_in_ms_without_a_unit_is_refused_with_the_hint(bare, panda_run, tmp_path):
