@@ -44,12 +44,14 @@ TIME_LIMIT = 5.0  # [s]
 MEMORY_LIMIT = 200e6  # [bytes]
 
 
-#: The child: the ismo command line, then its own peak RSS on stderr.
+#: The child: the ismo command line, then its own peak RSS on stderr (VmHWM [kB]: unlike
+#: ru_maxrss, which keeps the forking parent's peak across exec, it is the child's own).
 _CHILD = (
-    "import resource, sys\n"
+    "import sys\n"
     "from ismo.cli import main\n"
     "code = main(sys.argv[1:])\n"
-    "print('MAXRSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)\n"
+    "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')]\n"
+    "print('MAXRSS', hwm[0].split()[1], file=sys.stderr)\n"
     "sys.exit(code)\n"
 )
 
