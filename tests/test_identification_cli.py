@@ -127,7 +127,7 @@ def test_identify_several_segments_model_file_and_validate(arm_log, tmp_path, ca
     # An output that is an input is refused before any work.
     assert main(["identify", "--urdf", URDF, "--log", str(arm_log), "--out", str(out),
                  "--model-out", str(arm_log)]) == 1  # fmt: skip
-    assert "is an input of this command" in capsys.readouterr().err
+    assert "is the input --" in capsys.readouterr().err
     assert main(["identify", "--urdf", URDF, "--log", f"{arm_log}:0:5", "--out", str(out)]) == 1
     assert "FIRST < LAST" in capsys.readouterr().err
 

@@ -140,7 +140,18 @@ def test_messy_franka_log_repaired_gives_the_clean_numbers(bare, panda_run, tmp_
     # after the start-up window (RECOVERING from sample 0; this log starts nearly at rest)
     start = int(np.argmax(a.valid))
     assert 0 < start <= 5 and (a.faults[:start] == int(ismo.Fault.RECOVERING)).all()
-    assert int((~a.valid[start:]).sum()) == 1 + 3
+    # and, since issue 26, one sample where the push starts and one where it ends: on
+    # noise-free data the jump of the jerk there is a candidate of the noise-scaled spike
+    # test (docs/reliability.md, "Effect windows"), RECOVERING, never confirmed
+    ext = np.abs(clean.tau_ext).sum(axis=1)
+    d2 = np.abs(np.diff(ext, 2))
+    kinks = set(np.flatnonzero(d2 > 100.0 * np.median(d2) + 1e-12) + 1)
+    kinks |= {k + 1 for k in kinks} | {k + 2 for k in kinks}
+    extra = [int(k) for k in np.flatnonzero(~a.valid[start:]) + start if k in kinks]
+    assert len(extra) <= 2 and all(a.faults[k] == int(ismo.Fault.RECOVERING) for k in extra)
+    # Intervals of 2 and 3 ticks are integrated without a flag (issue 22); the 4-tick one
+    # costs the GAP sample and 3 RECOVERING.
+    assert int((~a.valid[start:]).sum()) == (1 + 3) + len(extra)
 
 
 def test_time_in_ms_without_a_unit_is_refused_with_the_hint(bare, panda_run, tmp_path):
@@ -372,9 +383,12 @@ def test_ticks_from_velocity_recovers_the_robot_clock():
     assert np.max(np.abs(np.diff(rebuilt) - np.diff(t_true))) < 1e-6
     assert rep.missing_ticks == int(round((t_true[-1] - t_true[0]) / 1e-3)) - (t_true.size - 1)
     assert "rebuilt from the velocity" in rep.summary()
-    # snapping the jittered stamps instead misses gaps a 0.3 ms jitter hides less well
+    # snapping the jittered stamps counts every tick right too since issue 26 (jitter below
+    # half a tick is placed on the grid), but its tick comes from the jittered end stamps:
+    # the velocity's clock stays closer to the truth
     snapped, _ = snap_to_tick(t_log)
-    assert np.max(np.abs(snapped - t_true)) > 10 * np.max(np.abs(rebuilt - t_true))
+    np.testing.assert_array_equal(np.rint(np.diff(snapped) / 1e-3), np.rint(np.diff(t_true) / 1e-3))
+    assert np.max(np.abs(snapped - t_true)) > 2 * np.max(np.abs(rebuilt - t_true))
 
 
 def test_ticks_from_velocity_keeps_the_stamps_where_the_robot_rests():
@@ -414,14 +428,23 @@ def test_read_log_rebuilds_time_from_velocity(bare, tmp_path):
     err = np.max(np.abs(log.q[:, 0] - truth))
     err_plain = np.max(np.abs(plain.q[:, 0] - np.interp(plain.t, t_true, q[:, 0])))
     assert err < 2e-6 < err_plain
-    # snapping the same stamps: the velocity contradicts it, and the repair says so
-    with pytest.warns(TimestampRepairWarning, match="--time-from-velocity"):
+    # snapping the same stamps: a ±0.3 ms jitter is below half a tick, so since issue 26
+    # the tick is counted on the grid and the velocity agrees with every snapped interval
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TimestampRepairWarning)
         snapped = read_log(path, bare, repair_timestamps=True, allow_gaps=True, resample=False)
     rep = snapped.repairs
-    assert rep is not None and rep.snap_unreliable and rep.intervals == t_log.size - 1
+    assert rep is not None and not rep.snap_unreliable and rep.intervals == t_log.size - 1
     n_true = np.rint(np.diff(t_true) / 1e-3)
     n_snap = np.rint(np.diff(snap_to_tick(t_log)[0]) / rep.tick)
     assert rep.velocity_disagreements == int(np.count_nonzero(n_true != n_snap))
+    # a jitter beyond half a tick: snapping miscounts, the velocity says so, and the repair too
+    rng = np.random.default_rng(5)
+    wide = np.sort(t_true + rng.uniform(-6e-4, 6e-4, t_true.shape)) + 1e-7 * np.arange(t_true.size)
+    path2 = write_log(tmp_path / "wide.csv", wide, q, tau, bare.joint_names, v=v)
+    with pytest.warns(TimestampRepairWarning, match="--time-from-velocity"):
+        loose = read_log(path2, bare, repair_timestamps=True, allow_gaps=True, resample=False)
+    assert loose.repairs is not None and loose.repairs.snap_unreliable
     no_v = write_log(tmp_path / "no_v.csv", t_log, q, tau, bare.joint_names)
     with pytest.raises(LogFormatError, match="no velocity column"):
         read_log(no_v, bare, repair_timestamps="velocity", allow_gaps=True)

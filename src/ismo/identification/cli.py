@@ -88,29 +88,26 @@ def _read_logs(args: argparse.Namespace, robot: Any, fmt: Any, specs: list[str])
     return logs
 
 
-def _check_outputs(inputs: list[Path], outputs: dict[str, Path | None]) -> None:
-    """Refuse an output that is an input of the command, or two outputs that coincide."""
-    seen: dict[Path, str] = {}
-    ins = {p.resolve(): p for p in inputs if p is not None}
+def _check_outputs(
+    args: argparse.Namespace, logs: list[str], outputs: dict[str, Path | None]
+) -> None:
+    """Check every output before any work, through the one output layer (``ismo.io.output``).
+
+    An output that is an input of the command (the logs, the URDF, model, friction or
+    log-format file, by device and inode) or another output is refused; an existing file
+    that is not an earlier output of ismo needs ``--force``.
+    """
+    from ismo.io.output import OutputPlan
+
+    inputs: list[tuple[str, Any]] = [("--log", parse_log_spec(x)[0]) for x in logs]
+    for flag in ("--urdf", "--model-file", "--friction", "--log-format"):
+        inputs.append((flag, getattr(args, flag[2:].replace("-", "_"), None)))
+    plan = OutputPlan.for_inputs(inputs, force=getattr(args, "force", False))
+    kinds = {"--out": "urdf", "--model-out": "toml", "--friction-out": "toml"}
+    kinds |= {"--report": "report", "--plot": "figure"}
     for flag, out in outputs.items():
-        if out is None:
-            continue
-        r = out.resolve()
-        if r in ins or any(out.exists() and p.exists() and out.samefile(p) for p in ins.values()):
-            raise InvalidParameterError(
-                f"{flag} {str(out)!r} is an input of this command; writing there would "
-                "destroy it. Choose another file.",
-                name=flag,
-                value=out,
-            )
-        if r in seen:
-            raise InvalidParameterError(
-                f"{flag} and {seen[r]} are the same file {str(out)!r}; give each output its "
-                "own file.",
-                name=flag,
-                value=out,
-            )
-        seen[r] = flag
+        if out is not None:
+            plan.add(out, flag, kinds[flag])
 
 
 def _number_or(text: str, words: tuple[str, ...], flag: str) -> float | str:
@@ -326,6 +323,9 @@ def add_identify_parser(sub: Any) -> None:
         metavar="FRAME",
         help="the frame the payload is fixed to (e.g. tool0)",
     )
+    from ismo.io.output import add_force_option
+
+    add_force_option(p)
     p.set_defaults(func=run_identify)
 
 
@@ -402,10 +402,9 @@ def identify_from_args(args: argparse.Namespace) -> Any:
         raise InvalidParameterError(
             f"--out {str(args.out)!r} must be a .urdf file.", name="--out", value=args.out
         )
-    inputs = [parse_log_spec(x)[0] for x in args.log]
-    inputs += [x for x in (args.urdf, args.model_file, args.friction, args.log_format) if x]
     _check_outputs(
-        inputs,
+        args,
+        args.log,
         {
             "--out": args.out,
             "--model-out": args.model_out,
@@ -621,9 +620,9 @@ def _run_drive_gains(args: argparse.Namespace, settings: Any) -> int:
             name="--log",
             value=args.log,
         )
-    inputs = [parse_log_spec(x)[0] for x in (*args.log, args.loaded_log)]
-    inputs += [x for x in (args.urdf, args.model_file, args.friction, args.log_format) if x]
-    _check_outputs(inputs, {"--model-out": args.model_out, "--report": args.report})
+    _check_outputs(
+        args, [*args.log, args.loaded_log], {"--model-out": args.model_out, "--report": args.report}
+    )
     robot = robot_from_args(args)
     fmt = log_format_from_args(args)
     from ismo.io.formats import DEFAULT_FORMAT
@@ -721,6 +720,9 @@ def add_validate_parser(sub: Any) -> None:
         metavar="FIGURE",
         help="measured and predicted torque and their difference per joint",
     )
+    from ismo.io.output import add_force_option
+
+    add_force_option(p)
     p.set_defaults(func=run_validate)
 
 
@@ -735,9 +737,7 @@ def run_validate(args: argparse.Namespace) -> int:
             name="--normalized-cutoff",
             value=args.normalized_cutoff,
         )
-    inputs = [parse_log_spec(x)[0] for x in args.log]
-    inputs += [x for x in (args.urdf, args.model_file, args.friction, args.log_format) if x]
-    _check_outputs(inputs, {"--report": args.report, "--plot": args.plot})
+    _check_outputs(args, args.log, {"--report": args.report, "--plot": args.plot})
     if args.plot is not None:
         from ismo.plotting import check_figure_path
 

@@ -143,30 +143,22 @@ def _bounds(
             pass
     bounds = compute_bounds(robot, samples=design.samples, seed=design.seed)
     if cache:
-        from ismo.io.logs import _temporary
+        from ismo.io.output import atomic_path
 
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = _temporary(path)
-            try:
+            with atomic_path(path) as tmp:
                 save_bounds(bounds, tmp)
-                os.replace(tmp, path)
-            finally:
-                tmp.unlink(missing_ok=True)
         except OSError:
             pass  # the gains' own write reports an unwritable cache
     return bounds
 
 
 def _atomic_save_report(report: DesignReport, path: Path) -> None:
-    from ismo.io.logs import _temporary
+    from ismo.io.output import atomic_path
 
-    tmp = _temporary(path)
-    try:
+    with atomic_path(path) as tmp:
         save_report(report, tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 #: The first pass's residual bound per joint: this quantile of |r_j| over its valid

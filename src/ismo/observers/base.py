@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from ismo._timegrid import sample_ticks
 from ismo._types import FloatArray
 from ismo._validation import as_samples, as_vector, check_keywords, positive_scalar
 from ismo.errors import (
@@ -201,6 +202,8 @@ class Observer(FaultStateMachine, abc.ABC):
         else:
             tk, gap = self._time(t, k)
         faults = self._observe_sample(k, tk, gap, q, v, self._v, self._tau, self._s)
+        if saturated & Fault.SATURATION:  # its effect lasts beyond this sample
+            self._note_saturation(tk, self._q_effect, tau)
         self._command(tau)
         faults |= saturated
         if t is not None:  # what a gap before the next sample bridges from
@@ -263,6 +266,8 @@ class Observer(FaultStateMachine, abc.ABC):
                 f"call observe(q) for sample {k} first."
             )
         tau, faults = self._checked_tau(tau, k)
+        if faults & Fault.SATURATION:  # its effect lasts beyond this sample
+            self._note_saturation(self._t_last, self._q_effect, tau)
         self._command(tau)
         if self._open_timed:
             self._tau_last[:] = tau
@@ -479,12 +484,14 @@ class Observer(FaultStateMachine, abc.ABC):
         if t is None:
             times = t0 + self.dt * np.arange(n)
             gaps = None
+            clock = times
         else:
             times = self._check_times(t, n)
             self._check_interval(times)
             t0 = float(times[0])
-            steps = np.rint(np.diff(times) / self.dt).astype(np.int64)
-            gaps = np.concatenate(([1], np.maximum(steps, 1)))
+            # Jitter up to half a tick is jitter, not a gap (ismo._timegrid.sample_ticks).
+            gaps = np.concatenate(([1], sample_ticks(times, self.dt)))
+            clock = _clock(q, times, gaps, self.dt)
         vel = np.empty((n, self.nv))
         text = np.empty((n, self.nv))
         sl = np.empty((n, self.nv))
@@ -503,7 +510,7 @@ class Observer(FaultStateMachine, abc.ABC):
                 self._tau_last[:] = tau[k - 1]
             faults[k] = observe(
                 k,
-                float(times[k]),
+                float(clock[k]),
                 gap,
                 q[k],
                 None if vm is None else vm[k],
@@ -632,6 +639,37 @@ class Observer(FaultStateMachine, abc.ABC):
     @abc.abstractmethod
     def _command(self, tau: FloatArray) -> None:
         """Take τ_k, held until t_{k+1}: prepare the next :meth:`_observe` interval."""
+
+
+#: The grid explains the positions better than the stamps when its roughness is below this
+#: share of theirs [-] (:func:`_clock`).
+GRID_CLOCK_SHARE = 0.5
+
+
+def _clock(q: FloatArray, times: FloatArray, ticks: Any, dt: float) -> FloatArray:
+    """The times to integrate on: the log's stamps, or the tick grid where it fits better.
+
+    A logger's stamps may jitter around the robot's tick (positions sampled on the tick,
+    stamped late), or the intervals may really be uneven (a UR's 10 and 12 ms): the stamps
+    alone cannot tell. The positions can: the finite-difference velocity Δq/Δt is smooth on
+    the clock the positions were sampled on. Its roughness, Σ_j median |Δ(Δq_j/Δt)|, is
+    taken on the stamps and on the grid t_0 + dt·(ticks counted so far); the grid is used
+    when its roughness is below ``GRID_CLOCK_SHARE`` of the stamps' (docs/theory.md, "Low
+    sample rates and uneven intervals"). A log at rest, or a uniform one, keeps its stamps.
+    """
+    if times.shape[0] < 4:
+        return times
+    grid = times[0] + dt * np.concatenate(([0.0], np.cumsum(np.asarray(ticks[1:], float))))
+    if np.array_equal(grid, times):
+        return times
+    dq = np.diff(q, axis=0)
+
+    def roughness(t: FloatArray) -> float:
+        v = dq / np.diff(t)[:, None]
+        return float(np.sum(np.median(np.abs(np.diff(v, axis=0)), axis=0)))
+
+    stamps, fitted = roughness(times), roughness(grid)
+    return grid if fitted < GRID_CLOCK_SHARE * stamps else times
 
 
 def _at_sample(exc: NonFiniteError, k: int) -> NonFiniteError:
