@@ -259,3 +259,44 @@ def check_keywords(function: str, given: Iterable[str], valid: Iterable[str]) ->
     if unknown:
         value = given[unknown[0]] if isinstance(given, Mapping) else None
         raise UnknownKeywordError(function, unknown, ok, value=value)
+
+
+#: Largest ratio between the median interval of sample times and the sample period
+#: (either way) that the observers and the detector accept [-]: every sample is integrated
+#: over its own interval, so a log that drops every other tick is normal input; beyond
+#: this it is a unit mistake (a time column in ms read as s) or the wrong dt.
+INTERVAL_RATIO = 4.0
+
+
+def check_increasing(times: FloatArray, fix: str, *, who: str = "") -> None:
+    """Raise for sample times that do not increase strictly, naming the first bad pair."""
+    back = np.flatnonzero(~(np.diff(times) > 0.0))
+    if back.size:
+        i = int(back[0]) + 1
+        raise InvalidParameterError(
+            f"{who}Sample times must increase strictly, but t[{i}] = {times[i]!r} s comes "
+            f"after t[{i - 1}] = {times[i - 1]!r} s; {fix}",
+            name="t",
+            value=times[i],
+        )
+
+
+def check_median_interval(times: FloatArray, dt: float, built: str) -> None:
+    """Raise when the median interval of ``times`` is not within INTERVAL_RATIO of ``dt``.
+
+    Args:
+        times: sample times [s], increasing.
+        dt: the sample period the caller was built for [s].
+        built: what was built for dt, and what to do, for the message.
+    """
+    if times.shape[0] < 2:
+        return
+    med = float(np.median(np.diff(times)))
+    if not dt / INTERVAL_RATIO <= med <= INTERVAL_RATIO * dt:
+        raise InvalidParameterError(
+            f"The sample times t have a median interval of {med:.6g} s, but {built} was "
+            f"built for dt = {dt:.6g} s; build it with the log's sample period, or give t in "
+            "seconds.",
+            name="t",
+            value=med,
+        )

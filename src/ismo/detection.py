@@ -31,7 +31,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ismo._types import FloatArray
-from ismo._validation import as_samples, as_vector, nonnegative_scalar, positive_scalar
+from ismo._validation import (
+    as_samples,
+    as_vector,
+    check_increasing,
+    check_median_interval,
+    nonnegative_scalar,
+    positive_scalar,
+)
 from ismo.errors import InvalidParameterError, ShapeError
 
 __all__ = [
@@ -295,28 +302,10 @@ class ContactDetector:
         Onset and release count samples (``min_duration``/dt, ``hold_time``/dt), so the
         times must come at about dt: within a factor 4, as the observers accept.
         """
-        if times.shape[0] < 2:
-            return
-        d = np.diff(times)
-        back = np.flatnonzero(~(d > 0.0))
-        if back.size:
-            i = int(back[0]) + 1
-            raise InvalidParameterError(
-                f"ContactDetector.detect: t must increase strictly, but t[{i}] = "
-                f"{times[i]!r} s comes after t[{i - 1}] = {times[i - 1]!r} s.",
-                name="t",
-                value=times[i],
-            )
-        med = float(np.median(d))
-        if not self.dt / 4.0 <= med <= 4.0 * self.dt:
-            raise InvalidParameterError(
-                f"ContactDetector.detect: the times have a median interval of {med:.6g} s, "
-                f"but the detector was built for dt = {self.dt:.6g} s; build it with the "
-                "estimates' sample period (min_duration and hold_time count samples of dt), "
-                "or give t in seconds.",
-                name="t",
-                value=med,
-            )
+        check_increasing(times, "sort the estimates.", who="ContactDetector.detect: ")
+        check_median_interval(
+            times, self.dt, "the detector (min_duration and hold_time count samples of dt)"
+        )
 
     def _hold(self) -> bool:
         # An invalid sample: keep the flag, restart both runs.

@@ -29,7 +29,14 @@ import numpy as np
 
 from ismo._timegrid import sample_ticks
 from ismo._types import FloatArray
-from ismo._validation import as_samples, as_vector, check_keywords, positive_scalar
+from ismo._validation import (
+    as_samples,
+    as_vector,
+    check_increasing,
+    check_keywords,
+    check_median_interval,
+    positive_scalar,
+)
 from ismo.errors import (
     InvalidParameterError,
     NonFiniteError,
@@ -52,12 +59,6 @@ __all__ = [
     "ObserverResult",
     "ObserverStep",
 ]
-
-#: Largest ratio between the median interval of explicit times ``t`` and dt (either way)
-#: accepted by :meth:`Observer.estimate` [-]. Every sample is integrated over its own
-#: interval, so a log that drops every other tick (median 2 dt) is normal input; a ratio
-#: beyond this is a unit mistake (a time column in ms read as s) or the wrong observer.
-T_DT_RATIO = 4.0
 
 
 #: The float64 dtype (a singleton): the 1 kHz fast path compares it by identity.
@@ -536,15 +537,7 @@ class Observer(FaultStateMachine, abc.ABC):
 
     def _check_interval(self, times: FloatArray) -> None:
         """Refuse sample times whose median interval is not within a factor 4 of dt."""
-        med = float(np.median(np.diff(times)))
-        if not self.dt / T_DT_RATIO <= med <= T_DT_RATIO * self.dt:
-            raise InvalidParameterError(
-                f"The sample times t have a median interval of {med:.6g} s, but the observer "
-                f"was built for dt = {self.dt:.6g} s; build it with the log's sample period, "
-                "or give t in seconds.",
-                name="t",
-                value=times,
-            )
+        check_median_interval(times, self.dt, "the observer")
 
     @staticmethod
     def _check_times(t: Any, n: int) -> FloatArray:
@@ -555,15 +548,7 @@ class Observer(FaultStateMachine, abc.ABC):
         bad = np.flatnonzero(~np.isfinite(times))
         if bad.size:
             raise NonFiniteError("t", int(bad[0]), float(times[bad[0]]))
-        back = np.flatnonzero(np.diff(times) <= 0.0)
-        if back.size:
-            i = int(back[0]) + 1
-            raise InvalidParameterError(
-                f"Sample times must increase strictly, but t[{i}] = {times[i]!r} s comes "
-                f"after t[{i - 1}] = {times[i - 1]!r} s; sort the log or drop repeated rows.",
-                name="t",
-                value=times,
-            )
+        check_increasing(times, "sort the log or drop repeated rows.")
         return times
 
     # -- the start-up rule (FaultSettings.startup_tolerance) ------------------------------
