@@ -134,7 +134,7 @@ class IdentificationSettings:
             joint among :data:`SIGN_CANDIDATES` by the same block cross-validation as the
             prior weight.
         dead_band: δ of the Coulomb sign's dead band [rad/s]: the sign is 0 while
-            |q̇| ≤ δ (:class:`ismo.Friction`); 0 is none.
+            abs(q̇) ≤ δ (:class:`ismo.Friction`); 0 is none.
         prior_weight: λ, the weight of the pull toward the URDF's parameters [-]. With
             the scales s of the module docstring, λ = 1e5 believes the URDF's masses to
             about 0.3 % and its moments to about 0.3 % of m·(0.1 m)²; small λ fits the

@@ -177,17 +177,17 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
     """One sample of the noise-scaled spike test (docs/reliability.md, "Spikes").
 
     The third difference e_k = Δ³q_k is the innovation of a constant-acceleration
-    prediction: white noise of σ gives |e| ≈ 3.6 σ, smooth motion dt³·|d³q/dt³|. Per joint
-    a running mean of |e| over :data:`SPIKE_NOISE_SAMPLES` samples scales the test, which
+    prediction: white noise of σ gives abs(e) ≈ 3.6 σ, smooth motion dt³·|d³q/dt³|. Per joint
+    a running mean of abs(e) over :data:`SPIKE_NOISE_SAMPLES` samples scales the test, which
     therefore follows the sensor's noise (and the motion's own jerk). A sample with
-    |e| > :data:`SPIKE_FACTOR` × that mean, and above 4 × the joint's resolution (the
-    smallest non-zero |e| seen: an encoder's quantum, whose toggling gives |e| ≤ 3 quanta),
+    abs(e) > :data:`SPIKE_FACTOR` × that mean, and above 4 × the joint's resolution (the
+    smallest non-zero abs(e) seen: an encoder's quantum, whose toggling gives abs(e) ≤ 3 quanta),
     is a candidate. On the next sample a spike (or a
     position step) shows as e_{k+1} of the opposite sign and at least 1.5 times as large
     (a spike a gives a, −3a; a step a, −2a), while a real change of the acceleration (a
     contact) gives e_{k+1} ≈ 0: only then is it confirmed. The four samples whose e a
     spike enters are kept out of the running mean; an unconfirmed candidate lifts the
-    joint's mean, and every joint's to its next |e|, at once (a new level of the motion's
+    joint's mean, and every joint's to its next abs(e), at once (a new level of the motion's
     jerk).
 
     Args:
@@ -195,8 +195,8 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
         h1: q_{k−1}, updated in place.
         h2: q_{k−2}, updated in place.
         r: the previous second difference, updated in place.
-        noise: running mean |e| per joint, updated in place.
-        floor: smallest non-zero |e| per joint so far (inf before), updated in place.
+        noise: running mean abs(e) per joint, updated in place.
+        floor: smallest non-zero abs(e) per joint so far (inf before), updated in place.
         state: [samples seen since the differences (re)started, samples held out,
             candidate joint or −1, the candidate's e, the confirmed spike's e, 1 once the
             noise level is learned (after a bridged gap the differences start again but
@@ -248,7 +248,10 @@ def spike_step(q: Any, h1: Any, h2: Any, r: Any, noise: Any, floor: Any, state: 
                     code = 3 if code == 2 else 1
             for i in range(nv):  # the resolution: the smallest non-zero |e| so far
                 d = abs(q[i] - 2.0 * h1[i] + h2[i] - r[i])
-                if d > 0.0 and d < floor[i]:
+                # Above the float rounding of the numbers themselves (a log of decimals:
+                # 1e-4 rad steps difference to 1e-17, which is no resolution).
+                qi = abs(q[i])
+                if d > 1e-9 * (qi if qi > 1.0 else 1.0) and d < floor[i]:
                     floor[i] = d
             if n >= SPIKE_LEARN_SAMPLES:
                 state[5] = 1.0
