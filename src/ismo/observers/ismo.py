@@ -74,7 +74,7 @@ _P_INTERVAL = step.PARAMS.index("interval")
 _ROW = {name: i for i, name in enumerate(step.ROWS)}
 _X2, _S, _E1, _ACC, _DH = _ROW["x2"], _ROW["s"], _ROW["e1"], _ROW["acc"], _ROW["dh"]
 _QP, _QU, _X10, _DHO = _ROW["q_prev"], _ROW["q_used"], _ROW["x1_0"], _ROW["dh_out"]
-_CONSTANT_ROWS = ("c1", "g1", "g2")
+_CONSTANT_ROWS = ("c1", "g1", "g2", "vmax")
 _P_FAULTS = step.PARAMS.index("faults_out")
 _P_OOB_RUN = step.PARAMS.index("oob_run")
 _GLITCH = step.GLITCH
@@ -343,7 +343,6 @@ class IntegralSlidingModeObserver(Observer):
             settings = dataclasses.replace(settings, **given)
         self.gains = gains
         self._torque_bound = _per_joint(gains.torque_bound, self.nv, "torque_bound")
-        self._velocity_bound = _per_joint(gains.velocity_bound, self.nv, "velocity_bound")
         #: The observer's options as given (``filter_time_constant`` and
         #: ``extraction_filter`` below are the values in use).
         self.settings = settings
@@ -393,6 +392,10 @@ class IntegralSlidingModeObserver(Observer):
         # its initial value there, which saturates the injection without any disturbance.
         self._oob_skip = round(self.fault_settings.recovery_time / self.dt)
         rows = np.zeros((len(step.ROWS), n))
+        # Outside the design's velocity set (ISMOGains.velocity_bound): never valid (the
+        # kernel's step.output tests it).
+        vb = _per_joint(gains.velocity_bound, n, "velocity_bound")
+        rows[_ROW["vmax"]] = np.inf if vb is None else vb
         rows[_ROW["g1"]] = g1
         rows[_ROW["g2"]] = g2
         params = {
@@ -551,12 +554,9 @@ class IntegralSlidingModeObserver(Observer):
             out_sliding[:] = s
         self._finish(index, q_used, x2, d_out, out_velocity, out_tau_ext, nx2)
         faults = int(P[_P_FAULTS])
-        # Outside the design set (ISMOGains.torque_bound / velocity_bound): never valid.
+        # Outside the design set's torque bound (ISMOGains.torque_bound): never valid.
         tb = self._torque_bound
-        if tb is not None and np.any(np.abs(out_tau_ext) > tb):
-            faults |= _OUT_OF_BOUNDS
-        vb = self._velocity_bound
-        if vb is not None and np.any(np.abs(out_velocity) > vb):
+        if tb is not None and (np.abs(out_tau_ext) > tb).any():
             faults |= _OUT_OF_BOUNDS
         return faults
 

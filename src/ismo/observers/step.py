@@ -61,6 +61,7 @@ ROWS = (
     "y",  # whole injection Γ2 u1 + u2 (Euler scheme) [rad/s²]
     "ext",  # input of the extraction filter [rad/s²]
     "dh_out",  # d̂ after the output low-pass (d̂ itself without one) [rad/s²]
+    "vmax",  # the design's velocity bound per joint [rad/s] (inf for none)
 )
 #: Entries of the parameter vector ``P``.
 PARAMS = (
@@ -122,6 +123,7 @@ _INTERVAL, _INTERVAL_USED, _LOOP = _P["interval"], _P["interval_used"], _P["loop
 _MAX_STEP, _FIXED_M = _P["max_step_gain"], _P["fixed_substeps"]
 _FTC, _FZETA, _OUT_TC = _P["filter_tc"], _P["filter_zeta"], _P["out_tc"]
 _DHO = _R["dh_out"]
+_VMAX = _R["vmax"]
 #: Default τ of the sliding-mode observers' extraction filter [s] (docs/theory.md,
 #: "Extraction filter").
 DEFAULT_FILTER_TIME_CONSTANT = 2.5e-3
@@ -614,20 +616,26 @@ def output(S: Any, P: Any) -> int:
     balances inside its layer); :data:`OUT_OF_BOUNDS` is set after ``oob_samples`` such
     samples in a row. ``oob_run`` < 0 counts down the samples after a (re)set that are
     not tested, because x̂2 converging from its initial value saturates the injection.
+    A velocity estimate beyond the design's velocity bound (row ``vmax``,
+    ``ISMOGains.velocity_bound``) on any joint is :data:`OUT_OF_BOUNDS` at once.
     """
     dh = S[_DH]
     d_out = S[_DHO]
+    vmax = S[_VMAX]
     a = P[_OUT_A]
     x2 = S[_X2]
     nd = 0.0
     nx2 = 0.0
+    bits = 0
     for i in range(len(dh)):
         d_out[i] = a * d_out[i] + (1.0 - a) * dh[i] if a > 0.0 else dh[i]
         nd += dh[i] * dh[i]
-        nx2 += x2[i] * x2[i]
+        xi = x2[i]
+        nx2 += xi * xi
+        if abs(xi) > vmax[i]:
+            bits = OUT_OF_BOUNDS
     P[_X2_NORM] = math.sqrt(nx2)
     run = P[_OOB_RUN]
-    bits = 0
     if P[_U1_NORM] > P[_OOB_U1] or math.sqrt(nd) > P[_OOB_CAP]:
         run += 1.0
         if run >= P[_OOB_SAMPLES]:
