@@ -131,37 +131,55 @@ def _table(data: Mapping[str, Any], path: tuple[str, ...], lines: list[str]) -> 
 
 
 # ------------------------------------------------------------------ reading helpers
-def _read(path: str | Path) -> dict[str, Any]:
+def read_toml(path: str | Path, what: str, size_hint: str, depth_hint: str) -> dict[str, Any]:
+    """Read a small TOML file once, bounded, every failure a :class:`ConfigError`.
+
+    Args:
+        path: the file.
+        what: its kind in messages (``"Config file"``, ``"Log format file"``).
+        size_hint: what such a file holds, said when it is larger than
+            :data:`ismo.io.files.MAX_CONFIG_BYTES`.
+        depth_hint: how deep such a file nests, said when it nests too deeply.
+    """
     from ismo.errors import LogFormatError
     from ismo.io.files import MAX_CONFIG_BYTES, open_regular
 
     p = Path(path)
     try:
-        with open_regular(p, "Config file") as fh:
+        with open_regular(p, what) as fh:
             raw = fh.read(MAX_CONFIG_BYTES + 1)
         if len(raw) > MAX_CONFIG_BYTES:
             raise ConfigError(
-                f"Config file {str(p)!r} is larger than {MAX_CONFIG_BYTES} bytes; an ismo "
-                "TOML file (gains, bounds, friction) is a few kilobytes."
+                f"{what} {str(p)!r} is larger than {MAX_CONFIG_BYTES} bytes; {size_hint}"
             )
-        data = tomllib.loads(raw.decode("utf-8"))
+        data: dict[str, Any] = tomllib.loads(raw.decode("utf-8"))
     except LogFormatError as exc:  # missing, a FIFO, a device, a folder, a link loop
-        raise ConfigError(str(exc).replace("Config file", "Config file", 1)) from None
+        raise ConfigError(str(exc)) from None
     except RecursionError:
         raise ConfigError(
-            f"Config file {str(p)!r} nests tables or arrays too deeply to read; an ismo "
-            "TOML file has at most two levels."
+            f"{what} {str(p)!r} nests tables or arrays too deeply to read; {depth_hint}"
         ) from None
     except FileNotFoundError as exc:
-        raise ConfigError(f"Config file {str(p)!r} does not exist.") from exc
+        raise ConfigError(f"{what} {str(p)!r} does not exist.") from exc
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"Config file {str(p)!r} is not valid TOML: {exc}.") from exc
+        raise ConfigError(f"{what} {str(p)!r} is not valid TOML: {exc}.") from exc
     except UnicodeDecodeError as exc:
         raise ConfigError(
-            f"Config file {str(p)!r} is not UTF-8 text ({exc}); save it as UTF-8."
+            f"{what} {str(p)!r} is not UTF-8 text ({exc}); save it as UTF-8."
         ) from exc
     except OSError as exc:  # a folder, no permission
-        raise ConfigError(f"Config file {str(p)!r} cannot be read: {exc}.") from exc
+        raise ConfigError(f"{what} {str(p)!r} cannot be read: {exc}.") from exc
+    return data
+
+
+def _read(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    data = read_toml(
+        p,
+        "Config file",
+        "an ismo TOML file (gains, bounds, friction) is a few kilobytes.",
+        "an ismo TOML file has at most two levels.",
+    )
     if data.get("format") != FORMAT or data.get("version") != VERSION:
         raise ConfigError(
             f'Config file {str(p)!r} must start with format = "{FORMAT}" and version = '

@@ -511,32 +511,15 @@ def load_log_format(path: str | Path) -> LogFormat:
     Raises:
         ConfigError: unreadable TOML, an unknown key or an invalid value.
     """
-    from ismo.io.config import tomllib
-    from ismo.io.files import MAX_CONFIG_BYTES, open_regular
+    from ismo.io.config import read_toml
 
     p = Path(path)
-    try:
-        with open_regular(p, "Log format file") as fh:
-            raw = fh.read(MAX_CONFIG_BYTES + 1)
-        if len(raw) > MAX_CONFIG_BYTES:
-            raise ConfigError(
-                f"Log format file {str(p)!r} is larger than {MAX_CONFIG_BYTES} bytes; a log "
-                "format is a few lines of TOML."
-            )
-        data = tomllib.loads(raw.decode("utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"Log format file {str(p)!r} is not valid TOML: {exc}.") from exc
-    except UnicodeDecodeError as exc:
-        raise ConfigError(
-            f"Log format file {str(p)!r} is not UTF-8 text ({exc}); save it as UTF-8."
-        ) from None
-    except RecursionError:
-        raise ConfigError(
-            f"Log format file {str(p)!r} nests tables or arrays too deeply to read; a log "
-            "format is a flat table of keys."
-        ) from None
-    except LogFormatError as exc:
-        raise ConfigError(str(exc)) from None
+    data = read_toml(
+        p,
+        "Log format file",
+        "a log format is a few lines of TOML.",
+        "a log format is a flat table of keys.",
+    )
     table = data.get("format", data)
     if not isinstance(table, dict):
         raise ConfigError(f"Log format file {str(p)!r}: [format] must be a table.")
